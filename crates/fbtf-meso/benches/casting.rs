@@ -1,0 +1,2 @@
+//! Placeholder, replaced by the casting benchmark.
+fn main() {}

@@ -1,0 +1,288 @@
+//! Ray casting against periodic heightfields through a min/max mip hierarchy.
+
+use glam::{DVec2, DVec3};
+
+use crate::geom::{Hit, Mesostructure, Ray, wrap01_2};
+use crate::heightfield::Heightfield;
+use crate::mesh::{clip_slab, floor_biased};
+
+/// How a heightfield hit is mapped to flat space.
+#[derive(Clone, Debug, PartialEq)]
+pub enum FlatMap {
+    /// `(u, v) = (x, y)` of the hit, modulo 1.
+    Identity,
+    /// Per-vertex flat coordinates of [`Heightfield::to_mesh`] (for example its mean value
+    /// parameterization), interpolated linearly over each triangle.
+    PerVertex(Vec<DVec2>),
+}
+
+#[derive(Clone, Debug)]
+struct Level {
+    w: usize,
+    h: usize,
+    /// `(min, max)` of the heights over each block of `2^k × 2^k` cells.
+    range: Vec<(f64, f64)>,
+}
+
+/// A periodic heightfield prepared for fast ray casting.
+///
+/// Level 0 of the hierarchy holds, per cell (the square between four neighbouring texel centres),
+/// the minimum and maximum of its four corner heights; level `k` holds them for blocks of
+/// `2^k × 2^k` cells (the last block of a row or column is smaller when the size is not a power of
+/// two), up to one block for the whole tile. A ray is clipped to the height range, then walks the
+/// blocks it crosses in order, skipping any block whose height range its own height range over the
+/// block misses, descending where they overlap and testing the two triangles of level-0 cells
+/// exactly. Coordinates are unwrapped, so rays may cross any number of periods.
+#[derive(Clone, Debug)]
+pub struct HeightfieldTracer {
+    hf: Heightfield,
+    levels: Vec<Level>,
+    flat: FlatMap,
+}
+
+impl HeightfieldTracer {
+    /// A tracer with the identity flat map.
+    pub fn new(hf: Heightfield) -> Self {
+        Self::with_flat_map(hf, FlatMap::Identity)
+    }
+
+    /// A tracer with a given flat map.
+    ///
+    /// # Panics
+    /// If a per-vertex map does not have `(W+1)·(H+1)` entries.
+    pub fn with_flat_map(hf: Heightfield, flat: FlatMap) -> Self {
+        let (w, h) = (hf.width(), hf.height());
+        if let FlatMap::PerVertex(uv) = &flat {
+            assert_eq!(
+                uv.len(),
+                (w + 1) * (h + 1),
+                "one uv per vertex of Heightfield::to_mesh"
+            );
+        }
+        let mut range = Vec::with_capacity(w * h);
+        for j in 0..h as i64 {
+            for i in 0..w as i64 {
+                let c = [
+                    hf.get(i, j),
+                    hf.get(i + 1, j),
+                    hf.get(i, j + 1),
+                    hf.get(i + 1, j + 1),
+                ];
+                range.push((
+                    c.iter().copied().fold(f64::INFINITY, f64::min),
+                    c.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                ));
+            }
+        }
+        let mut levels = vec![Level { w, h, range }];
+        while levels.last().is_some_and(|l| l.w > 1 || l.h > 1) {
+            let prev = levels.last().expect("non-empty");
+            let (nw, nh) = (prev.w.div_ceil(2), prev.h.div_ceil(2));
+            let mut range = vec![(f64::INFINITY, f64::NEG_INFINITY); nw * nh];
+            for y in 0..prev.h {
+                for x in 0..prev.w {
+                    let (lo, hi) = prev.range[y * prev.w + x];
+                    let r = &mut range[(y / 2) * nw + x / 2];
+                    r.0 = r.0.min(lo);
+                    r.1 = r.1.max(hi);
+                }
+            }
+            levels.push(Level {
+                w: nw,
+                h: nh,
+                range,
+            });
+        }
+        Self { hf, levels, flat }
+    }
+
+    /// The heightfield.
+    pub fn heightfield(&self) -> &Heightfield {
+        &self.hf
+    }
+
+    /// The flat map.
+    pub fn flat_map(&self) -> &FlatMap {
+        &self.flat
+    }
+
+    /// Exact test of the two triangles of cell `(cx, cy)` (unwrapped grid units) for the grid-space
+    /// ray `o + t·d`, `t ∈ [t_lo, t1]`, where `t0` is the ray's entry into the cell; returns
+    /// `(t, triangle k, s, r)` of the nearest.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn cell_hit(
+        &self,
+        cx: f64,
+        cy: f64,
+        o: DVec3,
+        d: DVec3,
+        t0: f64,
+        t_lo: f64,
+        t1: f64,
+    ) -> Option<(f64, u32, f64, f64)> {
+        const EPS: f64 = 1e-10;
+        let (ci, cj) = (cx as i64, cy as i64);
+        let h00 = self.hf.get(ci, cj);
+        let h10 = self.hf.get(ci + 1, cj);
+        let h01 = self.hf.get(ci, cj + 1);
+        let h11 = self.hf.get(ci + 1, cj + 1);
+        // local coordinates at t0, relative to the cell corner
+        let p = o + d * t0;
+        let (s0, r0, z0) = (p.x - cx, p.y - cy, p.z);
+        let mut best: Option<(f64, u32, f64, f64)> = None;
+        for (k, gx, gy) in [(0u32, h10 - h00, h11 - h10), (1u32, h11 - h01, h01 - h00)] {
+            // plane z = h00 + gx·s + gy·r
+            let den = d.z - gx * d.x - gy * d.y;
+            if den == 0.0 {
+                continue;
+            }
+            let dt = (h00 + gx * s0 + gy * r0 - z0) / den;
+            let t = t0 + dt;
+            if t < t_lo || t > t1 {
+                continue;
+            }
+            let (s, r) = (s0 + d.x * dt, r0 + d.y * dt);
+            let inside = if k == 0 { s >= r - EPS } else { s <= r + EPS };
+            if inside && best.is_none_or(|b| t < b.0) {
+                best = Some((t, k, s, r));
+            }
+        }
+        best
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn make_hit(&self, ray: &Ray, t: f64, cx: f64, cy: f64, k: u32, s: f64, r: f64) -> Hit {
+        let (w, h) = (self.hf.width(), self.hf.height());
+        let ci = (cx as i64).rem_euclid(w as i64) as usize;
+        let cj = (cy as i64).rem_euclid(h as i64) as usize;
+        let (s, r) = (s.clamp(0.0, 1.0), r.clamp(0.0, 1.0));
+        let position = ray.at(t);
+        let h00 = self.hf.get(ci as i64, cj as i64);
+        let h10 = self.hf.get(ci as i64 + 1, cj as i64);
+        let h01 = self.hf.get(ci as i64, cj as i64 + 1);
+        let h11 = self.hf.get(ci as i64 + 1, cj as i64 + 1);
+        let (gx, gy) = if k == 0 {
+            (h10 - h00, h11 - h10)
+        } else {
+            (h11 - h01, h01 - h00)
+        };
+        let normal = DVec3::new(-gx * w as f64, -gy * h as f64, 1.0).normalize();
+        let uv = match &self.flat {
+            FlatMap::Identity => wrap01_2(position.truncate()),
+            FlatMap::PerVertex(uvs) => {
+                let v = |i: usize, j: usize| uvs[j * (w + 1) + i];
+                let (a, c) = (v(ci, cj), v(ci + 1, cj + 1));
+                let p = if k == 0 {
+                    a * (1.0 - s) + v(ci + 1, cj) * (s - r).max(0.0) + c * r
+                } else {
+                    a * (1.0 - r) + c * s + v(ci, cj + 1) * (r - s).max(0.0)
+                };
+                wrap01_2(p)
+            }
+        };
+        Hit {
+            t,
+            position,
+            normal,
+            face: (2 * (cj * w + ci)) as u32 + k,
+            uv,
+        }
+    }
+}
+
+impl Mesostructure for HeightfieldTracer {
+    fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit> {
+        let top = self.levels.len() - 1;
+        let (zlo, zhi) = self.levels[top].range[0];
+        let (mut t, t_end) = clip_slab(ray, zlo, zhi, t_min, t_max)?;
+        let (w, h) = (self.hf.width() as f64, self.hf.height() as f64);
+        // grid space: texel centre (i, j) at integer (i, j); t is unchanged by this affine map
+        let o = DVec3::new(ray.origin.x * w - 0.5, ray.origin.y * h - 0.5, ray.origin.z);
+        let d = DVec3::new(ray.dir.x * w, ray.dir.y * h, ray.dir.z);
+        let mut level = top;
+        loop {
+            let p = o + d * t;
+            let cx = floor_biased(p.x, d.x);
+            let cy = floor_biased(p.y, d.y);
+            let lv = &self.levels[level];
+            let (bx, x0, x1) = block(cx, self.hf.width(), level);
+            let (by, y0, y1) = block(cy, self.hf.height(), level);
+            let tx = if d.x > 0.0 {
+                (x1 - o.x) / d.x
+            } else if d.x < 0.0 {
+                (x0 - o.x) / d.x
+            } else {
+                f64::INFINITY
+            };
+            let ty = if d.y > 0.0 {
+                (y1 - o.y) / d.y
+            } else if d.y < 0.0 {
+                (y0 - o.y) / d.y
+            } else {
+                f64::INFINITY
+            };
+            let mut t_exit = tx.min(ty).min(t_end);
+            if t_exit <= t {
+                t_exit = t.next_up();
+            }
+            let (za, zb) = (o.z + d.z * t, o.z + d.z * t_exit);
+            let (rlo, rhi) = (za.min(zb), za.max(zb));
+            let (blo, bhi) = lv.range[by * lv.w + bx];
+            let margin = 1e-12 * (1.0 + bhi.abs());
+            let overlaps = rlo <= bhi + margin && rhi >= blo - margin;
+            if overlaps {
+                if level > 0 {
+                    level -= 1;
+                    continue;
+                }
+                let t_lo = if t <= t_min {
+                    t_min
+                } else {
+                    t - 1e-12 * t.abs().max(1.0)
+                };
+                if let Some((th, k, s, r)) = self.cell_hit(cx, cy, o, d, t, t_lo, t_exit) {
+                    return Some(self.make_hit(ray, th, cx, cy, k, s, r));
+                }
+            }
+            if t_exit >= t_end {
+                return None;
+            }
+            t = t_exit;
+            if level < top {
+                level += 1;
+            }
+        }
+    }
+
+    fn z_range(&self) -> (f64, f64) {
+        self.levels[self.levels.len() - 1].range[0]
+    }
+}
+
+/// The level-`level` block holding unwrapped cell `c` of a periodic axis of `n` cells: its index in
+/// the level and its unwrapped cell range `[start, end)`.
+#[inline]
+fn block(c: f64, n: usize, level: usize) -> (usize, f64, f64) {
+    let n_f = n as f64;
+    let period = (c / n_f).floor();
+    let local = ((c - period * n_f) as usize).min(n - 1);
+    let b = local >> level;
+    let start = (b << level) as f64 + period * n_f;
+    let end = (((b + 1) << level).min(n)) as f64 + period * n_f;
+    (b, start, end)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocks_wrap_and_clip() {
+        assert_eq!(block(5.0, 12, 0), (5, 5.0, 6.0));
+        assert_eq!(block(5.0, 12, 2), (1, 4.0, 8.0));
+        assert_eq!(block(11.0, 12, 3), (1, 8.0, 12.0));
+        assert_eq!(block(-1.0, 12, 3), (1, -4.0, 0.0));
+        assert_eq!(block(25.0, 12, 4), (0, 24.0, 36.0));
+    }
+}
