@@ -48,6 +48,7 @@ mod geom;
 mod heightfield;
 mod hf_trace;
 mod mesh;
+mod vdim;
 
 pub use geom::{
     Direction, Hit, Mesostructure, Ray, SplitMix64, periodic_mean, wrap_half, wrap_half_2, wrap01,
@@ -56,3 +57,6 @@ pub use geom::{
 pub use heightfield::{Bump, Heightfield, Sine};
 pub use hf_trace::{FlatMap, HeightfieldTracer};
 pub use mesh::{MAX_TRAVEL, MeshTracer, TileMesh};
+pub use vdim::{
+    SubTexel, Vdim, VdimGrid, VdimGridSpec, VdimOptions, build_vdim, build_vdim_grid, vdim_map,
+};
