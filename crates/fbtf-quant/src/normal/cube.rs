@@ -1,0 +1,214 @@
+//! The thesis's cube-based 17-bit normal code (`cube17`, thesis section 9.3).
+//!
+//! Code layout (17 bits): `header (5) | i (6) | j (6)`, `header = face << 2 | SH << 1 | SV`,
+//! faces `+X -X +Y -Y +Z -Z` numbered 0..5 (cube-map order). Headers 24..31 (faces 6 and 7)
+//! are unused. The quarter-face table holds, for `i, j in 0..64`,
+//! `lut[i*64 + j] = normalize(1, tan(pi (i + 1/2) / 256), tan(pi (j + 1/2) / 256))`,
+//! i.e. the cell centres of a 64x64 grid in the warped coordinate `t`, mapped to the face by
+//! `tan(pi t / 4)`. Decoding is Algorithm 2 of the thesis.
+
+use std::sync::OnceLock;
+
+use crate::geom::normalize64;
+
+use super::index::{PointIndex, region_candidates};
+
+/// Number of cells per quarter-face side.
+pub const K: usize = 64;
+/// Number of valid codes: 24 quarter faces x 4096.
+pub const VALID_CODES: u32 = 24 * 4096;
+/// First unused header value.
+pub const FIRST_UNUSED_HEADER: u32 = 24;
+
+/// Resolution (texels per side, linear in face coordinates) of the quarter-face lookup table.
+pub const TABLE_RES: usize = 512;
+
+/// The warped sample coordinate of cell `k`: `tan(pi (k + 1/2) / (4 K))`.
+fn warp(k: usize) -> f64 {
+    (std::f64::consts::PI * (k as f64 + 0.5) / (4.0 * K as f64)).tan()
+}
+
+/// The quarter-face table of Algorithm 2 (`xyzLookup`): 4096 unit vectors with `x` the major axis.
+pub fn lut() -> &'static [[f32; 3]] {
+    static LUT: OnceLock<Vec<[f32; 3]>> = OnceLock::new();
+    LUT.get_or_init(|| {
+        let mut v = Vec::with_capacity(K * K);
+        for i in 0..K {
+            for j in 0..K {
+                let p = normalize64([1.0, warp(i), warp(j)]);
+                v.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+            }
+        }
+        v
+    })
+}
+
+/// Whether `code` (17 bits) is a valid `cube17` code.
+#[inline]
+pub fn is_valid(code: u32) -> bool {
+    code < (1 << 17) && (code >> 12) < FIRST_UNUSED_HEADER
+}
+
+/// Decodes a valid code with Algorithm 2 (`None` for an unused header or a code over 17 bits).
+#[inline]
+pub fn decode(code: u32) -> Option<[f32; 3]> {
+    if !is_valid(code) {
+        return None;
+    }
+    Some(decode_with(lut(), code))
+}
+
+/// Algorithm 2 on a valid code.
+#[inline]
+pub(crate) fn decode_with(lut: &[[f32; 3]], code: u32) -> [f32; 3] {
+    let h = code >> 12;
+    let [x, y, z] = lut[(code & 0xFFF) as usize];
+    let y = if h & 2 != 0 { -y } else { y }; // SH
+    let z = if h & 1 != 0 { -z } else { z }; // SV
+    let face = h >> 2;
+    let x = if face & 1 != 0 { -x } else { x };
+    match face >> 1 {
+        0 => [x, y, z],
+        1 => [z, x, y],
+        _ => [z, y, x],
+    }
+}
+
+/// The quarter face of a finite non-zero direction: `(header, x, y, z)` with `x = |major|`,
+/// `y, z >= 0` the table-space coordinates (the inverse of Algorithm 2's permutations).
+#[inline]
+fn quarter(n: [f32; 3]) -> (u32, f32, f32, f32) {
+    let a = [n[0].abs(), n[1].abs(), n[2].abs()];
+    // Ties between axes go to the lower axis; both sides of a tie are equally near.
+    let (axis, m, ly, lz) = if a[0] >= a[1] && a[0] >= a[2] {
+        (0, n[0], n[1], n[2])
+    } else if a[1] >= a[2] {
+        (1, n[1], n[2], n[0])
+    } else {
+        (2, n[2], n[1], n[0])
+    };
+    let face = 2 * axis + u32::from(m < 0.0);
+    let header = face << 2 | u32::from(ly < 0.0) << 1 | u32::from(lz < 0.0);
+    (header, m.abs(), ly.abs(), lz.abs())
+}
+
+/// Direct encoder: computes the cell by inverting the warp (`atan`) and returns the nearest of
+/// the 2x2 cell centres around the direction (the nearest code overall; the nearest sample of a
+/// direction always lies in its own quarter face, by the mirror symmetries of the sample set).
+///
+/// `n` must be finite and non-zero (see [`crate::prepare_normal`]).
+#[inline]
+pub fn encode_direct(n: [f32; 3]) -> u32 {
+    let lut = lut();
+    let (header, x, y, z) = quarter(n);
+    let inv = 1.0 / x;
+    let scale = (4 * K) as f32 / std::f32::consts::PI;
+    let base = |t: f32| {
+        let a = (t * inv).min(1.0).atan() * scale - 0.5;
+        (a.max(0.0) as usize).min(K - 2)
+    };
+    let (i0, j0) = (base(y), base(z));
+    let mut best = (0usize, f32::NEG_INFINITY);
+    for (di, dj) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+        let idx = (i0 + di) * K + j0 + dj;
+        let p = lut[idx];
+        let d = p[0] * x + p[1] * y + p[2] * z;
+        if d > best.1 {
+            best = (idx, d);
+        }
+    }
+    header << 12 | best.0 as u32
+}
+
+/// The lookup table of the table encoder: a `TABLE_RES x TABLE_RES` grid over the quarter face,
+/// linear in the face coordinates `u = y/x`, `v = z/x` (as a cube-map texture would be). An
+/// entry below `1 << 31` is the table index of the nearest sample for every direction in the
+/// texel; otherwise bits 0..24 are an offset and bits 24..31 a count into `cands`, the samples
+/// that are nearest somewhere in the texel.
+pub(crate) struct QuarterTable {
+    entries: Vec<u32>,
+    cands: Vec<u16>,
+}
+
+fn quarter_table() -> &'static QuarterTable {
+    static T: OnceLock<QuarterTable> = OnceLock::new();
+    T.get_or_init(|| {
+        use rayon::prelude::*;
+        let lut = lut();
+        let index = PointIndex::new(lut, 64);
+        let r = TABLE_RES as f64;
+        let rows: Vec<Vec<Vec<u32>>> = (0..TABLE_RES)
+            .into_par_iter()
+            .map(|ti| {
+                let mut row = Vec::with_capacity(TABLE_RES);
+                for tj in 0..TABLE_RES {
+                    let (u0, u1) = (ti as f64 / r, (ti + 1) as f64 / r);
+                    let (v0, v1) = (tj as f64 / r, (tj + 1) as f64 / r);
+                    let d = |u: f64, v: f64| normalize64([1.0, u, v]);
+                    let corners = [d(u0, v0), d(u1, v0), d(u0, v1), d(u1, v1)];
+                    let centre = d(0.5 * (u0 + u1), 0.5 * (v0 + v1));
+                    let mut c = Vec::new();
+                    region_candidates(&index, centre, &corners, 0.03, &mut c);
+                    row.push(c);
+                }
+                row
+            })
+            .collect();
+        let mut entries = Vec::with_capacity(TABLE_RES * TABLE_RES);
+        let mut cands = Vec::new();
+        for c in rows.into_iter().flatten() {
+            if c.len() == 1 {
+                entries.push(c[0]);
+            } else {
+                entries.push(1 << 31 | (c.len() as u32) << 24 | cands.len() as u32);
+                cands.extend(c.iter().map(|&k| k as u16));
+            }
+        }
+        QuarterTable { entries, cands }
+    })
+}
+
+/// Builds the table encoder's lookup table now (it is otherwise built on first use).
+pub fn warm_up() {
+    let _ = lut();
+    let _ = quarter_table();
+}
+
+/// Table encoder (the GPU-texture way of thesis section 9.3): one texel fetch in a quarter-face
+/// table indexed linearly by the face coordinates, then, in the texels crossed by a boundary
+/// between cells, a comparison of the few listed candidates. Returns the nearest code.
+///
+/// `n` must be finite and non-zero (see [`crate::prepare_normal`]).
+#[inline]
+pub fn encode_table(n: [f32; 3]) -> u32 {
+    let t = quarter_table();
+    let (header, x, y, z) = quarter(n);
+    let inv = 1.0 / x;
+    let r = TABLE_RES as f32;
+    let ti = ((y * inv * r) as usize).min(TABLE_RES - 1);
+    let tj = ((z * inv * r) as usize).min(TABLE_RES - 1);
+    let e = t.entries[ti * TABLE_RES + tj];
+    let idx = if e & (1 << 31) == 0 {
+        e
+    } else {
+        let lut = lut();
+        let off = (e & 0xFF_FFFF) as usize;
+        let cnt = ((e >> 24) & 0x7F) as usize;
+        let mut best = (0u32, f32::NEG_INFINITY);
+        for &k in &t.cands[off..off + cnt] {
+            let p = lut[k as usize];
+            let d = p[0] * x + p[1] * y + p[2] * z;
+            if d > best.1 {
+                best = (u32::from(k), d);
+            }
+        }
+        best.0
+    };
+    header << 12 | idx
+}
+
+/// Fraction of table texels that need a candidate comparison (a cost figure for the report).
+pub fn table_multi_fraction() -> f64 {
+    let t = quarter_table();
+    t.entries.iter().filter(|&&e| e & (1 << 31) != 0).count() as f64 / t.entries.len() as f64
+}
