@@ -1,0 +1,231 @@
+//! The layers of a Flat-BTF (spec §9): names, element types, shapes and levels.
+
+use crate::array::{ArraySpec, DType};
+use crate::error::{Error, FormatKind, Location, Result};
+use crate::meta::Metadata;
+
+/// Reflectance samples `[V, L, Hf, Wf, C]` (spec §9.1).
+pub const REFLECTANCE: &str = "reflectance";
+/// Visibility masks `[V, Hf, Wf]` (spec §9.2).
+pub const MASK: &str = "mask";
+/// VDIM reference `[H, W, 2]` (spec §9.3).
+pub const VDIM_REF: &str = "vdim_ref";
+/// VDIM offsets `[V, H, W, 2]` (spec §9.3).
+pub const VDIM_OFFSET: &str = "vdim_offset";
+/// VDIM on a view grid `[Gθ, Gφ, H, W, 3]` (spec §9.4).
+pub const VDIM_GRID: &str = "vdim_grid";
+/// Heightfield `[Hm, Wm]` (spec §9.5).
+pub const MESO_HEIGHT: &str = "meso_height";
+/// Mesh vertex positions `[N, 3]` (spec §9.5).
+pub const MESO_VERTICES: &str = "meso_vertices";
+/// Mesh vertex flat coordinates `[N, 2]` (spec §9.5).
+pub const MESO_UV: &str = "meso_uv";
+/// Mesh triangles `[T, 3]` (spec §9.5).
+pub const MESO_TRIANGLES: &str = "meso_triangles";
+/// Geometry image positions `[Hg, Wg, 3]` (spec §9.6).
+pub const GEOM_POSITION: &str = "geom_position";
+/// Geometry image normals `[Hg, Wg, 3]` (spec §9.6).
+pub const GEOM_NORMAL: &str = "geom_normal";
+/// Geometry image triangle ids `[Hg, Wg]` (spec §9.6).
+pub const GEOM_FACE: &str = "geom_face";
+/// Quantized appearance `[Hf, Wf]` (spec §9.7).
+pub const APPEARANCE_Q: &str = "appearance_q";
+
+/// Every layer name of this version with its criticality (spec §9 table).
+pub const KNOWN: [(&str, bool); 13] = [
+    (REFLECTANCE, true),
+    (MASK, true),
+    (VDIM_REF, true),
+    (VDIM_OFFSET, true),
+    (VDIM_GRID, false),
+    (MESO_HEIGHT, false),
+    (MESO_VERTICES, false),
+    (MESO_UV, false),
+    (MESO_TRIANGLES, false),
+    (GEOM_POSITION, false),
+    (GEOM_NORMAL, false),
+    (GEOM_FACE, false),
+    (APPEARANCE_Q, false),
+];
+
+/// Criticality of a known layer, `None` for unknown names.
+pub fn known_critical(name: &str) -> Option<bool> {
+    KNOWN.iter().find(|(n, _)| *n == name).map(|(_, c)| *c)
+}
+
+/// Size of a spatial axis at a level (spec §9.8).
+pub fn level_size(size0: u64, level: u64) -> u64 {
+    if level >= 64 {
+        1
+    } else {
+        (size0 >> level).max(1)
+    }
+}
+
+/// The default `reflectance` chunk grid (spec §9.9): `[3, 9, 16, 16, C]`, clipped to the shape.
+pub fn default_reflectance_chunks(shape: [u64; 5]) -> [u64; 5] {
+    let want = [3, 9, 16, 16, shape[4]];
+    std::array::from_fn(|k| want[k].min(shape[k]))
+}
+
+/// Check a known layer's dtype, shape, criticality and level sizes against the metadata
+/// (spec §9, FB4010, FB4011). `geom_w0` etc. are the level-0 shapes of layers sized by themselves.
+pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
+    let loc = || Location::array(spec.label());
+    let v = meta.views.len() as u64;
+    let l = meta.lights.len() as u64;
+    let c = meta.samples.channels.len() as u64;
+    let lv = spec.level;
+    let (fw, fh) = (
+        level_size(meta.flat.width, lv),
+        level_size(meta.flat.height, lv),
+    );
+    let (rw, rh) = (
+        level_size(meta.reference.width, lv),
+        level_size(meta.reference.height, lv),
+    );
+    let bad = |expected: String| {
+        Error::format(
+            FormatKind::LayerShape,
+            loc(),
+            format!(
+                "{} {:?}, expected {expected}",
+                spec.dtype.name(),
+                spec.shape
+            ),
+        )
+    };
+    let s = spec.shape.as_slice();
+    let dt = spec.dtype;
+    let rank_ok = |r: usize| s.len() == r;
+    match spec.name.as_str() {
+        REFLECTANCE => {
+            let want = meta.samples.encoding.dtype();
+            if dt != want || s != [v, l, fh, fw, c] {
+                return Err(bad(format!(
+                    "{} [{v}, {l}, {fh}, {fw}, {c}] (views, lights, flat height, flat width, channels at level {lv})",
+                    want.name()
+                )));
+            }
+        }
+        MASK => {
+            if dt != DType::Bit || s != [v, fh, fw] {
+                return Err(bad(format!("bit [{v}, {fh}, {fw}]")));
+            }
+        }
+        VDIM_REF => {
+            if dt != DType::F32 || s != [rh, rw, 2] {
+                return Err(bad(format!("f32 [{rh}, {rw}, 2]")));
+            }
+        }
+        VDIM_OFFSET => {
+            if !matches!(dt, DType::F32 | DType::F16) || s != [v, rh, rw, 2] {
+                return Err(bad(format!("f32 or f16 [{v}, {rh}, {rw}, 2]")));
+            }
+        }
+        VDIM_GRID => {
+            if dt != DType::F32 || !rank_ok(5) || s[0] < 2 || s[2..] != [rh, rw, 3] {
+                return Err(bad(format!("f32 [Gθ >= 2, Gφ, {rh}, {rw}, 3]")));
+            }
+        }
+        MESO_HEIGHT => {
+            if dt != DType::F32 || !rank_ok(2) {
+                return Err(bad("f32 [Hm, Wm]".into()));
+            }
+        }
+        MESO_VERTICES | GEOM_POSITION | GEOM_NORMAL => {
+            let r = if spec.name == MESO_VERTICES { 2 } else { 3 };
+            if dt != DType::F32 || !rank_ok(r) || s[r - 1] != 3 {
+                return Err(bad(format!("f32 with rank {r} and last axis 3")));
+            }
+        }
+        MESO_UV => {
+            if dt != DType::F32 || !rank_ok(2) || s[1] != 2 {
+                return Err(bad("f32 [N, 2]".into()));
+            }
+        }
+        MESO_TRIANGLES => {
+            if dt != DType::U32 || !rank_ok(2) || s[1] != 3 {
+                return Err(bad("u32 [T, 3]".into()));
+            }
+        }
+        GEOM_FACE => {
+            if dt != DType::U32 || !rank_ok(2) {
+                return Err(bad("u32 [Hg, Wg]".into()));
+            }
+        }
+        APPEARANCE_Q => {
+            if dt != DType::U32 || s != [fh, fw] {
+                return Err(bad(format!("u32 [{fh}, {fw}]")));
+            }
+        }
+        _ => return Ok(()),
+    }
+    if let Some(want) = known_critical(&spec.name)
+        && want != spec.critical
+    {
+        return Err(Error::format(
+            FormatKind::LayerShape,
+            loc(),
+            format!("critical is {}, expected {want}", spec.critical),
+        ));
+    }
+    if matches!(
+        spec.name.as_str(),
+        MESO_HEIGHT | MESO_VERTICES | MESO_UV | MESO_TRIANGLES
+    ) && spec.level != 0
+    {
+        return Err(Error::format(
+            FormatKind::LevelSize,
+            loc(),
+            format!(
+                "level {}, expected 0: mesostructure layers have no levels",
+                spec.level
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Check the levels of layers that are sized by their own level 0 (geometry images,
+/// `vdim_grid`'s grid axes; spec §9.8, FB4011). `arrays` are all understood arrays.
+pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Result<()> {
+    for a in arrays {
+        if a.level == 0
+            || !matches!(
+                a.name.as_str(),
+                GEOM_POSITION | GEOM_NORMAL | GEOM_FACE | VDIM_GRID
+            )
+        {
+            continue;
+        }
+        let Some(base) = arrays.iter().find(|b| b.name == a.name && b.level == 0) else {
+            return Err(Error::format(
+                FormatKind::LevelSize,
+                Location::array(a.label()),
+                format!("level {} exists without level 0", a.level),
+            ));
+        };
+        let want: Vec<u64> = match a.name.as_str() {
+            VDIM_GRID => a.shape.clone(), // spatial axes were checked against `reference`
+            _ => base
+                .shape
+                .iter()
+                .enumerate()
+                .map(|(k, &s)| if k < 2 { level_size(s, a.level) } else { s })
+                .collect(),
+        };
+        let grid_ok = a.name != VDIM_GRID || a.shape[..2] == base.shape[..2];
+        if a.shape != want || !grid_ok {
+            return Err(Error::format(
+                FormatKind::LevelSize,
+                Location::array(a.label()),
+                format!(
+                    "shape {:?} at level {}, but level 0 has {:?}",
+                    a.shape, a.level, base.shape
+                ),
+            ));
+        }
+    }
+    Ok(())
+}

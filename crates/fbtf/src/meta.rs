@@ -1,0 +1,615 @@
+//! The JSON metadata document (spec §6.1, §7).
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
+
+/// The metadata schema version this crate implements (spec §10.3).
+pub const SCHEMA_VERSION: u64 = 1;
+
+/// Unknown keys, kept as they were (spec §7.1).
+pub type Extra = BTreeMap<String, Value>;
+
+/// The metadata of a Flat-BTF (spec §7.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metadata {
+    /// Schema version, [`SCHEMA_VERSION`].
+    pub fbtf_meta: u64,
+    /// The material.
+    pub material: Material,
+    /// Where the data came from.
+    pub provenance: Provenance,
+    /// Reference-space (classic BTF image) resolution.
+    pub reference: Resolution,
+    /// Flat-space resolution at level 0.
+    pub flat: Resolution,
+    /// View directions; their order is the view index.
+    pub views: DirectionSet,
+    /// Light directions; their order is the light index.
+    pub lights: DirectionSet,
+    /// Sample encoding and channels.
+    pub samples: Samples,
+    /// Mesostructure scale and units.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesostructure: Option<Mesostructure>,
+    /// Array descriptors. Written by [`crate::Writer`]; ignored when given to it.
+    #[serde(default)]
+    pub arrays: Vec<ArrayDescriptor>,
+    /// Unknown keys, kept.
+    #[serde(flatten)]
+    pub extra: Extra,
+}
+
+/// `material` (spec §7.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Material {
+    /// Name of the material.
+    pub name: String,
+    /// Free text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub description: Option<String>,
+    /// Unknown keys, kept.
+    #[serde(flatten)]
+    pub extra: Extra,
+}
+
+/// `provenance` (spec §7.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Provenance {
+    /// The tool that wrote the file.
+    pub tool: String,
+    /// Its version.
+    pub tool_version: String,
+    /// The command line that produced the file.
+    pub command: String,
+    /// Source files or data sets.
+    #[serde(default)]
+    pub sources: Vec<String>,
+    /// Creation time, RFC 3339.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub created: Option<String>,
+    /// Unknown keys, kept.
+    #[serde(flatten)]
+    pub extra: Extra,
+}
+
+impl Provenance {
+    /// Provenance naming this crate as the tool.
+    pub fn this_tool(command: impl Into<String>, sources: Vec<String>) -> Self {
+        Provenance {
+            tool: "fbtf".into(),
+            tool_version: env!("CARGO_PKG_VERSION").into(),
+            command: command.into(),
+            sources,
+            created: None,
+            extra: Extra::new(),
+        }
+    }
+}
+
+/// A grid size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Resolution {
+    /// Texels along x.
+    pub width: u64,
+    /// Texels along y.
+    pub height: u64,
+}
+
+/// A direction in degrees (spec §2.4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "(f64, f64)", into = "(f64, f64)")]
+pub struct Direction {
+    /// Polar angle from +z, degrees, [0, 90].
+    pub theta: f64,
+    /// Azimuth from +x towards +y, degrees, [0, 360).
+    pub phi: f64,
+}
+
+impl From<(f64, f64)> for Direction {
+    fn from((theta, phi): (f64, f64)) -> Self {
+        Direction { theta, phi }
+    }
+}
+impl From<Direction> for (f64, f64) {
+    fn from(d: Direction) -> Self {
+        (d.theta, d.phi)
+    }
+}
+
+impl Direction {
+    /// A direction from degrees.
+    pub fn new(theta: f64, phi: f64) -> Self {
+        Direction { theta, phi }
+    }
+
+    /// Unit vector `(sinθ cosφ, sinθ sinφ, cosθ)` (spec §2.4).
+    pub fn to_vector(self) -> [f64; 3] {
+        let (t, p) = (self.theta.to_radians(), self.phi.to_radians());
+        [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()]
+    }
+}
+
+/// A direction set (spec §7.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DirectionSet {
+    /// Preset name, shorthand for its list.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<String>,
+    /// The explicit list (filled from the preset when absent in a file).
+    #[serde(default)]
+    pub directions: Vec<Direction>,
+    /// Unknown keys, kept.
+    #[serde(flatten)]
+    pub extra: Extra,
+}
+
+impl DirectionSet {
+    /// A set from an explicit list; names the preset it equals, if any.
+    pub fn from_list(directions: Vec<Direction>) -> Self {
+        let preset = PRESETS
+            .iter()
+            .find(|p| same_list(&preset_directions(p).unwrap_or_default(), &directions))
+            .map(|p| p.to_string());
+        DirectionSet {
+            preset,
+            directions,
+            extra: Extra::new(),
+        }
+    }
+
+    /// The set of a named preset.
+    pub fn preset(name: &str) -> Option<Self> {
+        Some(DirectionSet {
+            preset: Some(name.to_string()),
+            directions: preset_directions(name)?,
+            extra: Extra::new(),
+        })
+    }
+
+    /// Number of directions.
+    pub fn len(&self) -> usize {
+        self.directions.len()
+    }
+
+    /// Whether the list is empty.
+    pub fn is_empty(&self) -> bool {
+        self.directions.is_empty()
+    }
+}
+
+/// The presets of spec §7.3.
+pub const PRESETS: [&str; 2] = ["ubo2003-81", "ubo2014-151"];
+
+/// The directions of a preset (spec §7.3).
+pub fn preset_directions(name: &str) -> Option<Vec<Direction>> {
+    let rings: Vec<(f64, usize, f64)> = match name {
+        "ubo2003-81" => [0.0, 15.0, 30.0, 45.0, 60.0, 75.0]
+            .into_iter()
+            .zip([1, 6, 12, 18, 20, 24])
+            .map(|(t, n)| (t, n, 0.0))
+            .collect(),
+        "ubo2014-151" => {
+            let thetas = [0.0, 11.0, 23.5, 30.0, 37.5, 45.0, 52.5, 60.0, 67.5, 75.0];
+            let counts = [1, 6, 12, 12, 12, 18, 18, 24, 24, 24];
+            let offsets = [0.0, 15.0, 0.0, 15.0, 0.0, 0.0, 7.5, 0.0, 7.5, 0.0];
+            (0..10)
+                .map(|k| (thetas[k], counts[k], offsets[k]))
+                .collect()
+        }
+        _ => return None,
+    };
+    let mut out = Vec::new();
+    for (theta, n, offset) in rings {
+        for k in 0..n {
+            let phi = if theta == 0.0 {
+                0.0
+            } else {
+                offset + 360.0 * k as f64 / n as f64
+            };
+            out.push(Direction { theta, phi });
+        }
+    }
+    Some(out)
+}
+
+fn same_list(a: &[Direction], b: &[Direction]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(x, y)| (x.theta - y.theta).abs() <= 1e-9 && (x.phi - y.phi).abs() <= 1e-9)
+}
+
+/// Sample encoding (spec §7.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SampleEncoding {
+    /// 8-bit, sRGB transfer function.
+    U8Srgb,
+    /// Half floats, linear.
+    F16Linear,
+    /// Floats, linear.
+    F32Linear,
+}
+
+impl SampleEncoding {
+    /// The element type of `reflectance` for this encoding.
+    pub fn dtype(self) -> crate::DType {
+        match self {
+            SampleEncoding::U8Srgb => crate::DType::U8,
+            SampleEncoding::F16Linear => crate::DType::F16,
+            SampleEncoding::F32Linear => crate::DType::F32,
+        }
+    }
+    /// The name used in the file.
+    pub fn name(self) -> &'static str {
+        match self {
+            SampleEncoding::U8Srgb => "u8_srgb",
+            SampleEncoding::F16Linear => "f16_linear",
+            SampleEncoding::F32Linear => "f32_linear",
+        }
+    }
+}
+
+/// Colour space (spec §7.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorSpace {
+    /// sRGB / Rec. 709 primaries, D65.
+    Srgb,
+    /// CIE XYZ.
+    Xyz,
+    /// Not known.
+    Unspecified,
+}
+
+/// `samples` (spec §7.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Samples {
+    /// Encoding of reflectance samples.
+    pub encoding: SampleEncoding,
+    /// Channel names in order.
+    pub channels: Vec<String>,
+    /// Colour space.
+    pub color_space: ColorSpace,
+    /// Unknown keys, kept.
+    #[serde(flatten)]
+    pub extra: Extra,
+}
+
+impl Samples {
+    /// RGB samples in sRGB.
+    pub fn rgb(encoding: SampleEncoding) -> Self {
+        Samples {
+            encoding,
+            channels: vec!["R".into(), "G".into(), "B".into()],
+            color_space: ColorSpace::Srgb,
+            extra: Extra::new(),
+        }
+    }
+}
+
+/// `mesostructure` (spec §7.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mesostructure {
+    /// Units of heights and positions: `tile_width`.
+    pub units: String,
+    /// Largest height, in tile widths.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_height: Option<f64>,
+    /// Physical width of one tile in millimetres, if known.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tile_size_mm: Option<f64>,
+    /// Unknown keys, kept.
+    #[serde(flatten)]
+    pub extra: Extra,
+}
+
+/// One array descriptor as stored (spec §8.1). Element type and codecs are kept as written so that
+/// arrays a reader does not understand can be reported and copied.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArrayDescriptor {
+    /// Layer name.
+    pub name: String,
+    /// Resolution level.
+    pub level: u64,
+    /// Whether a reader that does not know the name must refuse the file.
+    pub critical: bool,
+    /// Element type name.
+    pub dtype: String,
+    /// Shape.
+    pub shape: Vec<u64>,
+    /// Chunk shape.
+    pub chunk_shape: Vec<u64>,
+    /// Codec pipeline.
+    pub codecs: Vec<CodecDescriptor>,
+    /// Ordinal of the array's TIDX section.
+    pub tile_index: u64,
+    /// Layer-specific attributes.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub attrs: Extra,
+    /// Unknown keys, kept.
+    #[serde(flatten)]
+    pub extra: Extra,
+}
+
+/// One codec of a pipeline as stored (spec §8.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CodecDescriptor {
+    /// Codec id.
+    pub id: String,
+    /// Parameters.
+    #[serde(flatten)]
+    pub params: Extra,
+}
+
+impl Metadata {
+    /// A metadata document with the required fields and empty arrays.
+    pub fn new(
+        name: impl Into<String>,
+        reference: Resolution,
+        flat: Resolution,
+        views: DirectionSet,
+        lights: DirectionSet,
+        samples: Samples,
+        provenance: Provenance,
+    ) -> Self {
+        Metadata {
+            fbtf_meta: SCHEMA_VERSION,
+            material: Material {
+                name: name.into(),
+                description: None,
+                extra: Extra::new(),
+            },
+            provenance,
+            reference,
+            flat,
+            views,
+            lights,
+            samples,
+            mesostructure: None,
+            arrays: Vec::new(),
+            extra: Extra::new(),
+        }
+    }
+
+    /// Parse and check the `META` bytes (spec §6.1, §7). Returns the metadata and the unknown keys
+    /// found (as JSON pointers) for FB3008 notices.
+    pub fn parse(bytes: &[u8], offset: u64) -> Result<(Metadata, Vec<String>)> {
+        let loc = || Location::section("META").at(offset);
+        let text = std::str::from_utf8(bytes).map_err(|e| {
+            Error::format(
+                FormatKind::MetadataSyntax,
+                Location::section("META").at(offset + e.valid_up_to() as u64),
+                "metadata is not valid UTF-8",
+            )
+        })?;
+        let value: Value = serde_json::from_str(text).map_err(|e| {
+            Error::format(
+                FormatKind::MetadataSyntax,
+                loc(),
+                format!(
+                    "metadata is not JSON: {e} (line {}, column {})",
+                    e.line(),
+                    e.column()
+                ),
+            )
+        })?;
+        let Value::Object(obj) = &value else {
+            return Err(Error::format(
+                FormatKind::MetadataSyntax,
+                loc(),
+                "metadata is JSON but not an object",
+            ));
+        };
+        match obj.get("fbtf_meta") {
+            Some(Value::Number(n)) if n.as_u64() == Some(SCHEMA_VERSION) => {}
+            Some(Value::Number(n)) => {
+                return Err(Error::unsupported(
+                    UnsupportedKind::MetadataSchema,
+                    loc(),
+                    format!("fbtf_meta is {n}, this reader implements schema 1"),
+                ));
+            }
+            other => {
+                return Err(Error::format(
+                    FormatKind::MetadataField,
+                    loc(),
+                    format!(
+                        "/fbtf_meta is {}, expected the integer 1",
+                        other.map_or("missing".to_string(), |v| v.to_string())
+                    ),
+                ));
+            }
+        }
+        let mut meta: Metadata = serde_json::from_value(value.clone()).map_err(|e| {
+            Error::format(FormatKind::MetadataField, loc(), format!("metadata: {e}"))
+        })?;
+        for (which, set) in [("views", &mut meta.views), ("lights", &mut meta.lights)] {
+            resolve_set(which, set, offset)?;
+        }
+        meta.check(offset)?;
+        let unknown = meta.unknown_keys();
+        Ok((meta, unknown))
+    }
+
+    /// Check the rules of spec §7 that serde does not.
+    pub fn check(&self, offset: u64) -> Result<()> {
+        let loc = || Location::section("META").at(offset);
+        let field = |m: String| Error::format(FormatKind::MetadataField, loc(), m);
+        for (what, r) in [("reference", self.reference), ("flat", self.flat)] {
+            if r.width == 0 || r.height == 0 {
+                return Err(field(format!(
+                    "/{what} is {}x{}, expected sizes of at least 1",
+                    r.width, r.height
+                )));
+            }
+        }
+        let c = self.samples.channels.len();
+        if !(1..=16).contains(&c) {
+            return Err(field(format!(
+                "/samples/channels has {c} entries, expected 1 to 16"
+            )));
+        }
+        if self.material.name.is_empty() {
+            return Err(field("/material/name is empty".to_string()));
+        }
+        for (which, set) in [("views", &self.views), ("lights", &self.lights)] {
+            check_directions(which, &set.directions, offset)?;
+        }
+        Ok(())
+    }
+
+    fn unknown_keys(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut add = |prefix: &str, e: &Extra| {
+            out.extend(e.keys().map(|k| format!("{prefix}/{k}")));
+        };
+        add("", &self.extra);
+        add("/material", &self.material.extra);
+        add("/provenance", &self.provenance.extra);
+        add("/views", &self.views.extra);
+        add("/lights", &self.lights.extra);
+        add("/samples", &self.samples.extra);
+        if let Some(m) = &self.mesostructure {
+            add("/mesostructure", &m.extra);
+        }
+        for (k, a) in self.arrays.iter().enumerate() {
+            add(&format!("/arrays/{k}"), &a.extra);
+        }
+        out
+    }
+
+    /// Serialize as the `META` bytes (deterministic: fixed key order, sorted unknown keys).
+    pub fn to_json_bytes(&self) -> Vec<u8> {
+        // Serializing plain data with string keys cannot fail.
+        serde_json::to_vec(self).unwrap_or_default()
+    }
+}
+
+fn resolve_set(which: &str, set: &mut DirectionSet, offset: u64) -> Result<()> {
+    let loc = || Location::section("META").at(offset);
+    if let Some(p) = &set.preset {
+        match preset_directions(p) {
+            Some(list) => {
+                if set.directions.is_empty() {
+                    set.directions = list;
+                } else if !same_list(&list, &set.directions) {
+                    return Err(Error::format(
+                        FormatKind::Preset,
+                        loc(),
+                        format!(
+                            "/{which}: preset {p} has {} directions that differ from the {} listed",
+                            list.len(),
+                            set.directions.len()
+                        ),
+                    ));
+                }
+            }
+            None if set.directions.is_empty() => {
+                return Err(Error::format(
+                    FormatKind::Preset,
+                    loc(),
+                    format!("/{which}: unknown preset {p:?} and no explicit list"),
+                ));
+            }
+            None => {}
+        }
+    }
+    Ok(())
+}
+
+/// Check a direction list (spec §7.3: FB3004 empty, FB3005 range, FB3006 duplicates).
+pub fn check_directions(which: &str, dirs: &[Direction], offset: u64) -> Result<()> {
+    let loc = || Location::section("META").at(offset);
+    if dirs.is_empty() {
+        return Err(Error::format(
+            FormatKind::MetadataField,
+            loc(),
+            format!("/{which}/directions is empty, expected at least one direction"),
+        ));
+    }
+    for (k, d) in dirs.iter().enumerate() {
+        if !(d.theta.is_finite() && d.phi.is_finite())
+            || !(0.0..=90.0).contains(&d.theta)
+            || !(0.0..360.0).contains(&d.phi)
+        {
+            return Err(Error::format(
+                FormatKind::Direction,
+                loc(),
+                format!(
+                    "/{which}/directions/{k} is ({}, {}), expected θ in [0, 90] and φ in [0, 360)",
+                    d.theta, d.phi
+                ),
+            ));
+        }
+    }
+    // Duplicates: sort unit vectors and compare neighbours within a window (O(n log n)).
+    let mut v: Vec<([f64; 3], usize)> = dirs
+        .iter()
+        .enumerate()
+        .map(|(k, d)| (d.to_vector(), k))
+        .collect();
+    v.sort_by(|a, b| a.0[0].total_cmp(&b.0[0]));
+    for a in 0..v.len() {
+        for b in a + 1..v.len() {
+            if v[b].0[0] - v[a].0[0] > 1e-6 {
+                break;
+            }
+            let d2: f64 = (0..3).map(|c| (v[a].0[c] - v[b].0[c]).powi(2)).sum();
+            if d2.sqrt() < 1e-6 {
+                let (i, j) = (v[a].1.min(v[b].1), v[a].1.max(v[b].1));
+                return Err(Error::format(
+                    FormatKind::DuplicateDirection,
+                    loc(),
+                    format!(
+                        "/{which}/directions/{i} and /{which}/directions/{j} are the same direction"
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_have_their_counts() {
+        assert_eq!(preset_directions("ubo2003-81").unwrap().len(), 81);
+        assert_eq!(preset_directions("ubo2014-151").unwrap().len(), 151);
+        for p in PRESETS {
+            check_directions(p, &preset_directions(p).unwrap(), 0).unwrap();
+        }
+    }
+
+    #[test]
+    fn from_list_recognises_preset() {
+        let s = DirectionSet::from_list(preset_directions("ubo2003-81").unwrap());
+        assert_eq!(s.preset.as_deref(), Some("ubo2003-81"));
+        let s = DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]);
+        assert_eq!(s.preset, None);
+    }
+
+    #[test]
+    fn duplicate_direction_found() {
+        let d = vec![
+            Direction::new(30.0, 10.0),
+            Direction::new(0.0, 0.0),
+            Direction::new(30.0, 10.0),
+        ];
+        let e = check_directions("views", &d, 0).unwrap_err();
+        assert_eq!(
+            e.kind(),
+            crate::ErrorKind::Format(FormatKind::DuplicateDirection)
+        );
+        // θ = 0 with different φ is the same direction.
+        let d = vec![Direction::new(0.0, 0.0), Direction::new(0.0, 90.0)];
+        assert!(check_directions("views", &d, 0).is_err());
+    }
+}
