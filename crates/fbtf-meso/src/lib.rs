@@ -45,18 +45,22 @@
 //!   (modulo 1).
 
 mod geom;
+mod geomimage;
 mod heightfield;
 mod hf_trace;
 mod mesh;
+mod param;
 mod vdim;
 
 pub use geom::{
     Direction, Hit, Mesostructure, Ray, SplitMix64, periodic_mean, wrap_half, wrap_half_2, wrap01,
     wrap01_2,
 };
+pub use geomimage::{GeometryImages, NO_FACE, geometry_images};
 pub use heightfield::{Bump, Heightfield, Sine};
 pub use hf_trace::{FlatMap, HeightfieldTracer};
 pub use mesh::{MAX_TRAVEL, MeshTracer, TileMesh};
+pub use param::{MvcOptions, ParamError, Parameterization, mvc_parameterize};
 pub use vdim::{
     SubTexel, Vdim, VdimGrid, VdimGridSpec, VdimOptions, build_vdim, build_vdim_grid, vdim_map,
 };
