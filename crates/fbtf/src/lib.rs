@@ -46,6 +46,8 @@ mod limits;
 mod meta;
 mod reader;
 mod source;
+#[doc(hidden)]
+pub mod test_vector;
 mod writer;
 
 pub use array::{ArraySpec, Codec, DType, Grid, MAX_RANK};
