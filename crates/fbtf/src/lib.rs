@@ -47,6 +47,8 @@ mod meta;
 mod reader;
 mod source;
 #[doc(hidden)]
+pub mod fixtures;
+#[doc(hidden)]
 pub mod test_vector;
 mod writer;
 
