@@ -48,6 +48,11 @@ pub struct NormalRow {
     pub distinct_normals: u32,
     /// Maximum error over the random vectors.
     pub max_deg: f64,
+    /// Largest error found: `max_deg` improved by a local search (hill climbing) from the worst
+    /// random vectors; a lower bound of the true maximum.
+    pub max_found_deg: f64,
+    /// A proven upper bound of the error, where one is known.
+    pub bound_deg: Option<f64>,
     /// Mean error over the random vectors.
     pub mean_deg: f64,
     /// Root mean square error over the random vectors.
@@ -166,6 +171,7 @@ pub fn hard_cases(jitter: usize, seed: u64) -> Vec<[f64; 3]> {
 #[derive(Clone, Copy)]
 struct Acc {
     max: f64,
+    worst: [f64; 3],
     sum: f64,
     sumsq: f64,
     not_nearest: u64,
@@ -175,6 +181,7 @@ struct Acc {
 impl Acc {
     const ZERO: Acc = Acc {
         max: 0.0,
+        worst: [0.0, 0.0, 1.0],
         sum: 0.0,
         sumsq: 0.0,
         not_nearest: 0,
@@ -183,6 +190,11 @@ impl Acc {
     fn merge(self, o: Acc) -> Acc {
         Acc {
             max: self.max.max(o.max),
+            worst: if o.max > self.max {
+                o.worst
+            } else {
+                self.worst
+            },
             sum: self.sum + o.sum,
             sumsq: self.sumsq + o.sumsq,
             not_nearest: self.not_nearest + o.not_nearest,
@@ -197,6 +209,24 @@ fn error_rad(enc: NormalEncoder, p: [f64; 3]) -> f64 {
         Ok(d) => angle64(normalize64(to64(d)), p),
         Err(_) => f64::INFINITY,
     }
+}
+
+/// Hill climbing from `p` (error `e`) towards a larger error; returns the largest error seen.
+fn climb(enc: NormalEncoder, mut p: [f64; 3], mut e: f64, seed: u64) -> f64 {
+    let mut rng = SplitMix64::new(seed ^ 0xC11B);
+    let mut step = 0.2f64.to_radians();
+    for _ in 0..3000 {
+        let r = rng.unit_vector();
+        let q = normalize64([p[0] + step * r[0], p[1] + step * r[1], p[2] + step * r[2]]);
+        let eq = error_rad(enc, q);
+        if eq > e {
+            e = eq;
+            p = q;
+        } else {
+            step = (step * 0.998).max(1e-7);
+        }
+    }
+    e
 }
 
 /// Distinct decoded normals of a scheme (bitwise distinct `f32` triples).
@@ -230,7 +260,10 @@ pub fn report(opts: &ReportOptions) -> Report {
                 let e: Vec<f64> = encs.iter().map(|&e| error_rad(e, p)).collect();
                 for (k, &enc) in encs.iter().enumerate() {
                     let a = &mut acc[k];
-                    a.max = a.max.max(e[k]);
+                    if e[k] > a.max {
+                        a.max = e[k];
+                        a.worst = p;
+                    }
                     a.sum += e[k];
                     a.sumsq += e[k] * e[k];
                     let nearest = encs
@@ -268,6 +301,8 @@ pub fn report(opts: &ReportOptions) -> Report {
                 valid_codes: enc.scheme().valid_codes(),
                 distinct_normals: distinct_normals(enc.scheme()),
                 max_deg: a.max.to_degrees(),
+                max_found_deg: climb(enc, a.worst, a.max, opts.seed).to_degrees(),
+                bound_deg: enc.error_bound_deg(),
                 mean_deg: (a.sum / m).to_degrees(),
                 rms_deg: (a.sumsq / m).sqrt().to_degrees(),
                 hard_max_deg: hard_max.to_degrees(),
@@ -381,12 +416,14 @@ pub fn to_text(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<8} {:<8} {:>7} {:>8} {:>8} {:>8} {:>8} {:>9} {:>11} {:>12}",
+        "{:<8} {:<8} {:>7} {:>8} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>11} {:>10}",
         "scheme",
         "encoder",
         "codes",
         "distinct",
         "max",
+        "max found",
+        "bound",
         "mean",
         "rms",
         "hard max",
@@ -396,12 +433,16 @@ pub fn to_text(r: &Report) -> String {
     for n in &r.normals {
         let _ = writeln!(
             s,
-            "{:<8} {:<8} {:>7} {:>8} {:>8.4} {:>8.4} {:>8.4} {:>9.4} {:>10.4}% {:>12.4}",
+            "{:<8} {:<8} {:>7} {:>8} {:>8.4} {:>9.4} {:>8} {:>8.4} {:>8.4} {:>9.4} {:>10.5}% {:>10.2e}",
             n.scheme,
             n.encoder,
             n.valid_codes,
             n.distinct_normals,
             n.max_deg,
+            n.max_found_deg,
+            n.bound_deg
+                .map(|b| format!("{b:.4}"))
+                .unwrap_or_else(|| "-".into()),
             n.mean_deg,
             n.rms_deg,
             n.hard_max_deg,

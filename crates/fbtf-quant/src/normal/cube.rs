@@ -28,15 +28,26 @@ fn warp(k: usize) -> f64 {
     (std::f64::consts::PI * (k as f64 + 0.5) / (4.0 * K as f64)).tan()
 }
 
-/// The quarter-face table of Algorithm 2 (`xyzLookup`): 4096 unit vectors with `x` the major axis.
+/// The quarter-face table of Algorithm 2 (`xyzLookup`): 4096 unit vectors with `x` the major
+/// axis, rounded to `f32`.
 pub fn lut() -> &'static [[f32; 3]] {
     static LUT: OnceLock<Vec<[f32; 3]>> = OnceLock::new();
+    LUT.get_or_init(|| {
+        lut64()
+            .iter()
+            .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+            .collect()
+    })
+}
+
+/// The quarter-face table in `f64` (the exact directions the encoders compare against).
+pub fn lut64() -> &'static [[f64; 3]] {
+    static LUT: OnceLock<Vec<[f64; 3]>> = OnceLock::new();
     LUT.get_or_init(|| {
         let mut v = Vec::with_capacity(K * K);
         for i in 0..K {
             for j in 0..K {
-                let p = normalize64([1.0, warp(i), warp(j)]);
-                v.push([p[0] as f32, p[1] as f32, p[2] as f32]);
+                v.push(normalize64([1.0, warp(i), warp(j)]));
             }
         }
         v
@@ -99,7 +110,7 @@ fn quarter(n: [f32; 3]) -> (u32, f32, f32, f32) {
 /// `n` must be finite and non-zero (see [`crate::prepare_normal`]).
 #[inline]
 pub fn encode_direct(n: [f32; 3]) -> u32 {
-    let lut = lut();
+    let lut = lut64();
     let (header, x, y, z) = quarter(n);
     let inv = 1.0 / x;
     let scale = (4 * K) as f32 / std::f32::consts::PI;
@@ -108,7 +119,8 @@ pub fn encode_direct(n: [f32; 3]) -> u32 {
         (a.max(0.0) as usize).min(K - 2)
     };
     let (i0, j0) = (base(y), base(z));
-    let mut best = (0usize, f32::NEG_INFINITY);
+    let (x, y, z) = (x as f64, y as f64, z as f64);
+    let mut best = (0usize, f64::NEG_INFINITY);
     for (di, dj) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
         let idx = (i0 + di) * K + j0 + dj;
         let p = lut[idx];
@@ -134,8 +146,7 @@ fn quarter_table() -> &'static QuarterTable {
     static T: OnceLock<QuarterTable> = OnceLock::new();
     T.get_or_init(|| {
         use rayon::prelude::*;
-        let lut = lut();
-        let index = PointIndex::new(lut, 64);
+        let index = PointIndex::new(lut64(), 64);
         let r = TABLE_RES as f64;
         let rows: Vec<Vec<Vec<u32>>> = (0..TABLE_RES)
             .into_par_iter()
@@ -148,7 +159,7 @@ fn quarter_table() -> &'static QuarterTable {
                     let corners = [d(u0, v0), d(u1, v0), d(u0, v1), d(u1, v1)];
                     let centre = d(0.5 * (u0 + u1), 0.5 * (v0 + v1));
                     let mut c = Vec::new();
-                    region_candidates(&index, centre, &corners, 0.03, &mut c);
+                    let _ = region_candidates(&index, centre, &corners, 0.03, &mut c);
                     row.push(c);
                 }
                 row
@@ -191,10 +202,11 @@ pub fn encode_table(n: [f32; 3]) -> u32 {
     let idx = if e & (1 << 31) == 0 {
         e
     } else {
-        let lut = lut();
+        let lut = lut64();
+        let (x, y, z) = (x as f64, y as f64, z as f64);
         let off = (e & 0xFF_FFFF) as usize;
         let cnt = ((e >> 24) & 0x7F) as usize;
-        let mut best = (0u32, f32::NEG_INFINITY);
+        let mut best = (0u32, f64::NEG_INFINITY);
         for &k in &t.cands[off..off + cnt] {
             let p = lut[k as usize];
             let d = p[0] * x + p[1] * y + p[2] * z;
@@ -211,4 +223,28 @@ pub fn encode_table(n: [f32; 3]) -> u32 {
 pub fn table_multi_fraction() -> f64 {
     let t = quarter_table();
     t.entries.iter().filter(|&&e| e & (1 << 31) != 0).count() as f64 / t.entries.len() as f64
+}
+
+/// A proven upper bound (radians) of the nearest-code error: the largest angle between a
+/// sample and the corners of its grid cell (cells are bounded by great circles, so the farthest
+/// point of a cell from its sample is a corner), over all cells. The nearest code is never
+/// farther than the sample of the cell holding the direction.
+pub fn error_bound() -> f64 {
+    static B: OnceLock<f64> = OnceLock::new();
+    *B.get_or_init(compute_error_bound)
+}
+
+fn compute_error_bound() -> f64 {
+    let edge = |k: usize| (std::f64::consts::PI * k as f64 / (4.0 * K as f64)).tan();
+    let mut worst = 0.0f64;
+    for i in 0..K {
+        for j in 0..K {
+            let s = normalize64([1.0, warp(i), warp(j)]);
+            for (a, b) in [(i, j), (i + 1, j), (i, j + 1), (i + 1, j + 1)] {
+                let c = normalize64([1.0, edge(a), edge(b)]);
+                worst = worst.max(crate::geom::angle64(s, c));
+            }
+        }
+    }
+    worst
 }

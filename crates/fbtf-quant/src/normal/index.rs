@@ -10,7 +10,7 @@
 //! `angle(c, p*) <= angle(c, q) + angle(q, p*) <= r + angle(q, p0) <= 2r + d0`.
 //! Keeping every point within `d0 + 2r` of `c` therefore makes the lookup exact.
 
-use crate::geom::{dot64, normalize64, to64};
+use crate::geom::{dot64, normalize64};
 
 /// A uniform 3D grid of unit vectors for exact angular range queries.
 pub(crate) struct PointIndex {
@@ -23,9 +23,9 @@ pub(crate) struct PointIndex {
 
 impl PointIndex {
     /// Indexes `points` (unit vectors) in an `n x n x n` grid.
-    pub(crate) fn new(points: &[[f32; 3]], n: usize) -> Self {
+    pub(crate) fn new(points: &[[f64; 3]], n: usize) -> Self {
         let h = 2.0 / n as f64;
-        let pts: Vec<[f64; 3]> = points.iter().map(|&p| to64(p)).collect();
+        let pts: Vec<[f64; 3]> = points.to_vec();
         let cell = |p: [f64; 3]| {
             let c = |x: f64| (((x + 1.0) / h) as usize).min(n - 1);
             (c(p[0]) * n + c(p[1])) * n + c(p[2])
@@ -107,13 +107,15 @@ impl PointIndex {
 
 /// The candidates of one spherical quadrilateral region (a texel), given its corners and
 /// centre direction (all unit vectors): every point within `d0 + 2r` of the centre.
+///
+/// Returns `d0 + r`, an upper bound of the nearest-point error anywhere in the region.
 pub(crate) fn region_candidates(
     index: &PointIndex,
     centre: [f64; 3],
     corners: &[[f64; 3]; 4],
     first_radius: f64,
     out: &mut Vec<u32>,
-) {
+) -> f64 {
     // Geodesically convex region: the farthest point from the centre is a corner.
     let r = corners
         .iter()
@@ -125,6 +127,7 @@ pub(crate) fn region_candidates(
     let start = out.len();
     index.for_each_within(centre, rho, |i, _| out.push(i));
     out[start..].sort_unstable();
+    d0 + r
 }
 
 /// A cube map of candidate lists, `g x g` texels per face, linear in the face coordinates.
@@ -132,6 +135,7 @@ pub(crate) struct CubeCandidates {
     g: usize,
     start: Vec<u32>,
     cands: Vec<u32>,
+    bound: f64,
 }
 
 /// Face frame: the major axis, and the two axes that carry the face coordinates `(u, v)`.
@@ -142,10 +146,10 @@ fn face_axes(axis: usize) -> (usize, usize) {
 
 impl CubeCandidates {
     /// Builds the table for `points` (unit vectors).
-    pub(crate) fn build(points: &[[f32; 3]], g: usize, first_radius: f64) -> Self {
+    pub(crate) fn build(points: &[[f64; 3]], g: usize, first_radius: f64) -> Self {
         use rayon::prelude::*;
         let index = PointIndex::new(points, 64);
-        let rows: Vec<(Vec<u32>, Vec<u32>)> = (0..6 * g)
+        let rows: Vec<(Vec<u32>, Vec<u32>, f64)> = (0..6 * g)
             .into_par_iter()
             .map(|row| {
                 let face = row / g;
@@ -163,22 +167,26 @@ impl CubeCandidates {
                 let coord = |k: f64| k / g as f64 * 2.0 - 1.0;
                 let mut counts = Vec::with_capacity(g);
                 let mut cands = Vec::new();
+                let mut bound = 0.0f64;
                 for tj in 0..g {
                     let (u0, u1) = (coord(ti as f64), coord(ti as f64 + 1.0));
                     let (v0, v1) = (coord(tj as f64), coord(tj as f64 + 1.0));
                     let corners = [dir(u0, v0), dir(u1, v0), dir(u0, v1), dir(u1, v1)];
                     let centre = dir(0.5 * (u0 + u1), 0.5 * (v0 + v1));
                     let before = cands.len();
-                    region_candidates(&index, centre, &corners, first_radius, &mut cands);
+                    let b = region_candidates(&index, centre, &corners, first_radius, &mut cands);
+                    bound = bound.max(b);
                     counts.push((cands.len() - before) as u32);
                 }
-                (counts, cands)
+                (counts, cands, bound)
             })
             .collect();
         let mut start = Vec::with_capacity(6 * g * g + 1);
         let mut cands = Vec::new();
+        let mut bound = 0.0f64;
         start.push(0u32);
-        for (counts, c) in rows {
+        for (counts, c, b) in rows {
+            bound = bound.max(b);
             let mut acc = *start.last().unwrap_or(&0);
             for k in counts {
                 acc += k;
@@ -186,7 +194,17 @@ impl CubeCandidates {
             }
             cands.extend_from_slice(&c);
         }
-        Self { g, start, cands }
+        Self {
+            g,
+            start,
+            cands,
+            bound,
+        }
+    }
+
+    /// Upper bound (radians) of the angle between any direction and its nearest point.
+    pub(crate) fn error_bound(&self) -> f64 {
+        self.bound
     }
 
     /// The texel holding direction `n` (finite, non-zero).
@@ -208,15 +226,17 @@ impl CubeCandidates {
         (face * self.g + t(n[au])) * self.g + t(n[av])
     }
 
-    /// The nearest point to `n` (finite, non-zero): largest `f32` dot product, ties to the lower index.
+    /// The nearest point to `n` (finite, non-zero): largest dot product with the exact unit
+    /// points, computed in `f64`; ties to the lower index.
     #[inline]
-    pub(crate) fn nearest(&self, points: &[[f32; 3]], n: [f32; 3]) -> u32 {
+    pub(crate) fn nearest(&self, points: &[[f64; 3]], n: [f32; 3]) -> u32 {
         let t = self.texel(n);
         let (s, e) = (self.start[t] as usize, self.start[t + 1] as usize);
-        let mut best = (0u32, f32::NEG_INFINITY);
+        let q = [n[0] as f64, n[1] as f64, n[2] as f64];
+        let mut best = (0u32, f64::NEG_INFINITY);
         for &i in &self.cands[s..e] {
             let p = points[i as usize];
-            let d = p[0] * n[0] + p[1] * n[1] + p[2] * n[2];
+            let d = p[0] * q[0] + p[1] * q[1] + p[2] * q[2];
             if d > best.1 {
                 best = (i, d);
             }

@@ -158,6 +158,19 @@ impl NormalEncoder {
         !matches!(self, NormalEncoder::OctPrecise | NormalEncoder::SfFast)
     }
 
+    /// A proven upper bound of the encoder's error in degrees, where one is known (the fast
+    /// spherical Fibonacci inverse has none).
+    pub fn error_bound_deg(self) -> Option<f64> {
+        let r = match self {
+            NormalEncoder::CubeTable | NormalEncoder::CubeDirect => cube::error_bound(),
+            NormalEncoder::OctPrecise => oct::error_bound(),
+            NormalEncoder::OctNearest => oct::nearest_error_bound(),
+            NormalEncoder::SfFast => return None,
+            NormalEncoder::SfNearest => sf::nearest_error_bound(),
+        };
+        Some(r.to_degrees())
+    }
+
     /// Encodes a direction that is finite and non-zero (the output of [`prepare_normal`]).
     #[inline]
     pub fn encode_prepared(self, n: [f32; 3]) -> u32 {

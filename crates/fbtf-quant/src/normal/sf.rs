@@ -23,6 +23,12 @@ pub fn decode64(i: u32) -> [f64; 3] {
     [phi.cos() * s, phi.sin() * s, z]
 }
 
+/// All decoded normals in `f64` (the exact directions the encoders compare against).
+pub fn table64() -> &'static [[f64; 3]] {
+    static T: OnceLock<Vec<[f64; 3]>> = OnceLock::new();
+    T.get_or_init(|| (0..POINTS).map(decode64).collect())
+}
+
 /// All decoded normals, indexed by code.
 pub fn table() -> &'static [[f32; 3]] {
     static T: OnceLock<Vec<[f32; 3]>> = OnceLock::new();
@@ -98,7 +104,7 @@ pub const NEAREST_TABLE_RES: usize = 256;
 
 fn candidates() -> &'static CubeCandidates {
     static C: OnceLock<CubeCandidates> = OnceLock::new();
-    C.get_or_init(|| CubeCandidates::build(table(), NEAREST_TABLE_RES, 0.02))
+    C.get_or_init(|| CubeCandidates::build(table64(), NEAREST_TABLE_RES, 0.02))
 }
 
 /// Builds the nearest encoder's table now (it is otherwise built on first use).
@@ -111,10 +117,16 @@ pub fn warm_up() {
 /// `n` must be finite and non-zero (see [`crate::prepare_normal`]).
 #[inline]
 pub fn encode_nearest(n: [f32; 3]) -> u32 {
-    candidates().nearest(table(), n)
+    candidates().nearest(table64(), n)
 }
 
 /// Mean candidates per texel of the nearest encoder's table.
 pub fn nearest_mean_candidates() -> f64 {
     candidates().mean_candidates()
+}
+
+/// A proven upper bound (radians) of the nearest encoder's error: over the candidate table's
+/// texels, the angle from the texel centre to its nearest point plus the texel's radius.
+pub fn nearest_error_bound() -> f64 {
+    candidates().error_bound()
 }
