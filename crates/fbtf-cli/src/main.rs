@@ -1,1 +1,45 @@
-fn main() {}
+//! `fbtf`: the Flat-BTF command-line tool.
+
+#![forbid(unsafe_code)]
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod demo;
+mod info;
+
+/// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
+#[derive(Parser)]
+#[command(name = "fbtf", version, about, long_about = None)]
+#[command(after_help = "Examples:\n  fbtf demo demo-out\n  fbtf info demo-out/demo.fbtf\n  fbtf info --json demo-out/demo.fbtf")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Show what a .fbtf file holds: arrays, sizes, compression, directions, levels, provenance.
+    Info(info::Args),
+    /// Write a small procedural Flat-BTF (no input needed) and show its info.
+    Demo(demo::Args),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(a) => info::run(a),
+        Command::Demo(a) => demo::run(a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("fbtf: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Errors of the tool: a message, printed once.
+pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;

@@ -51,6 +51,7 @@ impl Location {
 }
 
 impl fmt::Display for Location {
+    /// `tile (3, 7), array reflectance@0, byte 1234` — most specific first.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let mut parts: Vec<String> = Vec::new();
         if let Some(t) = &self.tile {
@@ -69,12 +70,7 @@ impl fmt::Display for Location {
         if parts.is_empty() {
             f.write_str("file")
         } else {
-            let head = parts.remove(0);
-            if parts.is_empty() {
-                f.write_str(&head)
-            } else {
-                write!(f, "{head} of {}", parts.join(", "))
-            }
+            f.write_str(&parts.join(", "))
         }
     }
 }
