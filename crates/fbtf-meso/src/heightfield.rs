@@ -287,6 +287,15 @@ impl Heightfield {
         }
     }
 
+    /// The mean value parameterization of [`Heightfield::to_mesh`] (see
+    /// [`crate::mvc_parameterize`]); use its `uvs` with [`crate::FlatMap::PerVertex`].
+    pub fn mvc_uvs(
+        &self,
+        opts: &crate::MvcOptions,
+    ) -> Result<crate::Parameterization, crate::ParamError> {
+        crate::mvc_parameterize(&self.to_mesh(), opts)
+    }
+
     /// The identity parameterization `(u, v) = (x, y)` as per-vertex coordinates of
     /// [`Heightfield::to_mesh`].
     pub fn identity_uvs(&self) -> Vec<DVec2> {

@@ -36,6 +36,8 @@ struct Level {
 #[derive(Clone, Debug)]
 pub struct HeightfieldTracer {
     hf: Heightfield,
+    /// Corner heights `[h(i,j), h(i+1,j), h(i,j+1), h(i+1,j+1)]` of each cell.
+    cells: Vec<[f64; 4]>,
     levels: Vec<Level>,
     flat: FlatMap,
 }
@@ -60,6 +62,7 @@ impl HeightfieldTracer {
             );
         }
         let mut range = Vec::with_capacity(w * h);
+        let mut cells = Vec::with_capacity(w * h);
         for j in 0..h as i64 {
             for i in 0..w as i64 {
                 let c = [
@@ -68,6 +71,7 @@ impl HeightfieldTracer {
                     hf.get(i, j + 1),
                     hf.get(i + 1, j + 1),
                 ];
+                cells.push(c);
                 range.push((
                     c.iter().copied().fold(f64::INFINITY, f64::min),
                     c.iter().copied().fold(f64::NEG_INFINITY, f64::max),
@@ -93,7 +97,12 @@ impl HeightfieldTracer {
                 range,
             });
         }
-        Self { hf, levels, flat }
+        Self {
+            hf,
+            cells,
+            levels,
+            flat,
+        }
     }
 
     /// The heightfield.
@@ -112,7 +121,7 @@ impl HeightfieldTracer {
     #[inline]
     #[allow(clippy::too_many_arguments)]
     fn cell_hit(
-        &self,
+        corners: [f64; 4],
         cx: f64,
         cy: f64,
         o: DVec3,
@@ -122,11 +131,7 @@ impl HeightfieldTracer {
         t1: f64,
     ) -> Option<(f64, u32, f64, f64)> {
         const EPS: f64 = 1e-10;
-        let (ci, cj) = (cx as i64, cy as i64);
-        let h00 = self.hf.get(ci, cj);
-        let h10 = self.hf.get(ci + 1, cj);
-        let h01 = self.hf.get(ci, cj + 1);
-        let h11 = self.hf.get(ci + 1, cj + 1);
+        let [h00, h10, h01, h11] = corners;
         // local coordinates at t0, relative to the cell corner
         let p = o + d * t0;
         let (s0, r0, z0) = (p.x - cx, p.y - cy, p.z);
@@ -152,16 +157,11 @@ impl HeightfieldTracer {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn make_hit(&self, ray: &Ray, t: f64, cx: f64, cy: f64, k: u32, s: f64, r: f64) -> Hit {
+    fn make_hit(&self, ray: &Ray, t: f64, ci: usize, cj: usize, k: u32, s: f64, r: f64) -> Hit {
         let (w, h) = (self.hf.width(), self.hf.height());
-        let ci = (cx as i64).rem_euclid(w as i64) as usize;
-        let cj = (cy as i64).rem_euclid(h as i64) as usize;
         let (s, r) = (s.clamp(0.0, 1.0), r.clamp(0.0, 1.0));
         let position = ray.at(t);
-        let h00 = self.hf.get(ci as i64, cj as i64);
-        let h10 = self.hf.get(ci as i64 + 1, cj as i64);
-        let h01 = self.hf.get(ci as i64, cj as i64 + 1);
-        let h11 = self.hf.get(ci as i64 + 1, cj as i64 + 1);
+        let [h00, h10, h01, h11] = self.cells[cj * w + ci];
         let (gx, gy) = if k == 0 {
             (h10 - h00, h11 - h10)
         } else {
@@ -196,7 +196,8 @@ impl Mesostructure for HeightfieldTracer {
         let top = self.levels.len() - 1;
         let (zlo, zhi) = self.levels[top].range[0];
         let (mut t, t_end) = clip_slab(ray, zlo, zhi, t_min, t_max)?;
-        let (w, h) = (self.hf.width() as f64, self.hf.height() as f64);
+        let (nw, nh) = (self.hf.width(), self.hf.height());
+        let (w, h) = (nw as f64, nh as f64);
         // grid space: texel centre (i, j) at integer (i, j); t is unchanged by this affine map
         let o = DVec3::new(ray.origin.x * w - 0.5, ray.origin.y * h - 0.5, ray.origin.z);
         let d = DVec3::new(ray.dir.x * w, ray.dir.y * h, ray.dir.z);
@@ -206,8 +207,10 @@ impl Mesostructure for HeightfieldTracer {
             let cx = floor_biased(p.x, d.x);
             let cy = floor_biased(p.y, d.y);
             let lv = &self.levels[level];
-            let (bx, x0, x1) = block(cx, self.hf.width(), level);
-            let (by, y0, y1) = block(cy, self.hf.height(), level);
+            let (lx, basex) = wrap_axis(cx, nw);
+            let (ly, basey) = wrap_axis(cy, nh);
+            let (bx, x0, x1) = block(lx, basex, nw, level);
+            let (by, y0, y1) = block(ly, basey, nh, level);
             let tx = if d.x > 0.0 {
                 (x1 - o.x) / d.x
             } else if d.x < 0.0 {
@@ -241,8 +244,10 @@ impl Mesostructure for HeightfieldTracer {
                 } else {
                     t - 1e-12 * t.abs().max(1.0)
                 };
-                if let Some((th, k, s, r)) = self.cell_hit(cx, cy, o, d, t, t_lo, t_exit) {
-                    return Some(self.make_hit(ray, th, cx, cy, k, s, r));
+                let corners = self.cells[ly * nw + lx];
+                if let Some((th, k, s, r)) = Self::cell_hit(corners, cx, cy, o, d, t, t_lo, t_exit)
+                {
+                    return Some(self.make_hit(ray, th, lx, ly, k, s, r));
                 }
             }
             if t_exit >= t_end {
@@ -260,16 +265,31 @@ impl Mesostructure for HeightfieldTracer {
     }
 }
 
-/// The level-`level` block holding unwrapped cell `c` of a periodic axis of `n` cells: its index in
-/// the level and its unwrapped cell range `[start, end)`.
+/// Unwrapped cell `c` of a periodic axis of `n` cells as its local index in `0..n` and the
+/// unwrapped index of local cell 0 of its period.
 #[inline]
-fn block(c: f64, n: usize, level: usize) -> (usize, f64, f64) {
+fn wrap_axis(c: f64, n: usize) -> (usize, f64) {
     let n_f = n as f64;
-    let period = (c / n_f).floor();
-    let local = ((c - period * n_f) as usize).min(n - 1);
+    let mut period = (c / n_f).floor();
+    let mut local = c - period * n_f;
+    if local < 0.0 {
+        local += n_f;
+        period -= 1.0;
+    } else if local >= n_f {
+        local -= n_f;
+        period += 1.0;
+    }
+    ((local as usize).min(n - 1), period * n_f)
+}
+
+/// The level-`level` block holding local cell `local` of a periodic axis of `n` cells (period
+/// starting at unwrapped cell `base`): its index in the level and its unwrapped cell range
+/// `[start, end)`.
+#[inline]
+fn block(local: usize, base: f64, n: usize, level: usize) -> (usize, f64, f64) {
     let b = local >> level;
-    let start = (b << level) as f64 + period * n_f;
-    let end = (((b + 1) << level).min(n)) as f64 + period * n_f;
+    let start = (b << level) as f64 + base;
+    let end = (((b + 1) << level).min(n)) as f64 + base;
     (b, start, end)
 }
 
@@ -279,10 +299,16 @@ mod tests {
 
     #[test]
     fn blocks_wrap_and_clip() {
-        assert_eq!(block(5.0, 12, 0), (5, 5.0, 6.0));
-        assert_eq!(block(5.0, 12, 2), (1, 4.0, 8.0));
-        assert_eq!(block(11.0, 12, 3), (1, 8.0, 12.0));
-        assert_eq!(block(-1.0, 12, 3), (1, -4.0, 0.0));
-        assert_eq!(block(25.0, 12, 4), (0, 24.0, 36.0));
+        let b = |c: f64, n: usize, level: usize| {
+            let (l, base) = wrap_axis(c, n);
+            block(l, base, n, level)
+        };
+        assert_eq!(b(5.0, 12, 0), (5, 5.0, 6.0));
+        assert_eq!(b(5.0, 12, 2), (1, 4.0, 8.0));
+        assert_eq!(b(11.0, 12, 3), (1, 8.0, 12.0));
+        assert_eq!(b(-1.0, 12, 3), (1, -4.0, 0.0));
+        assert_eq!(b(25.0, 12, 4), (0, 24.0, 36.0));
+        assert_eq!(b(-36.0, 12, 0), (0, -36.0, -35.0));
+        assert_eq!(wrap_axis(-1.0, 7), (6, -7.0));
     }
 }

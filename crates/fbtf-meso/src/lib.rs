@@ -16,6 +16,23 @@
 //! - VDIM construction for a list of views ([`build_vdim`]) or a θ×φ grid ([`build_vdim_grid`]),
 //!   and the normative interpolation rule ([`VdimGrid::offset`]).
 //!
+//! # Example
+//! ```
+//! use fbtf_meso::{
+//!     Direction, FlatMap, Heightfield, HeightfieldTracer, MvcOptions, VdimGridSpec, VdimOptions,
+//!     build_vdim, build_vdim_grid,
+//! };
+//! let hf = Heightfield::random_sines(32, 32, 6, 3, 0.05, 1);
+//! let mvc = hf.mvc_uvs(&MvcOptions::default()).unwrap();
+//! let tracer = HeightfieldTracer::with_flat_map(hf, FlatMap::PerVertex(mvc.uvs));
+//! let opts = VdimOptions::new(16, 16); // 16×16 texels, 2×2 rays each
+//! let vdim = build_vdim(&tracer, &Direction::bonn81(), &opts);
+//! assert_eq!(vdim.offsets.len(), 81 * 16 * 16);
+//! let grid = build_vdim_grid(&tracer, VdimGridSpec::new(4, 8), &opts);
+//! let delta = grid.offset(3, 7, 52.0, 100.0); // Δ for view (52°, 100°) at texel (3, 7)
+//! assert!(delta[0].hypot(delta[1]) < 0.5);
+//! ```
+//!
 //! # Conventions
 //! - **Units.** The tile is the unit square `[0,1)²` in x and y; heights z are in tile widths. The
 //!   reference plane is the sample's base `z = 0`, heights are `≥ 0` (by default at most 0.10).
@@ -43,6 +60,15 @@
 //!   computed at `s·Wf × s·Hf` for a supersampling factor `s` and optionally filtered down.
 //! - **Identity parameterization.** For a heightfield, `(u, v) = (x, y)` of the surface point
 //!   (modulo 1).
+//!
+//! # Notes
+//! - Offsets are reduced to `(−½, ½]`: with heights up to 0.10 and views up to θ = 80°, the
+//!   parallax `h·tanθ` reaches 0.57 and wraps; `R + Δ` is still right modulo 1, but `d` then jumps
+//!   between neighbouring grid views.
+//! - Mean value coordinates are close to conformal rather than area preserving. For relief that
+//!   varies along one axis they spread area exactly uniformly (arc length); for relief varying in
+//!   both axes (bumps, random sines) their spread of flat-to-surface area ratios can exceed that of
+//!   the identity map `(x, y)`, which is therefore offered too.
 
 mod geom;
 mod geomimage;
