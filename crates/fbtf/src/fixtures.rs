@@ -37,8 +37,14 @@ pub fn valid_small() -> Vec<u8> {
     };
     let meta = Metadata::new(
         "fixture",
-        Resolution { width: 4, height: 4 },
-        Resolution { width: 4, height: 4 },
+        Resolution {
+            width: 4,
+            height: 4,
+        },
+        Resolution {
+            width: 4,
+            height: 4,
+        },
         DirectionSet::from_list(vec![Direction::new(0.0, 0.0), Direction::new(45.0, 90.0)]),
         DirectionSet::from_list(vec![Direction::new(0.0, 0.0), Direction::new(30.0, 180.0)]),
         Samples::rgb(SampleEncoding::U8Srgb),
@@ -117,7 +123,10 @@ impl Model {
 
     /// Index of the first section of a type.
     pub fn find(&self, kind: &[u8; 4]) -> usize {
-        self.sections.iter().position(|s| &s.kind == kind).unwrap_or(0)
+        self.sections
+            .iter()
+            .position(|s| &s.kind == kind)
+            .unwrap_or(0)
     }
 
     /// The metadata as JSON.
@@ -178,7 +187,11 @@ impl Model {
             entries.push(SectionEntry {
                 kind: s.kind,
                 flags: s.flags,
-                offset: if s.bytes.is_empty() { 0 } else { placed[k].unwrap_or(0) },
+                offset: if s.bytes.is_empty() {
+                    0
+                } else {
+                    placed[k].unwrap_or(0)
+                },
                 length: s.bytes.len() as u64,
                 checksum: if tile_checked { 0 } else { checksum(&s.bytes) },
             });
@@ -230,7 +243,8 @@ fn with_tile_bytes(base: &Model, t: usize, stored: &[u8], raw_length: u64) -> Ve
     let e = m.tile(0, t);
     let start = (e.offset - m.sections[d].offset) as usize;
     let data = &mut m.sections[d].bytes;
-    let slot_end = (align_up((start + e.stored_length as usize) as u64, TILE_ALIGN).unwrap_or(0) as usize)
+    let slot_end = (align_up((start + e.stored_length as usize) as u64, TILE_ALIGN).unwrap_or(0)
+        as usize)
         .min(data.len())
         .max(start + stored.len());
     if data.len() < slot_end {
@@ -256,7 +270,14 @@ pub fn all() -> Vec<Fixture> {
     let valid = valid_small();
     let base = Model::parse(&valid);
     let mut out = Vec::new();
-    let mut add = |name, code, what, bytes| out.push(Fixture { name, code, what, bytes });
+    let mut add = |name, code, what, bytes| {
+        out.push(Fixture {
+            name,
+            code,
+            what,
+            bytes,
+        })
+    };
 
     add("valid-small.fbtf", None, "a valid file", valid.clone());
     add(
@@ -269,154 +290,410 @@ pub fn all() -> Vec<Fixture> {
     {
         let mut m = base.clone();
         m.minor = 7;
-        m.sections.push(Section { kind: *b"XTRA", flags: 0, offset: 0, bytes: b"hello".to_vec() });
-        m.sections.push(Section { kind: *b"TIDX", flags: FLAG_CRITICAL, offset: 0, bytes: TileEntry::EMPTY.to_bytes().to_vec() });
+        m.sections.push(Section {
+            kind: *b"XTRA",
+            flags: 0,
+            offset: 0,
+            bytes: b"hello".to_vec(),
+        });
+        m.sections.push(Section {
+            kind: *b"TIDX",
+            flags: FLAG_CRITICAL,
+            offset: 0,
+            bytes: TileEntry::EMPTY.to_bytes().to_vec(),
+        });
         let tk = m.sections.len() - 1;
         let mut v = m.meta();
         if let Some(a) = v["arrays"].as_array_mut() {
-            a.push(json!({"name": "future_layer", "level": 0, "critical": false, "dtype": "q4",
-                "shape": [1], "chunk_shape": [1], "codecs": [], "tile_index": tk}));
+            a.push(
+                json!({"name": "future_layer", "level": 0, "critical": false, "dtype": "q4",
+                "shape": [1], "chunk_shape": [1], "codecs": [], "tile_index": tk}),
+            );
         }
         v["future_key"] = json!({"x": 1});
         m.set_meta(&v);
-        add("valid-newer-minor.fbtf", None, "minor 7 with an unknown optional section, array and key", m.assemble());
+        add(
+            "valid-newer-minor.fbtf",
+            None,
+            "minor 7 with an unknown optional section, array and key",
+            m.assemble(),
+        );
     }
 
-    add("truncated-header.fbtf", Some("FB1003"), "file shorter than the header", valid[..40].to_vec());
-    add("truncated.fbtf", Some("FB1004"), "file cut in half", valid[..valid.len() / 2].to_vec());
+    add(
+        "truncated-header.fbtf",
+        Some("FB1003"),
+        "file shorter than the header",
+        valid[..40].to_vec(),
+    );
+    add(
+        "truncated.fbtf",
+        Some("FB1004"),
+        "file cut in half",
+        valid[..valid.len() / 2].to_vec(),
+    );
     let mut png = valid.clone();
     png[..8].copy_from_slice(&[0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a]);
-    add("bad-identifier.fbtf", Some("FB1001"), "a PNG signature", png);
-    add("future-major.fbtf", Some("FB1002"), "major version 2", with_header(&valid, 6, b"2"));
+    add(
+        "bad-identifier.fbtf",
+        Some("FB1001"),
+        "a PNG signature",
+        png,
+    );
+    add(
+        "future-major.fbtf",
+        Some("FB1002"),
+        "major version 2",
+        with_header(&valid, 6, b"2"),
+    );
     let mut hc = valid.clone();
     hc[12] ^= 1;
-    add("header-checksum.fbtf", Some("FB1005"), "minor_version changed, checksum not", hc);
-    add("reserved-nonzero.fbtf", Some("FB1006"), "header_flags = 1", with_header(&valid, 14, &[1, 0]));
+    add(
+        "header-checksum.fbtf",
+        Some("FB1005"),
+        "minor_version changed, checksum not",
+        hc,
+    );
+    add(
+        "reserved-nonzero.fbtf",
+        Some("FB1006"),
+        "header_flags = 1",
+        with_header(&valid, 14, &[1, 0]),
+    );
     let mut appended = valid.clone();
     appended.extend_from_slice(b"tail");
-    add("appended.fbtf", Some("FB1004"), "bytes appended after the index", appended);
+    add(
+        "appended.fbtf",
+        Some("FB1004"),
+        "bytes appended after the index",
+        appended,
+    );
     {
         let idx = u64::from_le_bytes(valid[24..32].try_into().unwrap_or([0; 8]));
-        add("index-past-end.fbtf", Some("FB2001"), "section index offset past the end",
-            with_header(&valid, 24, &(idx + 4096).to_le_bytes()));
+        add(
+            "index-past-end.fbtf",
+            Some("FB2001"),
+            "section index offset past the end",
+            with_header(&valid, 24, &(idx + 4096).to_le_bytes()),
+        );
         let mut f = valid.clone();
         f[idx as usize + 20] ^= 0x40;
-        add("index-checksum.fbtf", Some("FB2002"), "a section length changed, index checksum not", f);
+        add(
+            "index-checksum.fbtf",
+            Some("FB2002"),
+            "a section length changed, index checksum not",
+            f,
+        );
     }
-    add("section-past-end.fbtf", Some("FB2003"), "META length runs past the end of the file",
+    add(
+        "section-past-end.fbtf",
+        Some("FB2003"),
+        "META length runs past the end of the file",
         base.assemble_with(|e| {
             if let Some(m) = e.iter_mut().find(|s| &s.kind == b"META") {
                 m.length += 1 << 20;
             }
-        }));
-    add("sections-overlap.fbtf", Some("FB2004"), "META starts inside a TIDX section",
+        }),
+    );
+    add(
+        "sections-overlap.fbtf",
+        Some("FB2004"),
+        "META starts inside a TIDX section",
         base.assemble_with(|e| {
-            let t = e.iter().find(|s| &s.kind == b"TIDX").map_or(0, |s| s.offset);
+            let t = e
+                .iter()
+                .find(|s| &s.kind == b"TIDX")
+                .map_or(0, |s| s.offset);
             if let Some(m) = e.iter_mut().find(|s| &s.kind == b"META") {
                 m.offset = t + 8;
             }
-        }));
-    add("section-misaligned.fbtf", Some("FB2005"), "DATA offset not a multiple of 256",
+        }),
+    );
+    add(
+        "section-misaligned.fbtf",
+        Some("FB2005"),
+        "DATA offset not a multiple of 256",
         base.assemble_with(|e| {
             if let Some(d) = e.iter_mut().find(|s| &s.kind == b"DATA") {
                 d.offset += 8;
                 d.length -= 8;
             }
-        }));
+        }),
+    );
     {
         let mut m = base.clone();
-        m.sections.push(Section { kind: *b"XCRT", flags: FLAG_CRITICAL, offset: 0, bytes: b"must understand".to_vec() });
-        add("unknown-critical-section.fbtf", Some("FB2006"), "a critical section of unknown type", m.assemble());
+        m.sections.push(Section {
+            kind: *b"XCRT",
+            flags: FLAG_CRITICAL,
+            offset: 0,
+            bytes: b"must understand".to_vec(),
+        });
+        add(
+            "unknown-critical-section.fbtf",
+            Some("FB2006"),
+            "a critical section of unknown type",
+            m.assemble(),
+        );
     }
     {
         let mut m = base.clone();
         let k = m.find(b"META");
         let original = checksum(&m.sections[k].bytes);
         m.sections[k].bytes[2] ^= 0x20;
-        add("section-checksum.fbtf", Some("FB2008"), "a META byte changed, its checksum not",
-            m.assemble_with(|e| e[k].checksum = original));
+        add(
+            "section-checksum.fbtf",
+            Some("FB2008"),
+            "a META byte changed, its checksum not",
+            m.assemble_with(|e| e[k].checksum = original),
+        );
     }
     {
         let mut f = valid.clone();
         f[100] = 0x55;
-        add("gap-nonzero.fbtf", Some("FB2009"), "a padding byte after the header is 0x55", f);
+        add(
+            "gap-nonzero.fbtf",
+            Some("FB2009"),
+            "a padding byte after the header is 0x55",
+            f,
+        );
     }
     {
         let mut m = base.clone();
         let k = m.find(b"META");
         m.sections[k].kind = *b"NOTE";
         m.sections[k].flags = 0;
-        add("no-meta.fbtf", Some("FB2013"), "the META section renamed", m.assemble());
+        add(
+            "no-meta.fbtf",
+            Some("FB2013"),
+            "the META section renamed",
+            m.assemble(),
+        );
     }
     {
         let mut m = base.clone();
         let k = m.find(b"META");
         m.sections[k].bytes = b"{\"fbtf_meta\": 1, ".to_vec();
-        add("meta-not-json.fbtf", Some("FB3001"), "metadata cut mid-object", m.assemble());
+        add(
+            "meta-not-json.fbtf",
+            Some("FB3001"),
+            "metadata cut mid-object",
+            m.assemble(),
+        );
     }
-    add("meta-schema-2.fbtf", Some("FB3003"), "fbtf_meta = 2", meta_edit(&base, |v| v["fbtf_meta"] = json!(2)));
-    add("meta-missing-flat.fbtf", Some("FB3004"), "no flat resolution",
-        meta_edit(&base, |v| { v.as_object_mut().map(|o| o.remove("flat")); }));
-    add("bad-direction.fbtf", Some("FB3005"), "a view at θ = 95°",
-        meta_edit(&base, |v| v["views"]["directions"][1] = json!([95.0, 90.0])));
-    add("duplicate-direction.fbtf", Some("FB3006"), "two identical lights",
-        meta_edit(&base, |v| v["lights"]["directions"][1] = json!([0.0, 0.0])));
-    add("preset-mismatch.fbtf", Some("FB3007"), "preset ubo2003-81 with a 2-direction list",
-        meta_edit(&base, |v| v["views"]["preset"] = json!("ubo2003-81")));
-    add("shape-overflow.fbtf", Some("FB4002"), "a shape whose element count overflows u64",
+    add(
+        "meta-schema-2.fbtf",
+        Some("FB3003"),
+        "fbtf_meta = 2",
+        meta_edit(&base, |v| v["fbtf_meta"] = json!(2)),
+    );
+    add(
+        "meta-missing-flat.fbtf",
+        Some("FB3004"),
+        "no flat resolution",
+        meta_edit(&base, |v| {
+            v.as_object_mut().map(|o| o.remove("flat"));
+        }),
+    );
+    add(
+        "bad-direction.fbtf",
+        Some("FB3005"),
+        "a view at θ = 95°",
+        meta_edit(&base, |v| v["views"]["directions"][1] = json!([95.0, 90.0])),
+    );
+    add(
+        "duplicate-direction.fbtf",
+        Some("FB3006"),
+        "two identical lights",
+        meta_edit(&base, |v| v["lights"]["directions"][1] = json!([0.0, 0.0])),
+    );
+    add(
+        "preset-mismatch.fbtf",
+        Some("FB3007"),
+        "preset ubo2003-81 with a 2-direction list",
+        meta_edit(&base, |v| v["views"]["preset"] = json!("ubo2003-81")),
+    );
+    add(
+        "shape-overflow.fbtf",
+        Some("FB4002"),
+        "a shape whose element count overflows u64",
         meta_edit(&base, |v| {
             v["arrays"][0]["shape"] = json!(vec![1u64 << 24; 8]);
             v["arrays"][0]["chunk_shape"] = json!(vec![1; 8]);
-        }));
-    add("duplicate-array.fbtf", Some("FB4003"), "two arrays named reflectance@0",
-        meta_edit(&base, |v| v["arrays"][1]["name"] = json!("reflectance")));
-    add("unknown-critical-array.fbtf", Some("FB4004"), "a critical array of unknown name",
-        meta_edit(&base, |v| v["arrays"][1]["name"] = json!("brdf_lobes")));
-    add("unknown-codec.fbtf", Some("FB4006"), "codec lz5 on the critical reflectance",
-        meta_edit(&base, |v| v["arrays"][0]["codecs"] = json!([{"id": "lz5"}])));
-    add("bad-pipeline.fbtf", Some("FB4007"), "shuffle on u8 elements",
-        meta_edit(&base, |v| v["arrays"][0]["codecs"] = json!([{"id": "shuffle"}, {"id": "zstd"}])));
-    add("tile-index-ref.fbtf", Some("FB4008"), "both arrays use the same TIDX",
-        meta_edit(&base, |v| v["arrays"][1]["tile_index"] = v["arrays"][0]["tile_index"].clone()));
-    add("layer-shape.fbtf", Some("FB4010"), "reflectance with 3 lights where the metadata lists 2",
-        meta_edit(&base, |v| v["arrays"][0]["shape"] = json!([2, 3, 4, 4, 3])));
-    add("no-reflectance.fbtf", Some("FB4012"), "reflectance renamed to an optional unknown array",
+        }),
+    );
+    add(
+        "duplicate-array.fbtf",
+        Some("FB4003"),
+        "two arrays named reflectance@0",
+        meta_edit(&base, |v| v["arrays"][1]["name"] = json!("reflectance")),
+    );
+    add(
+        "unknown-critical-array.fbtf",
+        Some("FB4004"),
+        "a critical array of unknown name",
+        meta_edit(&base, |v| v["arrays"][1]["name"] = json!("brdf_lobes")),
+    );
+    add(
+        "unknown-codec.fbtf",
+        Some("FB4006"),
+        "codec lz5 on the critical reflectance",
+        meta_edit(&base, |v| v["arrays"][0]["codecs"] = json!([{"id": "lz5"}])),
+    );
+    add(
+        "bad-pipeline.fbtf",
+        Some("FB4007"),
+        "shuffle on u8 elements",
+        meta_edit(&base, |v| {
+            v["arrays"][0]["codecs"] = json!([{"id": "shuffle"}, {"id": "zstd"}])
+        }),
+    );
+    add(
+        "tile-index-ref.fbtf",
+        Some("FB4008"),
+        "both arrays use the same TIDX",
+        meta_edit(&base, |v| {
+            v["arrays"][1]["tile_index"] = v["arrays"][0]["tile_index"].clone()
+        }),
+    );
+    add(
+        "layer-shape.fbtf",
+        Some("FB4010"),
+        "reflectance with 3 lights where the metadata lists 2",
+        meta_edit(&base, |v| v["arrays"][0]["shape"] = json!([2, 3, 4, 4, 3])),
+    );
+    add(
+        "no-reflectance.fbtf",
+        Some("FB4012"),
+        "reflectance renamed to an optional unknown array",
         meta_edit(&base, |v| {
             v["arrays"][0]["name"] = json!("old_reflectance");
             v["arrays"][0]["critical"] = json!(false);
-        }));
+        }),
+    );
     {
         let mut m = base.clone();
         let e = m.tile(0, 1);
-        m.set_tile(0, 1, TileEntry { offset: e.offset + (1 << 20), ..e });
-        add("tile-past-end.fbtf", Some("FB5001"), "a tile offset past the DATA section", m.assemble());
+        m.set_tile(
+            0,
+            1,
+            TileEntry {
+                offset: e.offset + (1 << 20),
+                ..e
+            },
+        );
+        add(
+            "tile-past-end.fbtf",
+            Some("FB5001"),
+            "a tile offset past the DATA section",
+            m.assemble(),
+        );
         let mut m = base.clone();
-        m.set_tile(0, 1, TileEntry { offset: e.offset + 8, ..e });
-        add("tile-misaligned.fbtf", Some("FB5002"), "a tile offset not a multiple of 256", m.assemble());
+        m.set_tile(
+            0,
+            1,
+            TileEntry {
+                offset: e.offset + 8,
+                ..e
+            },
+        );
+        add(
+            "tile-misaligned.fbtf",
+            Some("FB5002"),
+            "a tile offset not a multiple of 256",
+            m.assemble(),
+        );
         let mut m = base.clone();
         let e0 = m.tile(0, 0);
-        m.set_tile(0, 1, TileEntry { offset: e0.offset, ..e });
-        add("tiles-overlap.fbtf", Some("FB5003"), "two tiles at the same offset", m.assemble());
+        m.set_tile(
+            0,
+            1,
+            TileEntry {
+                offset: e0.offset,
+                ..e
+            },
+        );
+        add(
+            "tiles-overlap.fbtf",
+            Some("FB5003"),
+            "two tiles at the same offset",
+            m.assemble(),
+        );
         let mut m = base.clone();
-        m.set_tile(0, 1, TileEntry { raw_length: 47, ..e });
-        add("raw-length.fbtf", Some("FB5004"), "raw_length 47 for a 4x4x3 tile", m.assemble());
+        m.set_tile(
+            0,
+            1,
+            TileEntry {
+                raw_length: 47,
+                ..e
+            },
+        );
+        add(
+            "raw-length.fbtf",
+            Some("FB5004"),
+            "raw_length 47 for a 4x4x3 tile",
+            m.assemble(),
+        );
         let mut m = base.clone();
-        m.set_tile(0, 1, TileEntry { checksum: 5, ..TileEntry::EMPTY });
-        add("empty-tile.fbtf", Some("FB5006"), "an empty tile with a checksum", m.assemble());
+        m.set_tile(
+            0,
+            1,
+            TileEntry {
+                checksum: 5,
+                ..TileEntry::EMPTY
+            },
+        );
+        add(
+            "empty-tile.fbtf",
+            Some("FB5006"),
+            "an empty tile with a checksum",
+            m.assemble(),
+        );
         let mut m = base.clone();
-        m.set_tile(0, 1, TileEntry { checksum: e.checksum ^ 1, ..e });
-        add("tile-checksum.fbtf", Some("FB5007"), "a tile checksum off by one bit", m.assemble());
+        m.set_tile(
+            0,
+            1,
+            TileEntry {
+                checksum: e.checksum ^ 1,
+                ..e
+            },
+        );
+        add(
+            "tile-checksum.fbtf",
+            Some("FB5007"),
+            "a tile checksum off by one bit",
+            m.assemble(),
+        );
         let mut m = base.clone();
         let e = m.tile(1, 0);
-        m.set_tile(1, 0, TileEntry { stored_length: e.stored_length + 1, ..e });
-        add("stored-length.fbtf", Some("FB5005"), "a raw mask tile stored longer than its raw length", m.assemble());
+        m.set_tile(
+            1,
+            0,
+            TileEntry {
+                stored_length: e.stored_length + 1,
+                ..e
+            },
+        );
+        add(
+            "stored-length.fbtf",
+            Some("FB5005"),
+            "a raw mask tile stored longer than its raw length",
+            m.assemble(),
+        );
     }
-    add("zstd-garbage.fbtf", Some("FB5008"), "a tile that is not a zstd frame",
-        with_tile_bytes(&base, 2, b"not a zstd frame at all", 48));
+    add(
+        "zstd-garbage.fbtf",
+        Some("FB5008"),
+        "a tile that is not a zstd frame",
+        with_tile_bytes(&base, 2, b"not a zstd frame at all", 48),
+    );
     {
         let bomb = zstd::bulk::compress(&vec![0x41u8; 100_000], 19).unwrap_or_default();
-        add("zstd-bomb.fbtf", Some("FB5009"), "a 48-byte tile whose frame expands to 100000 bytes",
-            with_tile_bytes(&base, 2, &bomb, 48));
+        add(
+            "zstd-bomb.fbtf",
+            Some("FB5009"),
+            "a 48-byte tile whose frame expands to 100000 bytes",
+            with_tile_bytes(&base, 2, &bomb, 48),
+        );
     }
     {
         let mut m = base.clone();
@@ -424,7 +701,12 @@ pub fn all() -> Vec<Fixture> {
         let e = m.tile(0, 0);
         let p = (e.offset - m.sections[d].offset + e.stored_length) as usize + 3;
         m.sections[d].bytes[p] = 0xEE;
-        add("data-padding.fbtf", Some("FB5010"), "a non-zero byte between two tiles", m.assemble());
+        add(
+            "data-padding.fbtf",
+            Some("FB5010"),
+            "a non-zero byte between two tiles",
+            m.assemble(),
+        );
     }
     {
         // Mask tiles are 1x4x3 = 12 bits: set bit 15 of the last byte.
@@ -434,8 +716,20 @@ pub fn all() -> Vec<Fixture> {
         let p = (e.offset - m.sections[d].offset) as usize + 1;
         m.sections[d].bytes[p] |= 0x80;
         let stored = m.sections[d].bytes[p - 1..p + 1].to_vec();
-        m.set_tile(1, 0, TileEntry { checksum: checksum(&stored), ..e });
-        add("bit-padding.fbtf", Some("FB5011"), "an unused bit set in a mask tile", m.assemble());
+        m.set_tile(
+            1,
+            0,
+            TileEntry {
+                checksum: checksum(&stored),
+                ..e
+            },
+        );
+        add(
+            "bit-padding.fbtf",
+            Some("FB5011"),
+            "an unused bit set in a mask tile",
+            m.assemble(),
+        );
     }
     out
 }

@@ -40,14 +40,14 @@
 mod array;
 mod codec;
 mod error;
+#[doc(hidden)]
+pub mod fixtures;
 pub mod format;
 pub mod layers;
 mod limits;
 mod meta;
 mod reader;
 mod source;
-#[doc(hidden)]
-pub mod fixtures;
 #[doc(hidden)]
 pub mod test_vector;
 mod writer;

@@ -23,9 +23,16 @@ fn fixtures_are_reproducible() {
         let dir = if f.code.is_some() { "invalid" } else { "valid" };
         let path = root().join(dir).join(f.name);
         let committed = fs::read(&path).unwrap_or_else(|e| {
-            panic!("{}: {e}; run `cargo run -p fbtf --example make_fixtures -- fixtures`", path.display())
+            panic!(
+                "{}: {e}; run `cargo run -p fbtf --example make_fixtures -- fixtures`",
+                path.display()
+            )
         });
-        assert!(committed == f.bytes, "{} differs from its generator", path.display());
+        assert!(
+            committed == f.bytes,
+            "{} differs from its generator",
+            path.display()
+        );
     }
 }
 
@@ -56,17 +63,29 @@ fn valid_fixtures_read() {
     for f in fixtures::all().into_iter().filter(|f| f.code.is_none()) {
         first_code(f.bytes.clone()).unwrap_or_else(|e| panic!("{}: {e:?}", f.name));
     }
-    let r = Reader::from_bytes(fs::read(root().join("valid/valid-newer-minor.fbtf")).unwrap()).unwrap();
+    let r =
+        Reader::from_bytes(fs::read(root().join("valid/valid-newer-minor.fbtf")).unwrap()).unwrap();
     let codes: Vec<&str> = r.notices().iter().map(|n| n.code).collect();
-    assert_eq!(codes, vec!["FB1007", "FB2007", "FB3008", "FB4005"], "{:?}", r.notices());
+    assert_eq!(
+        codes,
+        vec!["FB1007", "FB2007", "FB3008", "FB4005"],
+        "{:?}",
+        r.notices()
+    );
     assert_eq!(r.skipped_arrays().len(), 1);
 }
 
 #[test]
 fn unsupported_is_distinct_from_malformed() {
-    let f = fixtures::all().into_iter().find(|f| f.name == "future-major.fbtf").unwrap();
+    let f = fixtures::all()
+        .into_iter()
+        .find(|f| f.name == "future-major.fbtf")
+        .unwrap();
     let e = Reader::from_bytes(f.bytes).unwrap_err();
-    assert_eq!(e.kind(), ErrorKind::Unsupported(fbtf::UnsupportedKind::MajorVersion));
+    assert_eq!(
+        e.kind(),
+        ErrorKind::Unsupported(fbtf::UnsupportedKind::MajorVersion)
+    );
     assert!(e.to_string().contains("major version '2'"), "{e}");
 }
 
