@@ -10,7 +10,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use fbtf::{
-    ArraySpec, DType, DirectionSet, Metadata, Mesostructure, Provenance, Resolution,
+    ArraySpec, DType, DirectionSet, Mesostructure, Metadata, Provenance, Resolution,
     SampleEncoding, Samples, Writer, layers,
 };
 
@@ -102,7 +102,9 @@ fn shade(x: f64, y: f64, nn: [f64; 3], alb: [f64; 3], lv: [f64; 3], view: [f64; 
             2.0 * cos_l * nn[1] - lv[1],
             2.0 * cos_l * nn[2] - lv[2],
         ];
-        let spec = (r[0] * view[0] + r[1] * view[1] + r[2] * view[2]).max(0.0).powi(24);
+        let spec = (r[0] * view[0] + r[1] * view[1] + r[2] * view[2])
+            .max(0.0)
+            .powi(24);
         for k in 0..3 {
             c[k] += alb[k] * cos_l * 0.9 + 0.25 * spec * cos_l;
         }
@@ -112,7 +114,11 @@ fn shade(x: f64, y: f64, nn: [f64; 3], alb: [f64; 3], lv: [f64; 3], view: [f64; 
 
 fn srgb(v: f64) -> u8 {
     let v = v.clamp(0.0, 1.0);
-    let s = if v <= 0.0031308 { 12.92 * v } else { 1.055 * v.powf(1.0 / 2.4) - 0.055 };
+    let s = if v <= 0.0031308 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
     (s * 255.0).round() as u8
 }
 
@@ -129,8 +135,14 @@ pub fn run(args: Args) -> CliResult {
     let (v_n, l_n) = (dirs.len() as u64, dirs.len() as u64);
     let mut meta = Metadata::new(
         "demo-bumps",
-        Resolution { width: n, height: n },
-        Resolution { width: n, height: n },
+        Resolution {
+            width: n,
+            height: n,
+        },
+        Resolution {
+            width: n,
+            height: n,
+        },
         dirs.clone(),
         dirs.clone(),
         Samples::rgb(SampleEncoding::U8Srgb),
@@ -153,10 +165,34 @@ pub fn run(args: Args) -> CliResult {
         &shape,
         &layers::default_reflectance_chunks(shape),
     ))?;
-    let mask_id = w.add_array(ArraySpec::new(layers::MASK, 0, DType::Bit, &[v_n, n, n], &[1, n.min(64), n.min(64)]))?;
-    let vref = w.add_array(ArraySpec::new(layers::VDIM_REF, 0, DType::F32, &[n, n, 2], &[n.min(64), n.min(64), 2]))?;
-    let voff = w.add_array(ArraySpec::new(layers::VDIM_OFFSET, 0, DType::F16, &[v_n, n, n, 2], &[1, n.min(64), n.min(64), 2]))?;
-    let hm = w.add_array(ArraySpec::new(layers::MESO_HEIGHT, 0, DType::F32, &[n, n], &[n.min(64), n.min(64)]))?;
+    let mask_id = w.add_array(ArraySpec::new(
+        layers::MASK,
+        0,
+        DType::Bit,
+        &[v_n, n, n],
+        &[1, n.min(64), n.min(64)],
+    ))?;
+    let vref = w.add_array(ArraySpec::new(
+        layers::VDIM_REF,
+        0,
+        DType::F32,
+        &[n, n, 2],
+        &[n.min(64), n.min(64), 2],
+    ))?;
+    let voff = w.add_array(ArraySpec::new(
+        layers::VDIM_OFFSET,
+        0,
+        DType::F16,
+        &[v_n, n, n, 2],
+        &[1, n.min(64), n.min(64), 2],
+    ))?;
+    let hm = w.add_array(ArraySpec::new(
+        layers::MESO_HEIGHT,
+        0,
+        DType::F32,
+        &[n, n],
+        &[n.min(64), n.min(64)],
+    ))?;
 
     let texel = |i: u64| (i as f64 + 0.5) / n as f64;
     let light_vecs: Vec<[f64; 3]> = dirs.directions.iter().map(|d| d.to_vector()).collect();
@@ -230,6 +266,10 @@ pub fn run(args: Args) -> CliResult {
     w.write_array(voff, &offsets)?;
     w.write_array(hm, &h)?;
     w.finish()?;
-    eprintln!("wrote {} in {:.1} s", path.display(), started.elapsed().as_secs_f64());
+    eprintln!(
+        "wrote {} in {:.1} s",
+        path.display(),
+        started.elapsed().as_secs_f64()
+    );
     crate::info::run_one(&path)
 }

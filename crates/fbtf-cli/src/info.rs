@@ -11,7 +11,9 @@ use crate::CliResult;
 
 /// Arguments of `fbtf info`.
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  fbtf info material.fbtf\n  fbtf info --json material.fbtf | jq .arrays")]
+#[command(
+    after_help = "Examples:\n  fbtf info material.fbtf\n  fbtf info --json material.fbtf | jq .arrays"
+)]
 pub struct Args {
     /// Files to describe.
     #[arg(required = true)]
@@ -43,10 +45,18 @@ pub fn run(args: Args) -> CliResult {
         }
     }
     if args.json {
-        let out = if docs.len() == 1 { docs.remove(0) } else { serde_json::Value::Array(docs) };
+        let out = if docs.len() == 1 {
+            docs.remove(0)
+        } else {
+            serde_json::Value::Array(docs)
+        };
         println!("{}", serde_json::to_string_pretty(&out)?);
     }
-    Ok(if failed { ExitCode::from(1) } else { ExitCode::SUCCESS })
+    Ok(if failed {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn human(bytes: u64) -> String {
@@ -57,11 +67,19 @@ fn human(bytes: u64) -> String {
         v /= 1024.0;
         u += 1;
     }
-    if u == 0 { format!("{bytes} B") } else { format!("{v:.1} {}", units[u]) }
+    if u == 0 {
+        format!("{bytes} B")
+    } else {
+        format!("{v:.1} {}", units[u])
+    }
 }
 
 fn ratio(raw: u64, stored: u64) -> f64 {
-    if stored == 0 { 0.0 } else { raw as f64 / stored as f64 }
+    if stored == 0 {
+        0.0
+    } else {
+        raw as f64 / stored as f64
+    }
 }
 
 /// θ rings of a direction set: `θ (count)` per ring.
@@ -74,7 +92,11 @@ fn rings(set: &DirectionSet) -> String {
         }
     }
     rings.sort_by(|a, b| a.0.total_cmp(&b.0));
-    rings.iter().map(|(t, n)| format!("{t}°×{n}")).collect::<Vec<_>>().join(" ")
+    rings
+        .iter()
+        .map(|(t, n)| format!("{t}°×{n}"))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn levels<S: fbtf::ReadAt>(r: &Reader<S>) -> Vec<u64> {
@@ -88,22 +110,50 @@ fn to_text<S: fbtf::ReadAt>(path: &std::path::Path, r: &Reader<S>) -> String {
     let m = r.meta();
     let mut s = String::new();
     let size = r.header().file_length;
-    let _ = writeln!(s, "{}: fbtf 1.{}, {}", path.display(), r.header().minor_version, human(size));
+    let _ = writeln!(
+        s,
+        "{}: fbtf 1.{}, {}",
+        path.display(),
+        r.header().minor_version,
+        human(size)
+    );
     let _ = writeln!(s, "  material     {}", m.material.name);
     if let Some(d) = &m.material.description {
         let _ = writeln!(s, "  description  {d}");
     }
     let p = &m.provenance;
-    let _ = writeln!(s, "  written by   {} {}: {}", p.tool, p.tool_version, p.command);
+    let _ = writeln!(
+        s,
+        "  written by   {} {}: {}",
+        p.tool, p.tool_version, p.command
+    );
     if !p.sources.is_empty() {
         let shown: Vec<&str> = p.sources.iter().take(3).map(|x| x.as_str()).collect();
-        let more = if p.sources.len() > 3 { format!(" (+{} more)", p.sources.len() - 3) } else { String::new() };
+        let more = if p.sources.len() > 3 {
+            format!(" (+{} more)", p.sources.len() - 3)
+        } else {
+            String::new()
+        };
         let _ = writeln!(s, "  sources      {}{more}", shown.join(", "));
     }
-    let _ = writeln!(s, "  reference    {} x {} texels", m.reference.width, m.reference.height);
-    let _ = writeln!(s, "  flat         {} x {} texels, levels {:?}", m.flat.width, m.flat.height, levels(r));
+    let _ = writeln!(
+        s,
+        "  reference    {} x {} texels",
+        m.reference.width, m.reference.height
+    );
+    let _ = writeln!(
+        s,
+        "  flat         {} x {} texels, levels {:?}",
+        m.flat.width,
+        m.flat.height,
+        levels(r)
+    );
     for (what, set) in [("views", &m.views), ("lights", &m.lights)] {
-        let preset = set.preset.as_deref().map(|p| format!(" ({p})")).unwrap_or_default();
+        let preset = set
+            .preset
+            .as_deref()
+            .map(|p| format!(" ({p})"))
+            .unwrap_or_default();
         let _ = writeln!(s, "  {what:<12} {}{preset}: {}", set.len(), rings(set));
     }
     let _ = writeln!(
@@ -114,7 +164,10 @@ fn to_text<S: fbtf::ReadAt>(path: &std::path::Path, r: &Reader<S>) -> String {
         m.samples.color_space
     );
     if let Some(ms) = &m.mesostructure {
-        let h = ms.max_height.map(|h| format!(", max height {h}")).unwrap_or_default();
+        let h = ms
+            .max_height
+            .map(|h| format!(", max height {h}"))
+            .unwrap_or_default();
         let _ = writeln!(s, "  mesostructure units {}{h}", ms.units);
     }
     let _ = writeln!(s, "  arrays:");
@@ -152,7 +205,11 @@ fn to_text<S: fbtf::ReadAt>(path: &std::path::Path, r: &Reader<S>) -> String {
             human(a.raw_bytes),
             human(a.stored_bytes),
             ratio(a.raw_bytes, a.stored_bytes),
-            if codecs.is_empty() { "none".to_string() } else { codecs.join("+") }
+            if codecs.is_empty() {
+                "none".to_string()
+            } else {
+                codecs.join("+")
+            }
         );
     }
     let _ = writeln!(
@@ -164,7 +221,11 @@ fn to_text<S: fbtf::ReadAt>(path: &std::path::Path, r: &Reader<S>) -> String {
         ratio(raw, size)
     );
     for sk in r.skipped_arrays() {
-        let _ = writeln!(s, "  skipped      {}@{}: {}", sk.descriptor.name, sk.descriptor.level, sk.reason);
+        let _ = writeln!(
+            s,
+            "  skipped      {}@{}: {}",
+            sk.descriptor.name, sk.descriptor.level, sk.reason
+        );
     }
     for n in r.notices() {
         let sev = match n.severity {

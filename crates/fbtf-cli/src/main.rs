@@ -12,7 +12,9 @@ mod info;
 /// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
 #[derive(Parser)]
 #[command(name = "fbtf", version, about, long_about = None)]
-#[command(after_help = "Examples:\n  fbtf demo demo-out\n  fbtf info demo-out/demo.fbtf\n  fbtf info --json demo-out/demo.fbtf")]
+#[command(
+    after_help = "Examples:\n  fbtf demo demo-out\n  fbtf info demo-out/demo.fbtf\n  fbtf info --json demo-out/demo.fbtf"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -1,0 +1,110 @@
+//! End-to-end tests of the `fbtf` command: the README's main job, `info` in text and JSON, exit
+//! codes on refused files.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn fbtf(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fbtf"))
+        .args(args)
+        .output()
+        .expect("run fbtf")
+}
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+#[test]
+fn demo_writes_a_readable_material() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let o = fbtf(&["demo", "--size", "16", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("views        81 (ubo2003-81)"), "{s}");
+    assert!(s.contains("reflectance@0"), "{s}");
+
+    let file = out.join("demo.fbtf");
+    let r = fbtf::Reader::open(&file).unwrap();
+    r.verify_data().unwrap();
+    // Parallax is there: offsets grow with the view angle and are zero at the zenith.
+    let zenith = r.read_vdim_offset(0, 0).unwrap();
+    assert!(zenith.iter().all(|&d| d == 0.0));
+    let grazing = r.read_vdim_offset(80, 0).unwrap();
+    let mean: f32 = grazing.iter().map(|d| d.abs()).sum::<f32>() / grazing.len() as f32;
+    assert!(mean > 0.005, "mean |offset| at θ = 75° is {mean}");
+    // Masks: everything visible from the zenith, some texels hidden at 75°.
+    assert!(r.read_mask(0, 0).unwrap().iter().all(|&m| m == 1));
+    assert!(r.read_mask(80, 0).unwrap().contains(&0));
+
+    let o = fbtf(&["info", "--json", file.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["views"]["count"], 81);
+    assert_eq!(v["flat"]["width"], 16);
+    assert_eq!(v["arrays"][0]["name"], "reflectance");
+    assert!(v["ratio"].as_f64().unwrap() > 1.0);
+    assert_eq!(v["provenance"]["tool"], "fbtf");
+}
+
+#[test]
+fn info_describes_fixtures_and_reports_notices() {
+    let f = fixtures().join("valid/valid-newer-minor.fbtf");
+    let o = fbtf(&["info", f.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let s = text(&o);
+    assert!(s.contains("fbtf 1.7"), "{s}");
+    assert!(s.contains("FB1007"), "{s}");
+    assert!(s.contains("skipped      future_layer@0"), "{s}");
+}
+
+#[test]
+fn info_refuses_invalid_files_with_exit_1() {
+    let bad = fixtures().join("invalid/future-major.fbtf");
+    let good = fixtures().join("valid/valid-small.fbtf");
+    let o = fbtf(&["info", good.to_str().unwrap(), bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let s = text(&o);
+    assert!(
+        s.contains("unsupported: major version '2'") && s.contains("[FB1002]"),
+        "{s}"
+    );
+    assert!(
+        s.contains("material     fixture"),
+        "the valid file is still described: {s}"
+    );
+
+    let o = fbtf(&["info", "--json", bad.to_str().unwrap()]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["code"], "FB1002");
+}
+
+#[test]
+fn usage_errors_exit_2_and_help_has_examples() {
+    let o = fbtf(&["info"]);
+    assert_eq!(o.status.code(), Some(2));
+    for cmd in [&["--help"][..], &["info", "--help"], &["demo", "--help"]] {
+        let o = fbtf(cmd);
+        assert!(o.status.success());
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains("Examples:"),
+            "{cmd:?}"
+        );
+    }
+    let o = fbtf(&["info", "/nonexistent/x.fbtf"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o).contains("opening /nonexistent/x.fbtf"),
+        "{}",
+        text(&o)
+    );
+}
