@@ -346,7 +346,8 @@ fn bounds_are_sane() {
     assert!((0.497..0.6).contains(&b(NormalEncoder::CubeTable)));
     assert!((0.445..0.7).contains(&b(NormalEncoder::OctPrecise)));
     assert!((0.432..0.75).contains(&b(NormalEncoder::SfNearest)));
-    assert!(cube::table_multi_fraction() < 0.5);
+    let (two, more) = cube::table_multi_fraction();
+    assert!(two < 0.4 && more < 0.05, "{two} {more}");
     assert!(oct::nearest_mean_candidates() < 16.0);
     assert!(sf::nearest_mean_candidates() < 16.0);
 }

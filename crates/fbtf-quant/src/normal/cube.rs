@@ -69,20 +69,41 @@ pub fn decode(code: u32) -> Option<[f32; 3]> {
     Some(decode_with(lut(), code))
 }
 
-/// Algorithm 2 on a valid code.
+/// Per header: sign-bit masks for the table's `x, y, z` and the permutation of Algorithm 2
+/// (output component `k` is table component `perm[k]`). Headers 24..31 are never used.
+const HEADERS: [([u32; 3], [usize; 3]); 32] = {
+    let mut t = [([0u32; 3], [0usize; 3]); 32];
+    let mut h = 0;
+    while h < 24 {
+        let face = h >> 2;
+        let neg = 1u32 << 31;
+        let sx = if face & 1 != 0 { neg } else { 0 };
+        let sy = if h & 2 != 0 { neg } else { 0 }; // SH: y = -y
+        let sz = if h & 1 != 0 { neg } else { 0 }; // SV: z = -z
+        // +-X: (x, y, z); +-Y: (z, x, y); +-Z: (z, y, x).
+        let perm = match face >> 1 {
+            0 => [0, 1, 2],
+            1 => [2, 0, 1],
+            _ => [2, 1, 0],
+        };
+        t[h] = ([sx, sy, sz], perm);
+        h += 1;
+    }
+    t
+};
+
+/// Algorithm 2 on a valid code, without branches: the symmetries are sign flips and the face
+/// a permutation, both read from a 24-entry header table.
 #[inline]
 pub(crate) fn decode_with(lut: &[[f32; 3]], code: u32) -> [f32; 3] {
-    let h = code >> 12;
-    let [x, y, z] = lut[(code & 0xFFF) as usize];
-    let y = if h & 2 != 0 { -y } else { y }; // SH
-    let z = if h & 1 != 0 { -z } else { z }; // SV
-    let face = h >> 2;
-    let x = if face & 1 != 0 { -x } else { x };
-    match face >> 1 {
-        0 => [x, y, z],
-        1 => [z, x, y],
-        _ => [z, y, x],
-    }
+    let (signs, perm) = HEADERS[(code >> 12 & 31) as usize];
+    let e = lut[(code & 0xFFF) as usize];
+    let v = [
+        f32::from_bits(e[0].to_bits() ^ signs[0]),
+        f32::from_bits(e[1].to_bits() ^ signs[1]),
+        f32::from_bits(e[2].to_bits() ^ signs[2]),
+    ];
+    [v[perm[0]], v[perm[1]], v[perm[2]]]
 }
 
 /// The quarter face of a finite non-zero direction: `(header, x, y, z)` with `x = |major|`,
@@ -91,13 +112,13 @@ pub(crate) fn decode_with(lut: &[[f32; 3]], code: u32) -> [f32; 3] {
 fn quarter(n: [f32; 3]) -> (u32, f32, f32, f32) {
     let a = [n[0].abs(), n[1].abs(), n[2].abs()];
     // Ties between axes go to the lower axis; both sides of a tie are equally near.
-    let (axis, m, ly, lz) = if a[0] >= a[1] && a[0] >= a[2] {
-        (0, n[0], n[1], n[2])
-    } else if a[1] >= a[2] {
-        (1, n[1], n[2], n[0])
-    } else {
-        (2, n[2], n[1], n[0])
-    };
+    let is_x = a[0] >= a[1] && a[0] >= a[2];
+    let is_y = !is_x && a[1] >= a[2];
+    // Table-space (x, y, z) per face: X: (n0, n1, n2), Y: (n1, n2, n0), Z: (n2, n1, n0).
+    let m = if is_x { n[0] } else if is_y { n[1] } else { n[2] };
+    let ly = if is_y { n[2] } else { n[1] };
+    let lz = if is_x { n[2] } else { n[0] };
+    let axis = u32::from(!is_x) + u32::from(!is_x && !is_y);
     let face = 2 * axis + u32::from(m < 0.0);
     let header = face << 2 | u32::from(ly < 0.0) << 1 | u32::from(lz < 0.0);
     (header, m.abs(), ly.abs(), lz.abs())
@@ -134,9 +155,10 @@ pub fn encode_direct(n: [f32; 3]) -> u32 {
 
 /// The lookup table of the table encoder: a `TABLE_RES x TABLE_RES` grid over the quarter face,
 /// linear in the face coordinates `u = y/x`, `v = z/x` (as a cube-map texture would be). An
-/// entry below `1 << 31` is the table index of the nearest sample for every direction in the
-/// texel; otherwise bits 0..24 are an offset and bits 24..31 a count into `cands`, the samples
-/// that are nearest somewhere in the texel.
+/// entry below `1 << 31` holds two table indices (bits 0..12 and 12..24; equal when one sample
+/// is nearest everywhere in the texel), compared without branches; otherwise bits 0..24 are an
+/// offset and bits 24..31 a count into `cands`, the samples that are nearest somewhere in the
+/// texel.
 pub(crate) struct QuarterTable {
     entries: Vec<u32>,
     cands: Vec<u16>,
@@ -169,7 +191,9 @@ fn quarter_table() -> &'static QuarterTable {
         let mut cands = Vec::new();
         for c in rows.into_iter().flatten() {
             if c.len() == 1 {
-                entries.push(c[0]);
+                entries.push(c[0] | c[0] << 12);
+            } else if c.len() == 2 {
+                entries.push(c[0] | c[1] << 12);
             } else {
                 entries.push(1 << 31 | (c.len() as u32) << 24 | cands.len() as u32);
                 cands.extend(c.iter().map(|&k| k as u16));
@@ -199,11 +223,16 @@ pub fn encode_table(n: [f32; 3]) -> u32 {
     let ti = ((y * inv * r) as usize).min(TABLE_RES - 1);
     let tj = ((z * inv * r) as usize).min(TABLE_RES - 1);
     let e = t.entries[ti * TABLE_RES + tj];
+    let lut = lut64();
+    let (x, y, z) = (x as f64, y as f64, z as f64);
     let idx = if e & (1 << 31) == 0 {
-        e
+        let (a, b) = (e & 0xFFF, e >> 12 & 0xFFF);
+        let (pa, pb) = (lut[a as usize], lut[b as usize]);
+        let da = pa[0] * x + pa[1] * y + pa[2] * z;
+        let db = pb[0] * x + pb[1] * y + pb[2] * z;
+        // Ties to the lower index (a < b in two-candidate entries).
+        if db > da { b } else { a }
     } else {
-        let lut = lut64();
-        let (x, y, z) = (x as f64, y as f64, z as f64);
         let off = (e & 0xFF_FFFF) as usize;
         let cnt = ((e >> 24) & 0x7F) as usize;
         let mut best = (0u32, f64::NEG_INFINITY);
@@ -219,10 +248,17 @@ pub fn encode_table(n: [f32; 3]) -> u32 {
     header << 12 | idx
 }
 
-/// Fraction of table texels that need a candidate comparison (a cost figure for the report).
-pub fn table_multi_fraction() -> f64 {
+/// Fractions of table texels with two candidates and with more than two (cost figures).
+pub fn table_multi_fraction() -> (f64, f64) {
     let t = quarter_table();
-    t.entries.iter().filter(|&&e| e & (1 << 31) != 0).count() as f64 / t.entries.len() as f64
+    let n = t.entries.len() as f64;
+    let two = t
+        .entries
+        .iter()
+        .filter(|&&e| e & (1 << 31) == 0 && e & 0xFFF != e >> 12 & 0xFFF)
+        .count();
+    let more = t.entries.iter().filter(|&&e| e & (1 << 31) != 0).count();
+    (two as f64 / n, more as f64 / n)
 }
 
 /// A proven upper bound (radians) of the nearest-code error: the largest angle between a

@@ -126,6 +126,22 @@ pub(crate) fn region_candidates(
     let rho = d0 + 2.0 * r + 1e-6;
     let start = out.len();
     index.for_each_within(centre, rho, |i, _| out.push(i));
+    // Prune: `p` is never the nearest in the texel if some other candidate `p'` is nearer at
+    // every corner (the set of directions nearer to `p'` than to `p` is a hemisphere, convex,
+    // so it then holds the whole texel). The margin covers directions that rounding puts one
+    // ulp outside their texel.
+    let cand: Vec<u32> = out.drain(start..).collect();
+    for &i in &cand {
+        let p = index.pts[i as usize];
+        let dominated = cand.iter().any(|&j| {
+            let q = index.pts[j as usize];
+            let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+            j != i && corners.iter().all(|&c| dot64(c, d) > 1e-8)
+        });
+        if !dominated {
+            out.push(i);
+        }
+    }
     out[start..].sort_unstable();
     d0 + r
 }

@@ -192,18 +192,22 @@ impl NormalEncoder {
 }
 
 /// Validates a normal before encoding: components must be finite and not all zero
-/// ([`Error::InvalidNormal`] otherwise). The vector is rescaled by its largest absolute
-/// component so that any finite length works (normals need not be unit: the direction is
-/// encoded). Signed zeros are treated as zero.
+/// ([`Error::InvalidNormal`] otherwise). Normals need not be unit: the direction is encoded.
+/// A vector whose largest absolute component is outside `[1e-18, 1e18]` is rescaled by it so
+/// that any finite length works. Signed zeros are treated as zero.
 #[inline]
 pub fn prepare_normal(n: [f32; 3]) -> Result<[f32; 3], Error> {
     let m = n[0].abs().max(n[1].abs()).max(n[2].abs());
-    // `m` is NaN-free here only if no component is NaN: `max` ignores NaN, so test each.
+    // `max` ignores NaN, so test each component.
     if !(n[0].is_finite() && n[1].is_finite() && n[2].is_finite()) || m == 0.0 {
         return Err(Error::InvalidNormal { normal: n });
     }
-    let inv = 1.0 / m;
     // `+ 0.0` turns -0.0 into +0.0.
+    if (1e-18..=1e18).contains(&m) {
+        // The encoders only form ratios and sums of components: no rescaling needed.
+        return Ok([n[0] + 0.0, n[1] + 0.0, n[2] + 0.0]);
+    }
+    let inv = 1.0 / m;
     if inv.is_finite() {
         Ok([n[0] * inv + 0.0, n[1] * inv + 0.0, n[2] * inv + 0.0])
     } else {

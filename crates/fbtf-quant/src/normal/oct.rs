@@ -55,9 +55,16 @@ pub fn is_valid(code: u32) -> bool {
     code < VALID_CODES
 }
 
-/// Decodes by table (`None` for an unused code).
+/// Decodes a code (`None` for an unused code), by computation in `f32` ([`decode_computed`]:
+/// faster than a 1.5 MB table).
 #[inline]
 pub fn decode(code: u32) -> Option<[f32; 3]> {
+    decode_computed(code)
+}
+
+/// Decodes by table lookup (the `f64` direction rounded to `f32`).
+#[inline]
+pub fn decode_table(code: u32) -> Option<[f32; 3]> {
     table().get(code as usize).copied()
 }
 
