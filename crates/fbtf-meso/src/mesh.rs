@@ -134,9 +134,11 @@ const LEAF_SIZE: usize = 4;
 
 /// A periodic mesostructure made of a [`TileMesh`] and its flat-space coordinates, with a BVH.
 ///
-/// Rays are followed through the unit cells of the x–y lattice they cross, in order; in each cell
-/// the (few) translated copies of the tile whose bounds overlap the cell are tested, keeping only
-/// hits inside the cell, so the first cell with a hit holds the nearest hit. Rays may cross any
+/// Rays are followed through the unit cells of the x–y lattice they cross (a lattice aligned with
+/// the tile's lower bounds), in order; in each cell the translated copies of the tile whose bounds
+/// overlap the cell (one for a tile no wider than the period, up to four for a tile overhanging
+/// its borders) are tested through the BVH, keeping only hits inside the cell, so the first cell
+/// with a hit holds the nearest hit. Rays may cross any
 /// number of periods.
 #[derive(Clone, Debug)]
 pub struct MeshTracer {
@@ -423,22 +425,27 @@ impl Mesostructure for MeshTracer {
         let (mut t, t_end) = clip_slab(ray, self.lo.z, self.hi.z, t_min, t_max)?;
         let (o, d) = (ray.origin, ray.dir);
         let inv = d.recip();
-        let (blo, bhi) = (self.lo - EPS, self.hi + EPS);
+        // lattice cells [lo + m, lo + m + 1] (x and y): copy k of the tile, spanning
+        // [lo + k, hi + k], overlaps cell m for k ∈ (m − ext, m]; overlaps thinner than 1e-9 are
+        // seams shared with the neighbouring copy and skipped
+        let (lx, ly) = (self.lo.x, self.lo.y);
+        let ext = self.hi - self.lo;
+        let q = DVec3::new(o.x - lx, o.y - ly, o.z);
         loop {
-            let p = o + d * t;
+            let p = q + d * t;
             let cx = floor_biased(p.x, d.x);
             let cy = floor_biased(p.y, d.y);
             let tx = if d.x > 0.0 {
-                (cx + 1.0 - o.x) / d.x
+                (cx + 1.0 - q.x) / d.x
             } else if d.x < 0.0 {
-                (cx - o.x) / d.x
+                (cx - q.x) / d.x
             } else {
                 f64::INFINITY
             };
             let ty = if d.y > 0.0 {
-                (cy + 1.0 - o.y) / d.y
+                (cy + 1.0 - q.y) / d.y
             } else if d.y < 0.0 {
-                (cy - o.y) / d.y
+                (cy - q.y) / d.y
             } else {
                 f64::INFINITY
             };
@@ -446,15 +453,12 @@ impl Mesostructure for MeshTracer {
             if t_exit <= t {
                 t_exit = t.next_up();
             }
-            // copies k whose bounds `[blo, bhi] + k` overlap the cell `[c, c + 1]`
             let mut best: Option<(f64, u32, f64, f64)> = None;
             let (ta, mut tb) = ((t - EPS).max(t_min), (t_exit + EPS).min(t_max));
-            let kx0 = (cx - bhi.x).floor() as i64 + 1;
-            let kx1 = (cx + 1.0 - blo.x).ceil() as i64 - 1;
-            let ky0 = (cy - bhi.y).floor() as i64 + 1;
-            let ky1 = (cy + 1.0 - blo.y).ceil() as i64 - 1;
-            for ky in ky0..=ky1 {
-                for kx in kx0..=kx1 {
+            let kx0 = (cx - ext.x + 1e-9).floor() as i64 + 1;
+            let ky0 = (cy - ext.y + 1e-9).floor() as i64 + 1;
+            for ky in ky0..=cy as i64 {
+                for kx in kx0..=cx as i64 {
                     let oo = o - DVec3::new(kx as f64, ky as f64, 0.0);
                     if let Some(h) = self.traverse(oo, d, inv, ta, tb) {
                         tb = h.0;

@@ -286,15 +286,24 @@ fn folded_mesh_really_folds() {
 
 #[test]
 fn mesh_matches_brute_force() {
-    let mesh = folded_mesh();
+    let mut shifted = folded_mesh();
+    for p in &mut shifted.positions {
+        *p += DVec3::new(-0.37, 2.71, 0.0);
+    }
+    for mesh in [folded_mesh(), shifted] {
+        check_mesh(&mesh);
+    }
+}
+
+fn check_mesh(mesh: &TileMesh) {
     let tracer = MeshTracer::new(mesh.clone(), None);
     let mut rng = SplitMix64(77);
     let mut hits = 0;
-    for n in 0..500 {
+    for n in 0..400 {
         let kind = if n < 60 { 1 } else { n % 3 };
         let (ray, t0, t1) = random_ray(&mut rng, kind);
         let got = tracer.intersect(&ray, t0, t1);
-        let want = brute_mesh(&mesh, &ray, t0, t1);
+        let want = brute_mesh(mesh, &ray, t0, t1);
         match (got, want) {
             (None, None) => {}
             (Some(g), Some((t, face))) => {
@@ -311,5 +320,5 @@ fn mesh_matches_brute_force() {
             (g, w) => panic!("ray {n} {ray:?}: tracer {g:?}, brute force {w:?}"),
         }
     }
-    assert!(hits > 300, "{hits}");
+    assert!(hits > 250, "{hits}");
 }
