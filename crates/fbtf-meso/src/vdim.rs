@@ -73,6 +73,9 @@ pub struct VdimOptions {
     pub height: usize,
     /// Rays per texel.
     pub samples: SubTexel,
+    /// Height of the reference plane the texels lie on. The convention is the sample's base,
+    /// `z = 0`; other values serve data registered to another plane.
+    pub reference_z: f64,
 }
 
 impl VdimOptions {
@@ -82,6 +85,7 @@ impl VdimOptions {
             width,
             height,
             samples: SubTexel::Stratified(2),
+            reference_z: 0.0,
         }
     }
 }
@@ -89,8 +93,9 @@ impl VdimOptions {
 /// The flat coordinates seen through every reference texel from one view (`VDIM_v`, not split
 /// into `R + Δ`), row `j = 0` first, and the number of rays that hit nothing.
 ///
-/// For each texel, rays along the lines through the sub-texel points of the reference plane are
-/// cast from above the mesostructure towards the plane ([`Ray::from_viewer`]); the flat
+/// For each texel, rays along the lines through the sub-texel points of the reference plane
+/// (`z = opts.reference_z`) are
+/// cast from above the mesostructure towards the plane (see [`Ray::from_viewer`]); the flat
 /// coordinates of the first hits are averaged with periodic unwrapping. Rays that miss are left out
 /// of the average; a texel whose rays all miss gets its own centre. `view` must have `θ < 90°`.
 pub fn vdim_map(
@@ -100,7 +105,8 @@ pub fn vdim_map(
 ) -> (Vec<DVec2>, u64) {
     let (w, h) = (opts.width, opts.height);
     let v = view.to_vec();
-    let z_start = surface.z_range().1.max(0.0) + 1e-3;
+    let z_ref = opts.reference_z;
+    let z_start = surface.z_range().1.max(z_ref) + 1e-3;
     let rows: Vec<(Vec<DVec2>, u64)> = (0..h)
         .into_par_iter()
         .map(|j| {
@@ -114,7 +120,8 @@ pub fn vdim_map(
                 for s in &pos {
                     let x = (i as f64 + s.x) / w as f64;
                     let y = (j as f64 + s.y) / h as f64;
-                    let ray = Ray::from_viewer(x, y, v, z_start);
+                    let mut ray = Ray::from_viewer(x, y, v, z_start - z_ref);
+                    ray.origin.z += z_ref;
                     match surface.intersect(&ray, 0.0, f64::INFINITY) {
                         Some(hit) => uvs.push(hit.uv),
                         None => misses += 1,

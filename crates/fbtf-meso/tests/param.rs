@@ -179,9 +179,8 @@ fn mvc_geometry_images_invert_the_parameterization() {
     // the zenith VDIM R is the inverse of the geometry image within filtering error: R(i, j) looked
     // up in the (finer) geometry image gives back a point near texel (i, j)'s centre
     let opts = VdimOptions {
-        width: 12,
-        height: 12,
         samples: SubTexel::Stratified(1),
+        ..VdimOptions::new(12, 12)
     };
     let vdim = build_vdim(&tracer, &[Direction::ZENITH], &opts);
     for j in 0..12 {

@@ -8,17 +8,16 @@ use glam::DVec2;
 
 #[test]
 fn flat_heightfield_offsets_are_exact() {
-    let h = 0.05;
-    let tracer = HeightfieldTracer::new(Heightfield::flat(16, 16, h));
     let views = Direction::bonn81();
-    for samples in [
-        SubTexel::Stratified(2),
-        SubTexel::Jittered { k: 2, seed: 3 },
+    for (h, samples) in [
+        (0.05, SubTexel::Stratified(2)),
+        (0.05, SubTexel::Jittered { k: 2, seed: 3 }),
+        (0.0, SubTexel::Stratified(2)),
     ] {
+        let tracer = HeightfieldTracer::new(Heightfield::flat(16, 16, h));
         let opts = VdimOptions {
-            width: 12,
-            height: 10,
             samples,
+            ..VdimOptions::new(12, 10)
         };
         let vdim = build_vdim(&tracer, &views, &opts);
         assert_eq!(vdim.misses, 0);
@@ -48,6 +47,29 @@ fn flat_heightfield_offsets_are_exact() {
 }
 
 #[test]
+fn reference_plane_height_shifts_the_parallax() {
+    let h = 0.06;
+    let tracer = HeightfieldTracer::new(Heightfield::flat(8, 8, h));
+    let views = [Direction::new(40.0, 30.0), Direction::new(70.0, 250.0)];
+    for r in [0.0, 0.02, h] {
+        let opts = VdimOptions {
+            reference_z: r,
+            ..VdimOptions::new(6, 6)
+        };
+        let vdim = build_vdim(&tracer, &views, &opts);
+        for (v, dir) in views.iter().enumerate() {
+            let t = dir.theta_deg.to_radians().tan() * (h - r);
+            let (s, c) = dir.phi_deg.to_radians().sin_cos();
+            let got = vdim.offset(v, 2, 3);
+            assert!(
+                (f64::from(got[0]) - t * c).abs() < 1e-6
+                    && (f64::from(got[1]) - t * s).abs() < 1e-6
+            );
+        }
+    }
+}
+
+#[test]
 fn zenith_offsets_vanish_and_offsets_follow_the_view() {
     let hf = Heightfield::random_sines(32, 32, 6, 3, 0.08, 21);
     let (_, zmax) = hf.min_max();
@@ -63,9 +85,8 @@ fn zenith_offsets_vanish_and_offsets_follow_the_view() {
     .map(|(t, p)| Direction::new(t, p))
     .collect();
     let opts = VdimOptions {
-        width: 24,
-        height: 24,
         samples: SubTexel::Jittered { k: 2, seed: 1 },
+        ..VdimOptions::new(24, 24)
     };
     let vdim = build_vdim(&tracer, &views, &opts);
     let n = 24 * 24;
