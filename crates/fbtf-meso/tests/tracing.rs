@@ -322,3 +322,42 @@ fn check_mesh(mesh: &TileMesh) {
     }
     assert!(hits > 250, "{hits}");
 }
+
+mod prop {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+        /// Any ray, heightfield tracer against brute force.
+        #[test]
+        fn heightfield_rays(
+            ox in -3.0f64..3.0, oy in -3.0f64..3.0, oz in -0.05f64..0.2,
+            theta in 0.0f64..180.0, phi in 0.0f64..360.0, t_max in 0.01f64..40.0,
+        ) {
+            let hf = Heightfield::random_sines(12, 9, 5, 3, 0.1, 3);
+            let tracer = HeightfieldTracer::new(hf.clone());
+            let (st, ct) = theta.to_radians().sin_cos();
+            let (sp, cp) = phi.to_radians().sin_cos();
+            let ray = Ray::new(DVec3::new(ox, oy, oz), DVec3::new(st * cp, st * sp, ct));
+            let got = tracer.intersect(&ray, 0.0, t_max).map(|h| h.t);
+            let want = brute_hf(&hf, &ray, 0.0, t_max).map(|h| h.0);
+            match (got, want) {
+                (Some(a), Some(b)) => prop_assert!((a - b).abs() < 1e-9 * b.max(1.0), "{a} vs {b}"),
+                (a, b) => prop_assert_eq!(a, b),
+            }
+        }
+
+        /// Wrapping helpers land in their ranges and keep the value modulo 1.
+        #[test]
+        fn wrapping(x in -1e6f64..1e6) {
+            let a = wrap01(x);
+            prop_assert!((0.0..1.0).contains(&a));
+            let b = fbtf_meso::wrap_half(x);
+            prop_assert!(b > -0.5 && b <= 0.5);
+            let k = (x - b).round();
+            prop_assert!((x - b - k).abs() < 1e-6);
+        }
+    }
+}
