@@ -63,7 +63,10 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(N as u64));
     for s in NormalScheme::ALL {
         let enc = s.default_encoder();
-        let codes: Vec<u32> = normals.iter().map(|&n| enc.encode(n).unwrap_or(0)).collect();
+        let codes: Vec<u32> = normals
+            .iter()
+            .map(|&n| enc.encode(n).unwrap_or(0))
+            .collect();
         g.bench_function(s.id(), |b| {
             b.iter(|| {
                 for (o, &c) in dst.iter_mut().zip(black_box(&codes)) {

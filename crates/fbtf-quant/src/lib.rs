@@ -7,7 +7,7 @@
 //! - [`colour`]: 5-5-5 colours with two decode rules (bit replication, plain shift).
 //! - [`word`]: the 32-bit layout and the scheme ids ([`AppearanceScheme`]).
 //! - [`ply`]: a streaming quantizer of binary PLY point streams, at constant memory.
-//! - [`report`]: measured errors of every scheme.
+//! - [`mod@report`]: measured errors of every scheme.
 //!
 //! The normative description is the annex "appearance_q" of the `.fbtf` v1 specification.
 

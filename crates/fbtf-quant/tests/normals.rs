@@ -236,8 +236,8 @@ fn table_and_direct_encoders_agree() {
 
 #[test]
 fn fast_sf_inverse_is_checked_against_the_exact_encoder() {
-    // Keinert et al.'s inverse is not exact in general; measure how often it misses and by how
-    // much. (The report does this over 10 M vectors.)
+    // Keinert et al.'s inverse is not proven exact: compare it with the exact encoder. It has
+    // missed on none of 10 M vectors in the report; here a smaller sample must agree too.
     let mut rng = SplitMix64::new(5);
     let n = 200_000;
     let mut misses = 0;
@@ -257,8 +257,10 @@ fn fast_sf_inverse_is_checked_against_the_exact_encoder() {
             excess = excess.max(a - b);
         }
     }
-    assert!(misses as f64 / n as f64 <= 1e-4, "{misses} misses");
-    assert!(excess < 0.05, "excess {excess}");
+    assert_eq!(
+        misses, 0,
+        "{misses} misses, largest excess {excess} degrees"
+    );
 }
 
 #[test]

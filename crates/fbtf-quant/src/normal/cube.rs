@@ -115,7 +115,13 @@ fn quarter(n: [f32; 3]) -> (u32, f32, f32, f32) {
     let is_x = a[0] >= a[1] && a[0] >= a[2];
     let is_y = !is_x && a[1] >= a[2];
     // Table-space (x, y, z) per face: X: (n0, n1, n2), Y: (n1, n2, n0), Z: (n2, n1, n0).
-    let m = if is_x { n[0] } else if is_y { n[1] } else { n[2] };
+    let m = if is_x {
+        n[0]
+    } else if is_y {
+        n[1]
+    } else {
+        n[2]
+    };
     let ly = if is_y { n[2] } else { n[1] };
     let lz = if is_x { n[2] } else { n[0] };
     let axis = u32::from(!is_x) + u32::from(!is_x && !is_y);
