@@ -279,8 +279,8 @@ pub enum Error {
     Format {
         /// Which rule.
         kind: FormatKind,
-        /// Where.
-        location: Location,
+        /// Where (boxed to keep `Result` small).
+        location: Box<Location>,
         /// What was found and what was expected.
         message: String,
     },
@@ -289,7 +289,7 @@ pub enum Error {
         /// Which feature.
         kind: UnsupportedKind,
         /// Where.
-        location: Location,
+        location: Box<Location>,
         /// Details.
         message: String,
     },
@@ -302,7 +302,7 @@ pub enum Error {
         /// The limit's value.
         max: u64,
         /// Where.
-        location: Location,
+        location: Box<Location>,
     },
     /// The caller misused the API.
     Usage(String),
@@ -343,7 +343,7 @@ impl Error {
     pub(crate) fn format(kind: FormatKind, location: Location, message: impl Into<String>) -> Self {
         Error::Format {
             kind,
-            location,
+            location: Box::new(location),
             message: message.into(),
         }
     }
@@ -355,7 +355,7 @@ impl Error {
     ) -> Self {
         Error::Unsupported {
             kind,
-            location,
+            location: Box::new(location),
             message: message.into(),
         }
     }

@@ -77,7 +77,7 @@ impl Limits {
                 limit,
                 found,
                 max,
-                location: location(),
+                location: Box::new(location()),
             })
         } else {
             Ok(())
@@ -91,7 +91,7 @@ impl Limits {
             limit: "max_alloc_bytes",
             found: bytes,
             max: usize::MAX as u64,
-            location: Location::default(),
+            location: Box::default(),
         })
     }
 }

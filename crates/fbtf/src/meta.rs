@@ -533,10 +533,8 @@ pub fn check_directions(which: &str, dirs: &[Direction], offset: u64) -> Result<
         ));
     }
     for (k, d) in dirs.iter().enumerate() {
-        if !(d.theta.is_finite() && d.phi.is_finite())
-            || !(0.0..=90.0).contains(&d.theta)
-            || !(0.0..360.0).contains(&d.phi)
-        {
+        // `contains` is false for NaN, so this also refuses non-finite angles.
+        if !((0.0..=90.0).contains(&d.theta) && (0.0..360.0).contains(&d.phi)) {
             return Err(Error::format(
                 FormatKind::Direction,
                 loc(),

@@ -96,10 +96,10 @@ fn chunk_grid_chosen_for_one_access_pattern() {
         .unwrap();
         r.source().reset();
         r.read_abrdf(3, 4, 0).unwrap();
-        assert_eq!(r.source().calls(), abrdf_tiles as u64, "{chunks:?}");
+        assert_eq!(r.source().calls(), abrdf_tiles, "{chunks:?}");
         r.source().reset();
         r.read_image(2, 3, 0).unwrap();
-        assert_eq!(r.source().calls(), image_tiles as u64, "{chunks:?}");
+        assert_eq!(r.source().calls(), image_tiles, "{chunks:?}");
     }
 }
 
