@@ -50,11 +50,7 @@ fn bench(c: &mut Criterion) {
     let mut codes = vec![0u32; N];
     for e in NormalEncoder::ALL {
         g.bench_function(format!("{} {}", e.scheme().id(), e.name()), |b| {
-            b.iter(|| {
-                for (o, n) in codes.iter_mut().zip(black_box(&normals)) {
-                    *o = e.encode(*n).unwrap_or(0);
-                }
-            })
+            b.iter(|| e.encode_slice(black_box(&normals), &mut codes))
         });
     }
     g.finish();
@@ -68,11 +64,7 @@ fn bench(c: &mut Criterion) {
             .map(|&n| enc.encode(n).unwrap_or(0))
             .collect();
         g.bench_function(s.id(), |b| {
-            b.iter(|| {
-                for (o, &c) in dst.iter_mut().zip(black_box(&codes)) {
-                    *o = s.decode(c).unwrap_or([0.0; 3]);
-                }
-            })
+            b.iter(|| s.decode_slice(black_box(&codes), &mut dst))
         });
     }
     let oct_codes: Vec<u32> = normals

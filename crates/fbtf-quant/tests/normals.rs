@@ -368,3 +368,36 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn slice_apis_match_the_per_item_ones() {
+    let mut rng = SplitMix64::new(8);
+    let mut normals: Vec<[f32; 3]> = (0..5000).map(|_| f32v(rng.unit_vector())).collect();
+    for e in NormalEncoder::ALL {
+        let s = e.scheme();
+        let mut codes = vec![0u32; normals.len()];
+        e.encode_slice(&normals, &mut codes).expect("valid normals");
+        let mut dec = vec![[0f32; 3]; normals.len()];
+        s.decode_slice(&codes, &mut dec).expect("valid codes");
+        for k in 0..normals.len() {
+            assert_eq!(codes[k], e.encode(normals[k]).expect("valid"));
+            assert_eq!(dec[k], s.decode(codes[k]).expect("valid"));
+        }
+    }
+    normals[17] = [0.0; 3];
+    let mut codes = vec![0u32; normals.len()];
+    assert!(matches!(
+        NormalEncoder::CubeTable.encode_slice(&normals, &mut codes),
+        Err(Error::InvalidNormal { .. })
+    ));
+    let mut dec = vec![[0f32; 3]; 2];
+    assert!(matches!(
+        NormalScheme::Cube17.decode_slice(&[0, 0x1_8000], &mut dec),
+        Err(Error::UnusedNormalCode { code: 0x1_8000, .. })
+    ));
+    assert!(
+        NormalScheme::Oct17
+            .decode_slice(&[0, 131_044], &mut dec)
+            .is_err()
+    );
+}

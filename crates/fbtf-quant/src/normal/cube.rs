@@ -222,14 +222,23 @@ pub fn warm_up() {
 /// `n` must be finite and non-zero (see [`crate::prepare_normal`]).
 #[inline]
 pub fn encode_table(n: [f32; 3]) -> u32 {
-    let t = quarter_table();
+    encode_table_with(quarter_table(), lut64(), n)
+}
+
+/// The tables of the table encoder, fetched once for a loop.
+pub(crate) fn tables() -> (&'static QuarterTable, &'static [[f64; 3]]) {
+    (quarter_table(), lut64())
+}
+
+/// [`encode_table`] with its tables passed in.
+#[inline]
+pub(crate) fn encode_table_with(t: &QuarterTable, lut: &[[f64; 3]], n: [f32; 3]) -> u32 {
     let (header, x, y, z) = quarter(n);
     let inv = 1.0 / x;
     let r = TABLE_RES as f32;
     let ti = ((y * inv * r) as usize).min(TABLE_RES - 1);
     let tj = ((z * inv * r) as usize).min(TABLE_RES - 1);
     let e = t.entries[ti * TABLE_RES + tj];
-    let lut = lut64();
     let (x, y, z) = (x as f64, y as f64, z as f64);
     let idx = if e & (1 << 31) == 0 {
         let (a, b) = (e & 0xFFF, e >> 12 & 0xFFF);

@@ -112,6 +112,41 @@ impl NormalScheme {
         self.default_encoder().encode(n)
     }
 
+    /// Decodes a slice of codes into `out` (which must be as long); stops at the first unused
+    /// code with [`Error::UnusedNormalCode`]. Faster than calling [`NormalScheme::decode`] per
+    /// code.
+    pub fn decode_slice(self, codes: &[u32], out: &mut [[f32; 3]]) -> Result<(), Error> {
+        assert_eq!(codes.len(), out.len(), "decode_slice: length mismatch");
+        let bad = |code| Error::UnusedNormalCode {
+            scheme: self.id(),
+            code,
+        };
+        match self {
+            NormalScheme::Cube17 => {
+                let lut = cube::lut();
+                for (o, &c) in out.iter_mut().zip(codes) {
+                    if !cube::is_valid(c) {
+                        return Err(bad(c));
+                    }
+                    *o = cube::decode_with(lut, c);
+                }
+            }
+            NormalScheme::Oct17 => {
+                let t = oct::table();
+                for (o, &c) in out.iter_mut().zip(codes) {
+                    *o = *t.get(c as usize).ok_or_else(|| bad(c))?;
+                }
+            }
+            NormalScheme::Sf17 => {
+                let t = sf::table();
+                for (o, &c) in out.iter_mut().zip(codes) {
+                    *o = *t.get(c as usize).ok_or_else(|| bad(c))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Builds the lookup tables now (they are otherwise built on first use).
     pub fn warm_up(self) {
         match self {
@@ -184,6 +219,37 @@ impl NormalEncoder {
         }
     }
 
+    /// Encodes a slice of normals into `out` (which must be as long), each validated by
+    /// [`prepare_normal`]; stops at the first invalid one. Faster than calling
+    /// [`NormalEncoder::encode`] per normal.
+    pub fn encode_slice(self, normals: &[[f32; 3]], out: &mut [u32]) -> Result<(), Error> {
+        assert_eq!(normals.len(), out.len(), "encode_slice: length mismatch");
+        fn run(
+            normals: &[[f32; 3]],
+            out: &mut [u32],
+            f: impl Fn([f32; 3]) -> u32,
+        ) -> Result<(), Error> {
+            for (o, &n) in out.iter_mut().zip(normals) {
+                match prepare(n) {
+                    Some(p) => *o = f(p),
+                    None => return Err(Error::InvalidNormal { normal: n }),
+                }
+            }
+            Ok(())
+        }
+        match self {
+            NormalEncoder::CubeTable => {
+                let (t, lut) = cube::tables();
+                run(normals, out, |n| cube::encode_table_with(t, lut, n))
+            }
+            NormalEncoder::CubeDirect => run(normals, out, cube::encode_direct),
+            NormalEncoder::OctPrecise => run(normals, out, oct::encode_precise),
+            NormalEncoder::OctNearest => run(normals, out, oct::encode_nearest),
+            NormalEncoder::SfFast => run(normals, out, sf::encode_fast),
+            NormalEncoder::SfNearest => run(normals, out, sf::encode_nearest),
+        }
+    }
+
     /// Encodes any normal: validated and rescaled by [`prepare_normal`] first.
     #[inline]
     pub fn encode(self, n: [f32; 3]) -> Result<u32, Error> {
@@ -197,24 +263,30 @@ impl NormalEncoder {
 /// that any finite length works. Signed zeros are treated as zero.
 #[inline]
 pub fn prepare_normal(n: [f32; 3]) -> Result<[f32; 3], Error> {
+    prepare(n).ok_or(Error::InvalidNormal { normal: n })
+}
+
+/// [`prepare_normal`] returning an `Option` (cheaper in loops than the large `Result`).
+#[inline]
+pub(crate) fn prepare(n: [f32; 3]) -> Option<[f32; 3]> {
     let m = n[0].abs().max(n[1].abs()).max(n[2].abs());
     // `max` ignores NaN, so test each component.
     if !(n[0].is_finite() && n[1].is_finite() && n[2].is_finite()) || m == 0.0 {
-        return Err(Error::InvalidNormal { normal: n });
+        return None;
     }
     // `+ 0.0` turns -0.0 into +0.0.
     if (1e-18..=1e18).contains(&m) {
         // The encoders only form ratios and sums of components: no rescaling needed.
-        return Ok([n[0] + 0.0, n[1] + 0.0, n[2] + 0.0]);
+        return Some([n[0] + 0.0, n[1] + 0.0, n[2] + 0.0]);
     }
     let inv = 1.0 / m;
     if inv.is_finite() {
-        Ok([n[0] * inv + 0.0, n[1] * inv + 0.0, n[2] * inv + 0.0])
+        Some([n[0] * inv + 0.0, n[1] * inv + 0.0, n[2] * inv + 0.0])
     } else {
         // Subnormal largest component: scale in two steps.
         let s = 2f32.powi(64);
         let n = [n[0] * s, n[1] * s, n[2] * s];
         let inv = 1.0 / n[0].abs().max(n[1].abs()).max(n[2].abs());
-        Ok([n[0] * inv + 0.0, n[1] * inv + 0.0, n[2] * inv + 0.0])
+        Some([n[0] * inv + 0.0, n[1] * inv + 0.0, n[2] * inv + 0.0])
     }
 }

@@ -55,11 +55,11 @@ pub fn is_valid(code: u32) -> bool {
     code < VALID_CODES
 }
 
-/// Decodes a code (`None` for an unused code), by computation in `f32` ([`decode_computed`]:
-/// faster than a 1.5 MB table).
+/// Decodes a code (`None` for an unused code) by table lookup (the 1.5 MB table fits a
+/// per-core L2 cache; [`decode_computed`] needs no table).
 #[inline]
 pub fn decode(code: u32) -> Option<[f32; 3]> {
-    decode_computed(code)
+    decode_table(code)
 }
 
 /// Decodes by table lookup (the `f64` direction rounded to `f32`).
