@@ -115,7 +115,10 @@ pub struct Hit {
 
 /// Anything rays can be cast against: a periodic mesostructure with its flat-space parameterization.
 pub trait Mesostructure: Sync {
-    /// Nearest hit with `t ∈ [t_min, t_max]`, if any.
+    /// Nearest hit with `t ∈ [t_min, t_max]`, if any. Rays leaving the surface (shadow rays)
+    /// should start slightly off it or use a small positive `t_min` to skip the starting point.
+    /// Rays staying within the surface's height range are followed for at most
+    /// [`crate::MAX_TRAVEL`] tile widths.
     fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit>;
 
     /// Whether anything is hit with `t ∈ [t_min, t_max]` (shadow rays). The default calls
