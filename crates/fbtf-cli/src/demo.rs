@@ -246,7 +246,7 @@ pub fn run(args: Args) -> CliResult {
                 }
             }
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if k % 27 == 0 {
+            if k.is_multiple_of(27) {
                 eprintln!("  {k}/{v_n} views shaded");
             }
         });

@@ -4,7 +4,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use fbtf::{DirectionSet, Reader, Severity};
+use fbtf::{DirectionSet, Reader};
 use serde_json::json;
 
 use crate::CliResult;
@@ -228,11 +228,7 @@ fn to_text<S: fbtf::ReadAt>(path: &std::path::Path, r: &Reader<S>) -> String {
         );
     }
     for n in r.notices() {
-        let sev = match n.severity {
-            Severity::Info => "info",
-            Severity::Warning => "warning",
-            Severity::Error => "error",
-        };
+        let sev = n.severity.name();
         let _ = writeln!(s, "  {sev:<12} {} {}: {}", n.code, n.location, n.message);
     }
     s

@@ -189,7 +189,8 @@ pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
 
 /// Check the levels of layers that are sized by their own level 0 (geometry images,
 /// `vdim_grid`'s grid axes; spec §9.8, FB4011). `arrays` are all understood arrays.
-pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Result<()> {
+pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Vec<Error> {
+    let mut out = Vec::new();
     for a in arrays {
         if a.level == 0
             || !matches!(
@@ -200,11 +201,12 @@ pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Result<()> {
             continue;
         }
         let Some(base) = arrays.iter().find(|b| b.name == a.name && b.level == 0) else {
-            return Err(Error::format(
+            out.push(Error::format(
                 FormatKind::LevelSize,
                 Location::array(a.label()),
                 format!("level {} exists without level 0", a.level),
             ));
+            continue;
         };
         let want: Vec<u64> = match a.name.as_str() {
             VDIM_GRID => a.shape.clone(), // spatial axes were checked against `reference`
@@ -217,7 +219,7 @@ pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Result<()> {
         };
         let grid_ok = a.name != VDIM_GRID || a.shape[..2] == base.shape[..2];
         if a.shape != want || !grid_ok {
-            return Err(Error::format(
+            out.push(Error::format(
                 FormatKind::LevelSize,
                 Location::array(a.label()),
                 format!(
@@ -227,5 +229,5 @@ pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Result<()> {
             ));
         }
     }
-    Ok(())
+    out
 }

@@ -38,6 +38,7 @@
 #![warn(missing_docs)]
 
 mod array;
+mod check;
 mod codec;
 mod error;
 #[doc(hidden)]
@@ -46,6 +47,7 @@ pub mod format;
 pub mod layers;
 mod limits;
 mod meta;
+mod open;
 mod reader;
 mod source;
 #[doc(hidden)]
@@ -60,7 +62,8 @@ pub use meta::{
     Mesostructure, Metadata, PRESETS, Provenance, Resolution, SCHEMA_VERSION, SampleEncoding,
     Samples, check_directions, preset_directions,
 };
-pub use reader::{ArrayId, ArrayInfo, Notice, ReadOptions, Reader, Severity, SkippedArray, to_f32};
+pub use check::{Checker, Finding, Severity};
+pub use reader::{ArrayId, ArrayInfo, ReadOptions, Reader, SkippedArray, to_f32};
 pub use source::{Counting, FileSource, ReadAt};
 pub use writer::{AtomicFile, Writer, WriterOptions};
 

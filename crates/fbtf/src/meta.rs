@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use crate::check::Checker;
 use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
 
 /// The metadata schema version this crate implements (spec §10.3).
@@ -379,27 +380,42 @@ impl Metadata {
     /// Parse and check the `META` bytes (spec §6.1, §7). Returns the metadata and the unknown keys
     /// found (as JSON pointers) for FB3008 notices.
     pub fn parse(bytes: &[u8], offset: u64) -> Result<(Metadata, Vec<String>)> {
+        let mut chk = Checker::strict();
+        match Self::parse_checked(bytes, offset, &mut chk)? {
+            Some(m) => Ok(m),
+            None => Err(Error::usage("metadata could not be checked")),
+        }
+    }
+
+    /// [`Metadata::parse`] reporting to a checker; `None` when the document cannot be used.
+    pub fn parse_checked(
+        bytes: &[u8],
+        offset: u64,
+        chk: &mut Checker,
+    ) -> Result<Option<(Metadata, Vec<String>)>> {
         let loc = || Location::section("META").at(offset);
-        let text = std::str::from_utf8(bytes).map_err(|e| {
-            Error::format(
-                FormatKind::MetadataSyntax,
-                Location::section("META").at(offset + e.valid_up_to() as u64),
-                "metadata is not valid UTF-8",
-            )
-        })?;
-        let value: Value = serde_json::from_str(text).map_err(|e| {
-            Error::format(
-                FormatKind::MetadataSyntax,
-                loc(),
-                format!(
-                    "metadata is not JSON: {e} (line {}, column {})",
-                    e.line(),
-                    e.column()
-                ),
-            )
-        })?;
+        let text = match std::str::from_utf8(bytes) {
+            Ok(t) => t,
+            Err(e) => {
+                return chk.fatal(Error::format(
+                    FormatKind::MetadataSyntax,
+                    Location::section("META").at(offset + e.valid_up_to() as u64),
+                    "metadata is not valid UTF-8",
+                ));
+            }
+        };
+        let value: Value = match serde_json::from_str(text) {
+            Ok(v) => v,
+            Err(e) => {
+                return chk.fatal(Error::format(
+                    FormatKind::MetadataSyntax,
+                    loc(),
+                    format!("metadata is not JSON: {e}"),
+                ));
+            }
+        };
         let Value::Object(obj) = &value else {
-            return Err(Error::format(
+            return chk.fatal(Error::format(
                 FormatKind::MetadataSyntax,
                 loc(),
                 "metadata is JSON but not an object",
@@ -408,14 +424,14 @@ impl Metadata {
         match obj.get("fbtf_meta") {
             Some(Value::Number(n)) if n.as_u64() == Some(SCHEMA_VERSION) => {}
             Some(Value::Number(n)) => {
-                return Err(Error::unsupported(
+                return chk.fatal(Error::unsupported(
                     UnsupportedKind::MetadataSchema,
                     loc(),
                     format!("fbtf_meta is {n}, this reader implements schema 1"),
                 ));
             }
             other => {
-                return Err(Error::format(
+                return chk.fatal(Error::format(
                     FormatKind::MetadataField,
                     loc(),
                     format!(
@@ -425,42 +441,67 @@ impl Metadata {
                 ));
             }
         }
-        let mut meta: Metadata = serde_json::from_value(value.clone()).map_err(|e| {
-            Error::format(FormatKind::MetadataField, loc(), format!("metadata: {e}"))
-        })?;
+        let mut meta: Metadata = match serde_json::from_value(value) {
+            Ok(m) => m,
+            Err(e) => {
+                return chk.fatal(Error::format(
+                    FormatKind::MetadataField,
+                    loc(),
+                    format!("metadata: {e}"),
+                ));
+            }
+        };
         for (which, set) in [("views", &mut meta.views), ("lights", &mut meta.lights)] {
-            resolve_set(which, set, offset)?;
+            if let Err(e) = resolve_set(which, set, offset) {
+                chk.report(e)?;
+            }
         }
-        meta.check(offset)?;
+        if !meta.check_into(offset, chk)? {
+            return Ok(None);
+        }
         let unknown = meta.unknown_keys();
-        Ok((meta, unknown))
+        Ok(Some((meta, unknown)))
     }
 
     /// Check the rules of spec §7 that serde does not.
     pub fn check(&self, offset: u64) -> Result<()> {
+        self.check_into(offset, &mut Checker::strict()).map(|_| ())
+    }
+
+    /// [`Metadata::check`] reporting to a checker. `Ok(false)` if the metadata is not usable for
+    /// checking arrays (a resolution or a direction set is broken).
+    pub fn check_into(&self, offset: u64, chk: &mut Checker) -> Result<bool> {
         let loc = || Location::section("META").at(offset);
         let field = |m: String| Error::format(FormatKind::MetadataField, loc(), m);
+        let mut usable = true;
         for (what, r) in [("reference", self.reference), ("flat", self.flat)] {
             if r.width == 0 || r.height == 0 {
-                return Err(field(format!(
+                chk.report(field(format!(
                     "/{what} is {}x{}, expected sizes of at least 1",
                     r.width, r.height
-                )));
+                )))?;
+                usable = false;
             }
         }
         let c = self.samples.channels.len();
         if !(1..=16).contains(&c) {
-            return Err(field(format!(
+            chk.report(field(format!(
                 "/samples/channels has {c} entries, expected 1 to 16"
-            )));
+            )))?;
+            usable = false;
         }
         if self.material.name.is_empty() {
-            return Err(field("/material/name is empty".to_string()));
+            chk.report(field("/material/name is empty".to_string()))?;
         }
         for (which, set) in [("views", &self.views), ("lights", &self.lights)] {
-            check_directions(which, &set.directions, offset)?;
+            for e in direction_findings(which, &set.directions, offset) {
+                if e.kind() == crate::ErrorKind::Format(FormatKind::MetadataField) {
+                    usable = false;
+                }
+                chk.report(e)?;
+            }
         }
-        Ok(())
+        Ok(usable)
     }
 
     fn unknown_keys(&self) -> Vec<String> {
@@ -524,9 +565,18 @@ fn resolve_set(which: &str, set: &mut DirectionSet, offset: u64) -> Result<()> {
 
 /// Check a direction list (spec §7.3: FB3004 empty, FB3005 range, FB3006 duplicates).
 pub fn check_directions(which: &str, dirs: &[Direction], offset: u64) -> Result<()> {
+    match direction_findings(which, dirs, offset).into_iter().next() {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+/// Every problem of a direction list (at most one duplicate pair per direction).
+fn direction_findings(which: &str, dirs: &[Direction], offset: u64) -> Vec<Error> {
     let loc = || Location::section("META").at(offset);
+    let mut out = Vec::new();
     if dirs.is_empty() {
-        return Err(Error::format(
+        out.push(Error::format(
             FormatKind::MetadataField,
             loc(),
             format!("/{which}/directions is empty, expected at least one direction"),
@@ -535,7 +585,7 @@ pub fn check_directions(which: &str, dirs: &[Direction], offset: u64) -> Result<
     for (k, d) in dirs.iter().enumerate() {
         // `contains` is false for NaN, so this also refuses non-finite angles.
         if !((0.0..=90.0).contains(&d.theta) && (0.0..360.0).contains(&d.phi)) {
-            return Err(Error::format(
+            out.push(Error::format(
                 FormatKind::Direction,
                 loc(),
                 format!(
@@ -545,32 +595,34 @@ pub fn check_directions(which: &str, dirs: &[Direction], offset: u64) -> Result<
             ));
         }
     }
-    // Duplicates: sort unit vectors and compare neighbours within a window (O(n log n)).
+    if !out.is_empty() {
+        return out;
+    }
+    // Duplicates: sort unit vectors by x and compare neighbours within 1e-6 (O(n log n) typically).
     let mut v: Vec<([f64; 3], usize)> = dirs
         .iter()
         .enumerate()
         .map(|(k, d)| (d.to_vector(), k))
         .collect();
     v.sort_by(|a, b| a.0[0].total_cmp(&b.0[0]));
+    let mut reported = std::collections::HashSet::new();
     for a in 0..v.len() {
         for b in a + 1..v.len() {
             if v[b].0[0] - v[a].0[0] > 1e-6 {
                 break;
             }
             let d2: f64 = (0..3).map(|c| (v[a].0[c] - v[b].0[c]).powi(2)).sum();
-            if d2.sqrt() < 1e-6 {
-                let (i, j) = (v[a].1.min(v[b].1), v[a].1.max(v[b].1));
-                return Err(Error::format(
+            let (i, j) = (v[a].1.min(v[b].1), v[a].1.max(v[b].1));
+            if d2.sqrt() < 1e-6 && reported.insert(j) {
+                out.push(Error::format(
                     FormatKind::DuplicateDirection,
                     loc(),
-                    format!(
-                        "/{which}/directions/{i} and /{which}/directions/{j} are the same direction"
-                    ),
+                    format!("/{which}/directions/{i} and /{which}/directions/{j} are the same direction"),
                 ));
             }
         }
     }
-    Ok(())
+    out
 }
 
 #[cfg(test)]

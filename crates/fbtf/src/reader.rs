@@ -2,45 +2,20 @@
 //! without re-checking.
 
 use std::cell::RefCell;
-use std::collections::HashMap;
 use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::array::{ArraySpec, DType, Grid, Interpreted, interpret};
+use crate::array::{ArraySpec, DType, Grid};
+use crate::check::{Checker, Finding};
+use crate::open::{self, read, read_section, section_label};
 use crate::codec::{self, DecodeError};
-use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
+use crate::error::{Error, FormatKind, Location, Result};
+use crate::limits::Limits;
 use crate::format::*;
 use crate::layers;
-use crate::limits::Limits;
 use crate::meta::{ArrayDescriptor, Metadata};
 use crate::source::{FileSource, ReadAt};
-
-/// Severity of a [`Notice`] (spec Appendix A).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Severity {
-    /// Informational.
-    Info,
-    /// Worth a look; the file is still readable.
-    Warning,
-    /// A rule is broken.
-    Error,
-}
-
-/// Something the reader noticed but did not refuse: a newer minor version, skipped unknown
-/// sections, arrays or metadata keys.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Notice {
-    /// Code of spec Appendix A.
-    pub code: &'static str,
-    /// Severity.
-    pub severity: Severity,
-    /// Where.
-    pub location: Location,
-    /// What.
-    pub message: String,
-}
 
 /// Identifies an array of a [`Reader`] or a [`crate::Writer`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -110,7 +85,7 @@ pub struct Reader<S: ReadAt = FileSource> {
     tiles: Vec<Vec<TileEntry>>,
     skipped: Vec<SkippedArray>,
     unknown_sections: Vec<usize>,
-    notices: Vec<Notice>,
+    notices: Vec<Finding>,
 }
 
 impl<S: ReadAt> std::fmt::Debug for Reader<S> {
@@ -150,437 +125,46 @@ impl Reader<Vec<u8>> {
     }
 }
 
-fn section_label(k: usize, e: &SectionEntry) -> String {
-    format!("section {k} ({})", e.type_name())
-}
-
 impl<S: ReadAt> Reader<S> {
     /// Open any source, checking every structural rule of the spec (§3–§9) that needs no tile
-    /// decoding.
+    /// decoding. The first broken rule is the error.
     pub fn from_source(src: S, opts: ReadOptions) -> Result<Self> {
-        let lim = opts.limits;
-        let len = src.size();
-        let mut prefix = vec![0u8; len.min(HEADER_LEN) as usize];
-        read(&src, 0, &mut prefix, "reading the header")?;
-        let header = Header::parse(&prefix, len)?;
-        let mut notices = Vec::new();
-        if header.minor_version > MINOR_VERSION {
-            notices.push(Notice {
-                code: "FB1007",
-                severity: Severity::Warning,
-                location: Location::section("header").at(12),
-                message: format!(
-                    "file is version 1.{}, this reader implements 1.{MINOR_VERSION}: unknown optional parts are skipped",
-                    header.minor_version
-                ),
-            });
-        }
-
-        // Section index (spec §5).
-        let count = header.section_count as u64;
-        let idx_loc = || Location::section("section index").at(header.section_index_offset);
-        if count == 0 || count > MAX_SECTIONS {
-            return Err(Error::format(
-                FormatKind::SectionCount,
-                Location::section("header").at(16),
-                format!("section_count is {count}, expected 1 to {MAX_SECTIONS}"),
-            ));
-        }
-        Limits::check(count, lim.max_sections, "max_sections", || {
-            Location::section("header").at(16)
-        })?;
-        let idx_len = count * SECTION_ENTRY_LEN;
-        let idx_end = header.section_index_offset.checked_add(idx_len);
-        if header.section_index_offset % REGION_ALIGN != 0
-            || header.section_index_offset < HEADER_LEN
-            || idx_end.is_none_or(|e| e > len)
-        {
-            return Err(Error::format(
-                FormatKind::IndexOutOfBounds,
-                idx_loc(),
-                format!(
-                    "section index of {count} entries at offset {}, expected an 8-aligned range inside [64, {len})",
-                    header.section_index_offset
-                ),
-            ));
-        }
-        let mut idx = vec![0u8; idx_len as usize];
-        read(
-            &src,
-            header.section_index_offset,
-            &mut idx,
-            "reading the section index",
-        )?;
-        let c = checksum(&idx);
-        if c != header.section_index_checksum {
-            return Err(Error::format(
-                FormatKind::IndexChecksum,
-                idx_loc(),
-                format!(
-                    "section index hashes to 0x{c:016x}, header says 0x{:016x}",
-                    header.section_index_checksum
-                ),
-            ));
-        }
-        let sections: Vec<SectionEntry> = idx
-            .chunks_exact(SECTION_ENTRY_LEN as usize)
-            .map(SectionEntry::from_bytes)
-            .collect();
-
-        let mut unknown_sections = Vec::new();
-        let mut meta_at = None;
-        for (k, e) in sections.iter().enumerate() {
-            let eloc = || {
-                Location::section(section_label(k, e))
-                    .at(header.section_index_offset + k as u64 * SECTION_ENTRY_LEN)
-            };
-            if !e
-                .kind
-                .iter()
-                .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit())
-            {
-                return Err(Error::format(
-                    FormatKind::SectionType,
-                    eloc(),
-                    format!("type {:?}, expected four bytes of A-Z, 0-9", e.type_name()),
-                ));
-            }
-            if e.flags & !(FLAG_CRITICAL | FLAG_TILE_CHECKED) != 0 {
-                return Err(Error::format(
-                    FormatKind::SectionFlags,
-                    eloc(),
-                    format!("flags 0x{:08x}, only bits 0 and 1 are defined", e.flags),
-                ));
-            }
-            if e.length == 0 && e.offset != 0 {
-                return Err(Error::format(
-                    FormatKind::EmptySectionOffset,
-                    eloc(),
-                    format!("length 0 with offset {}, expected offset 0", e.offset),
-                ));
-            }
-            let end = e.offset.checked_add(e.length);
-            if end.is_none_or(|x| x > len) {
-                return Err(Error::format(
-                    FormatKind::SectionOutOfBounds,
-                    eloc(),
-                    format!(
-                        "range [{}, +{}) ends past the file's {len} bytes",
-                        e.offset, e.length
-                    ),
-                ));
-            }
-            let align = if &e.kind == b"DATA" {
-                TILE_ALIGN
-            } else {
-                REGION_ALIGN
-            };
-            if e.offset % align != 0 {
-                return Err(Error::format(
-                    FormatKind::Misaligned,
-                    eloc(),
-                    format!("offset {} is not a multiple of {align}", e.offset),
-                ));
-            }
-            let expected_flags = match &e.kind {
-                b"META" | b"TIDX" => Some(FLAG_CRITICAL),
-                b"DATA" => Some(FLAG_CRITICAL | FLAG_TILE_CHECKED),
-                _ => None,
-            };
-            match expected_flags {
-                Some(f) if f != e.flags => {
-                    return Err(Error::format(
-                        FormatKind::SectionFlags,
-                        eloc(),
-                        format!(
-                            "flags 0x{:x}, expected 0x{f:x} for {}",
-                            e.flags,
-                            e.type_name()
-                        ),
-                    ));
-                }
-                Some(_) => {}
-                None if e.flags & FLAG_CRITICAL != 0 => {
-                    return Err(Error::unsupported(
-                        UnsupportedKind::CriticalSection,
-                        eloc(),
-                        format!(
-                            "critical section type {:?} is not defined by this version",
-                            e.type_name()
-                        ),
-                    ));
-                }
-                None => {
-                    unknown_sections.push(k);
-                    notices.push(Notice {
-                        code: "FB2007",
-                        severity: Severity::Info,
-                        location: eloc(),
-                        message: format!("optional section {:?} skipped", e.type_name()),
-                    });
-                }
-            }
-            if e.flags & FLAG_TILE_CHECKED != 0 && e.checksum != 0 {
-                return Err(Error::format(
-                    FormatKind::SectionChecksum,
-                    eloc(),
-                    format!(
-                        "checksum 0x{:016x} on a tile-checked section, expected 0",
-                        e.checksum
-                    ),
-                ));
-            }
-            if &e.kind == b"META" {
-                if meta_at.is_some() {
-                    return Err(Error::format(
-                        FormatKind::MetaCount,
-                        eloc(),
-                        "a second META section, expected exactly one",
-                    ));
-                }
-                meta_at = Some(k);
-            }
-        }
-        check_regions(&src, &header, &sections)?;
-
-        // Metadata (spec §6.1, §7).
-        let Some(mk) = meta_at else {
-            return Err(Error::format(
-                FormatKind::MetaCount,
-                Location::section("section index"),
-                "no META section, expected exactly one",
-            ));
+        let mut chk = Checker::strict();
+        let Some(o) = open::open(&src, &opts.limits, &mut chk)? else {
+            return Err(Error::usage("file could not be opened"));
         };
-        let me = sections[mk];
-        let mloc = || Location::section("META").at(me.offset);
-        if me.length > MAX_METADATA_BYTES {
-            return Err(Error::format(
-                FormatKind::MetadataTooLong,
-                mloc(),
-                format!(
-                    "metadata is {} bytes, the format allows {MAX_METADATA_BYTES}",
-                    me.length
-                ),
-            ));
-        }
-        Limits::check(
-            me.length,
-            lim.max_metadata_bytes,
-            "max_metadata_bytes",
-            mloc,
-        )?;
-        let meta_bytes = read_section(&src, mk, &me)?;
-        let (meta, unknown_keys) = Metadata::parse(&meta_bytes, me.offset)?;
-        for k in unknown_keys {
-            notices.push(Notice {
-                code: "FB3008",
-                severity: Severity::Info,
-                location: mloc(),
-                message: format!("unknown metadata key {k} kept"),
-            });
-        }
-
-        // Arrays (spec §8, §9).
-        Limits::check(meta.arrays.len() as u64, lim.max_arrays, "max_arrays", mloc)?;
-        let mut arrays = Vec::new();
-        let mut tiles = Vec::new();
-        let mut skipped = Vec::new();
-        let mut used_tidx: HashMap<u64, String> = HashMap::new();
-        let mut names: HashMap<(String, u64), ()> = HashMap::new();
-        let mut total_tiles: u64 = 0;
-        for desc in &meta.arrays {
-            let label = format!("{}@{}", desc.name, desc.level);
-            let aloc = || Location::array(label.clone());
-            if names.insert((desc.name.clone(), desc.level), ()).is_some() {
-                return Err(Error::format(
-                    FormatKind::DuplicateArray,
-                    aloc(),
-                    "a second array with this name and level",
-                ));
-            }
-            // The tile index reference is checked for every array, understood or not.
-            let tk = desc.tile_index;
-            let tsec = usize::try_from(tk).ok().and_then(|k| sections.get(k));
-            let Some(tsec) = tsec.filter(|s| &s.kind == b"TIDX") else {
-                return Err(Error::format(
-                    FormatKind::TileIndexRef,
-                    aloc(),
-                    format!("tile_index {tk} is not a TIDX section of the {count} sections"),
-                ));
-            };
-            if let Some(other) = used_tidx.insert(tk, label.clone()) {
-                return Err(Error::format(
-                    FormatKind::TileIndexRef,
-                    aloc(),
-                    format!("tile_index {tk} is already the tile index of {other}"),
-                ));
-            }
-            let interp = interpret(desc)?;
-            let spec = match interp {
-                Interpreted::Known(spec) => spec,
-                Interpreted::Skipped(reason) => {
-                    let n = tsec.length / TILE_ENTRY_LEN;
-                    if tsec.length % TILE_ENTRY_LEN != 0 {
-                        return Err(Error::format(
-                            FormatKind::TileIndexLength,
-                            aloc(),
-                            format!(
-                                "TIDX of {} bytes is not a whole number of 32-byte entries",
-                                tsec.length
-                            ),
-                        ));
-                    }
-                    total_tiles = total_tiles.saturating_add(n);
-                    Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc)?;
-                    let bytes = read_section(&src, tk as usize, tsec)?;
-                    let entries = bytes
-                        .chunks_exact(TILE_ENTRY_LEN as usize)
-                        .map(TileEntry::from_bytes)
-                        .collect();
-                    notices.push(Notice {
-                        code: "FB4005",
-                        severity: Severity::Info,
-                        location: aloc(),
-                        message: format!("{reason}; skipped and kept"),
-                    });
-                    skipped.push(SkippedArray {
-                        descriptor: desc.clone(),
-                        reason,
-                        tiles: entries,
-                    });
-                    continue;
-                }
-            };
-            let grid = Grid::new(
-                &spec.shape,
-                &spec.chunk_shape,
-                spec.dtype,
-                lim.max_dimension,
-                &label,
-            )?;
-            layers::check_layer(&spec, &meta)?;
-            let full_tile = spec
-                .dtype
-                .raw_len(grid.chunk_elements())
-                .unwrap_or(u64::MAX);
-            Limits::check(full_tile, lim.max_tile_bytes, "max_tile_bytes", aloc)?;
-            total_tiles = total_tiles.saturating_add(grid.tile_count());
-            Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc)?;
-            let want = grid.tile_count().checked_mul(TILE_ENTRY_LEN);
-            if want != Some(tsec.length) {
-                return Err(Error::format(
-                    FormatKind::TileIndexLength,
-                    Location::array(label.clone()).at(tsec.offset),
-                    format!(
-                        "TIDX is {} bytes, expected {} tiles x 32 = {}",
-                        tsec.length,
-                        grid.tile_count(),
-                        grid.tile_count() as u128 * 32
-                    ),
-                ));
-            }
-            let bytes = read_section(&src, tk as usize, tsec)?;
-            let entries: Vec<TileEntry> = bytes
-                .chunks_exact(TILE_ENTRY_LEN as usize)
-                .map(TileEntry::from_bytes)
-                .collect();
-            let (mut stored_bytes, mut raw_bytes, mut empty) = (0u64, 0u64, 0u64);
-            for (lin, t) in entries.iter().enumerate() {
-                let coords = grid.coords(lin as u64);
-                let tloc = || {
-                    Location::array(label.clone())
-                        .tile(&coords)
-                        .at(tsec.offset + lin as u64 * TILE_ENTRY_LEN)
-                };
-                if t.is_empty() {
-                    if t.stored_length != 0 || t.raw_length != 0 || t.checksum != 0 {
-                        return Err(Error::format(
-                            FormatKind::EmptyTile,
-                            tloc(),
-                            "empty tile with non-zero lengths or checksum, expected all zero",
-                        ));
-                    }
-                    empty += 1;
-                    continue;
-                }
-                let raw = spec
-                    .dtype
-                    .raw_len(grid.tile_elements(&coords))
-                    .unwrap_or(u64::MAX);
-                if t.raw_length != raw {
-                    return Err(Error::format(
-                        FormatKind::RawLength,
-                        tloc(),
-                        format!("raw_length {}, the tile's extent needs {raw}", t.raw_length),
-                    ));
-                }
-                let compressed = spec
-                    .codecs
-                    .iter()
-                    .any(|c| matches!(c, crate::Codec::Zstd { .. }));
-                if t.stored_length == 0 || (!compressed && t.stored_length != raw) {
-                    return Err(Error::format(
-                        FormatKind::StoredLength,
-                        tloc(),
-                        format!(
-                            "stored_length {}, expected {}",
-                            t.stored_length,
-                            if compressed {
-                                "at least 1".to_string()
-                            } else {
-                                raw.to_string()
-                            }
-                        ),
-                    ));
-                }
-                stored_bytes = stored_bytes.saturating_add(t.stored_length);
-                raw_bytes = raw_bytes.saturating_add(raw);
-            }
-            arrays.push(ArrayInfo {
-                spec,
-                grid,
-                tile_index_section: tk,
-                stored_bytes,
-                raw_bytes,
-                empty_tiles: empty,
-            });
-            tiles.push(entries);
-        }
-        for (k, s) in sections.iter().enumerate() {
-            if &s.kind == b"TIDX" && !used_tidx.contains_key(&(k as u64)) {
-                return Err(Error::format(
-                    FormatKind::TileIndexRef,
-                    Location::section(section_label(k, s)),
-                    "TIDX section referenced by no array",
-                ));
-            }
-        }
-        if !arrays
-            .iter()
-            .any(|a| a.spec.name == layers::REFLECTANCE && a.spec.level == 0)
-        {
-            return Err(Error::format(
-                FormatKind::MissingReflectance,
-                Location::section("META").at(me.offset),
-                "no reflectance array at level 0",
-            ));
-        }
-        let specs: Vec<&ArraySpec> = arrays.iter().map(|a| &a.spec).collect();
-        layers::check_self_sized_levels(&specs)?;
-        check_tile_placement(&sections, &arrays, &tiles, &skipped)?;
-
         Ok(Reader {
             src,
             opts,
-            header,
-            sections,
-            meta,
-            arrays,
-            tiles,
-            skipped,
-            unknown_sections,
-            notices,
+            header: o.header,
+            sections: o.sections,
+            meta: o.meta,
+            arrays: o.arrays,
+            tiles: o.tiles,
+            skipped: o.skipped,
+            unknown_sections: o.unknown_sections,
+            notices: chk.findings,
         })
+    }
+
+    /// Open in collecting mode (the validator's structural pass): every finding is recorded in
+    /// `chk`; the reader is returned when the file is usable enough to go on checking its data.
+    pub fn open_collecting(src: S, opts: ReadOptions, chk: &mut Checker) -> Result<Option<Self>> {
+        let Some(o) = open::open(&src, &opts.limits, chk)? else {
+            return Ok(None);
+        };
+        Ok(Some(Reader {
+            src,
+            opts,
+            header: o.header,
+            sections: o.sections,
+            meta: o.meta,
+            arrays: o.arrays,
+            tiles: o.tiles,
+            skipped: o.skipped,
+            unknown_sections: o.unknown_sections,
+            notices: Vec::new(),
+        }))
     }
 
     /// The metadata.
@@ -604,7 +188,7 @@ impl<S: ReadAt> Reader<S> {
         &self.src
     }
     /// What was noticed on open (newer minor version, skipped parts).
-    pub fn notices(&self) -> &[Notice] {
+    pub fn notices(&self) -> &[Finding] {
         &self.notices
     }
     /// Arrays this reader skipped, kept for rewriting.
@@ -624,7 +208,8 @@ impl<S: ReadAt> Reader<S> {
         self.opts
             .limits
             .alloc(e.length, || Location::section(section_label(k, e)))?;
-        read_section(&self.src, k, e)
+        read_section(&self.src, k, e, &mut Checker::strict())?
+            .ok_or_else(|| Error::usage("section could not be read"))
     }
 
     /// All understood arrays, with their ids.
@@ -1073,173 +658,6 @@ fn scatter(
             idx[k] = lo[k];
         }
     }
-}
-
-fn read<S: ReadAt>(src: &S, offset: u64, buf: &mut [u8], what: &str) -> Result<()> {
-    src.read_exact_at(offset, buf)
-        .map_err(|e| Error::io(format!("{what} at byte {offset}"), e))
-}
-
-/// Read a section already proven inside the file, and verify its checksum (FB2008).
-fn read_section<S: ReadAt>(src: &S, k: usize, e: &SectionEntry) -> Result<Vec<u8>> {
-    let mut buf = vec![0u8; e.length as usize];
-    read(src, e.offset, &mut buf, "reading a section")?;
-    if e.flags & FLAG_TILE_CHECKED == 0 {
-        let c = checksum(&buf);
-        if c != e.checksum {
-            return Err(Error::format(
-                FormatKind::SectionChecksum,
-                Location::section(section_label(k, e)).at(e.offset),
-                format!(
-                    "section bytes hash to 0x{c:016x}, the index says 0x{:016x}",
-                    e.checksum
-                ),
-            ));
-        }
-    }
-    Ok(buf)
-}
-
-/// Regions must not overlap; gaps must be zero and shorter than 256 bytes (spec §3.2).
-fn check_regions<S: ReadAt>(src: &S, h: &Header, sections: &[SectionEntry]) -> Result<()> {
-    let mut regions: Vec<(u64, u64, String)> = vec![
-        (0, HEADER_LEN, "header".into()),
-        (
-            h.section_index_offset,
-            h.section_index_offset + h.section_count as u64 * SECTION_ENTRY_LEN,
-            "section index".into(),
-        ),
-    ];
-    for (k, e) in sections.iter().enumerate() {
-        if e.length > 0 {
-            regions.push((e.offset, e.offset + e.length, section_label(k, e)));
-        }
-    }
-    regions.sort();
-    let mut prev_end = 0u64;
-    let mut prev_name = String::from("start of file");
-    let len = src.size();
-    for (s, e, name) in regions
-        .iter()
-        .cloned()
-        .chain([(len, len, "end of file".to_string())])
-    {
-        if s < prev_end {
-            return Err(Error::format(
-                FormatKind::Overlap,
-                Location::section(name.clone()).at(s),
-                format!("starts at {s}, inside {prev_name} which ends at {prev_end}"),
-            ));
-        }
-        let gap = s - prev_end;
-        if gap >= MAX_GAP {
-            return Err(Error::format(
-                FormatKind::Gap,
-                Location::section(name.clone()).at(prev_end),
-                format!(
-                    "{gap} unused bytes between {prev_name} and {name}, expected fewer than {MAX_GAP}"
-                ),
-            ));
-        }
-        if gap > 0 {
-            let mut buf = vec![0u8; gap as usize];
-            read(src, prev_end, &mut buf, "reading padding")?;
-            if let Some(p) = buf.iter().position(|&b| b != 0) {
-                return Err(Error::format(
-                    FormatKind::Gap,
-                    Location::default().at(prev_end + p as u64),
-                    format!(
-                        "padding byte 0x{:02x} after {prev_name}, expected 0",
-                        buf[p]
-                    ),
-                ));
-            }
-        }
-        prev_end = e;
-        prev_name = name;
-    }
-    Ok(())
-}
-
-/// Tiles lie in DATA sections, are aligned and do not overlap (spec §8.5, FB5001–FB5003).
-fn check_tile_placement(
-    sections: &[SectionEntry],
-    arrays: &[ArrayInfo],
-    tiles: &[Vec<TileEntry>],
-    skipped: &[SkippedArray],
-) -> Result<()> {
-    let mut data: Vec<(u64, u64)> = sections
-        .iter()
-        .filter(|s| &s.kind == b"DATA" && s.length > 0)
-        .map(|s| (s.offset, s.offset + s.length))
-        .collect();
-    data.sort();
-    let mut ranges: Vec<(u64, u64, usize, u64)> = Vec::new();
-    let labels: Vec<String> = arrays
-        .iter()
-        .map(|a| a.spec.label())
-        .chain(
-            skipped
-                .iter()
-                .map(|s| format!("{}@{}", s.descriptor.name, s.descriptor.level)),
-        )
-        .collect();
-    let all = tiles.iter().chain(skipped.iter().map(|s| &s.tiles));
-    for (ai, entries) in all.enumerate() {
-        for (lin, t) in entries.iter().enumerate() {
-            if t.is_empty() {
-                continue;
-            }
-            let loc = || {
-                let mut l = Location::array(labels[ai].clone()).at(t.offset);
-                if let Some(a) = arrays.get(ai) {
-                    l = l.tile(&a.grid.coords(lin as u64));
-                }
-                l
-            };
-            if t.offset % TILE_ALIGN != 0 {
-                return Err(Error::format(
-                    FormatKind::TileMisaligned,
-                    loc(),
-                    format!("offset {} is not a multiple of {TILE_ALIGN}", t.offset),
-                ));
-            }
-            let end = t.offset.checked_add(t.stored_length);
-            let inside = end.is_some_and(|end| {
-                let k = data.partition_point(|d| d.0 <= t.offset);
-                k > 0 && end <= data[k - 1].1
-            });
-            if !inside {
-                return Err(Error::format(
-                    FormatKind::TileOutOfBounds,
-                    loc(),
-                    format!(
-                        "stored range [{}, +{}) is not inside a DATA section",
-                        t.offset, t.stored_length
-                    ),
-                ));
-            }
-            ranges.push((t.offset, t.offset + t.stored_length, ai, lin as u64));
-        }
-    }
-    ranges.sort_unstable();
-    for w in ranges.windows(2) {
-        if w[1].0 < w[0].1 {
-            let mut loc = Location::array(labels[w[1].2].clone()).at(w[1].0);
-            if let Some(a) = arrays.get(w[1].2) {
-                loc = loc.tile(&a.grid.coords(w[1].3));
-            }
-            return Err(Error::format(
-                FormatKind::TileOverlap,
-                loc,
-                format!(
-                    "starts inside a tile of {} that ends at {}",
-                    labels[w[0].2], w[0].1
-                ),
-            ));
-        }
-    }
-    Ok(())
 }
 
 /// Bytes of DATA sections outside every tile must be zero (spec §6.3, FB5010).

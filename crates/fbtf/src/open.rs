@@ -1,0 +1,714 @@
+//! Opening a file: every structural and metadata rule of spec §3–§9 that needs no tile decoding,
+//! in an order where each check relies only on what was already proven. Used strictly by the
+//! reader (first error stops) and collecting by the validator (every finding, going on wherever
+//! the rest can still be checked).
+
+use std::collections::HashMap;
+
+use crate::array::{ArraySpec, Grid, Interpreted, interpret};
+use crate::check::{Checker, Finding, Severity};
+use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
+use crate::format::*;
+use crate::layers;
+use crate::limits::Limits;
+use crate::meta::Metadata;
+use crate::reader::{ArrayInfo, SkippedArray};
+use crate::source::ReadAt;
+
+/// Everything proven on open.
+pub(crate) struct Opened {
+    pub header: Header,
+    pub sections: Vec<SectionEntry>,
+    pub meta: Metadata,
+    pub arrays: Vec<ArrayInfo>,
+    pub tiles: Vec<Vec<TileEntry>>,
+    pub skipped: Vec<SkippedArray>,
+    pub unknown_sections: Vec<usize>,
+}
+
+pub(crate) fn section_label(k: usize, e: &SectionEntry) -> String {
+    format!("section {k} ({})", e.type_name())
+}
+
+pub(crate) fn read<S: ReadAt>(src: &S, offset: u64, buf: &mut [u8], what: &str) -> Result<()> {
+    src.read_exact_at(offset, buf)
+        .map_err(|e| Error::io(format!("{what} at byte {offset}"), e))
+}
+
+fn le64(b: &[u8], at: usize) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[at..at + 8]);
+    u64::from_le_bytes(a)
+}
+
+/// The header (spec §4): identifier and major version first, then the fields.
+fn header<S: ReadAt>(src: &S, chk: &mut Checker) -> Result<Option<Header>> {
+    let len = src.size();
+    let mut prefix = vec![0u8; len.min(HEADER_LEN) as usize];
+    read(src, 0, &mut prefix, "reading the header")?;
+    let hdr = || Location::section("header");
+    let n = prefix.len().min(12);
+    for (k, (&got, &want)) in prefix[..n].iter().zip(IDENTIFIER.iter()).enumerate() {
+        if k != MAJOR_BYTE && got != want {
+            return chk.fatal(Error::format(
+                FormatKind::BadIdentifier,
+                hdr().at(k as u64),
+                format!("identifier byte {k} is 0x{got:02x}, expected 0x{want:02x} (not an .fbtf file)"),
+            ));
+        }
+    }
+    if n > MAJOR_BYTE && prefix[MAJOR_BYTE] != b'0' + MAJOR_VERSION {
+        let got = prefix[MAJOR_BYTE];
+        let shown = if got.is_ascii_graphic() {
+            format!("'{}'", got as char)
+        } else {
+            format!("0x{got:02x}")
+        };
+        return chk.fatal(Error::unsupported(
+            UnsupportedKind::MajorVersion,
+            hdr().at(MAJOR_BYTE as u64),
+            format!("major version {shown}, this reader implements major version 1"),
+        ));
+    }
+    if (prefix.len() as u64) < HEADER_LEN {
+        return chk.fatal(Error::format(
+            FormatKind::Truncated,
+            hdr(),
+            format!("file is {len} bytes, shorter than the 64-byte header"),
+        ));
+    }
+    let b = &prefix[..64];
+    let stored = le64(b, 56);
+    let computed = checksum(&b[..56]);
+    if stored != computed {
+        chk.report(Error::format(
+            FormatKind::HeaderChecksum,
+            hdr().at(56),
+            format!("header checksum is 0x{stored:016x}, bytes 0-55 hash to 0x{computed:016x}"),
+        ))?;
+    }
+    for (what, at, v) in [
+        ("header_flags", 14usize, u16::from_le_bytes([b[14], b[15]]) as u64),
+        ("reserved u32", 20, u32::from_le_bytes([b[20], b[21], b[22], b[23]]) as u64),
+        ("reserved u64", 48, le64(b, 48)),
+    ] {
+        if v != 0 {
+            chk.report(Error::format(
+                FormatKind::ReservedNonZero,
+                hdr().at(at as u64),
+                format!("{what} is {v}, expected 0"),
+            ))?;
+        }
+    }
+    let h = Header {
+        minor_version: u16::from_le_bytes([b[12], b[13]]),
+        section_count: u32::from_le_bytes([b[16], b[17], b[18], b[19]]),
+        section_index_offset: le64(b, 24),
+        file_length: le64(b, 32),
+        section_index_checksum: le64(b, 40),
+    };
+    if h.file_length != len {
+        chk.report(Error::format(
+            FormatKind::FileLength,
+            hdr().at(32),
+            format!(
+                "file_length says {} bytes, the file has {len} (truncated or appended)",
+                h.file_length
+            ),
+        ))?;
+    }
+    Ok(Some(h))
+}
+
+/// Open and check. `None` only in collecting mode, after a finding that stops checking.
+pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Result<Option<Opened>> {
+    let len = src.size();
+    let Some(header) = header(src, chk)? else {
+        return Ok(None);
+    };
+    if header.minor_version > MINOR_VERSION {
+        chk.note(Finding {
+            code: "FB1007",
+            severity: Severity::Warning,
+            location: Location::section("header").at(12),
+            message: format!(
+                "file is version 1.{}, this reader implements 1.{MINOR_VERSION}: unknown optional parts are skipped",
+                header.minor_version
+            ),
+        });
+    }
+
+    // Section index (spec §5).
+    let count = header.section_count as u64;
+    let idx_loc = || Location::section("section index").at(header.section_index_offset);
+    if count == 0 || count > MAX_SECTIONS {
+        return chk.fatal(Error::format(
+            FormatKind::SectionCount,
+            Location::section("header").at(16),
+            format!("section_count is {count}, expected 1 to {MAX_SECTIONS}"),
+        ));
+    }
+    if let Err(e) = Limits::check(count, lim.max_sections, "max_sections", || {
+        Location::section("header").at(16)
+    }) {
+        return chk.fatal(e);
+    }
+    let idx_len = count * SECTION_ENTRY_LEN;
+    let idx_end = header.section_index_offset.checked_add(idx_len);
+    if header.section_index_offset % REGION_ALIGN != 0
+        || header.section_index_offset < HEADER_LEN
+        || idx_end.is_none_or(|e| e > len)
+    {
+        return chk.fatal(Error::format(
+            FormatKind::IndexOutOfBounds,
+            idx_loc(),
+            format!(
+                "section index of {count} entries at offset {}, expected an 8-aligned range inside [64, {len})",
+                header.section_index_offset
+            ),
+        ));
+    }
+    let mut idx = vec![0u8; idx_len as usize];
+    read(src, header.section_index_offset, &mut idx, "reading the section index")?;
+    let c = checksum(&idx);
+    if c != header.section_index_checksum {
+        chk.report(Error::format(
+            FormatKind::IndexChecksum,
+            idx_loc(),
+            format!(
+                "section index hashes to 0x{c:016x}, header says 0x{:016x}",
+                header.section_index_checksum
+            ),
+        ))?;
+    }
+    let sections: Vec<SectionEntry> = idx
+        .chunks_exact(SECTION_ENTRY_LEN as usize)
+        .map(SectionEntry::from_bytes)
+        .collect();
+
+    // Each entry (spec §5.1–5.4). `usable[k]`: its range is inside the file.
+    let mut usable = vec![true; sections.len()];
+    let mut unknown_sections = Vec::new();
+    let mut metas = Vec::new();
+    for (k, e) in sections.iter().enumerate() {
+        let eloc = || {
+            Location::section(section_label(k, e))
+                .at(header.section_index_offset + k as u64 * SECTION_ENTRY_LEN)
+        };
+        if !e.kind.iter().all(|b| b.is_ascii_uppercase() || b.is_ascii_digit()) {
+            chk.report(Error::format(
+                FormatKind::SectionType,
+                eloc(),
+                format!("type {:?}, expected four bytes of A-Z, 0-9", e.type_name()),
+            ))?;
+        }
+        if e.flags & !(FLAG_CRITICAL | FLAG_TILE_CHECKED) != 0 {
+            chk.report(Error::format(
+                FormatKind::SectionFlags,
+                eloc(),
+                format!("flags 0x{:08x}, only bits 0 and 1 are defined", e.flags),
+            ))?;
+        }
+        if e.length == 0 && e.offset != 0 {
+            chk.report(Error::format(
+                FormatKind::EmptySectionOffset,
+                eloc(),
+                format!("length 0 with offset {}, expected offset 0", e.offset),
+            ))?;
+        }
+        if e.offset.checked_add(e.length).is_none_or(|x| x > len) {
+            usable[k] = false;
+            chk.report(Error::format(
+                FormatKind::SectionOutOfBounds,
+                eloc(),
+                format!("range [{}, +{}) ends past the file's {len} bytes", e.offset, e.length),
+            ))?;
+        }
+        let align = if &e.kind == b"DATA" { TILE_ALIGN } else { REGION_ALIGN };
+        if e.offset % align != 0 {
+            chk.report(Error::format(
+                FormatKind::Misaligned,
+                eloc(),
+                format!("offset {} is not a multiple of {align}", e.offset),
+            ))?;
+        }
+        let expected_flags = match &e.kind {
+            b"META" | b"TIDX" => Some(FLAG_CRITICAL),
+            b"DATA" => Some(FLAG_CRITICAL | FLAG_TILE_CHECKED),
+            _ => None,
+        };
+        match expected_flags {
+            Some(f) if f != e.flags => {
+                chk.report(Error::format(
+                    FormatKind::SectionFlags,
+                    eloc(),
+                    format!("flags 0x{:x}, expected 0x{f:x} for {}", e.flags, e.type_name()),
+                ))?;
+            }
+            Some(_) => {}
+            None if e.flags & FLAG_CRITICAL != 0 => {
+                chk.report(Error::unsupported(
+                    UnsupportedKind::CriticalSection,
+                    eloc(),
+                    format!("critical section type {:?} is not defined by this version", e.type_name()),
+                ))?;
+            }
+            None => {
+                unknown_sections.push(k);
+                chk.note(Finding {
+                    code: "FB2007",
+                    severity: Severity::Info,
+                    location: eloc(),
+                    message: format!("optional section {:?} skipped", e.type_name()),
+                });
+            }
+        }
+        if e.flags & FLAG_TILE_CHECKED != 0 && e.checksum != 0 {
+            chk.report(Error::format(
+                FormatKind::SectionChecksum,
+                eloc(),
+                format!("checksum 0x{:016x} on a tile-checked section, expected 0", e.checksum),
+            ))?;
+        }
+        if &e.kind == b"META" {
+            metas.push(k);
+        }
+    }
+    check_regions(src, &header, &sections, &usable, chk)?;
+
+    // Metadata (spec §6.1, §7).
+    if metas.len() != 1 {
+        return chk.fatal(Error::format(
+            FormatKind::MetaCount,
+            Location::section("section index"),
+            format!("{} META sections, expected exactly one", metas.len()),
+        ));
+    }
+    let mk = metas[0];
+    let me = sections[mk];
+    let mloc = || Location::section("META").at(me.offset);
+    if !usable[mk] {
+        return Ok(None);
+    }
+    if me.length > MAX_METADATA_BYTES {
+        return chk.fatal(Error::format(
+            FormatKind::MetadataTooLong,
+            mloc(),
+            format!("metadata is {} bytes, the format allows {MAX_METADATA_BYTES}", me.length),
+        ));
+    }
+    if let Err(e) = Limits::check(me.length, lim.max_metadata_bytes, "max_metadata_bytes", mloc) {
+        return chk.fatal(e);
+    }
+    let Some(meta_bytes) = read_section(src, mk, &me, chk)? else {
+        return Ok(None);
+    };
+    let (meta, unknown_keys) = match Metadata::parse_checked(&meta_bytes, me.offset, chk) {
+        Ok(Some(m)) => m,
+        Ok(None) => return Ok(None),
+        Err(e) => return chk.fatal(e),
+    };
+    for k in unknown_keys {
+        chk.note(Finding {
+            code: "FB3008",
+            severity: Severity::Info,
+            location: mloc(),
+            message: format!("unknown metadata key {k} kept"),
+        });
+    }
+
+    // Arrays (spec §8, §9).
+    if let Err(e) = Limits::check(meta.arrays.len() as u64, lim.max_arrays, "max_arrays", mloc) {
+        return chk.fatal(e);
+    }
+    let mut arrays = Vec::new();
+    let mut tiles = Vec::new();
+    let mut skipped = Vec::new();
+    let mut used_tidx: HashMap<u64, String> = HashMap::new();
+    let mut names: HashMap<(String, u64), ()> = HashMap::new();
+    let mut total_tiles: u64 = 0;
+    for desc in &meta.arrays {
+        let label = format!("{}@{}", desc.name, desc.level);
+        let aloc = || Location::array(label.clone());
+        if names.insert((desc.name.clone(), desc.level), ()).is_some() {
+            chk.report(Error::format(
+                FormatKind::DuplicateArray,
+                aloc(),
+                "a second array with this name and level",
+            ))?;
+            continue;
+        }
+        let tk = desc.tile_index;
+        let tsec_k = usize::try_from(tk).ok().filter(|&k| k < sections.len());
+        let Some(tk_usize) = tsec_k.filter(|&k| &sections[k].kind == b"TIDX") else {
+            chk.report(Error::format(
+                FormatKind::TileIndexRef,
+                aloc(),
+                format!("tile_index {tk} is not a TIDX section of the {count} sections"),
+            ))?;
+            continue;
+        };
+        let tsec = sections[tk_usize];
+        if let Some(other) = used_tidx.insert(tk, label.clone()) {
+            chk.report(Error::format(
+                FormatKind::TileIndexRef,
+                aloc(),
+                format!("tile_index {tk} is already the tile index of {other}"),
+            ))?;
+            continue;
+        }
+        if !usable[tk_usize] {
+            continue;
+        }
+        let spec = match interpret(desc) {
+            Err(e) => {
+                chk.report(e)?;
+                continue;
+            }
+            Ok(Interpreted::Known(spec)) => spec,
+            Ok(Interpreted::Skipped(reason)) => {
+                if tsec.length % TILE_ENTRY_LEN != 0 {
+                    chk.report(Error::format(
+                        FormatKind::TileIndexLength,
+                        aloc(),
+                        format!("TIDX of {} bytes is not a whole number of 32-byte entries", tsec.length),
+                    ))?;
+                    continue;
+                }
+                total_tiles = total_tiles.saturating_add(tsec.length / TILE_ENTRY_LEN);
+                if let Err(e) = Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc) {
+                    return chk.fatal(e);
+                }
+                let Some(bytes) = read_section(src, tk_usize, &tsec, chk)? else {
+                    continue;
+                };
+                let entries = bytes
+                    .chunks_exact(TILE_ENTRY_LEN as usize)
+                    .map(TileEntry::from_bytes)
+                    .collect();
+                chk.note(Finding {
+                    code: "FB4005",
+                    severity: Severity::Info,
+                    location: aloc(),
+                    message: format!("{reason}; skipped and kept"),
+                });
+                skipped.push(SkippedArray {
+                    descriptor: desc.clone(),
+                    reason,
+                    tiles: entries,
+                });
+                continue;
+            }
+        };
+        let grid = match Grid::new(&spec.shape, &spec.chunk_shape, spec.dtype, lim.max_dimension, &label)
+        {
+            Ok(g) => g,
+            Err(e) => {
+                chk.report(e)?;
+                continue;
+            }
+        };
+        if let Err(e) = layers::check_layer(&spec, &meta) {
+            chk.report(e)?;
+            continue;
+        }
+        let full_tile = spec.dtype.raw_len(grid.chunk_elements()).unwrap_or(u64::MAX);
+        if let Err(e) = Limits::check(full_tile, lim.max_tile_bytes, "max_tile_bytes", aloc) {
+            chk.report(e)?;
+            continue;
+        }
+        total_tiles = total_tiles.saturating_add(grid.tile_count());
+        if let Err(e) = Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc) {
+            return chk.fatal(e);
+        }
+        if grid.tile_count().checked_mul(TILE_ENTRY_LEN) != Some(tsec.length) {
+            chk.report(Error::format(
+                FormatKind::TileIndexLength,
+                Location::array(label.clone()).at(tsec.offset),
+                format!(
+                    "TIDX is {} bytes, expected {} tiles x 32 = {}",
+                    tsec.length,
+                    grid.tile_count(),
+                    grid.tile_count() as u128 * 32
+                ),
+            ))?;
+            continue;
+        }
+        let Some(bytes) = read_section(src, tk_usize, &tsec, chk)? else {
+            continue;
+        };
+        let mut entries: Vec<TileEntry> = bytes
+            .chunks_exact(TILE_ENTRY_LEN as usize)
+            .map(TileEntry::from_bytes)
+            .collect();
+        let (mut stored_bytes, mut raw_bytes, mut empty) = (0u64, 0u64, 0u64);
+        let compressed = spec.codecs.iter().any(|c| matches!(c, crate::Codec::Zstd { .. }));
+        for (lin, t) in entries.iter_mut().enumerate() {
+            let coords = grid.coords(lin as u64);
+            let tloc = || {
+                Location::array(label.clone())
+                    .tile(&coords)
+                    .at(tsec.offset + lin as u64 * TILE_ENTRY_LEN)
+            };
+            if t.is_empty() {
+                if t.stored_length != 0 || t.raw_length != 0 || t.checksum != 0 {
+                    chk.report(Error::format(
+                        FormatKind::EmptyTile,
+                        tloc(),
+                        "empty tile with non-zero lengths or checksum, expected all zero",
+                    ))?;
+                    *t = TileEntry::EMPTY;
+                }
+                empty += 1;
+                continue;
+            }
+            let raw = spec.dtype.raw_len(grid.tile_elements(&coords)).unwrap_or(u64::MAX);
+            let mut bad = false;
+            if t.raw_length != raw {
+                chk.report(Error::format(
+                    FormatKind::RawLength,
+                    tloc(),
+                    format!("raw_length {}, the tile's extent needs {raw}", t.raw_length),
+                ))?;
+                bad = true;
+            }
+            if t.stored_length == 0 || (!compressed && t.stored_length != raw) {
+                chk.report(Error::format(
+                    FormatKind::StoredLength,
+                    tloc(),
+                    format!(
+                        "stored_length {}, expected {}",
+                        t.stored_length,
+                        if compressed { "at least 1".to_string() } else { raw.to_string() }
+                    ),
+                ))?;
+                bad = true;
+            }
+            if bad {
+                // Collecting: the tile is unusable; it is left out of every later check.
+                *t = TileEntry::EMPTY;
+                continue;
+            }
+            stored_bytes = stored_bytes.saturating_add(t.stored_length);
+            raw_bytes = raw_bytes.saturating_add(raw);
+        }
+        arrays.push(ArrayInfo {
+            spec,
+            grid,
+            tile_index_section: tk,
+            stored_bytes,
+            raw_bytes,
+            empty_tiles: empty,
+        });
+        tiles.push(entries);
+    }
+    for (k, s) in sections.iter().enumerate() {
+        if &s.kind == b"TIDX" && !used_tidx.contains_key(&(k as u64)) {
+            chk.report(Error::format(
+                FormatKind::TileIndexRef,
+                Location::section(section_label(k, s)),
+                "TIDX section referenced by no array",
+            ))?;
+        }
+    }
+    if !meta
+        .arrays
+        .iter()
+        .any(|a| a.name == layers::REFLECTANCE && a.level == 0)
+    {
+        chk.report(Error::format(
+            FormatKind::MissingReflectance,
+            Location::section("META").at(me.offset),
+            "no reflectance array at level 0",
+        ))?;
+    }
+    let specs: Vec<&ArraySpec> = arrays.iter().map(|a| &a.spec).collect();
+    for e in layers::check_self_sized_levels(&specs) {
+        chk.report(e)?;
+    }
+    for (ai, lin) in check_tile_placement(&sections, &arrays, &tiles, &skipped, chk)? {
+        match tiles.get_mut(ai) {
+            Some(t) => t[lin] = TileEntry::EMPTY,
+            None => skipped[ai - tiles.len()].tiles[lin] = TileEntry::EMPTY,
+        }
+    }
+    Ok(Some(Opened {
+        header,
+        sections,
+        meta,
+        arrays,
+        tiles,
+        skipped,
+        unknown_sections,
+    }))
+}
+
+/// Read a section already proven inside the file, and verify its checksum (FB2008).
+pub(crate) fn read_section<S: ReadAt>(
+    src: &S,
+    k: usize,
+    e: &SectionEntry,
+    chk: &mut Checker,
+) -> Result<Option<Vec<u8>>> {
+    let mut buf = vec![0u8; e.length as usize];
+    read(src, e.offset, &mut buf, "reading a section")?;
+    if e.flags & FLAG_TILE_CHECKED == 0 {
+        let c = checksum(&buf);
+        if c != e.checksum {
+            chk.report(Error::format(
+                FormatKind::SectionChecksum,
+                Location::section(section_label(k, e)).at(e.offset),
+                format!("section bytes hash to 0x{c:016x}, the index says 0x{:016x}", e.checksum),
+            ))?;
+            // Its content cannot be trusted: nothing depending on it is checked further.
+            return Ok(None);
+        }
+    }
+    Ok(Some(buf))
+}
+
+/// Regions must not overlap; gaps must be zero and shorter than 256 bytes (spec §3.2).
+fn check_regions<S: ReadAt>(
+    src: &S,
+    h: &Header,
+    sections: &[SectionEntry],
+    usable: &[bool],
+    chk: &mut Checker,
+) -> Result<()> {
+    let mut regions: Vec<(u64, u64, String)> = vec![
+        (0, HEADER_LEN, "header".into()),
+        (
+            h.section_index_offset,
+            h.section_index_offset + h.section_count as u64 * SECTION_ENTRY_LEN,
+            "section index".into(),
+        ),
+    ];
+    for (k, e) in sections.iter().enumerate() {
+        if e.length > 0 && usable[k] {
+            regions.push((e.offset, e.offset + e.length, section_label(k, e)));
+        }
+    }
+    regions.sort();
+    let mut prev_end = 0u64;
+    let mut prev_name = String::from("start of file");
+    let len = src.size();
+    for (s, e, name) in regions.iter().cloned().chain([(len, len, "end of file".to_string())]) {
+        if s < prev_end {
+            chk.report(Error::format(
+                FormatKind::Overlap,
+                Location::section(name.clone()).at(s),
+                format!("starts at {s}, inside {prev_name} which ends at {prev_end}"),
+            ))?;
+            if e > prev_end {
+                prev_end = e;
+                prev_name = name;
+            }
+            continue;
+        }
+        let gap = s - prev_end;
+        if gap >= MAX_GAP {
+            chk.report(Error::format(
+                FormatKind::Gap,
+                Location::section(name.clone()).at(prev_end),
+                format!("{gap} unused bytes between {prev_name} and {name}, expected fewer than {MAX_GAP}"),
+            ))?;
+        } else if gap > 0 {
+            let mut buf = vec![0u8; gap as usize];
+            read(src, prev_end, &mut buf, "reading padding")?;
+            if let Some(p) = buf.iter().position(|&b| b != 0) {
+                chk.report(Error::format(
+                    FormatKind::Gap,
+                    Location::default().at(prev_end + p as u64),
+                    format!("padding byte 0x{:02x} after {prev_name}, expected 0", buf[p]),
+                ))?;
+            }
+        }
+        prev_end = e;
+        prev_name = name;
+    }
+    Ok(())
+}
+
+/// Tiles lie in DATA sections, are aligned and do not overlap (spec §8.5, FB5001–FB5003).
+/// Returns the tiles found unusable (array ordinal, skipped arrays after the understood ones).
+fn check_tile_placement(
+    sections: &[SectionEntry],
+    arrays: &[ArrayInfo],
+    tiles: &[Vec<TileEntry>],
+    skipped: &[SkippedArray],
+    chk: &mut Checker,
+) -> Result<Vec<(usize, usize)>> {
+    let mut bad = Vec::new();
+    let mut data: Vec<(u64, u64)> = sections
+        .iter()
+        .filter(|s| &s.kind == b"DATA" && s.length > 0)
+        .map(|s| (s.offset, s.offset.saturating_add(s.length)))
+        .collect();
+    data.sort();
+    let mut ranges: Vec<(u64, u64, usize, u64)> = Vec::new();
+    let labels: Vec<String> = arrays
+        .iter()
+        .map(|a| a.spec.label())
+        .chain(skipped.iter().map(|s| format!("{}@{}", s.descriptor.name, s.descriptor.level)))
+        .collect();
+    let all = tiles.iter().chain(skipped.iter().map(|s| &s.tiles));
+    let tile_loc = |ai: usize, lin: usize, offset: u64| {
+        let mut l = Location::array(labels[ai].clone()).at(offset);
+        if let Some(a) = arrays.get(ai) {
+            l = l.tile(&a.grid.coords(lin as u64));
+        }
+        l
+    };
+    for (ai, entries) in all.enumerate() {
+        for (lin, t) in entries.iter().enumerate() {
+            if t.is_empty() {
+                continue;
+            }
+            if t.offset % TILE_ALIGN != 0 {
+                chk.report(Error::format(
+                    FormatKind::TileMisaligned,
+                    tile_loc(ai, lin, t.offset),
+                    format!("offset {} is not a multiple of {TILE_ALIGN}", t.offset),
+                ))?;
+                bad.push((ai, lin));
+                continue;
+            }
+            let end = t.offset.checked_add(t.stored_length);
+            let inside = end.is_some_and(|end| {
+                let k = data.partition_point(|d| d.0 <= t.offset);
+                k > 0 && end <= data[k - 1].1
+            });
+            if !inside {
+                chk.report(Error::format(
+                    FormatKind::TileOutOfBounds,
+                    tile_loc(ai, lin, t.offset),
+                    format!(
+                        "stored range [{}, +{}) is not inside a DATA section",
+                        t.offset, t.stored_length
+                    ),
+                ))?;
+                bad.push((ai, lin));
+                continue;
+            }
+            ranges.push((t.offset, t.offset + t.stored_length, ai, lin as u64));
+        }
+    }
+    ranges.sort_unstable();
+    let mut furthest: Option<(u64, usize)> = None;
+    for r in &ranges {
+        if let Some((end, owner)) = furthest
+            && r.0 < end
+        {
+            chk.report(Error::format(
+                FormatKind::TileOverlap,
+                tile_loc(r.2, r.3 as usize, r.0),
+                format!("starts inside a tile of {} that ends at {end}", labels[owner]),
+            ))?;
+            bad.push((r.2, r.3 as usize));
+        }
+        if furthest.is_none_or(|(end, _)| r.1 > end) {
+            furthest = Some((r.1, r.2));
+        }
+    }
+    Ok(bad)
+}
