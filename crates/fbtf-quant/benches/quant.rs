@@ -106,18 +106,10 @@ fn bench(c: &mut Criterion) {
     let s = AppearanceScheme::default();
     let mut words = vec![0u32; N];
     g.bench_function("encode cube17-rgb555-rep", |b| {
-        b.iter(|| {
-            for ((o, &n), &c) in words.iter_mut().zip(black_box(&normals)).zip(&colours) {
-                *o = s.encode_rgb8(n, c).unwrap_or(0);
-            }
-        })
+        b.iter(|| s.encode_slice(black_box(&normals), &colours, &mut words))
     });
     g.bench_function("decode cube17-rgb555-rep", |b| {
-        b.iter(|| {
-            for ((o, oc), &w) in dst.iter_mut().zip(cdst.iter_mut()).zip(black_box(&words)) {
-                (*o, *oc) = s.decode(w).unwrap_or(([0.0; 3], [0; 3]));
-            }
-        })
+        b.iter(|| s.decode_slice(black_box(&words), &mut dst, &mut cdst))
     });
     g.finish();
 }

@@ -142,6 +142,62 @@ impl AppearanceScheme {
         }
     }
 
+    /// Decodes a slice of words into normals and 8-bit colours (all three slices as long);
+    /// stops at the first word with an unused normal code ([`Error::UnusedNormalCode`]).
+    pub fn decode_slice(
+        self,
+        words: &[u32],
+        normals: &mut [[f32; 3]],
+        colours: &mut [[u8; 3]],
+    ) -> Result<(), Error> {
+        assert!(
+            words.len() == normals.len() && words.len() == colours.len(),
+            "decode_slice: length mismatch"
+        );
+        const CHUNK: usize = 1024;
+        let mut codes = [0u32; CHUNK];
+        for ((w, n), c) in words
+            .chunks(CHUNK)
+            .zip(normals.chunks_mut(CHUNK))
+            .zip(colours.chunks_mut(CHUNK))
+        {
+            for ((code, col), &word) in codes.iter_mut().zip(c.iter_mut()).zip(w) {
+                let (nc, cc) = unpack(word);
+                *code = nc;
+                *col = self.colour.decode_rgb8(cc);
+            }
+            self.normal.decode_slice(&codes[..w.len()], n)?;
+        }
+        Ok(())
+    }
+
+    /// Encodes slices of normals and 8-bit colours into words with the scheme's default
+    /// (nearest) encoder; stops at the first invalid normal.
+    pub fn encode_slice(
+        self,
+        normals: &[[f32; 3]],
+        colours: &[[u8; 3]],
+        words: &mut [u32],
+    ) -> Result<(), Error> {
+        assert!(
+            words.len() == normals.len() && words.len() == colours.len(),
+            "encode_slice: length mismatch"
+        );
+        let encoder = self.normal.default_encoder();
+        const CHUNK: usize = 1024;
+        for ((n, c), w) in normals
+            .chunks(CHUNK)
+            .zip(colours.chunks(CHUNK))
+            .zip(words.chunks_mut(CHUNK))
+        {
+            encoder.encode_slice(n, w)?;
+            for (word, &col) in w.iter_mut().zip(c) {
+                *word = pack(*word, self.colour.encode_rgb8(col));
+            }
+        }
+        Ok(())
+    }
+
     /// Decodes a word to a unit normal and an 8-bit colour; a word whose normal code is unused
     /// is [`Error::UnusedNormalCode`].
     #[inline]

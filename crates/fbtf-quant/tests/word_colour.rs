@@ -180,3 +180,36 @@ proptest! {
         prop_assert_eq!(pack(n, c), word);
     }
 }
+
+#[test]
+fn word_slices_match_the_per_item_ones() {
+    let mut r = fbtf_quant::rng::SplitMix64::new(9);
+    let normals: Vec<[f32; 3]> = (0..3000)
+        .map(|_| r.unit_vector().map(|x| x as f32))
+        .collect();
+    let colours: Vec<[u8; 3]> = (0..3000)
+        .map(|_| {
+            let v = r.next_u64();
+            [v as u8, (v >> 8) as u8, (v >> 16) as u8]
+        })
+        .collect();
+    for s in AppearanceScheme::all() {
+        let mut words = vec![0u32; 3000];
+        s.encode_slice(&normals, &colours, &mut words)
+            .expect("valid");
+        let mut n = vec![[0f32; 3]; 3000];
+        let mut c = vec![[0u8; 3]; 3000];
+        s.decode_slice(&words, &mut n, &mut c).expect("valid");
+        for k in 0..3000 {
+            assert_eq!(
+                words[k],
+                s.encode_rgb8(normals[k], colours[k]).expect("valid")
+            );
+            assert_eq!((n[k], c[k]), s.decode(words[k]).expect("valid"));
+        }
+    }
+    let s = AppearanceScheme::default();
+    let mut n = vec![[0f32; 3]; 2];
+    let mut c = vec![[0u8; 3]; 2];
+    assert!(s.decode_slice(&[0, u32::MAX], &mut n, &mut c).is_err());
+}
