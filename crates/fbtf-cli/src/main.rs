@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod demo;
 mod info;
+mod validate;
 
 /// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
 #[derive(Parser)]
@@ -26,6 +27,8 @@ enum Command {
     Info(info::Args),
     /// Write a small procedural Flat-BTF (no input needed) and show its info.
     Demo(demo::Args),
+    /// Check files against every rule of the spec; coded findings as text or JSON.
+    Validate(validate::Args),
 }
 
 fn main() -> ExitCode {
@@ -33,6 +36,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(a) => info::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Validate(a) => validate::run(a),
     };
     match result {
         Ok(code) => code,

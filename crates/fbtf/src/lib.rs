@@ -55,6 +55,7 @@ pub mod test_vector;
 mod writer;
 
 pub use array::{ArraySpec, Codec, DType, Grid, MAX_RANK};
+pub use check::{Checker, Finding, Severity};
 pub use error::{Error, ErrorKind, FormatKind, Location, Result, UnsupportedKind};
 pub use limits::Limits;
 pub use meta::{
@@ -62,7 +63,6 @@ pub use meta::{
     Mesostructure, Metadata, PRESETS, Provenance, Resolution, SCHEMA_VERSION, SampleEncoding,
     Samples, check_directions, preset_directions,
 };
-pub use check::{Checker, Finding, Severity};
 pub use reader::{ArrayId, ArrayInfo, ReadOptions, Reader, SkippedArray, to_f32};
 pub use source::{Counting, FileSource, ReadAt};
 pub use writer::{AtomicFile, Writer, WriterOptions};

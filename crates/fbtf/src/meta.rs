@@ -617,7 +617,9 @@ fn direction_findings(which: &str, dirs: &[Direction], offset: u64) -> Vec<Error
                 out.push(Error::format(
                     FormatKind::DuplicateDirection,
                     loc(),
-                    format!("/{which}/directions/{i} and /{which}/directions/{j} are the same direction"),
+                    format!(
+                        "/{which}/directions/{i} and /{which}/directions/{j} are the same direction"
+                    ),
                 ));
             }
         }

@@ -53,7 +53,9 @@ fn header<S: ReadAt>(src: &S, chk: &mut Checker) -> Result<Option<Header>> {
             return chk.fatal(Error::format(
                 FormatKind::BadIdentifier,
                 hdr().at(k as u64),
-                format!("identifier byte {k} is 0x{got:02x}, expected 0x{want:02x} (not an .fbtf file)"),
+                format!(
+                    "identifier byte {k} is 0x{got:02x}, expected 0x{want:02x} (not an .fbtf file)"
+                ),
             ));
         }
     }
@@ -88,8 +90,16 @@ fn header<S: ReadAt>(src: &S, chk: &mut Checker) -> Result<Option<Header>> {
         ))?;
     }
     for (what, at, v) in [
-        ("header_flags", 14usize, u16::from_le_bytes([b[14], b[15]]) as u64),
-        ("reserved u32", 20, u32::from_le_bytes([b[20], b[21], b[22], b[23]]) as u64),
+        (
+            "header_flags",
+            14usize,
+            u16::from_le_bytes([b[14], b[15]]) as u64,
+        ),
+        (
+            "reserved u32",
+            20,
+            u32::from_le_bytes([b[20], b[21], b[22], b[23]]) as u64,
+        ),
         ("reserved u64", 48, le64(b, 48)),
     ] {
         if v != 0 {
@@ -169,7 +179,12 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         ));
     }
     let mut idx = vec![0u8; idx_len as usize];
-    read(src, header.section_index_offset, &mut idx, "reading the section index")?;
+    read(
+        src,
+        header.section_index_offset,
+        &mut idx,
+        "reading the section index",
+    )?;
     let c = checksum(&idx);
     if c != header.section_index_checksum {
         chk.report(Error::format(
@@ -195,7 +210,11 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
             Location::section(section_label(k, e))
                 .at(header.section_index_offset + k as u64 * SECTION_ENTRY_LEN)
         };
-        if !e.kind.iter().all(|b| b.is_ascii_uppercase() || b.is_ascii_digit()) {
+        if !e
+            .kind
+            .iter()
+            .all(|b| b.is_ascii_uppercase() || b.is_ascii_digit())
+        {
             chk.report(Error::format(
                 FormatKind::SectionType,
                 eloc(),
@@ -221,10 +240,17 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
             chk.report(Error::format(
                 FormatKind::SectionOutOfBounds,
                 eloc(),
-                format!("range [{}, +{}) ends past the file's {len} bytes", e.offset, e.length),
+                format!(
+                    "range [{}, +{}) ends past the file's {len} bytes",
+                    e.offset, e.length
+                ),
             ))?;
         }
-        let align = if &e.kind == b"DATA" { TILE_ALIGN } else { REGION_ALIGN };
+        let align = if &e.kind == b"DATA" {
+            TILE_ALIGN
+        } else {
+            REGION_ALIGN
+        };
         if e.offset % align != 0 {
             chk.report(Error::format(
                 FormatKind::Misaligned,
@@ -242,7 +268,11 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                 chk.report(Error::format(
                     FormatKind::SectionFlags,
                     eloc(),
-                    format!("flags 0x{:x}, expected 0x{f:x} for {}", e.flags, e.type_name()),
+                    format!(
+                        "flags 0x{:x}, expected 0x{f:x} for {}",
+                        e.flags,
+                        e.type_name()
+                    ),
                 ))?;
             }
             Some(_) => {}
@@ -250,7 +280,10 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                 chk.report(Error::unsupported(
                     UnsupportedKind::CriticalSection,
                     eloc(),
-                    format!("critical section type {:?} is not defined by this version", e.type_name()),
+                    format!(
+                        "critical section type {:?} is not defined by this version",
+                        e.type_name()
+                    ),
                 ))?;
             }
             None => {
@@ -267,7 +300,10 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
             chk.report(Error::format(
                 FormatKind::SectionChecksum,
                 eloc(),
-                format!("checksum 0x{:016x} on a tile-checked section, expected 0", e.checksum),
+                format!(
+                    "checksum 0x{:016x} on a tile-checked section, expected 0",
+                    e.checksum
+                ),
             ))?;
         }
         if &e.kind == b"META" {
@@ -294,10 +330,18 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         return chk.fatal(Error::format(
             FormatKind::MetadataTooLong,
             mloc(),
-            format!("metadata is {} bytes, the format allows {MAX_METADATA_BYTES}", me.length),
+            format!(
+                "metadata is {} bytes, the format allows {MAX_METADATA_BYTES}",
+                me.length
+            ),
         ));
     }
-    if let Err(e) = Limits::check(me.length, lim.max_metadata_bytes, "max_metadata_bytes", mloc) {
+    if let Err(e) = Limits::check(
+        me.length,
+        lim.max_metadata_bytes,
+        "max_metadata_bytes",
+        mloc,
+    ) {
         return chk.fatal(e);
     }
     let Some(meta_bytes) = read_section(src, mk, &me, chk)? else {
@@ -371,7 +415,10 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                     chk.report(Error::format(
                         FormatKind::TileIndexLength,
                         aloc(),
-                        format!("TIDX of {} bytes is not a whole number of 32-byte entries", tsec.length),
+                        format!(
+                            "TIDX of {} bytes is not a whole number of 32-byte entries",
+                            tsec.length
+                        ),
                     ))?;
                     continue;
                 }
@@ -400,8 +447,13 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                 continue;
             }
         };
-        let grid = match Grid::new(&spec.shape, &spec.chunk_shape, spec.dtype, lim.max_dimension, &label)
-        {
+        let grid = match Grid::new(
+            &spec.shape,
+            &spec.chunk_shape,
+            spec.dtype,
+            lim.max_dimension,
+            &label,
+        ) {
             Ok(g) => g,
             Err(e) => {
                 chk.report(e)?;
@@ -412,7 +464,10 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
             chk.report(e)?;
             continue;
         }
-        let full_tile = spec.dtype.raw_len(grid.chunk_elements()).unwrap_or(u64::MAX);
+        let full_tile = spec
+            .dtype
+            .raw_len(grid.chunk_elements())
+            .unwrap_or(u64::MAX);
         if let Err(e) = Limits::check(full_tile, lim.max_tile_bytes, "max_tile_bytes", aloc) {
             chk.report(e)?;
             continue;
@@ -442,7 +497,10 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
             .map(TileEntry::from_bytes)
             .collect();
         let (mut stored_bytes, mut raw_bytes, mut empty) = (0u64, 0u64, 0u64);
-        let compressed = spec.codecs.iter().any(|c| matches!(c, crate::Codec::Zstd { .. }));
+        let compressed = spec
+            .codecs
+            .iter()
+            .any(|c| matches!(c, crate::Codec::Zstd { .. }));
         for (lin, t) in entries.iter_mut().enumerate() {
             let coords = grid.coords(lin as u64);
             let tloc = || {
@@ -462,7 +520,10 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                 empty += 1;
                 continue;
             }
-            let raw = spec.dtype.raw_len(grid.tile_elements(&coords)).unwrap_or(u64::MAX);
+            let raw = spec
+                .dtype
+                .raw_len(grid.tile_elements(&coords))
+                .unwrap_or(u64::MAX);
             let mut bad = false;
             if t.raw_length != raw {
                 chk.report(Error::format(
@@ -479,7 +540,11 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                     format!(
                         "stored_length {}, expected {}",
                         t.stored_length,
-                        if compressed { "at least 1".to_string() } else { raw.to_string() }
+                        if compressed {
+                            "at least 1".to_string()
+                        } else {
+                            raw.to_string()
+                        }
                     ),
                 ))?;
                 bad = true;
@@ -558,7 +623,10 @@ pub(crate) fn read_section<S: ReadAt>(
             chk.report(Error::format(
                 FormatKind::SectionChecksum,
                 Location::section(section_label(k, e)).at(e.offset),
-                format!("section bytes hash to 0x{c:016x}, the index says 0x{:016x}", e.checksum),
+                format!(
+                    "section bytes hash to 0x{c:016x}, the index says 0x{:016x}",
+                    e.checksum
+                ),
             ))?;
             // Its content cannot be trusted: nothing depending on it is checked further.
             return Ok(None);
@@ -592,7 +660,11 @@ fn check_regions<S: ReadAt>(
     let mut prev_end = 0u64;
     let mut prev_name = String::from("start of file");
     let len = src.size();
-    for (s, e, name) in regions.iter().cloned().chain([(len, len, "end of file".to_string())]) {
+    for (s, e, name) in regions
+        .iter()
+        .cloned()
+        .chain([(len, len, "end of file".to_string())])
+    {
         if s < prev_end {
             chk.report(Error::format(
                 FormatKind::Overlap,
@@ -619,7 +691,10 @@ fn check_regions<S: ReadAt>(
                 chk.report(Error::format(
                     FormatKind::Gap,
                     Location::default().at(prev_end + p as u64),
-                    format!("padding byte 0x{:02x} after {prev_name}, expected 0", buf[p]),
+                    format!(
+                        "padding byte 0x{:02x} after {prev_name}, expected 0",
+                        buf[p]
+                    ),
                 ))?;
             }
         }
@@ -649,7 +724,11 @@ fn check_tile_placement(
     let labels: Vec<String> = arrays
         .iter()
         .map(|a| a.spec.label())
-        .chain(skipped.iter().map(|s| format!("{}@{}", s.descriptor.name, s.descriptor.level)))
+        .chain(
+            skipped
+                .iter()
+                .map(|s| format!("{}@{}", s.descriptor.name, s.descriptor.level)),
+        )
         .collect();
     let all = tiles.iter().chain(skipped.iter().map(|s| &s.tiles));
     let tile_loc = |ai: usize, lin: usize, offset: u64| {
@@ -702,7 +781,10 @@ fn check_tile_placement(
             chk.report(Error::format(
                 FormatKind::TileOverlap,
                 tile_loc(r.2, r.3 as usize, r.0),
-                format!("starts inside a tile of {} that ends at {end}", labels[owner]),
+                format!(
+                    "starts inside a tile of {} that ends at {end}",
+                    labels[owner]
+                ),
             ))?;
             bad.push((r.2, r.3 as usize));
         }

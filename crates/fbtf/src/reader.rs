@@ -8,13 +8,13 @@ use rayon::prelude::*;
 
 use crate::array::{ArraySpec, DType, Grid};
 use crate::check::{Checker, Finding};
-use crate::open::{self, read, read_section, section_label};
 use crate::codec::{self, DecodeError};
 use crate::error::{Error, FormatKind, Location, Result};
-use crate::limits::Limits;
 use crate::format::*;
 use crate::layers;
+use crate::limits::Limits;
 use crate::meta::{ArrayDescriptor, Metadata};
+use crate::open::{self, read, read_section, section_label};
 use crate::source::{FileSource, ReadAt};
 
 /// Identifies an array of a [`Reader`] or a [`crate::Writer`].
@@ -563,13 +563,56 @@ impl<S: ReadAt> Reader<S> {
         Ok(to_f32(a.spec.dtype, &bytes))
     }
 
+    /// Decode every tile of an array (in parallel) and return each tile's error (FB5007–FB5011),
+    /// for the validator. I/O errors are returned as `Err`.
+    pub fn tile_errors(&self, id: ArrayId) -> Result<Vec<Error>> {
+        let a = &self.arrays[id.0];
+        let errs: Vec<Error> = (0..a.grid.tile_count())
+            .into_par_iter()
+            .filter_map(|lin| {
+                let coords = a.grid.coords(lin);
+                self.with_tile_elements(id, lin, &coords, |_| ()).err()
+            })
+            .collect();
+        if let Some(pos) = errs.iter().position(|e| matches!(e, Error::Io { .. })) {
+            return Err(errs
+                .into_iter()
+                .nth(pos)
+                .unwrap_or_else(|| Error::usage("I/O")));
+        }
+        Ok(errs)
+    }
+
+    /// Non-zero padding bytes between tiles of DATA sections (FB5010), at most one error per gap.
+    pub fn padding_errors(&self) -> Result<Vec<Error>> {
+        let mut chk = Checker::collecting(usize::MAX);
+        check_data_padding(
+            &self.src,
+            &self.sections,
+            &self.tiles,
+            &self.skipped,
+            &mut chk,
+        )?;
+        Ok(chk
+            .findings
+            .into_iter()
+            .map(|f| Error::format(FormatKind::DataPadding, f.location, f.message))
+            .collect())
+    }
+
     /// Decode every tile of every understood array and check the padding of every DATA section:
     /// the rules of `validate --deep` (FB5007–FB5011). Returns the first error.
     pub fn verify_data(&self) -> Result<()> {
         for (id, _) in self.arrays() {
             self.for_each_tile(id, |_, _| {})?;
         }
-        check_data_padding(&self.src, &self.sections, &self.tiles, &self.skipped)
+        check_data_padding(
+            &self.src,
+            &self.sections,
+            &self.tiles,
+            &self.skipped,
+            &mut Checker::strict(),
+        )
     }
 }
 
@@ -666,6 +709,7 @@ fn check_data_padding<S: ReadAt>(
     sections: &[SectionEntry],
     tiles: &[Vec<TileEntry>],
     skipped: &[SkippedArray],
+    chk: &mut Checker,
 ) -> Result<()> {
     let mut ranges: Vec<(u64, u64)> = tiles
         .iter()
@@ -695,11 +739,12 @@ fn check_data_padding<S: ReadAt>(
                 let n = ((b - a) as usize).min(buf.len());
                 read(src, a, &mut buf[..n], "reading DATA padding")?;
                 if let Some(p) = buf[..n].iter().position(|&x| x != 0) {
-                    return Err(Error::format(
+                    chk.report(Error::format(
                         FormatKind::DataPadding,
                         Location::section("DATA").at(a + p as u64),
                         format!("byte 0x{:02x} between tiles, expected 0", buf[p]),
-                    ));
+                    ))?;
+                    break;
                 }
                 a += n as u64;
             }
