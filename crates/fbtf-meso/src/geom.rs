@@ -111,6 +111,11 @@ pub struct Hit {
     pub face: u32,
     /// Flat-space coordinates `(u, v)` of the hit, in `[0, 1)²`.
     pub uv: DVec2,
+    /// The same flat coordinates unwrapped: the flat coordinates of the hit on the tile copy that
+    /// was hit plus that copy's lattice translation, so they vary continuously along the unwrapped
+    /// surface (`uv` is this reduced modulo 1). For a flat map close to `(x, y)` they stay close
+    /// to the hit's `(x, y)`.
+    pub uv_unwrapped: DVec2,
 }
 
 /// Anything rays can be cast against: a periodic mesostructure with its flat-space parameterization.
@@ -122,7 +127,8 @@ pub trait Mesostructure: Sync {
     fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit>;
 
     /// Whether anything is hit with `t ∈ [t_min, t_max]` (shadow rays). The default calls
-    /// [`Mesostructure::intersect`].
+    /// [`Mesostructure::intersect`]; the tracers of this crate override it with an any-hit query
+    /// that stops at the first triangle found.
     fn occluded(&self, ray: &Ray, t_min: f64, t_max: f64) -> bool {
         self.intersect(ray, t_min, t_max).is_some()
     }

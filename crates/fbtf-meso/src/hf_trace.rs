@@ -157,7 +157,17 @@ impl HeightfieldTracer {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn make_hit(&self, ray: &Ray, t: f64, ci: usize, cj: usize, k: u32, s: f64, r: f64) -> Hit {
+    fn make_hit(
+        &self,
+        ray: &Ray,
+        t: f64,
+        ci: usize,
+        cj: usize,
+        period: DVec2,
+        k: u32,
+        s: f64,
+        r: f64,
+    ) -> Hit {
         let (w, h) = (self.hf.width(), self.hf.height());
         let (s, r) = (s.clamp(0.0, 1.0), r.clamp(0.0, 1.0));
         let position = ray.at(t);
@@ -168,8 +178,8 @@ impl HeightfieldTracer {
             (h11 - h01, h01 - h00)
         };
         let normal = DVec3::new(-gx * w as f64, -gy * h as f64, 1.0).normalize();
-        let uv = match &self.flat {
-            FlatMap::Identity => wrap01_2(position.truncate()),
+        let uv_unwrapped = match &self.flat {
+            FlatMap::Identity => position.truncate(),
             FlatMap::PerVertex(uvs) => {
                 let v = |i: usize, j: usize| uvs[j * (w + 1) + i];
                 let (a, c) = (v(ci, cj), v(ci + 1, cj + 1));
@@ -178,7 +188,7 @@ impl HeightfieldTracer {
                 } else {
                     a * (1.0 - r) + c * s + v(ci, cj + 1) * (r - s).max(0.0)
                 };
-                wrap01_2(p)
+                p + period
             }
         };
         Hit {
@@ -186,13 +196,21 @@ impl HeightfieldTracer {
             position,
             normal,
             face: (2 * (cj * w + ci)) as u32 + k,
-            uv,
+            uv: wrap01_2(uv_unwrapped),
+            uv_unwrapped,
         }
     }
 }
 
-impl Mesostructure for HeightfieldTracer {
-    fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit> {
+impl HeightfieldTracer {
+    /// The first cell hit along the ray: `(t, local cell, period offset, triangle, s, r)`.
+    #[allow(clippy::type_complexity)]
+    fn walk(
+        &self,
+        ray: &Ray,
+        t_min: f64,
+        t_max: f64,
+    ) -> Option<(f64, usize, usize, DVec2, u32, f64, f64)> {
         let top = self.levels.len() - 1;
         let (zlo, zhi) = self.levels[top].range[0];
         let (mut t, t_end) = clip_slab(ray, zlo, zhi, t_min, t_max)?;
@@ -247,7 +265,8 @@ impl Mesostructure for HeightfieldTracer {
                 let corners = self.cells[ly * nw + lx];
                 if let Some((th, k, s, r)) = Self::cell_hit(corners, cx, cy, o, d, t, t_lo, t_exit)
                 {
-                    return Some(self.make_hit(ray, th, lx, ly, k, s, r));
+                    let period = DVec2::new(basex / w, basey / h);
+                    return Some((th, lx, ly, period, k, s, r));
                 }
             }
             if t_exit >= t_end {
@@ -258,6 +277,19 @@ impl Mesostructure for HeightfieldTracer {
                 level += 1;
             }
         }
+    }
+}
+
+impl Mesostructure for HeightfieldTracer {
+    fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit> {
+        let (t, ci, cj, period, k, s, r) = self.walk(ray, t_min, t_max)?;
+        Some(self.make_hit(ray, t, ci, cj, period, k, s, r))
+    }
+
+    /// The walk visits cells in ray order and stops at the first cell with a hit; this skips
+    /// building the [`Hit`].
+    fn occluded(&self, ray: &Ray, t_min: f64, t_max: f64) -> bool {
+        self.walk(ray, t_min, t_max).is_some()
     }
 
     fn z_range(&self) -> (f64, f64) {

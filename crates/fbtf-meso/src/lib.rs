@@ -48,8 +48,10 @@
 //! - **VDIM.** For view `v` and reference texel `(i, j)`: the flat coordinates of the surface point
 //!   visible from a viewer at infinity in direction `v` along the line through the reference-plane
 //!   point `(x, y, 0)`, i.e. the hit nearest to the viewer, averaged over several sub-texel
-//!   positions with periodic unwrapping. Stored as the reference `R(i, j)` = VDIM of the zenith view
-//!   plus offsets `Δ_v(i, j) = VDIM_v(i, j) − R(i, j)`, each axis reduced to `(−½, ½]`, in
+//!   positions on unwrapped coordinates (the hit's flat coordinates plus the whole periods between
+//!   the reference point's tile and the tile copy hit). Stored as the reference `R(i, j)` = VDIM of
+//!   the zenith view wrapped to `[0,1)²` plus offsets `Δ_v(i, j) = VDIM_v(i, j) − VDIM_0(i, j)` on
+//!   unwrapped coordinates: displacements, not reduced modulo 1, each axis within `[−4, 4]`, in
 //!   unit-square units (thesis eq. 8.1). Array layouts: `R` is `[H, W, 2]` (u, v) and offsets are
 //!   `[V, H, W, 2]`.
 //! - **VDIM grid** (thesis eq. 8.2): views `θ_a = a·θ_max/(Gθ−1)`, `a = 0..Gθ`, and
@@ -62,9 +64,8 @@
 //!   (modulo 1).
 //!
 //! # Notes
-//! - Offsets are reduced to `(−½, ½]`: with heights up to 0.10 and views up to θ = 80°, the
-//!   parallax `h·tanθ` reaches 0.57 and wraps; `R + Δ` is still right modulo 1, but `d` then jumps
-//!   between neighbouring grid views.
+//! - Offsets are unwrapped: with heights up to 0.10 and views up to θ = 80°, the parallax
+//!   `h·tanθ` reaches 0.57, beyond ½, and `d` stays continuous between neighbouring grid views.
 //! - Mean value coordinates are close to conformal rather than area preserving. For relief that
 //!   varies along one axis they spread area exactly uniformly (arc length); for relief varying in
 //!   both axes (bumps, random sines) their spread of flat-to-surface area ratios can exceed that of

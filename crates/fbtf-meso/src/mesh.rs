@@ -209,7 +209,8 @@ impl MeshTracer {
         &self.uvs
     }
 
-    /// Nearest hit `(t, face, b1, b2)` in one translated copy with `t ∈ [t0, t1]`.
+    /// Nearest hit `(t, face, b1, b2)` in one translated copy with `t ∈ [t0, t1]`; with `any`, the
+    /// first hit found instead.
     fn traverse(
         &self,
         o: DVec3,
@@ -217,6 +218,7 @@ impl MeshTracer {
         inv: DVec3,
         t0: f64,
         mut t1: f64,
+        any: bool,
     ) -> Option<(f64, u32, f64, f64)> {
         let mut best = None;
         let mut stack = [0u32; 64];
@@ -231,6 +233,9 @@ impl MeshTracer {
                     if let Some((t, b1, b2)) = intersect_tri(tri, o, d, t0, t1) {
                         t1 = t;
                         best = Some((t, f, b1, b2));
+                        if any {
+                            return best;
+                        }
                     }
                 }
             } else {
@@ -264,15 +269,86 @@ impl MeshTracer {
         best
     }
 
-    fn make_hit(&self, ray: &Ray, t: f64, f: u32, b1: f64, b2: f64) -> Hit {
+    fn make_hit(&self, ray: &Ray, t: f64, f: u32, b1: f64, b2: f64, copy: DVec2) -> Hit {
         let tri = self.mesh.triangles[f as usize];
         let [ua, ub, uc] = tri.map(|v| self.uvs[v as usize]);
+        let uv_unwrapped = ua * (1.0 - b1 - b2) + ub * b1 + uc * b2 + copy;
         Hit {
             t,
             position: ray.at(t),
             normal: self.normals[f as usize],
             face: f,
-            uv: wrap01_2(ua * (1.0 - b1 - b2) + ub * b1 + uc * b2),
+            uv: wrap01_2(uv_unwrapped),
+            uv_unwrapped,
+        }
+    }
+
+    /// Walks the lattice cells along the ray; the nearest hit with the translation of the copy hit,
+    /// or with `any` the first hit found in the first cell holding one.
+    #[allow(clippy::type_complexity)]
+    fn walk(
+        &self,
+        ray: &Ray,
+        t_min: f64,
+        t_max: f64,
+        any: bool,
+    ) -> Option<((f64, u32, f64, f64), DVec2)> {
+        const EPS: f64 = 1e-9;
+        let (mut t, t_end) = clip_slab(ray, self.lo.z, self.hi.z, t_min, t_max)?;
+        let (o, d) = (ray.origin, ray.dir);
+        let inv = d.recip();
+        // lattice cells [lo + m, lo + m + 1] (x and y): copy k of the tile, spanning
+        // [lo + k, hi + k], overlaps cell m for k ∈ (m − ext, m]; overlaps thinner than 1e-9 are
+        // seams shared with the neighbouring copy and skipped
+        let (lx, ly) = (self.lo.x, self.lo.y);
+        let ext = self.hi - self.lo;
+        let q = DVec3::new(o.x - lx, o.y - ly, o.z);
+        loop {
+            let p = q + d * t;
+            let cx = floor_biased(p.x, d.x);
+            let cy = floor_biased(p.y, d.y);
+            let tx = if d.x > 0.0 {
+                (cx + 1.0 - q.x) / d.x
+            } else if d.x < 0.0 {
+                (cx - q.x) / d.x
+            } else {
+                f64::INFINITY
+            };
+            let ty = if d.y > 0.0 {
+                (cy + 1.0 - q.y) / d.y
+            } else if d.y < 0.0 {
+                (cy - q.y) / d.y
+            } else {
+                f64::INFINITY
+            };
+            let mut t_exit = tx.min(ty).min(t_end);
+            if t_exit <= t {
+                t_exit = t.next_up();
+            }
+            let mut best: Option<((f64, u32, f64, f64), DVec2)> = None;
+            let (ta, mut tb) = ((t - EPS).max(t_min), (t_exit + EPS).min(t_max));
+            let kx0 = (cx - ext.x + 1e-9).floor() as i64 + 1;
+            let ky0 = (cy - ext.y + 1e-9).floor() as i64 + 1;
+            for ky in ky0..=cy as i64 {
+                for kx in kx0..=cx as i64 {
+                    let shift = DVec2::new(kx as f64, ky as f64);
+                    let oo = o - shift.extend(0.0);
+                    if let Some(h) = self.traverse(oo, d, inv, ta, tb, any) {
+                        tb = h.0;
+                        best = Some((h, shift));
+                        if any {
+                            return best;
+                        }
+                    }
+                }
+            }
+            if best.is_some() {
+                return best;
+            }
+            if t_exit >= t_end {
+                return None;
+            }
+            t = t_exit;
         }
     }
 }
@@ -421,59 +497,13 @@ pub const MAX_TRAVEL: f64 = 4096.0;
 
 impl Mesostructure for MeshTracer {
     fn intersect(&self, ray: &Ray, t_min: f64, t_max: f64) -> Option<Hit> {
-        const EPS: f64 = 1e-9;
-        let (mut t, t_end) = clip_slab(ray, self.lo.z, self.hi.z, t_min, t_max)?;
-        let (o, d) = (ray.origin, ray.dir);
-        let inv = d.recip();
-        // lattice cells [lo + m, lo + m + 1] (x and y): copy k of the tile, spanning
-        // [lo + k, hi + k], overlaps cell m for k ∈ (m − ext, m]; overlaps thinner than 1e-9 are
-        // seams shared with the neighbouring copy and skipped
-        let (lx, ly) = (self.lo.x, self.lo.y);
-        let ext = self.hi - self.lo;
-        let q = DVec3::new(o.x - lx, o.y - ly, o.z);
-        loop {
-            let p = q + d * t;
-            let cx = floor_biased(p.x, d.x);
-            let cy = floor_biased(p.y, d.y);
-            let tx = if d.x > 0.0 {
-                (cx + 1.0 - q.x) / d.x
-            } else if d.x < 0.0 {
-                (cx - q.x) / d.x
-            } else {
-                f64::INFINITY
-            };
-            let ty = if d.y > 0.0 {
-                (cy + 1.0 - q.y) / d.y
-            } else if d.y < 0.0 {
-                (cy - q.y) / d.y
-            } else {
-                f64::INFINITY
-            };
-            let mut t_exit = tx.min(ty).min(t_end);
-            if t_exit <= t {
-                t_exit = t.next_up();
-            }
-            let mut best: Option<(f64, u32, f64, f64)> = None;
-            let (ta, mut tb) = ((t - EPS).max(t_min), (t_exit + EPS).min(t_max));
-            let kx0 = (cx - ext.x + 1e-9).floor() as i64 + 1;
-            let ky0 = (cy - ext.y + 1e-9).floor() as i64 + 1;
-            for ky in ky0..=cy as i64 {
-                for kx in kx0..=cx as i64 {
-                    let oo = o - DVec3::new(kx as f64, ky as f64, 0.0);
-                    if let Some(h) = self.traverse(oo, d, inv, ta, tb) {
-                        tb = h.0;
-                        best = Some(h);
-                    }
-                }
-            }
-            if let Some((th, f, b1, b2)) = best {
-                return Some(self.make_hit(ray, th, f, b1, b2));
-            }
-            if t_exit >= t_end {
-                return None;
-            }
-            t = t_exit;
-        }
+        let ((t, f, b1, b2), copy) = self.walk(ray, t_min, t_max, false)?;
+        Some(self.make_hit(ray, t, f, b1, b2, copy))
+    }
+
+    /// Any-hit: stops at the first triangle found (in the first lattice cell holding one).
+    fn occluded(&self, ray: &Ray, t_min: f64, t_max: f64) -> bool {
+        self.walk(ray, t_min, t_max, true).is_some()
     }
 
     fn z_range(&self) -> (f64, f64) {

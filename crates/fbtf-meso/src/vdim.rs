@@ -3,7 +3,7 @@
 use glam::DVec2;
 use rayon::prelude::*;
 
-use crate::geom::{Direction, Mesostructure, Ray, SplitMix64, wrap_half_2, wrap01_2};
+use crate::geom::{Direction, Mesostructure, Ray, SplitMix64, wrap01_2};
 
 /// Where the rays of one reference texel start, as sub-texel positions in `[0,1)²`.
 ///
@@ -90,14 +90,16 @@ impl VdimOptions {
     }
 }
 
-/// The flat coordinates seen through every reference texel from one view (`VDIM_v`, not split
-/// into `R + Δ`), row `j = 0` first, and the number of rays that hit nothing.
+/// The unwrapped flat coordinates seen through every reference texel from one view (`VDIM_v`,
+/// not split into `R + Δ` and not reduced modulo 1), row `j = 0` first, and the number of rays
+/// that hit nothing.
 ///
 /// For each texel, rays along the lines through the sub-texel points of the reference plane
-/// (`z = opts.reference_z`) are
-/// cast from above the mesostructure towards the plane (see [`Ray::from_viewer`]); the flat
-/// coordinates of the first hits are averaged with periodic unwrapping. Rays that miss are left out
-/// of the average; a texel whose rays all miss gets its own centre. `view` must have `θ < 90°`.
+/// (`z = opts.reference_z`, points in the tile `[0,1)²`) are cast from above the mesostructure
+/// towards the plane (see [`Ray::from_viewer`]); the unwrapped flat coordinates of the first hits
+/// ([`crate::Hit::uv_unwrapped`]: the hit's flat coordinates plus the whole periods between the
+/// reference tile and the copy hit) are averaged. Rays that miss are left out of the average; a
+/// texel whose rays all miss gets its own centre. `view` must have `θ < 90°`.
 pub fn vdim_map(
     surface: &impl Mesostructure,
     view: Direction,
@@ -123,14 +125,15 @@ pub fn vdim_map(
                     let mut ray = Ray::from_viewer(x, y, v, z_start - z_ref);
                     ray.origin.z += z_ref;
                     match surface.intersect(&ray, 0.0, f64::INFINITY) {
-                        Some(hit) => uvs.push(hit.uv),
+                        Some(hit) => uvs.push(hit.uv_unwrapped),
                         None => misses += 1,
                     }
                 }
-                row.push(crate::geom::periodic_mean(&uvs).unwrap_or(DVec2::new(
-                    (i as f64 + 0.5) / w as f64,
-                    (j as f64 + 0.5) / h as f64,
-                )));
+                row.push(if uvs.is_empty() {
+                    DVec2::new((i as f64 + 0.5) / w as f64, (j as f64 + 0.5) / h as f64)
+                } else {
+                    uvs.iter().sum::<DVec2>() / uvs.len() as f64
+                });
             }
             (row, misses)
         })
@@ -150,7 +153,8 @@ pub struct Vdim {
     pub views: Vec<Direction>,
     /// `R(i, j)`: flat coordinates seen from the zenith, `[H, W]` of `(u, v)` in `[0,1)²`.
     pub reference: Vec<[f32; 2]>,
-    /// `Δ_v(i, j) = VDIM_v(i, j) − R(i, j)`, each axis in `(−½, ½]`, `[V, H, W]`.
+    /// `Δ_v(i, j) = VDIM_v(i, j) − R(i, j)` on unwrapped coordinates (a displacement, not reduced
+    /// modulo 1; each axis clamped to `[−4, 4]`), `[V, H, W]`.
     pub offsets: Vec<[f32; 2]>,
     /// Rays that hit nothing (0 for a heightfield or a tile mesh covering the plane).
     pub misses: u64,
@@ -177,9 +181,12 @@ fn to_f32(p: DVec2) -> [f32; 2] {
     [p.x as f32, p.y as f32]
 }
 
-/// Builds `R` (zenith view) and `Δ_v` for every view of `views` (θ < 90°), in parallel.
+/// Builds `R` (zenith view, wrapped to `[0,1)²`) and the unwrapped offsets `Δ_v` (the displacement
+/// from the zenith's unwrapped flat coordinates to view `v`'s, per texel) for every view of
+/// `views` (θ < 90°), in parallel.
 pub fn build_vdim(surface: &impl Mesostructure, views: &[Direction], opts: &VdimOptions) -> Vdim {
-    let (reference, mut misses) = vdim_map(surface, Direction::ZENITH, opts);
+    let (zenith, mut misses) = vdim_map(surface, Direction::ZENITH, opts);
+    let reference: Vec<DVec2> = zenith.iter().map(|p| wrap01_2(*p)).collect();
     let mut offsets = Vec::with_capacity(views.len() * reference.len());
     for &view in views {
         if view.theta_deg == 0.0 {
@@ -190,8 +197,8 @@ pub fn build_vdim(surface: &impl Mesostructure, views: &[Direction], opts: &Vdim
         misses += m;
         offsets.extend(
             map.iter()
-                .zip(&reference)
-                .map(|(p, r)| to_f32(wrap_half_2(*p - *r))),
+                .zip(&zenith)
+                .map(|(p, r)| to_f32((*p - *r).clamp(DVec2::splat(-4.0), DVec2::splat(4.0)))),
         );
     }
     Vdim {

@@ -361,3 +361,53 @@ mod prop {
         }
     }
 }
+
+#[test]
+fn any_hit_occlusion_agrees_with_nearest_hit() {
+    let hf = Heightfield::random_sines(32, 32, 6, 3, 0.1, 5);
+    let ht = HeightfieldTracer::new(hf.clone());
+    let folded = TileMesh::sheared_heightfield(24, 24, 1.5, |x, y| {
+        0.03 + 0.06 * (std::f64::consts::TAU * x).sin().max(0.0) * (1.0 + 0.3 * y.sin())
+    });
+    let mt = MeshTracer::new(folded, None);
+    let mut rng = SplitMix64(11);
+    let (mut blocked, mut total) = (0, 0);
+    for _ in 0..2000 {
+        let v = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_vec();
+        let l = Direction::new(rng.range(0.0, 89.0), rng.range(0.0, 360.0)).to_vec();
+        let prim = Ray::from_viewer(rng.next_f64(), rng.next_f64(), v, 0.2);
+        let tracers: [&dyn Fn(&Ray) -> (bool, bool); 2] = [
+            &|r| {
+                (
+                    ht.occluded(r, 1e-7, f64::INFINITY),
+                    ht.intersect(r, 1e-7, f64::INFINITY).is_some(),
+                )
+            },
+            &|r| {
+                (
+                    mt.occluded(r, 1e-7, f64::INFINITY),
+                    mt.intersect(r, 1e-7, f64::INFINITY).is_some(),
+                )
+            },
+        ];
+        for (k, tr) in tracers.iter().enumerate() {
+            let hit = if k == 0 {
+                ht.intersect(&prim, 0.0, f64::INFINITY)
+            } else {
+                mt.intersect(&prim, 0.0, f64::INFINITY)
+            };
+            let Some(h) = hit else { continue };
+            let n = if h.normal.dot(l) >= 0.0 {
+                h.normal
+            } else {
+                -h.normal
+            };
+            let shadow = Ray::new(h.position + n * 1e-6, l);
+            let (any, nearest) = tr(&shadow);
+            assert_eq!(any, nearest, "tracer {k}, light {l}");
+            total += 1;
+            blocked += usize::from(any);
+        }
+    }
+    assert!(blocked > 50 && blocked < total - 50, "{blocked} of {total}");
+}

@@ -1,8 +1,8 @@
 //! VDIM construction and the grid interpolation rule.
 
 use fbtf_meso::{
-    Direction, Heightfield, HeightfieldTracer, SubTexel, VdimGrid, VdimGridSpec, VdimOptions,
-    build_vdim, build_vdim_grid, vdim_map, wrap_half,
+    Direction, FlatMap, Heightfield, HeightfieldTracer, MeshTracer, SubTexel, VdimGrid,
+    VdimGridSpec, VdimOptions, build_vdim, build_vdim_grid, vdim_map,
 };
 use glam::DVec2;
 
@@ -33,7 +33,7 @@ fn flat_heightfield_offsets_are_exact() {
                 for (v, dir) in views.iter().enumerate() {
                     let t = dir.theta_deg.to_radians().tan() * h;
                     let (s, c) = dir.phi_deg.to_radians().sin_cos();
-                    let want = DVec2::new(wrap_half(t * c), wrap_half(t * s));
+                    let want = DVec2::new(t * c, t * s);
                     let got = vdim.offset(v, i, j);
                     assert!(
                         (f64::from(got[0]) - want.x).abs() < 1e-6
@@ -262,4 +262,38 @@ fn grid_matches_ray_casting_at_nodes_and_approximates_between() {
     let o = grid.offset(2, 9, spec.theta(5) as f32, spec.phi(7) as f32);
     let w = node.offset(0, 2, 9);
     assert!((o[0] - w[0]).abs() < 1e-6 && (o[1] - w[1]).abs() < 1e-6);
+}
+
+#[test]
+fn offsets_are_unwrapped_displacements_beyond_half_a_tile() {
+    // h·tanθ = 0.1·tan 80° ≈ 0.567 > ½: a reduced offset would wrap to ≈ −0.433.
+    let h = 0.1;
+    let hf = Heightfield::flat(8, 8, h);
+    let mvc = hf.mvc_uvs(&fbtf_meso::MvcOptions::default()).unwrap();
+    let views = [Direction::new(80.0, 30.0), Direction::new(80.0, 200.0)];
+    let opts = VdimOptions::new(6, 6);
+    let per_vertex = HeightfieldTracer::with_flat_map(hf.clone(), FlatMap::PerVertex(mvc.uvs));
+    let mesh = MeshTracer::new(hf.to_mesh(), None);
+    for vdim in [
+        build_vdim(&HeightfieldTracer::new(hf.clone()), &views, &opts),
+        build_vdim(&per_vertex, &views, &opts),
+        build_vdim(&mesh, &views, &opts),
+    ] {
+        for (v, dir) in views.iter().enumerate() {
+            let t = dir.theta_deg.to_radians().tan() * h;
+            let (s, c) = dir.phi_deg.to_radians().sin_cos();
+            for j in 0..6 {
+                for i in 0..6 {
+                    let got = vdim.offset(v, i, j);
+                    assert!(
+                        (f64::from(got[0]) - t * c).abs() < 1e-5
+                            && (f64::from(got[1]) - t * s).abs() < 1e-5,
+                        "view {dir:?} texel ({i},{j}): {got:?}"
+                    );
+                    let r = vdim.reference[j * 6 + i];
+                    assert!((0.0..1.0).contains(&r[0]) && (0.0..1.0).contains(&r[1]));
+                }
+            }
+        }
+    }
 }
