@@ -71,10 +71,10 @@ fn bench(c: &mut Criterion) {
         .iter()
         .map(|&n| NormalEncoder::OctNearest.encode(n).unwrap_or(0))
         .collect();
-    g.bench_function("oct17 by table", |b| {
+    g.bench_function("oct17 computed (no table)", |b| {
         b.iter(|| {
             for (o, &c) in dst.iter_mut().zip(black_box(&oct_codes)) {
-                *o = fbtf_quant::normal::oct::decode_table(c).unwrap_or([0.0; 3]);
+                *o = fbtf_quant::normal::oct::decode_computed(c).unwrap_or([0.0; 3]);
             }
         })
     });
