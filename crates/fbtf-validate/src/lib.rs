@@ -24,6 +24,9 @@ use serde::Serialize;
 
 mod values;
 
+#[doc(hidden)]
+pub mod conformance;
+
 /// What to check.
 #[derive(Debug, Clone, Copy)]
 pub struct Options {
@@ -187,4 +190,22 @@ pub(crate) fn finding(
 /// Element type helpers for value checks.
 pub(crate) fn floats(dtype: DType, bytes: &[u8]) -> Vec<f32> {
     fbtf::to_f32(dtype, bytes)
+}
+
+/// The golden outputs of a conformance case: `validate --deep` as text and as JSON.
+#[doc(hidden)]
+pub fn conformance_outputs(c: &conformance::Case) -> (String, String) {
+    let opts = Options {
+        deep: true,
+        ..Options::default()
+    };
+    match validate_source(c.bytes.clone(), &c.name, &opts) {
+        Ok(r) => {
+            let json = serde_json::to_string_pretty(&to_json(std::slice::from_ref(&r), true))
+                .unwrap_or_default()
+                + "\n";
+            (r.to_text(), json)
+        }
+        Err(e) => (format!("error: {e}\n"), String::new()),
+    }
 }

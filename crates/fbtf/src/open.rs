@@ -411,7 +411,7 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
             }
             Ok(Interpreted::Known(spec)) => spec,
             Ok(Interpreted::Skipped(reason)) => {
-                if tsec.length % TILE_ENTRY_LEN != 0 {
+                if !tsec.length.is_multiple_of(TILE_ENTRY_LEN) {
                     chk.report(Error::format(
                         FormatKind::TileIndexLength,
                         aloc(),
