@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod demo;
 mod info;
+mod quantize;
 mod validate;
 
 /// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
@@ -29,6 +30,8 @@ enum Command {
     Demo(demo::Args),
     /// Check files against every rule of the spec; coded findings as text or JSON.
     Validate(validate::Args),
+    /// Quantize normals and colours of a PLY point stream to 32-bit words (and back), or report errors.
+    Quantize(quantize::Args),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +40,7 @@ fn main() -> ExitCode {
         Command::Info(a) => info::run(a),
         Command::Demo(a) => demo::run(a),
         Command::Validate(a) => validate::run(a),
+        Command::Quantize(a) => quantize::run(a),
     };
     match result {
         Ok(code) => code,
