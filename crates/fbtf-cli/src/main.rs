@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 
 mod demo;
 mod info;
+mod synth;
 mod quantize;
 mod validate;
 
@@ -28,6 +29,8 @@ enum Command {
     Info(info::Args),
     /// Write a small procedural Flat-BTF (no input needed) and show its info.
     Demo(demo::Args),
+    /// Synthesize a procedural material with its ground truth (classic BTF folder, .fbtf, height map).
+    Synth(synth::Args),
     /// Check files against every rule of the spec; coded findings as text or JSON.
     Validate(validate::Args),
     /// Quantize normals and colours of a PLY point stream to 32-bit words (and back), or report errors.
@@ -39,6 +42,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(a) => info::run(a),
         Command::Demo(a) => demo::run(a),
+        Command::Synth(a) => synth::run(a),
         Command::Validate(a) => validate::run(a),
         Command::Quantize(a) => quantize::run(a),
     };
