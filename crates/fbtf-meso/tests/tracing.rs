@@ -376,7 +376,8 @@ fn any_hit_occlusion_agrees_with_nearest_hit() {
         let v = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_vec();
         let l = Direction::new(rng.range(0.0, 89.0), rng.range(0.0, 360.0)).to_vec();
         let prim = Ray::from_viewer(rng.next_f64(), rng.next_f64(), v, 0.2);
-        let tracers: [&dyn Fn(&Ray) -> (bool, bool); 2] = [
+        type Query<'a> = &'a dyn Fn(&Ray) -> (bool, bool);
+        let tracers: [Query; 2] = [
             &|r| {
                 (
                     ht.occluded(r, 1e-7, f64::INFINITY),

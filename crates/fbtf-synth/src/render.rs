@@ -260,8 +260,8 @@ impl<'a> Scene<'a> {
             for (o, l) in out.iter_mut().zip(lights) {
                 if self.lit(&hp, *l) {
                     let cos = hp.shading.dot(*l);
-                    for k in 0..3 {
-                        o[k] += hp.brdf.kd[k] * cos;
+                    for (ok, kd) in o.iter_mut().zip(hp.brdf.kd) {
+                        *ok += kd * cos;
                     }
                 }
             }
