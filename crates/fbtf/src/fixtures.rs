@@ -663,6 +663,23 @@ pub fn all() -> Vec<Fixture> {
             "a tile checksum off by one bit",
             m.assemble(),
         );
+        // Found by the `split` fuzz target: with several bad tiles, parallel decoding once
+        // reported whichever failed first in time. The lowest tile's error must win, every run.
+        let e3 = m.tile(0, 3);
+        m.set_tile(
+            0,
+            3,
+            TileEntry {
+                checksum: e3.checksum ^ 2,
+                ..e3
+            },
+        );
+        add(
+            "two-tile-checksums.fbtf",
+            Some("FB5007"),
+            "two tiles with bad checksums: the first is reported",
+            m.assemble(),
+        );
         let mut m = base.clone();
         let e = m.tile(1, 0);
         m.set_tile(

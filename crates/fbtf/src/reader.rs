@@ -356,12 +356,13 @@ impl<S: ReadAt> Reader<S> {
         F: Fn(&[u64], &[u8]) + Sync,
     {
         let a = &self.arrays[id.0];
-        (0..a.grid.tile_count())
-            .into_par_iter()
-            .try_for_each(|lin| {
-                let coords = a.grid.coords(lin);
-                self.with_tile_elements(id, lin, &coords, |e| f(&coords, e))
-            })
+        first_error((0..a.grid.tile_count()).into_par_iter().map(|lin| {
+            let coords = a.grid.coords(lin);
+            (
+                lin,
+                self.with_tile_elements(id, lin, &coords, |e| f(&coords, e)),
+            )
+        }))
     }
 
     fn with_tile_elements<R>(
@@ -440,7 +441,7 @@ impl<S: ReadAt> Reader<S> {
                     slabs.push((t, head));
                     rest = tail;
                 }
-                slabs.into_par_iter().try_for_each(|(t, slab)| {
+                first_error(slabs.into_par_iter().map(|(t, slab)| {
                     let mut s_start = start.to_vec();
                     let mut s_ext = extent.to_vec();
                     s_start[k] = (t * chunk[k]).max(start[k]);
@@ -449,8 +450,8 @@ impl<S: ReadAt> Reader<S> {
                     let mut thi = hi.clone();
                     tlo[k] = t;
                     thi[k] = t;
-                    self.fill_box(id, &tlo, &thi, &s_start, &s_ext, slab)
-                })?;
+                    (t, self.fill_box(id, &tlo, &thi, &s_start, &s_ext, slab))
+                }))?;
             }
             _ => self.fill_box(id, &lo, &hi, start, extent, &mut out)?,
         }
@@ -613,6 +614,18 @@ impl<S: ReadAt> Reader<S> {
             &self.skipped,
             &mut Checker::strict(),
         )
+    }
+}
+
+/// The error of the lowest key, so that parallel decoding reports the same error on every run
+/// (the one a sequential reader would meet first).
+fn first_error(results: impl ParallelIterator<Item = (u64, Result<()>)>) -> Result<()> {
+    match results
+        .filter_map(|(k, r)| r.err().map(|e| (k, e)))
+        .min_by_key(|(k, _)| *k)
+    {
+        Some((_, e)) => Err(e),
+        None => Ok(()),
     }
 }
 

@@ -173,3 +173,27 @@ fn huge_claims_do_not_allocate() {
     let e = Reader::from_bytes(f).unwrap_err();
     assert_eq!(e.code(), Some("FB2003"), "{e}");
 }
+
+#[test]
+fn parallel_decoding_reports_the_first_bad_tile_every_time() {
+    let f = fixtures::all()
+        .into_iter()
+        .find(|f| f.name == "two-tile-checksums.fbtf")
+        .unwrap();
+    let r = Reader::from_bytes(f.bytes).unwrap();
+    let id = r.array("reflectance", 0).unwrap();
+    for _ in 0..50 {
+        let e = r.verify_data().unwrap_err();
+        assert_eq!(
+            e.location().and_then(|l| l.tile.clone()),
+            Some(vec![0, 1, 0, 0, 0]),
+            "{e}"
+        );
+        let e = r.read_array(id).unwrap_err();
+        assert_eq!(
+            e.location().and_then(|l| l.tile.clone()),
+            Some(vec![0, 1, 0, 0, 0]),
+            "{e}"
+        );
+    }
+}
