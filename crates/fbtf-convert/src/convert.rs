@@ -1,0 +1,732 @@
+//! Classic BTF → Flat-BTF (thesis §5.4, Algorithm 1), streamed view by view.
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::DVec2;
+use rayon::prelude::*;
+use serde::Serialize;
+
+use fbtf::{
+    ArraySpec, DType, Direction, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding,
+    Samples, Writer, layers,
+};
+use fbtf_meso::{
+    Direction as MDir, FlatMap, Heightfield, HeightfieldTracer, MeshTracer, Mesostructure as _,
+    SubTexel, TileMesh, VdimOptions, vdim_map,
+};
+
+use crate::image_io::{Image, linear_to_srgb8};
+use crate::input::Catalog;
+use crate::pushpull::push_pull;
+
+/// The mesostructure used to build the VDIM.
+#[derive(Clone, Debug)]
+pub enum Meso {
+    /// A heightfield (heights in tile widths at texel centres), identity parameterization.
+    Height(Heightfield),
+    /// A tile mesh with per-vertex flat coordinates (its parameterization).
+    Mesh(TileMesh, Vec<DVec2>),
+}
+
+impl Meso {
+    /// A flat relief (zero heights) on a `w × h` grid: no parallax, VDIM = identity.
+    pub fn flat(w: usize, h: usize) -> Meso {
+        Meso::Height(Heightfield::flat(w.max(1), h.max(1), 0.0))
+    }
+}
+
+/// Options of [`convert`].
+#[derive(Clone, Debug)]
+pub struct ConvertOptions {
+    /// Sample encoding of the output: `U8Srgb` or `F16Linear`.
+    pub encoding: SampleEncoding,
+    /// Extra resolution levels `1..=levels` (spec §9.8).
+    pub levels: u32,
+    /// Rays per reference texel per axis for the VDIM (2 gives 2×2).
+    pub rays_per_axis: u32,
+    /// Accumulated splat weight from which a flat texel counts as defined.
+    pub defined_weight: f32,
+    /// Material name.
+    pub material: String,
+    /// The command line, for the provenance.
+    pub command: String,
+    /// How the mesostructure was obtained, for the provenance (e.g. `height map h.png, scale 0.08`).
+    pub meso_note: String,
+    /// Show a progress bar on standard error.
+    pub progress: bool,
+}
+
+impl Default for ConvertOptions {
+    fn default() -> Self {
+        ConvertOptions {
+            encoding: SampleEncoding::U8Srgb,
+            levels: 0,
+            rays_per_axis: 2,
+            defined_weight: 0.3,
+            material: "material".into(),
+            command: String::new(),
+            meso_note: String::new(),
+            progress: false,
+        }
+    }
+}
+
+/// Seconds spent per stage, summed over views.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct StageTimes {
+    /// Reading and decoding images.
+    pub decode_s: f64,
+    /// Ray casting the VDIM.
+    pub vdim_s: f64,
+    /// Scattering reference texels into flat space.
+    pub scatter_s: f64,
+    /// Push-pull filling.
+    pub pushpull_s: f64,
+    /// Resolution levels.
+    pub levels_s: f64,
+    /// Encoding and writing tiles, and committing the file.
+    pub write_s: f64,
+}
+
+/// Per-view result.
+#[derive(Clone, Debug, Serialize)]
+pub struct ViewSummary {
+    /// View `[θ, φ]` in degrees.
+    pub view: [f64; 2],
+    /// Fraction of flat texels that are undefined (mask 0) at level 0.
+    pub masked_fraction: f64,
+    /// Largest VDIM offset length in this view, in flat texels.
+    pub max_offset_texels: f64,
+}
+
+/// What [`convert`] did.
+#[derive(Clone, Debug, Serialize)]
+pub struct ConvertSummary {
+    /// Views.
+    pub views: usize,
+    /// Lights.
+    pub lights: usize,
+    /// Reference width and height.
+    pub size: [usize; 2],
+    /// Output encoding.
+    pub encoding: String,
+    /// Time per stage.
+    pub times: StageTimes,
+    /// Total conversion time (after the scan), seconds.
+    pub total_s: f64,
+    /// Per view.
+    pub per_view: Vec<ViewSummary>,
+    /// Pairs filled from the nearest light.
+    pub filled_pairs: usize,
+}
+
+/// Either tracer behind one interface.
+enum Tracer {
+    H(HeightfieldTracer),
+    M(MeshTracer),
+}
+
+impl Tracer {
+    fn map(&self, view: MDir, opts: &VdimOptions) -> Vec<DVec2> {
+        match self {
+            Tracer::H(t) => vdim_map(t, view, opts).0,
+            Tracer::M(t) => vdim_map(t, view, opts).0,
+        }
+    }
+    fn max_height(&self) -> f64 {
+        match self {
+            Tracer::H(t) => t.z_range().1,
+            Tracer::M(t) => t.z_range().1,
+        }
+    }
+}
+
+fn tent(d: f64) -> f64 {
+    (1.0 - d.abs()).max(0.0)
+}
+
+/// The smaller in magnitude of two differences (a one-sided slope across an occlusion jump).
+fn minmod(a: f64, b: f64) -> f64 {
+    if a.abs() < b.abs() { a } else { b }
+}
+
+/// Splat lists: for each reference texel, the flat texels it reaches and their weights.
+///
+/// `map` holds unwrapped flat coordinates per reference texel (`[H, W]`). The footprint of
+/// reference texel `(i, j)` in flat texels is the local derivative of the map (the smaller
+/// one-sided difference per axis, so that occlusion jumps do not widen it), at least one flat
+/// texel and at most `r_max`; the filter is a separable tent of that radius centred on the mapped
+/// point, periodic in flat space. A flat map equal to the texel centres (flat relief) therefore
+/// gives weight 1 to exactly one flat texel.
+fn splats(
+    map: &[DVec2],
+    w: usize,
+    h: usize,
+    wf: usize,
+    hf: usize,
+    r_max: f64,
+) -> Vec<Vec<(u32, f32)>> {
+    let at = |i: i64, j: i64| -> DVec2 {
+        let (wi, hi) = (w as i64, h as i64);
+        let (ii, jj) = (i.rem_euclid(wi), j.rem_euclid(hi));
+        let shift = DVec2::new(((i - ii) / wi) as f64, ((j - jj) / hi) as f64);
+        map[jj as usize * w + ii as usize] + shift
+    };
+    (0..h)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            (0..w).map(move |i| {
+                let (i, j) = (i as i64, j as i64);
+                let c = at(i, j);
+                let dx = minmod(at(i + 1, j).x - c.x, c.x - at(i - 1, j).x);
+                let dy = minmod(at(i, j + 1).x - c.x, c.x - at(i, j - 1).x);
+                let ex = minmod(at(i + 1, j).y - c.y, c.y - at(i - 1, j).y);
+                let ey = minmod(at(i, j + 1).y - c.y, c.y - at(i, j - 1).y);
+                let rx = (dx.abs().max(dy.abs()) * wf as f64).clamp(1.0, r_max);
+                let ry = (ex.abs().max(ey.abs()) * hf as f64).clamp(1.0, r_max);
+                let fx = c.x * wf as f64 - 0.5;
+                let fy = c.y * hf as f64 - 0.5;
+                let mut out = Vec::with_capacity(((2.0 * rx + 1.0) * (2.0 * ry + 1.0)) as usize);
+                let (a0, a1) = ((fx - rx).floor() as i64, (fx + rx).ceil() as i64);
+                let (b0, b1) = ((fy - ry).floor() as i64, (fy + ry).ceil() as i64);
+                for b in b0..=b1 {
+                    let wy = tent((b as f64 - fy) / ry);
+                    if wy <= 1e-9 {
+                        continue;
+                    }
+                    for a in a0..=a1 {
+                        let wx = tent((a as f64 - fx) / rx);
+                        if wx <= 1e-9 {
+                            continue;
+                        }
+                        let (aa, bb) = (
+                            a.rem_euclid(wf as i64) as usize,
+                            b.rem_euclid(hf as i64) as usize,
+                        );
+                        out.push(((bb * wf + aa) as u32, (wx * wy) as f32));
+                    }
+                }
+                out
+            })
+        })
+        .collect()
+}
+
+/// 2×2 box reduction of a `[h][w][c]` buffer to `max(1, w/2) × max(1, h/2)`.
+fn reduce<T: Copy + Into<f32>>(
+    src: &[T],
+    w: usize,
+    h: usize,
+    c: usize,
+) -> (Vec<f32>, usize, usize) {
+    let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+    let mut out = vec![0f32; nw * nh * c];
+    for b in 0..nh {
+        for a in 0..nw {
+            let mut n = 0.0;
+            for (y, x) in [
+                (2 * b, 2 * a),
+                (2 * b, 2 * a + 1),
+                (2 * b + 1, 2 * a),
+                (2 * b + 1, 2 * a + 1),
+            ] {
+                if x < w && y < h {
+                    n += 1.0;
+                    for k in 0..c {
+                        out[(b * nw + a) * c + k] += src[(y * w + x) * c + k].into();
+                    }
+                }
+            }
+            for k in 0..c {
+                out[(b * nw + a) * c + k] /= n;
+            }
+        }
+    }
+    (out, nw, nh)
+}
+
+fn pack_bits(bits: &[bool]) -> Vec<u8> {
+    let mut out = vec![0u8; bits.len().div_ceil(8)];
+    for (k, &b) in bits.iter().enumerate() {
+        if b {
+            out[k / 8] |= 1 << (k % 8);
+        }
+    }
+    out
+}
+
+struct LevelIds {
+    refl: fbtf::ArrayId,
+    mask: fbtf::ArrayId,
+    vref: fbtf::ArrayId,
+    voff: fbtf::ArrayId,
+    ref_size: (usize, usize),
+    flat_size: (usize, usize),
+}
+
+fn c16(n: usize) -> u64 {
+    n.min(16) as u64
+}
+fn c64(n: usize) -> u64 {
+    n.min(64) as u64
+}
+
+/// Writes the tiles of one view of a `[V, L, Hf, Wf, C]` reflectance array from per-light images.
+fn write_reflectance_view(
+    w: &mut Writer,
+    id: fbtf::ArrayId,
+    v: usize,
+    imgs: &[Vec<f32>],
+    (wf, hf): (usize, usize),
+    enc: SampleEncoding,
+) -> fbtf::Result<()> {
+    let grid = w.grid(id).clone();
+    let ch = grid.chunk_shape().to_vec();
+    let (cl, cb, ca) = (ch[1] as usize, ch[2] as usize, ch[3] as usize);
+    let nl = imgs.len();
+    let tiles: Vec<(Vec<u64>, Vec<u8>)> = (0..nl.div_ceil(cl))
+        .into_par_iter()
+        .flat_map_iter(|tl| {
+            (0..hf.div_ceil(cb))
+                .flat_map(move |tb| (0..wf.div_ceil(ca)).map(move |ta| (tl, tb, ta)))
+        })
+        .map(|(tl, tb, ta)| {
+            let mut raw = Vec::new();
+            for l in tl * cl..((tl + 1) * cl).min(nl) {
+                for b in tb * cb..((tb + 1) * cb).min(hf) {
+                    for a in ta * ca..((ta + 1) * ca).min(wf) {
+                        for k in 0..3 {
+                            let x = imgs[l][(b * wf + a) * 3 + k];
+                            match enc {
+                                SampleEncoding::U8Srgb => raw.push(linear_to_srgb8(x)),
+                                SampleEncoding::F16Linear => {
+                                    raw.extend_from_slice(&half::f16::from_f32(x).to_le_bytes());
+                                }
+                                SampleEncoding::F32Linear => {
+                                    raw.extend_from_slice(&x.to_le_bytes())
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            (vec![v as u64, tl as u64, tb as u64, ta as u64, 0], raw)
+        })
+        .collect();
+    for (t, raw) in tiles {
+        w.write_tile(id, &t, &raw)?;
+    }
+    Ok(())
+}
+
+/// Writes `[H, W, k]`-shaped per-view data (`k` f32 values per texel) as tiles of view `v` of an
+/// array whose first axis is the view (or with no view axis when `v` is `None`).
+fn write_spatial_f32(
+    w: &mut Writer,
+    id: fbtf::ArrayId,
+    v: Option<usize>,
+    data: &[f32],
+    (cw, chh): (usize, usize),
+    k: usize,
+) -> fbtf::Result<()> {
+    let grid = w.grid(id).clone();
+    let cs = grid.chunk_shape().to_vec();
+    let off = usize::from(v.is_some());
+    let (cb, ca) = (cs[off] as usize, cs[off + 1] as usize);
+    for tb in 0..chh.div_ceil(cb) {
+        for ta in 0..cw.div_ceil(ca) {
+            let mut raw = Vec::new();
+            for b in tb * cb..((tb + 1) * cb).min(chh) {
+                for a in ta * ca..((ta + 1) * ca).min(cw) {
+                    for c in 0..k {
+                        raw.extend_from_slice(&data[(b * cw + a) * k + c].to_le_bytes());
+                    }
+                }
+            }
+            let mut t = Vec::new();
+            if let Some(v) = v {
+                t.push(v as u64);
+            }
+            t.extend([tb as u64, ta as u64]);
+            if k > 1 {
+                t.push(0);
+            }
+            w.write_tile(id, &t, &raw)?;
+        }
+    }
+    Ok(())
+}
+
+fn write_mask_view(
+    w: &mut Writer,
+    id: fbtf::ArrayId,
+    v: usize,
+    mask: &[bool],
+    (wf, hf): (usize, usize),
+) -> fbtf::Result<()> {
+    let cs = w.grid(id).chunk_shape().to_vec();
+    let (cb, ca) = (cs[1] as usize, cs[2] as usize);
+    for tb in 0..hf.div_ceil(cb) {
+        for ta in 0..wf.div_ceil(ca) {
+            let mut bits = Vec::new();
+            for b in tb * cb..((tb + 1) * cb).min(hf) {
+                for a in ta * ca..((ta + 1) * ca).min(wf) {
+                    bits.push(mask[b * wf + a]);
+                }
+            }
+            w.write_tile(id, &[v as u64, tb as u64, ta as u64], &pack_bits(&bits))?;
+        }
+    }
+    Ok(())
+}
+
+fn wrap01(x: f64) -> f64 {
+    let y = x - x.floor();
+    if y >= 1.0 { 0.0 } else { y }
+}
+
+/// Converts the images of `catalog` to a Flat-BTF at `out`, with the VDIM of `meso`.
+///
+/// For each view: decode its images; cast the VDIM (unwrapped flat coordinates per reference
+/// texel, spec §9.3); scatter every reference texel's values for all lights into flat space with
+/// the footprint filter of `splats` (growing up to `1/cos θ` flat texels at grazing views);
+/// normalize by the accumulated weights; flat texels with weight below
+/// [`ConvertOptions::defined_weight`] are undefined (mask 0) and filled by push-pull; write the
+/// view's tiles. Only one view's images are held at a time. The flat grid equals the reference
+/// grid. The file is committed atomically at the end.
+pub fn convert(
+    catalog: &Catalog,
+    meso: &Meso,
+    out: &Path,
+    opts: &ConvertOptions,
+) -> Result<ConvertSummary, String> {
+    let started = Instant::now();
+    let (w, h) = (catalog.width, catalog.height);
+    let (wf, hf) = (w, h);
+    let (nv, nl) = (catalog.view_count(), catalog.light_count());
+    let e = |err: fbtf::Error| err.to_string();
+    let tracer = match meso {
+        Meso::Height(hfld) => Tracer::H(HeightfieldTracer::with_flat_map(
+            hfld.clone(),
+            FlatMap::Identity,
+        )),
+        Meso::Mesh(m, uv) => Tracer::M(MeshTracer::new(m.clone(), Some(uv.clone()))),
+    };
+    let dirs = |d: &[crate::input::Dir]| {
+        DirectionSet::from_list(d.iter().map(|d| Direction::new(d.theta, d.phi)).collect())
+    };
+    let dir_json = |d: crate::input::Dir| serde_json::json!([d.theta, d.phi]);
+    let mut prov = Provenance::this_tool(opts.command.clone(), vec![catalog.source_name.clone()]);
+    prov.extra.insert(
+        "convert".into(),
+        serde_json::json!({
+            "source_format": catalog.format.extension(),
+            "images": catalog.names.len(),
+            "mesostructure": opts.meso_note,
+            "filled_from_nearest_light": catalog.filled.iter().map(|f| serde_json::json!({
+                "view": dir_json(catalog.views[f.view]),
+                "light": dir_json(catalog.lights[f.light]),
+                "from_light": dir_json(catalog.lights[f.from_light]),
+            })).collect::<Vec<_>>(),
+        }),
+    );
+    let res = |w: usize, h: usize| Resolution {
+        width: w as u64,
+        height: h as u64,
+    };
+    let mut meta = Metadata::new(
+        &opts.material,
+        res(w, h),
+        res(wf, hf),
+        dirs(&catalog.views),
+        dirs(&catalog.lights),
+        Samples::rgb(opts.encoding),
+        prov,
+    );
+    meta.mesostructure = Some(fbtf::Mesostructure {
+        units: "tile_width".into(),
+        max_height: Some(tracer.max_height().max(0.0)),
+        tile_size_mm: None,
+        extra: Default::default(),
+    });
+    let mut wr = Writer::create(out, meta).map_err(e)?;
+    let (v64, l64) = (nv as u64, nl as u64);
+    let mut lv = Vec::new();
+    for level in 0..=opts.levels {
+        let sz = |n: usize| layers::level_size(n as u64, u64::from(level)) as usize;
+        let (rw, rh, fw, fh) = (sz(w), sz(h), sz(wf), sz(hf));
+        let shape = [v64, l64, fh as u64, fw as u64, 3];
+        let refl = wr
+            .add_array(ArraySpec::new(
+                layers::REFLECTANCE,
+                u64::from(level),
+                opts.encoding.dtype(),
+                &shape,
+                &[1, l64.min(9), c16(fh), c16(fw), 3],
+            ))
+            .map_err(e)?;
+        let mask = wr
+            .add_array(ArraySpec::new(
+                layers::MASK,
+                u64::from(level),
+                DType::Bit,
+                &[v64, fh as u64, fw as u64],
+                &[1, c64(fh), c64(fw)],
+            ))
+            .map_err(e)?;
+        let vref = wr
+            .add_array(ArraySpec::new(
+                layers::VDIM_REF,
+                u64::from(level),
+                DType::F32,
+                &[rh as u64, rw as u64, 2],
+                &[c64(rh), c64(rw), 2],
+            ))
+            .map_err(e)?;
+        let voff = wr
+            .add_array(ArraySpec::new(
+                layers::VDIM_OFFSET,
+                u64::from(level),
+                DType::F32,
+                &[v64, rh as u64, rw as u64, 2],
+                &[1, c64(rh), c64(rw), 2],
+            ))
+            .map_err(e)?;
+        lv.push(LevelIds {
+            refl,
+            mask,
+            vref,
+            voff,
+            ref_size: (rw, rh),
+            flat_size: (fw, fh),
+        });
+    }
+    if let Meso::Height(hfld) = meso {
+        let (mw, mh) = (hfld.width(), hfld.height());
+        let id = wr
+            .add_array(ArraySpec::new(
+                layers::MESO_HEIGHT,
+                0,
+                DType::F32,
+                &[mh as u64, mw as u64],
+                &[c64(mh), c64(mw)],
+            ))
+            .map_err(e)?;
+        let data: Vec<f32> = hfld.heights().iter().map(|&x| x as f32).collect();
+        write_spatial_f32(&mut wr, id, None, &data, (mw, mh), 1).map_err(e)?;
+    }
+
+    // Zenith maps (R) per level.
+    // Coarser levels cast more rays per texel so that each covers the same area.
+    let vopts: Vec<VdimOptions> = lv
+        .iter()
+        .enumerate()
+        .map(|(k, l)| VdimOptions {
+            width: l.ref_size.0,
+            height: l.ref_size.1,
+            samples: SubTexel::Stratified(opts.rays_per_axis.clamp(1, 8) << k.min(3)),
+            reference_z: 0.0,
+        })
+        .collect();
+    let mut times = StageTimes::default();
+    let t0 = Instant::now();
+    let zenith: Vec<Vec<DVec2>> = vopts.iter().map(|o| tracer.map(MDir::ZENITH, o)).collect();
+    for (l, z) in lv.iter().zip(&zenith) {
+        let r: Vec<f32> = z
+            .iter()
+            .flat_map(|p| [wrap01(p.x) as f32, wrap01(p.y) as f32])
+            .collect();
+        write_spatial_f32(&mut wr, l.vref, None, &r, l.ref_size, 2).map_err(e)?;
+    }
+    times.vdim_s += t0.elapsed().as_secs_f64();
+
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new(v64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} views, {elapsed} (eta {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b.set_prefix("converting");
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut per_view = Vec::with_capacity(nv);
+    for v in 0..nv {
+        let vd = catalog.views[v];
+        let t = Instant::now();
+        let images: Vec<Image> = catalog.read_view(v)?;
+        times.decode_s += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let mdir = MDir::new(vd.theta, vd.phi);
+        let maps: Vec<Vec<DVec2>> = vopts
+            .iter()
+            .zip(&zenith)
+            .map(|(o, z)| {
+                if vd.theta == 0.0 {
+                    z.clone()
+                } else {
+                    tracer.map(mdir, o)
+                }
+            })
+            .collect();
+        times.vdim_s += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let r_max = (1.0 / vd.theta.to_radians().cos()).clamp(1.0, 4.0);
+        let sp = splats(&maps[0], w, h, wf, hf, r_max);
+        let mut weight = vec![0f32; wf * hf];
+        for list in &sp {
+            for &(k, x) in list {
+                weight[k as usize] += x;
+            }
+        }
+        let flat: Vec<Vec<f32>> = images
+            .par_iter()
+            .map(|img| {
+                let mut acc = vec![0f32; wf * hf * 3];
+                for (r, list) in sp.iter().enumerate() {
+                    let px = &img.rgb[r * 3..r * 3 + 3];
+                    for &(k, x) in list {
+                        let o = k as usize * 3;
+                        acc[o] += x * px[0];
+                        acc[o + 1] += x * px[1];
+                        acc[o + 2] += x * px[2];
+                    }
+                }
+                for (t, wt) in weight.iter().enumerate() {
+                    if *wt > 0.0 {
+                        for c in 0..3 {
+                            acc[t * 3 + c] /= wt;
+                        }
+                    }
+                }
+                acc
+            })
+            .collect();
+        drop(images);
+        let defined: Vec<bool> = weight.iter().map(|&x| x >= opts.defined_weight).collect();
+        times.scatter_s += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let flat: Vec<Vec<f32>> = flat
+            .into_par_iter()
+            .map(|img| push_pull(&img, &defined, wf, hf, 3))
+            .collect();
+        times.pushpull_s += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        write_reflectance_view(&mut wr, lv[0].refl, v, &flat, (wf, hf), opts.encoding)
+            .map_err(e)?;
+        write_mask_view(&mut wr, lv[0].mask, v, &defined, (wf, hf)).map_err(e)?;
+        let mut max_off = 0f64;
+        for (l, (map, z)) in lv.iter().zip(maps.iter().zip(&zenith)) {
+            let off: Vec<f32> = map
+                .iter()
+                .zip(z)
+                .flat_map(|(p, r)| {
+                    let d = (*p - *r).clamp(DVec2::splat(-4.0), DVec2::splat(4.0));
+                    [d.x as f32, d.y as f32]
+                })
+                .collect();
+            if std::ptr::eq(l, &lv[0]) {
+                max_off = map
+                    .iter()
+                    .zip(z)
+                    .map(|(p, r)| ((p.x - r.x) * wf as f64).hypot((p.y - r.y) * hf as f64))
+                    .fold(0.0, f64::max);
+            }
+            write_spatial_f32(&mut wr, l.voff, Some(v), &off, l.ref_size, 2).map_err(e)?;
+        }
+        times.write_s += t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        let mut cur: Vec<Vec<f32>> = flat;
+        let mut cur_mask: Vec<f32> = defined.iter().map(|&d| if d { 1.0 } else { 0.0 }).collect();
+        let (mut cw, mut chh) = (wf, hf);
+        for l in lv.iter().skip(1) {
+            let next: Vec<(Vec<f32>, usize, usize)> =
+                cur.par_iter().map(|img| reduce(img, cw, chh, 3)).collect();
+            let (m, nw, nh) = reduce(&cur_mask, cw, chh, 1);
+            debug_assert_eq!((nw, nh), l.flat_size);
+            cur = next.into_iter().map(|x| x.0).collect();
+            // A coarse texel is defined when any of its children is.
+            cur_mask = m.iter().map(|&x| if x > 0.0 { 1.0 } else { 0.0 }).collect();
+            (cw, chh) = (nw, nh);
+            write_reflectance_view(&mut wr, l.refl, v, &cur, (cw, chh), opts.encoding)
+                .map_err(e)?;
+            let bits: Vec<bool> = cur_mask.iter().map(|&x| x > 0.0).collect();
+            write_mask_view(&mut wr, l.mask, v, &bits, (cw, chh)).map_err(e)?;
+        }
+        times.levels_s += t.elapsed().as_secs_f64();
+
+        per_view.push(ViewSummary {
+            view: [vd.theta, vd.phi],
+            masked_fraction: defined.iter().filter(|d| !**d).count() as f64 / defined.len() as f64,
+            max_offset_texels: max_off,
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let t = Instant::now();
+    wr.finish().map_err(e)?;
+    times.write_s += t.elapsed().as_secs_f64();
+    Ok(ConvertSummary {
+        views: nv,
+        lights: nl,
+        size: [w, h],
+        encoding: opts.encoding.name().into(),
+        times,
+        total_s: started.elapsed().as_secs_f64(),
+        per_view,
+        filled_pairs: catalog.filled.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flat_map_splats_one_texel_each() {
+        let (w, h) = (8, 4);
+        let map: Vec<DVec2> = (0..h)
+            .flat_map(|j| {
+                (0..w).map(move |i| {
+                    DVec2::new((i as f64 + 0.5) / w as f64, (j as f64 + 0.5) / h as f64)
+                })
+            })
+            .collect();
+        let sp = splats(&map, w, h, w, h, 3.0);
+        for (r, list) in sp.iter().enumerate() {
+            assert_eq!(list.len(), 1, "texel {r}: {list:?}");
+            assert_eq!(list[0].0 as usize, r);
+            assert!((list[0].1 - 1.0).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn stretched_map_widens_the_footprint_and_occlusion_jumps_do_not() {
+        let (w, h) = (8, 1);
+        // Half a texel shift and an x-stretch by 2 over the left half, a jump at i = 4.
+        let map: Vec<DVec2> = (0..w)
+            .map(|i| {
+                let x = if i < 4 {
+                    (2.0 * i as f64 + 0.5) / 16.0
+                } else {
+                    (i as f64 + 8.5) / 16.0
+                };
+                DVec2::new(x, 0.5)
+            })
+            .collect();
+        let sp = splats(&map, w, h, 16, 1, 3.0);
+        // Inside the stretched part the tent has radius 2: 3 flat texels.
+        assert_eq!(sp[1].len(), 3, "{:?}", sp[1]);
+        // At the jump the one-sided slope keeps the radius at 1 texel.
+        assert!(sp[4].len() <= 2, "{:?}", sp[4]);
+    }
+}

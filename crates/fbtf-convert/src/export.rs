@@ -1,0 +1,278 @@
+//! Flat-BTF → classic BTF images (thesis eq. 5.1), and dumps of the Flat-BTF slices.
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use fbtf::{DType, Reader, layers, to_f32};
+
+use crate::image_io::{self, Format, Image, srgb8_table};
+use crate::names::{ubo_name, ubo_view_name};
+
+/// Which views or lights to export.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Select {
+    /// By index into the file's direction list.
+    Index(usize),
+    /// By direction `(θ, φ)` in degrees (within 1e-6°).
+    Angles(f64, f64),
+}
+
+impl Select {
+    /// Parses `INDEX` or `THETA,PHI`.
+    pub fn parse(s: &str) -> Result<Select, String> {
+        if let Some((t, p)) = s.split_once(',') {
+            let t: f64 = t.trim().parse().map_err(|_| format!("bad θ in {s:?}"))?;
+            let p: f64 = p.trim().parse().map_err(|_| format!("bad φ in {s:?}"))?;
+            Ok(Select::Angles(t, p))
+        } else {
+            s.trim()
+                .parse()
+                .map(Select::Index)
+                .map_err(|_| format!("{s:?} is neither an index nor THETA,PHI"))
+        }
+    }
+
+    fn resolve(&self, dirs: &[fbtf::Direction]) -> Result<usize, String> {
+        match *self {
+            Select::Index(k) if k < dirs.len() => Ok(k),
+            Select::Index(k) => Err(format!(
+                "index {k} is outside the {} directions",
+                dirs.len()
+            )),
+            Select::Angles(t, p) => dirs
+                .iter()
+                .position(|d| (d.theta - t).abs() < 1e-6 && ((d.phi - p).abs() < 1e-6 || t == 0.0))
+                .ok_or_else(|| format!("no direction ({t}°, {p}°) in the file")),
+        }
+    }
+}
+
+/// Options of [`export`].
+#[derive(Clone, Debug, Default)]
+pub struct ExportOptions {
+    /// Dump the Flat-BTF slices and masks instead of rebuilding the classic BTF.
+    pub flat: bool,
+    /// Image format; by default the converted source's format (from the provenance), else PNG
+    /// for 8-bit files and EXR for float files.
+    pub format: Option<Format>,
+    /// Views to export (all if empty).
+    pub views: Vec<Select>,
+    /// Lights to export (all if empty).
+    pub lights: Vec<Select>,
+}
+
+/// What [`export`] wrote.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExportSummary {
+    /// Images written (not counting masks).
+    pub images: usize,
+    /// Mask images written.
+    pub masks: usize,
+    /// Format used.
+    pub format: Format,
+    /// Seconds.
+    pub seconds: f64,
+}
+
+enum Sink {
+    Folder(PathBuf),
+    Zip(Box<zip::ZipWriter<File>>),
+}
+
+impl Sink {
+    fn put(&mut self, name: &str, bytes: &[u8]) -> Result<(), String> {
+        match self {
+            Sink::Folder(root) => {
+                let p = root.join(name);
+                if let Some(d) = p.parent() {
+                    std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+                }
+                std::fs::write(&p, bytes).map_err(|e| format!("{}: {e}", p.display()))
+            }
+            Sink::Zip(z) => {
+                let o = zip::write::SimpleFileOptions::default()
+                    .compression_method(zip::CompressionMethod::Stored);
+                z.start_file(name, o).map_err(|e| e.to_string())?;
+                z.write_all(bytes).map_err(|e| e.to_string())
+            }
+        }
+    }
+}
+
+/// Periodic bilinear lookup of `[hf][wf][3]` at flat coordinates `(u, v)` (spec §2.5).
+fn bilinear(img: &[f32], wf: usize, hf: usize, u: f64, v: f64) -> [f32; 3] {
+    let fx = u * wf as f64 - 0.5;
+    let fy = v * hf as f64 - 0.5;
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
+    let wrap = |i: f64, n: usize| (i as i64).rem_euclid(n as i64) as usize;
+    let (xa, xb, ya, yb) = (
+        wrap(x0, wf),
+        wrap(x0 + 1.0, wf),
+        wrap(y0, hf),
+        wrap(y0 + 1.0, hf),
+    );
+    let mut out = [0f32; 3];
+    for (k, o) in out.iter_mut().enumerate() {
+        let s = |x: usize, y: usize| img[(y * wf + x) * 3 + k];
+        *o = (1.0 - ay) * ((1.0 - ax) * s(xa, ya) + ax * s(xb, ya))
+            + ay * ((1.0 - ax) * s(xa, yb) + ax * s(xb, yb));
+    }
+    out
+}
+
+/// Rebuilds the classic BTF images of a Flat-BTF, `BTF_{v,l}(i, j) = FlatBTF_{v,l}(VDIM_v(i, j))`
+/// (eq. 5.1, bilinear in flat space with periodic wrap, interpolating linear values), and writes
+/// them with UBO2003 names (`tl015 pl060 tv030 pv090.png`) into a folder or, if `out` ends in
+/// `.zip`, a zip. With [`ExportOptions::flat`], writes the Flat-BTF slices themselves under the
+/// same names plus `masks/tv030 pv090.png` per view (white = defined sample).
+pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSummary, String> {
+    let started = std::time::Instant::now();
+    let r = Reader::open(file).map_err(|e| format!("{}: {e}", file.display()))?;
+    let meta = r.meta().clone();
+    let refl = r
+        .array(layers::REFLECTANCE, 0)
+        .ok_or("the file has no reflectance at level 0")?;
+    let info = r.info(refl).clone();
+    let shape = info.spec.shape.clone();
+    let (nv, nl, hf, wf) = (
+        shape[0] as usize,
+        shape[1] as usize,
+        shape[2] as usize,
+        shape[3] as usize,
+    );
+    if shape[4] != 3 {
+        return Err(format!(
+            "export needs 3 channels, the file has {}",
+            shape[4]
+        ));
+    }
+    let dtype = info.spec.dtype;
+    let (w, h) = (
+        meta.reference.width as usize,
+        meta.reference.height as usize,
+    );
+    let src_format = meta
+        .provenance
+        .extra
+        .get("convert")
+        .and_then(|c| c.get("source_format"))
+        .and_then(|f| f.as_str())
+        .and_then(Format::parse);
+    let format = opts.format.or(src_format).unwrap_or(if dtype == DType::U8 {
+        Format::Png
+    } else {
+        Format::Exr
+    });
+    let pick = |sel: &[Select], dirs: &[fbtf::Direction], n: usize| -> Result<Vec<usize>, String> {
+        if sel.is_empty() {
+            Ok((0..n).collect())
+        } else {
+            sel.iter().map(|s| s.resolve(dirs)).collect()
+        }
+    };
+    let views = pick(&opts.views, &meta.views.directions, nv)?;
+    let lights = pick(&opts.lights, &meta.lights.directions, nl)?;
+    let has_vdim =
+        r.array(layers::VDIM_REF, 0).is_some() && r.array(layers::VDIM_OFFSET, 0).is_some();
+    if !opts.flat && !has_vdim {
+        return Err("the file has no VDIM (vdim_ref, vdim_offset): use --flat".into());
+    }
+    let mut sink = if out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("zip"))
+    {
+        if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).map_err(|e| e.to_string())?;
+        }
+        let f = File::create(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        Sink::Zip(Box::new(zip::ZipWriter::new(f)))
+    } else {
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        Sink::Folder(out.to_path_buf())
+    };
+    let table = srgb8_table();
+    let e = |err: fbtf::Error| err.to_string();
+    let vref = if has_vdim {
+        r.read_vdim_ref(0).map_err(e)?
+    } else {
+        Vec::new()
+    };
+    let (mut images, mut masks) = (0, 0);
+    for &v in &views {
+        let vd = meta.views.directions[v];
+        let offs = if opts.flat {
+            Vec::new()
+        } else {
+            r.read_vdim_offset(v as u64, 0).map_err(e)?
+        };
+        let encoded: Vec<(String, Result<Vec<u8>, String>)> = lights
+            .par_iter()
+            .map(|&l| {
+                let ld = meta.lights.directions[l];
+                let name = format!(
+                    "{}.{}",
+                    ubo_name(ld.theta, ld.phi, vd.theta, vd.phi),
+                    format.extension()
+                );
+                let res = (|| {
+                    let raw = r.read_image(v as u64, l as u64, 0).map_err(e)?;
+                    let vals: Vec<f32> = if dtype == DType::U8 {
+                        raw.iter().map(|&b| table[usize::from(b)]).collect()
+                    } else {
+                        to_f32(dtype, &raw)
+                    };
+                    let img = if opts.flat {
+                        Image {
+                            width: wf,
+                            height: hf,
+                            rgb: vals,
+                        }
+                    } else {
+                        let mut rgb = Vec::with_capacity(w * h * 3);
+                        for t in 0..w * h {
+                            let u = f64::from(vref[t * 2]) + f64::from(offs[t * 2]);
+                            let vv = f64::from(vref[t * 2 + 1]) + f64::from(offs[t * 2 + 1]);
+                            rgb.extend(bilinear(&vals, wf, hf, u, vv));
+                        }
+                        Image {
+                            width: w,
+                            height: h,
+                            rgb,
+                        }
+                    };
+                    image_io::encode(format, &img)
+                })();
+                (name, res)
+            })
+            .collect();
+        for (name, res) in encoded {
+            let bytes = res.map_err(|err| format!("{name}: {err}"))?;
+            sink.put(&name, &bytes)?;
+            images += 1;
+        }
+        if opts.flat {
+            let m = r.read_mask(v as u64, 0).map_err(e)?;
+            let px: Vec<u8> = m.iter().map(|&b| if b != 0 { 255 } else { 0 }).collect();
+            let png = image_io::encode_gray_png(wf, hf, &px)?;
+            sink.put(
+                &format!("masks/{}.png", ubo_view_name(vd.theta, vd.phi)),
+                &png,
+            )?;
+            masks += 1;
+        }
+    }
+    if let Sink::Zip(z) = sink {
+        z.finish().map_err(|e| e.to_string())?;
+    }
+    Ok(ExportSummary {
+        images,
+        masks,
+        format,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}

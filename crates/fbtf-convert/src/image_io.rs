@@ -1,0 +1,377 @@
+//! Decoding and encoding of BTF images (JPEG, PNG 8/16-bit, OpenEXR, Radiance HDR).
+
+use std::io::Cursor;
+
+use image::{ImageFormat, ImageReader};
+
+use crate::hdr;
+
+/// Largest accepted image side, in pixels.
+pub const MAX_SIDE: u32 = 8192;
+/// Largest accepted image, in pixels.
+pub const MAX_PIXELS: u64 = 1 << 25;
+
+/// The file formats of BTF images.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// JPEG, 8-bit sRGB.
+    Jpeg,
+    /// PNG, 8- or 16-bit, sRGB.
+    Png,
+    /// OpenEXR, linear.
+    Exr,
+    /// Radiance RGBE, linear.
+    Hdr,
+}
+
+impl Format {
+    /// From a file name's extension (any case).
+    pub fn from_name(name: &str) -> Option<Format> {
+        let ext = name.rsplit_once('.')?.1.to_ascii_lowercase();
+        match ext.as_str() {
+            "jpg" | "jpeg" => Some(Format::Jpeg),
+            "png" => Some(Format::Png),
+            "exr" => Some(Format::Exr),
+            "hdr" | "pic" | "rgbe" => Some(Format::Hdr),
+            _ => None,
+        }
+    }
+
+    /// From the first bytes of a file.
+    pub fn sniff(bytes: &[u8]) -> Option<Format> {
+        if bytes.starts_with(&[0xff, 0xd8, 0xff]) {
+            Some(Format::Jpeg)
+        } else if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+            Some(Format::Png)
+        } else if bytes.starts_with(&[0x76, 0x2f, 0x31, 0x01]) {
+            Some(Format::Exr)
+        } else if bytes.starts_with(b"#?") {
+            Some(Format::Hdr)
+        } else {
+            None
+        }
+    }
+
+    /// The usual extension.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Jpeg => "jpg",
+            Format::Png => "png",
+            Format::Exr => "exr",
+            Format::Hdr => "hdr",
+        }
+    }
+
+    /// Whether the format stores display-encoded (sRGB) values rather than linear ones.
+    pub fn is_srgb(self) -> bool {
+        matches!(self, Format::Jpeg | Format::Png)
+    }
+
+    /// Parses `png`, `jpg`/`jpeg`, `exr`, `hdr`.
+    pub fn parse(s: &str) -> Option<Format> {
+        Format::from_name(&format!("x.{s}"))
+    }
+}
+
+/// A decoded image in **texel order**: row `j = 0` is the bottom row of the file (spec §2.3), RGB,
+/// linear values (sRGB sources are decoded through the sRGB transfer function).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Image {
+    /// Texels per row.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// `[height][width][3]` linear RGB, row `j = 0` first.
+    pub rgb: Vec<f32>,
+}
+
+/// sRGB transfer function, encoded value in `[0, 1]` to linear.
+pub fn srgb_to_linear(s: f32) -> f32 {
+    if s <= 0.04045 {
+        s / 12.92
+    } else {
+        ((s + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Linear to sRGB-encoded value in `[0, 1]` (input clamped to `[0, 1]`).
+pub fn linear_to_srgb(v: f32) -> f32 {
+    let v = if v.is_nan() { 0.0 } else { v.clamp(0.0, 1.0) };
+    if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// Linear to an 8-bit sRGB code.
+pub fn linear_to_srgb8(v: f32) -> u8 {
+    (linear_to_srgb(v) * 255.0).round() as u8
+}
+
+/// The 256 linear values of the 8-bit sRGB codes.
+pub fn srgb8_table() -> [f32; 256] {
+    std::array::from_fn(|k| srgb_to_linear(k as f32 / 255.0))
+}
+
+fn limits() -> image::Limits {
+    let mut l = image::Limits::default();
+    l.max_image_width = Some(MAX_SIDE);
+    l.max_image_height = Some(MAX_SIDE);
+    l.max_alloc = Some(1 << 30);
+    l
+}
+
+fn reader(bytes: &[u8], f: Format) -> ImageReader<Cursor<&[u8]>> {
+    let fmt = match f {
+        Format::Jpeg => ImageFormat::Jpeg,
+        Format::Png => ImageFormat::Png,
+        Format::Exr => ImageFormat::OpenExr,
+        Format::Hdr => ImageFormat::Hdr,
+    };
+    let mut r = ImageReader::with_format(Cursor::new(bytes), fmt);
+    r.limits(limits());
+    r
+}
+
+/// The format and size of an image, from its header only. The format comes from the content;
+/// `name` is used in messages.
+pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), String> {
+    let f = Format::sniff(bytes).ok_or("not a JPEG, PNG, EXR or Radiance HDR image")?;
+    let (w, h) = match f {
+        Format::Hdr => {
+            let (w, h, _, _) = hdr::read_header(bytes, MAX_PIXELS)?;
+            (w, h)
+        }
+        _ => {
+            let (w, h) = reader(bytes, f)
+                .into_dimensions()
+                .map_err(|e| format!("unreadable {f:?} header: {e}"))?;
+            (w as usize, h as usize)
+        }
+    };
+    if w == 0
+        || h == 0
+        || w > MAX_SIDE as usize
+        || h > MAX_SIDE as usize
+        || (w * h) as u64 > MAX_PIXELS
+    {
+        return Err(format!(
+            "image size {w}×{h} is outside the limits (1 to {MAX_SIDE} per side)"
+        ));
+    }
+    Ok((f, w, h))
+}
+
+/// Decodes an image to linear RGB in texel order. 8- and 16-bit JPEG/PNG values are sRGB
+/// encoded; EXR and HDR values are linear. Grey images are expanded to RGB; alpha is dropped.
+pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
+    let (f, w, h) = probe(bytes)?;
+    let top_first: Vec<f32> = match f {
+        Format::Hdr => hdr::decode(bytes, MAX_PIXELS)?.rgb,
+        Format::Exr => {
+            let img = reader(bytes, f)
+                .decode()
+                .map_err(|e| format!("unreadable EXR: {e}"))?;
+            img.into_rgb32f().into_raw()
+        }
+        Format::Jpeg | Format::Png => {
+            let img = reader(bytes, f)
+                .decode()
+                .map_err(|e| format!("unreadable {f:?}: {e}"))?;
+            let sixteen = matches!(
+                img.color(),
+                image::ColorType::L16
+                    | image::ColorType::La16
+                    | image::ColorType::Rgb16
+                    | image::ColorType::Rgba16
+            );
+            if sixteen {
+                img.into_rgb16()
+                    .into_raw()
+                    .into_iter()
+                    .map(|v| srgb_to_linear(f32::from(v) / 65535.0))
+                    .collect()
+            } else {
+                let t = srgb8_table();
+                img.into_rgb8()
+                    .into_raw()
+                    .into_iter()
+                    .map(|v| t[usize::from(v)])
+                    .collect()
+            }
+        }
+    };
+    if top_first.len() != w * h * 3 {
+        return Err(format!(
+            "decoded {} values, expected {}",
+            top_first.len(),
+            w * h * 3
+        ));
+    }
+    Ok((
+        f,
+        Image {
+            width: w,
+            height: h,
+            rgb: flip_rows(&top_first, w * 3, h),
+        },
+    ))
+}
+
+/// Reverses the row order of a `rows × stride` buffer (file order ↔ texel order).
+pub fn flip_rows<T: Copy>(data: &[T], stride: usize, rows: usize) -> Vec<T> {
+    let mut out = Vec::with_capacity(data.len());
+    for r in (0..rows).rev() {
+        out.extend_from_slice(&data[r * stride..(r + 1) * stride]);
+    }
+    out
+}
+
+/// A single-channel height map: values in texel order and the largest value the format can hold
+/// (255, 65535, or 1 for float formats).
+pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>), String> {
+    let (f, w, h) = probe(bytes)?;
+    let top_first: Vec<f64> = match f {
+        Format::Hdr => hdr::decode(bytes, MAX_PIXELS)?
+            .rgb
+            .chunks(3)
+            .map(|p| f64::from(p[0]))
+            .collect(),
+        _ => {
+            let img = reader(bytes, f)
+                .decode()
+                .map_err(|e| format!("unreadable height map: {e}"))?;
+            match img.color() {
+                image::ColorType::L8
+                | image::ColorType::La8
+                | image::ColorType::Rgb8
+                | image::ColorType::Rgba8 => img
+                    .into_luma8()
+                    .into_raw()
+                    .into_iter()
+                    .map(f64::from)
+                    .collect(),
+                image::ColorType::L16
+                | image::ColorType::La16
+                | image::ColorType::Rgb16
+                | image::ColorType::Rgba16 => img
+                    .into_luma16()
+                    .into_raw()
+                    .into_iter()
+                    .map(f64::from)
+                    .collect(),
+                _ => img
+                    .into_rgb32f()
+                    .into_raw()
+                    .chunks(3)
+                    .map(|p| f64::from(p[0]))
+                    .collect(),
+            }
+        }
+    };
+    if top_first.iter().any(|v| !v.is_finite()) {
+        return Err("height map holds non-finite values".into());
+    }
+    Ok((w, h, flip_rows(&top_first, w, h)))
+}
+
+/// Encodes an image given in texel order (linear RGB) to `format`: JPEG (quality 95) and PNG as
+/// 8-bit sRGB, EXR as 32-bit float, HDR as RGBE.
+pub fn encode(format: Format, img: &Image) -> Result<Vec<u8>, String> {
+    let (w, h) = (img.width, img.height);
+    let top = flip_rows(&img.rgb, w * 3, h);
+    let mut out = Vec::new();
+    match format {
+        Format::Hdr => return Ok(hdr::encode(w, h, &top)),
+        Format::Png | Format::Jpeg => {
+            let bytes: Vec<u8> = top.iter().map(|&v| linear_to_srgb8(v)).collect();
+            let buf =
+                image::RgbImage::from_raw(w as u32, h as u32, bytes).ok_or("bad image size")?;
+            if format == Format::Png {
+                buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png)
+                    .map_err(|e| e.to_string())?;
+            } else {
+                let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95);
+                buf.write_with_encoder(enc).map_err(|e| e.to_string())?;
+            }
+        }
+        Format::Exr => {
+            let buf =
+                image::Rgb32FImage::from_raw(w as u32, h as u32, top).ok_or("bad image size")?;
+            buf.write_to(&mut Cursor::new(&mut out), ImageFormat::OpenExr)
+                .map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(out)
+}
+
+/// Encodes an 8-bit grey image given in texel order as PNG.
+pub fn encode_gray_png(w: usize, h: usize, texel_order: &[u8]) -> Result<Vec<u8>, String> {
+    let top = flip_rows(texel_order, w, h);
+    let buf = image::GrayImage::from_raw(w as u32, h as u32, top).ok_or("bad image size")?;
+    let mut out = Vec::new();
+    buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png)
+        .map_err(|e| e.to_string())?;
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn srgb_codes_round_trip() {
+        let t = srgb8_table();
+        for (k, v) in t.iter().enumerate() {
+            assert_eq!(linear_to_srgb8(*v), k as u8);
+            let h = half::f16::from_f32(*v).to_f32();
+            assert_eq!(linear_to_srgb8(h), k as u8, "through f16, code {k}");
+        }
+    }
+
+    #[test]
+    fn png_exr_hdr_round_trip_in_texel_order() {
+        let (w, h) = (5, 3);
+        let t = srgb8_table();
+        let rgb: Vec<f32> = (0..w * h * 3).map(|k| t[(k * 17) % 256]).collect();
+        let img = Image {
+            width: w,
+            height: h,
+            rgb,
+        };
+        for f in [Format::Png, Format::Exr, Format::Hdr] {
+            let bytes = encode(f, &img).unwrap();
+            let (g, back) = decode(&bytes).unwrap();
+            assert_eq!(g, f);
+            assert_eq!((back.width, back.height), (w, h));
+            for (pa, pb) in img.rgb.chunks(3).zip(back.rgb.chunks(3)) {
+                // RGBE shares one exponent per pixel: 8 bits relative to the largest channel.
+                let m = pa.iter().copied().fold(0f32, f32::max);
+                let tol = if f == Format::Hdr {
+                    m / 128.0 + 1e-6
+                } else {
+                    1e-6
+                };
+                for (a, b) in pa.iter().zip(pb) {
+                    assert!((a - b).abs() <= tol, "{f:?}: {a} vs {b}");
+                }
+            }
+        }
+        // Texel row 0 is the file's bottom row.
+        let png = encode(Format::Png, &img).unwrap();
+        let raw = image::load_from_memory(&png).unwrap().into_rgb8();
+        assert_eq!(
+            raw.get_pixel(0, (h - 1) as u32).0[0],
+            linear_to_srgb8(img.rgb[0])
+        );
+    }
+
+    #[test]
+    fn refuses_non_images_and_huge_headers() {
+        assert!(decode(b"hello").is_err());
+        assert!(decode(&[0xff, 0xd8, 0xff, 0, 1, 2]).is_err());
+        assert!(probe(b"#?RADIANCE\n\n-Y 9000 +X 9000\n").is_err());
+    }
+}

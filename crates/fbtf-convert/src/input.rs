@@ -1,0 +1,528 @@
+//! Finding and checking the images of a classic BTF: folders, zips and manifests.
+
+use std::fmt;
+use std::fs::File;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::image_io::{self, Format, Image};
+use crate::names::{ImageAngles, parse_manifest, parse_name};
+
+/// Largest accepted image file, in bytes.
+pub const MAX_FILE_BYTES: u64 = 1 << 30;
+/// Most files looked at in one input.
+pub const MAX_ENTRIES: usize = 1 << 20;
+
+/// A direction in degrees (spec §2.4).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Dir {
+    /// Polar angle θ from +z.
+    pub theta: f64,
+    /// Azimuth φ from +x towards +y.
+    pub phi: f64,
+}
+
+impl Dir {
+    /// Projection onto the unit disc `(sinθ cosφ, sinθ sinφ)`.
+    pub fn disc(self) -> [f64; 2] {
+        let (t, p) = (self.theta.to_radians(), self.phi.to_radians());
+        [t.sin() * p.cos(), t.sin() * p.sin()]
+    }
+
+    fn same(self, o: Dir) -> bool {
+        (self.theta - o.theta).abs() < 1e-6 && (self.phi - o.phi).abs() < 1e-6
+    }
+}
+
+/// One problem with one input file.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Problem {
+    /// The file (relative to the input), or the expected name of a missing file.
+    pub file: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// Every problem found while scanning an input, reported together before any work.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ImportError {
+    /// The problems, sorted by file name.
+    pub problems: Vec<Problem>,
+}
+
+impl fmt::Display for ImportError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "{} problem(s) with the input:", self.problems.len())?;
+        for p in &self.problems {
+            writeln!(f, "  {}: {}", p.file, p.message)?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ImportError {}
+
+impl ImportError {
+    fn one(file: impl Into<String>, message: impl Into<String>) -> Self {
+        ImportError {
+            problems: vec![Problem {
+                file: file.into(),
+                message: message.into(),
+            }],
+        }
+    }
+}
+
+/// Where the images are.
+#[derive(Debug)]
+enum Container {
+    Folder(PathBuf),
+    Zip(Mutex<zip::ZipArchive<File>>),
+}
+
+impl Container {
+    fn read(&self, name: &str) -> Result<Vec<u8>, String> {
+        match self {
+            Container::Folder(root) => {
+                let p = root.join(name);
+                let len = std::fs::metadata(&p).map_err(|e| e.to_string())?.len();
+                if len > MAX_FILE_BYTES {
+                    return Err(format!("file of {len} bytes is larger than the limit"));
+                }
+                std::fs::read(&p).map_err(|e| e.to_string())
+            }
+            Container::Zip(z) => {
+                let mut z = z.lock().map_err(|_| "zip reader poisoned".to_string())?;
+                let mut f = z.by_name(name).map_err(|e| e.to_string())?;
+                if f.size() > MAX_FILE_BYTES {
+                    return Err(format!(
+                        "entry of {} bytes is larger than the limit",
+                        f.size()
+                    ));
+                }
+                let mut out = Vec::with_capacity(f.size() as usize);
+                f.by_ref()
+                    .take(MAX_FILE_BYTES)
+                    .read_to_end(&mut out)
+                    .map_err(|e| e.to_string())?;
+                Ok(out)
+            }
+        }
+    }
+}
+
+/// Options of [`scan`].
+#[derive(Clone, Debug, Default)]
+pub struct ImportOptions {
+    /// Fill missing (view, light) pairs from the nearest light of the same view instead of failing.
+    pub allow_missing: bool,
+}
+
+/// A missing (view, light) pair filled from another light.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Filled {
+    /// View index.
+    pub view: usize,
+    /// Light index that had no image.
+    pub light: usize,
+    /// Light index whose image was used.
+    pub from_light: usize,
+}
+
+/// The images of a classic BTF, checked and indexed by (view, light).
+#[derive(Debug)]
+pub struct Catalog {
+    container: Container,
+    /// A name for the input (its file or folder name).
+    pub source_name: String,
+    /// Relative names of the images, by entry index.
+    pub names: Vec<String>,
+    /// View directions, θ then φ increasing.
+    pub views: Vec<Dir>,
+    /// Light directions, θ then φ increasing.
+    pub lights: Vec<Dir>,
+    /// Entry index of `(v, l)` at `v·L + l` (filled pairs point to the image used).
+    pub table: Vec<usize>,
+    /// Pairs filled by `allow_missing`.
+    pub filled: Vec<Filled>,
+    /// Image width.
+    pub width: usize,
+    /// Image height.
+    pub height: usize,
+    /// The images' format (the most common one if they mix JPEG and PNG).
+    pub format: Format,
+    /// Files that were neither images nor named by angles, ignored.
+    pub ignored: Vec<String>,
+}
+
+fn walk(root: &Path, rel: &str, out: &mut Vec<String>, depth: usize) -> Result<(), ImportError> {
+    if depth > 16 {
+        return Err(ImportError::one(rel, "folders nested too deeply"));
+    }
+    let dir = if rel.is_empty() {
+        root.to_path_buf()
+    } else {
+        root.join(rel)
+    };
+    let rd = std::fs::read_dir(&dir)
+        .map_err(|e| ImportError::one(if rel.is_empty() { "." } else { rel }, e.to_string()))?;
+    let mut items: Vec<_> = rd.filter_map(Result::ok).collect();
+    items.sort_by_key(|e| e.file_name());
+    for e in items {
+        let name = e.file_name().to_string_lossy().to_string();
+        let r = if rel.is_empty() {
+            name.clone()
+        } else {
+            format!("{rel}/{name}")
+        };
+        let ft = e
+            .file_type()
+            .map_err(|err| ImportError::one(&r, err.to_string()))?;
+        if ft.is_dir() {
+            walk(root, &r, out, depth + 1)?;
+        } else if ft.is_file() {
+            if out.len() >= MAX_ENTRIES {
+                return Err(ImportError::one(&r, "too many files in the input"));
+            }
+            out.push(r);
+        }
+    }
+    Ok(())
+}
+
+/// Files that archive tools add and that are never images.
+fn is_junk(name: &str) -> bool {
+    name.split('/')
+        .any(|c| c == "__MACOSX" || c.starts_with("._") || c == ".DS_Store" || c == "Thumbs.db")
+}
+
+/// Scans an input — a folder, a `.zip`, or a manifest (`.csv`/`.json`, paths relative to its
+/// folder) — and checks it completely: every problem (files named by angles that are no image or
+/// cannot be read, images without angles in their names, duplicates, mixed sizes, mixed sRGB and
+/// linear formats, missing (view, light) pairs) is collected and reported together, naming the
+/// files. Image headers are read; pixels are not decoded.
+pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> {
+    let source_name = input.file_name().map_or_else(
+        || input.display().to_string(),
+        |n| n.to_string_lossy().to_string(),
+    );
+    let lower = source_name.to_ascii_lowercase();
+    let meta =
+        std::fs::metadata(input).map_err(|e| ImportError::one(&source_name, e.to_string()))?;
+    // (name, angles if known from a manifest)
+    let (container, listed): (Container, Vec<(String, Option<ImageAngles>)>) = if meta.is_dir() {
+        let mut names = Vec::new();
+        walk(input, "", &mut names, 0)?;
+        (
+            Container::Folder(input.to_path_buf()),
+            names.into_iter().map(|n| (n, None)).collect(),
+        )
+    } else if lower.ends_with(".csv") || lower.ends_with(".json") {
+        if meta.len() > crate::names::MAX_MANIFEST_BYTES as u64 {
+            return Err(ImportError::one(&source_name, "manifest too large"));
+        }
+        let bytes =
+            std::fs::read(input).map_err(|e| ImportError::one(&source_name, e.to_string()))?;
+        let rows = parse_manifest(&bytes).map_err(|e| ImportError::one(&source_name, e))?;
+        let root = input.parent().unwrap_or(Path::new(".")).to_path_buf();
+        (
+            Container::Folder(root),
+            rows.into_iter().map(|r| (r.path, Some(r.angles))).collect(),
+        )
+    } else {
+        let f = File::open(input).map_err(|e| ImportError::one(&source_name, e.to_string()))?;
+        let z = zip::ZipArchive::new(f).map_err(|e| {
+            ImportError::one(
+                &source_name,
+                format!("not a folder, manifest or readable zip: {e}"),
+            )
+        })?;
+        if z.len() > MAX_ENTRIES {
+            return Err(ImportError::one(
+                &source_name,
+                "too many entries in the zip",
+            ));
+        }
+        let names: Vec<(String, Option<ImageAngles>)> = z
+            .file_names()
+            .filter(|n| !n.ends_with('/'))
+            .map(|n| (n.to_string(), None))
+            .collect();
+        (Container::Zip(Mutex::new(z)), names)
+    };
+
+    let mut problems = Vec::new();
+    let mut ignored = Vec::new();
+    let mut candidates: Vec<(String, ImageAngles)> = Vec::new();
+    for (name, given) in listed {
+        if is_junk(&name) {
+            ignored.push(name);
+            continue;
+        }
+        let angles = given.or_else(|| parse_name(&name));
+        let is_image = Format::from_name(&name).is_some();
+        match (angles, is_image) {
+            (Some(a), true) => candidates.push((name, a)),
+            (Some(a), false) if given.is_some() => candidates.push((name, a)),
+            (Some(_), false) => problems.push(Problem {
+                file: name,
+                message: "named by angles but not an image file (.jpg, .png, .exr, .hdr)".into(),
+            }),
+            (None, true) => problems.push(Problem {
+                file: name,
+                message: "image whose name does not give the four angles tl, pl, tv, pv".into(),
+            }),
+            (None, false) => ignored.push(name),
+        }
+    }
+
+    // Read every header, in parallel.
+    let probes: Vec<Result<(Format, usize, usize), String>> = candidates
+        .par_iter()
+        .map(|(name, _)| container.read(name).and_then(|b| image_io::probe(&b)))
+        .collect();
+    let mut ok: Vec<(String, ImageAngles, Format, usize, usize)> = Vec::new();
+    for ((name, a), p) in candidates.into_iter().zip(probes) {
+        match p {
+            Ok((f, w, h)) => ok.push((name, a, f, w, h)),
+            Err(e) => problems.push(Problem {
+                file: name,
+                message: format!("unreadable: {e}"),
+            }),
+        }
+    }
+
+    // Sizes and formats: the most common wins, the others are listed.
+    let mut sizes: Vec<((usize, usize), usize)> = Vec::new();
+    for (_, _, _, w, h) in &ok {
+        match sizes.iter_mut().find(|(s, _)| *s == (*w, *h)) {
+            Some(e) => e.1 += 1,
+            None => sizes.push(((*w, *h), 1)),
+        }
+    }
+    let (width, height) = sizes.iter().max_by_key(|e| e.1).map_or((0, 0), |e| e.0);
+    let srgb_count = ok.iter().filter(|e| e.2.is_srgb()).count();
+    let srgb = srgb_count * 2 >= ok.len();
+    let mut fmt_counts = [0usize; 4];
+    for e in &ok {
+        fmt_counts[e.2 as usize] += 1;
+    }
+    let fmts = [Format::Jpeg, Format::Png, Format::Exr, Format::Hdr];
+    let format = fmts
+        .into_iter()
+        .filter(|f| f.is_srgb() == srgb)
+        .max_by_key(|f| fmt_counts[*f as usize])
+        .unwrap_or(Format::Png);
+    for (name, _, f, w, h) in &ok {
+        if (*w, *h) != (width, height) {
+            problems.push(Problem {
+                file: name.clone(),
+                message: format!("image is {w}×{h}, the others are {width}×{height}"),
+            });
+        }
+        if f.is_srgb() != srgb {
+            problems.push(Problem {
+                file: name.clone(),
+                message: format!(
+                    "{f:?} mixes {} values with the other images' {} values",
+                    if f.is_srgb() { "sRGB" } else { "linear" },
+                    if srgb { "sRGB" } else { "linear" }
+                ),
+            });
+        }
+    }
+
+    // Direction sets from the names.
+    let mut views: Vec<Dir> = Vec::new();
+    let mut lights: Vec<Dir> = Vec::new();
+    for (_, a, ..) in &ok {
+        let v = Dir {
+            theta: a.theta_v,
+            phi: a.phi_v,
+        };
+        let l = Dir {
+            theta: a.theta_l,
+            phi: a.phi_l,
+        };
+        if !views.iter().any(|d| d.same(v)) {
+            views.push(v);
+        }
+        if !lights.iter().any(|d| d.same(l)) {
+            lights.push(l);
+        }
+    }
+    let order = |a: &Dir, b: &Dir| a.theta.total_cmp(&b.theta).then(a.phi.total_cmp(&b.phi));
+    views.sort_by(order);
+    lights.sort_by(order);
+    for v in &views {
+        if v.theta >= 89.0 {
+            problems.push(Problem {
+                file: crate::names::ubo_view_name(v.theta, v.phi),
+                message: "view at θ ≥ 89° cannot be converted".into(),
+            });
+        }
+    }
+    let (nv, nl) = (views.len(), lights.len());
+    let mut table: Vec<Option<usize>> = vec![None; nv * nl];
+    let mut names = Vec::with_capacity(ok.len());
+    for (k, (name, a, ..)) in ok.iter().enumerate() {
+        names.push(name.clone());
+        let v = views.iter().position(|d| {
+            d.same(Dir {
+                theta: a.theta_v,
+                phi: a.phi_v,
+            })
+        });
+        let l = lights.iter().position(|d| {
+            d.same(Dir {
+                theta: a.theta_l,
+                phi: a.phi_l,
+            })
+        });
+        let (Some(v), Some(l)) = (v, l) else { continue };
+        let slot = &mut table[v * nl + l];
+        if let Some(prev) = *slot {
+            problems.push(Problem {
+                file: name.clone(),
+                message: format!("duplicate of {} (same view and light)", ok[prev].0),
+            });
+        } else {
+            *slot = Some(k);
+        }
+    }
+    if ok.is_empty() && problems.is_empty() {
+        problems.push(Problem {
+            file: source_name.clone(),
+            message: "no image named by its angles (e.g. `tl015 pl060 tv030 pv090.jpg`) was found"
+                .into(),
+        });
+    }
+
+    let mut filled = Vec::new();
+    let ext = format.extension();
+    for v in 0..nv {
+        let have: Vec<usize> = (0..nl).filter(|&l| table[v * nl + l].is_some()).collect();
+        for l in 0..nl {
+            if table[v * nl + l].is_some() {
+                continue;
+            }
+            let expected = format!(
+                "{}.{ext}",
+                crate::names::ubo_name(
+                    lights[l].theta,
+                    lights[l].phi,
+                    views[v].theta,
+                    views[v].phi
+                )
+            );
+            if opts.allow_missing && !have.is_empty() {
+                let p = lights[l].disc();
+                let from = *have
+                    .iter()
+                    .min_by(|&&a, &&b| {
+                        let d = |k: usize| {
+                            let q = lights[k].disc();
+                            (q[0] - p[0]).hypot(q[1] - p[1])
+                        };
+                        d(a).total_cmp(&d(b))
+                    })
+                    .expect("non-empty");
+                table[v * nl + l] = table[v * nl + from];
+                filled.push(Filled {
+                    view: v,
+                    light: l,
+                    from_light: from,
+                });
+            } else {
+                problems.push(Problem {
+                    file: expected,
+                    message: format!(
+                        "missing: no image for view ({}°, {}°) and light ({}°, {}°){}",
+                        views[v].theta,
+                        views[v].phi,
+                        lights[l].theta,
+                        lights[l].phi,
+                        if opts.allow_missing {
+                            ""
+                        } else {
+                            " (--allow-missing fills it from the nearest light)"
+                        }
+                    ),
+                });
+            }
+        }
+    }
+    if !problems.is_empty() {
+        problems.sort_by(|a, b| a.file.cmp(&b.file));
+        return Err(ImportError { problems });
+    }
+    Ok(Catalog {
+        container,
+        source_name,
+        names,
+        views,
+        lights,
+        table: table.into_iter().map(|e| e.unwrap_or(0)).collect(),
+        filled,
+        width,
+        height,
+        format,
+        ignored,
+    })
+}
+
+impl Catalog {
+    /// Number of views.
+    pub fn view_count(&self) -> usize {
+        self.views.len()
+    }
+
+    /// Number of lights.
+    pub fn light_count(&self) -> usize {
+        self.lights.len()
+    }
+
+    /// The file name of image `(v, l)`.
+    pub fn name(&self, v: usize, l: usize) -> &str {
+        &self.names[self.table[v * self.lights.len() + l]]
+    }
+
+    /// Reads and decodes the images of view `v` for every light, in light order, in parallel
+    /// (texel order, linear RGB). Errors name the file.
+    pub fn read_view(&self, v: usize) -> Result<Vec<Image>, String> {
+        let nl = self.lights.len();
+        let idx: Vec<usize> = (0..nl).map(|l| self.table[v * nl + l]).collect();
+        // Each file once, even when filled pairs share it.
+        let mut unique = idx.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        let decoded: Vec<(usize, Result<Image, String>)> = unique
+            .par_iter()
+            .map(|&k| {
+                let name = &self.names[k];
+                let r = self
+                    .container
+                    .read(name)
+                    .and_then(|b| image_io::decode(&b))
+                    .and_then(|(_, img)| {
+                        if (img.width, img.height) == (self.width, self.height) {
+                            Ok(img)
+                        } else {
+                            Err("image size changed since the scan".into())
+                        }
+                    })
+                    .map_err(|e| format!("{name}: {e}"));
+                (k, r)
+            })
+            .collect();
+        let mut by_entry = std::collections::HashMap::new();
+        for (k, r) in decoded {
+            by_entry.insert(k, r?);
+        }
+        Ok(idx.iter().map(|k| by_entry[k].clone()).collect())
+    }
+}
