@@ -4,7 +4,7 @@
 //! `cargo run -p fbtf-validate --example make_conformance -- fixtures/conformance` writes them.
 
 use fbtf::fixtures::{Model, Section, valid_small};
-use fbtf::format::{FLAG_CRITICAL, TileEntry};
+use fbtf::format::TileEntry;
 use fbtf::{
     ArraySpec, DType, Direction, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding,
     Samples, Writer, WriterOptions, layers,
@@ -239,21 +239,7 @@ pub fn all() -> Vec<Case> {
         "an optional array of unknown name",
         {
             let mut m = base.clone();
-            m.sections.push(Section {
-                kind: *b"TIDX",
-                flags: FLAG_CRITICAL,
-                offset: 0,
-                bytes: TileEntry::EMPTY.to_bytes().to_vec(),
-            });
-            let tk = m.sections.len() - 1;
-            let mut v = m.meta();
-            if let Some(a) = v["arrays"].as_array_mut() {
-                a.push(
-                    json!({"name": "brdf_fit", "level": 0, "critical": false, "dtype": "f32",
-                    "shape": [1], "chunk_shape": [1], "codecs": [], "tile_index": tk}),
-                );
-            }
-            m.set_meta(&v);
+            m.add_optional_array("brdf_fit", "f32");
             m.assemble()
         },
     );

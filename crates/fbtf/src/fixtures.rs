@@ -161,6 +161,26 @@ impl Model {
             .map_or(0, |(k, _)| k)
     }
 
+    /// Add an optional array of one empty tile with a new TIDX section (an extension a reader
+    /// skips and keeps).
+    pub fn add_optional_array(&mut self, name: &str, dtype: &str) {
+        self.sections.push(Section {
+            kind: *b"TIDX",
+            flags: FLAG_CRITICAL,
+            offset: 0,
+            bytes: TileEntry::EMPTY.to_bytes().to_vec(),
+        });
+        let tk = self.sections.len() - 1;
+        let mut v = self.meta();
+        if let Some(a) = v["arrays"].as_array_mut() {
+            a.push(
+                json!({"name": name, "level": 0, "critical": false, "dtype": dtype,
+                "shape": [1], "chunk_shape": [1], "codecs": [], "tile_index": tk}),
+            );
+        }
+        self.set_meta(&v);
+    }
+
     /// Reassemble: header, DATA at its original offset, the other sections 8-aligned in index
     /// order, the index, with every checksum recomputed. `tweak` edits entries before hashing.
     pub fn assemble_with(&self, tweak: impl Fn(&mut Vec<SectionEntry>)) -> Vec<u8> {
@@ -296,20 +316,8 @@ pub fn all() -> Vec<Fixture> {
             offset: 0,
             bytes: b"hello".to_vec(),
         });
-        m.sections.push(Section {
-            kind: *b"TIDX",
-            flags: FLAG_CRITICAL,
-            offset: 0,
-            bytes: TileEntry::EMPTY.to_bytes().to_vec(),
-        });
-        let tk = m.sections.len() - 1;
+        m.add_optional_array("future_layer", "q4");
         let mut v = m.meta();
-        if let Some(a) = v["arrays"].as_array_mut() {
-            a.push(
-                json!({"name": "future_layer", "level": 0, "critical": false, "dtype": "q4",
-                "shape": [1], "chunk_shape": [1], "codecs": [], "tile_index": tk}),
-            );
-        }
         v["future_key"] = json!({"x": 1});
         m.set_meta(&v);
         add(

@@ -1,8 +1,6 @@
 //! The fixed binary structures of spec §4–§5 and §8.5: identifier, header, section index, tile
 //! index entries, and the checksum.
 
-use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
-
 /// The identifier (spec §4.1): `«FBTF 1»\r\n\x1A\n`.
 pub const IDENTIFIER: [u8; 12] = [
     0xAB, b'F', b'B', b'T', b'F', b' ', b'1', 0xBB, b'\r', b'\n', 0x1A, b'\n',
@@ -89,87 +87,16 @@ impl Header {
         b
     }
 
-    /// Parse and check the header (spec §4). `prefix` is the first bytes of the file (at most 64),
-    /// `actual_len` the file's real length.
-    pub fn parse(prefix: &[u8], actual_len: u64) -> Result<Header> {
-        let hdr = || Location::section("header");
-        // Identifier first, so that a non-fbtf file says so even when it is short.
-        let n = prefix.len().min(12);
-        for (k, (&got, &want)) in prefix[..n].iter().zip(IDENTIFIER.iter()).enumerate() {
-            if k != MAJOR_BYTE && got != want {
-                return Err(Error::format(
-                    FormatKind::BadIdentifier,
-                    hdr().at(k as u64),
-                    format!(
-                        "identifier byte {k} is 0x{got:02x}, expected 0x{want:02x} (not an .fbtf file)"
-                    ),
-                ));
-            }
-        }
-        if n > MAJOR_BYTE && prefix[MAJOR_BYTE] != b'0' + MAJOR_VERSION {
-            let got = prefix[MAJOR_BYTE];
-            let shown = if got.is_ascii_graphic() {
-                format!("'{}'", got as char)
-            } else {
-                format!("0x{got:02x}")
-            };
-            return Err(Error::unsupported(
-                UnsupportedKind::MajorVersion,
-                hdr().at(MAJOR_BYTE as u64),
-                format!("major version {shown}, this reader implements major version 1"),
-            ));
-        }
-        if (prefix.len() as u64) < HEADER_LEN || actual_len < HEADER_LEN {
-            return Err(Error::format(
-                FormatKind::Truncated,
-                hdr(),
-                format!("file is {actual_len} bytes, shorter than the 64-byte header"),
-            ));
-        }
-        let b = &prefix[..64];
-        let stored = le_u64(b, 56);
-        let computed = checksum(&b[..56]);
-        if stored != computed {
-            return Err(Error::format(
-                FormatKind::HeaderChecksum,
-                hdr().at(56),
-                format!("header checksum is 0x{stored:016x}, bytes 0-55 hash to 0x{computed:016x}"),
-            ));
-        }
-        let flags = le_u16(b, 14);
-        let res1 = le_u32(b, 20);
-        let res2 = le_u64(b, 48);
-        for (what, at, v) in [
-            ("header_flags", 14u64, flags as u64),
-            ("reserved u32", 20, res1 as u64),
-            ("reserved u64", 48, res2),
-        ] {
-            if v != 0 {
-                return Err(Error::format(
-                    FormatKind::ReservedNonZero,
-                    hdr().at(at),
-                    format!("{what} is {v}, expected 0"),
-                ));
-            }
-        }
-        let h = Header {
+    /// Decode the fields of a 64-byte header (no rule checked here: the reader checks them in
+    /// the order of spec §4).
+    pub fn from_bytes(b: &[u8; 64]) -> Header {
+        Header {
             minor_version: le_u16(b, 12),
             section_count: le_u32(b, 16),
             section_index_offset: le_u64(b, 24),
             file_length: le_u64(b, 32),
             section_index_checksum: le_u64(b, 40),
-        };
-        if h.file_length != actual_len {
-            return Err(Error::format(
-                FormatKind::FileLength,
-                hdr().at(32),
-                format!(
-                    "file_length says {} bytes, the file has {actual_len} (truncated or appended)",
-                    h.file_length
-                ),
-            ));
         }
-        Ok(h)
     }
 }
 
@@ -284,6 +211,6 @@ mod tests {
             section_index_checksum: 77,
         };
         let b = h.to_bytes();
-        assert_eq!(Header::parse(&b, 4192).unwrap(), h);
+        assert_eq!(Header::from_bytes(&b), h);
     }
 }

@@ -110,13 +110,9 @@ fn header<S: ReadAt>(src: &S, chk: &mut Checker) -> Result<Option<Header>> {
             ))?;
         }
     }
-    let h = Header {
-        minor_version: u16::from_le_bytes([b[12], b[13]]),
-        section_count: u32::from_le_bytes([b[16], b[17], b[18], b[19]]),
-        section_index_offset: le64(b, 24),
-        file_length: le64(b, 32),
-        section_index_checksum: le64(b, 40),
-    };
+    let mut bytes = [0u8; 64];
+    bytes.copy_from_slice(b);
+    let h = Header::from_bytes(&bytes);
     if h.file_length != len {
         chk.report(Error::format(
             FormatKind::FileLength,
