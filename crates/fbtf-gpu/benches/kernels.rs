@@ -1,0 +1,2 @@
+//! Benchmarks of the kernels and the renderer (placeholder, filled below).
+fn main() {}

@@ -1,0 +1,533 @@
+//! A material loaded from a reader into the flat arrays both the GPU kernels and the CPU
+//! references read: one resolution level, optionally a subset of its views.
+
+use fbtf::{DType, ReadAt, Reader, SampleEncoding, layers};
+use fbtf_quant::AppearanceScheme;
+use half::f16;
+
+use crate::Error;
+use crate::directions::DirectionMesh;
+
+/// How reflectance samples are stored in [`Material::reflectance`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TexelFormat {
+    /// One word per flat texel: 8-bit sRGB `R | G << 8 | B << 16` (`u8_srgb` files).
+    Srgb8,
+    /// Two words per flat texel: `R, G` and `B, 0` as pairs of half floats, linear (`f16_linear`
+    /// files exactly; `f32_linear` files rounded to half).
+    Half,
+}
+
+impl TexelFormat {
+    /// Words per flat texel.
+    pub fn words(self) -> usize {
+        match self {
+            TexelFormat::Srgb8 => 1,
+            TexelFormat::Half => 2,
+        }
+    }
+}
+
+/// The VDIM on a uniform view grid (spec §9.4).
+#[derive(Clone, Debug, PartialEq)]
+pub struct VdimGridData {
+    /// `Gθ`.
+    pub n_theta: usize,
+    /// `Gφ`.
+    pub n_phi: usize,
+    /// `θ_max` in degrees.
+    pub theta_max_deg: f32,
+    /// `(d, δx, δy)` as stored, `[Gθ, Gφ, H, W]`.
+    pub data: Vec<[f32; 3]>,
+}
+
+/// Where the appearance words came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AppearanceSource {
+    /// The file's `appearance_q` layer.
+    File,
+    /// Derived from the reflectance of the view nearest the zenith (photometric stereo over its
+    /// lights up to 60°), then quantized with `cube17-rgb555-rep`.
+    Derived,
+}
+
+/// One resolution level of a Flat-BTF, decoded for sampling.
+#[derive(Clone, Debug)]
+pub struct Material {
+    /// Resolution level loaded.
+    pub level: u64,
+    /// Reference size `W`.
+    pub width: usize,
+    /// Reference size `H`.
+    pub height: usize,
+    /// Flat size `Wf`.
+    pub flat_width: usize,
+    /// Flat size `Hf`.
+    pub flat_height: usize,
+    /// Indices (into the file's views) of the views loaded, in order.
+    pub view_indices: Vec<usize>,
+    /// Loaded view directions `(θ, φ)` in degrees.
+    pub views: Vec<(f64, f64)>,
+    /// Light directions `(θ, φ)` in degrees.
+    pub lights: Vec<(f64, f64)>,
+    /// Channels in the file (1 is shown as grey; only the first three are used).
+    pub channels: usize,
+    /// Sample storage.
+    pub format: TexelFormat,
+    /// Reflectance words, `[V, L, Hf, Wf, words]` over the loaded views.
+    pub reflectance: Vec<u32>,
+    /// `R(i, j)`, `[H, W, 2]`.
+    pub vdim_ref: Vec<f32>,
+    /// `Δ_v(i, j)`, `[V, H, W, 2]` over the loaded views.
+    pub vdim_offset: Vec<f32>,
+    /// Whether the file had `vdim_ref`/`vdim_offset` (otherwise `R` is the texel centre and `Δ = 0`).
+    pub has_vdim: bool,
+    /// The view-grid VDIM, if the file has one.
+    pub vdim_grid: Option<VdimGridData>,
+    /// One appearance word per flat texel, `[Hf, Wf]`.
+    pub appearance: Vec<u32>,
+    /// Scheme of [`Material::appearance`].
+    pub scheme: AppearanceScheme,
+    /// Where the words came from.
+    pub appearance_source: AppearanceSource,
+    /// Triangulated loaded views.
+    pub view_mesh: DirectionMesh,
+    /// Triangulated lights.
+    pub light_mesh: DirectionMesh,
+}
+
+/// Bytes of `reflectance` for a view count.
+fn refl_bytes(views: usize, lights: usize, fw: usize, fh: usize, f: TexelFormat) -> u64 {
+    (views * lights * fw * fh * f.words() * 4) as u64
+}
+
+/// What a load should pick.
+#[derive(Clone, Debug, Default)]
+pub struct LoadOptions {
+    /// Resolution level; `None` picks the finest level whose reflectance fits `max_bytes`.
+    pub level: Option<u64>,
+    /// Views to load (file indices); `None` loads all of them, or an even subset if they do not
+    /// fit `max_bytes` at the coarsest level.
+    pub views: Option<Vec<usize>>,
+    /// Largest reflectance buffer allowed (bytes); `None` for no limit.
+    pub max_bytes: Option<u64>,
+}
+
+/// Levels present for `reflectance`.
+fn levels<S: ReadAt>(r: &Reader<S>) -> Vec<u64> {
+    let mut v: Vec<u64> = r
+        .arrays()
+        .filter(|(_, a)| a.spec.name == layers::REFLECTANCE)
+        .map(|(_, a)| a.spec.level)
+        .collect();
+    v.sort_unstable();
+    v
+}
+
+/// An even subset of `k` views: farthest-point sampling in the projected disc from the view
+/// nearest the zenith, returned in file order.
+pub fn spread_views(dirs: &[(f64, f64)], k: usize) -> Vec<usize> {
+    let k = k.clamp(1, dirs.len());
+    let p: Vec<[f64; 2]> = dirs
+        .iter()
+        .map(|&(t, f)| crate::directions::project(t, f))
+        .collect();
+    let first = (0..dirs.len())
+        .min_by(|&a, &b| dirs[a].0.total_cmp(&dirs[b].0))
+        .unwrap_or(0);
+    let mut chosen = vec![first];
+    let mut dist: Vec<f64> = p
+        .iter()
+        .map(|q| (q[0] - p[first][0]).hypot(q[1] - p[first][1]))
+        .collect();
+    while chosen.len() < k {
+        let next = (0..dirs.len())
+            .max_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+            .unwrap_or(0);
+        chosen.push(next);
+        for (d, q) in dist.iter_mut().zip(&p) {
+            *d = d.min((q[0] - p[next][0]).hypot(q[1] - p[next][1]));
+        }
+    }
+    chosen.sort_unstable();
+    chosen
+}
+
+impl Material {
+    /// Loads a material as `opts` asks.
+    pub fn load<S: ReadAt>(r: &Reader<S>, opts: &LoadOptions) -> Result<Self, Error> {
+        let meta = r.meta();
+        let format = match meta.samples.encoding {
+            SampleEncoding::U8Srgb => TexelFormat::Srgb8,
+            _ => TexelFormat::Half,
+        };
+        let lv = levels(r);
+        if lv.is_empty() {
+            return Err(Error::Material("the file has no reflectance".into()));
+        }
+        let size_at = |l: u64| -> Result<(usize, usize, usize, usize), Error> {
+            let id = r
+                .array(layers::REFLECTANCE, l)
+                .ok_or_else(|| Error::Material(format!("no reflectance at level {l}")))?;
+            let s = r.info(id).grid.shape();
+            let (w, h) = (
+                layers::level_size(meta.reference.width, l) as usize,
+                layers::level_size(meta.reference.height, l) as usize,
+            );
+            Ok((w, h, s[3] as usize, s[2] as usize))
+        };
+        let nl = meta.lights.len();
+        let all_views: Vec<(f64, f64)> = meta
+            .views
+            .directions
+            .iter()
+            .map(|d| (d.theta, d.phi))
+            .collect();
+        let max = opts.max_bytes.unwrap_or(u64::MAX);
+        let level = match opts.level {
+            Some(l) => l,
+            None => {
+                let nv = opts.views.as_ref().map_or(all_views.len(), |v| v.len());
+                let mut pick = *lv.last().unwrap_or(&0);
+                for &l in &lv {
+                    let (_, _, fw, fh) = size_at(l)?;
+                    if refl_bytes(nv, nl, fw, fh, format) <= max {
+                        pick = l;
+                        break;
+                    }
+                }
+                pick
+            }
+        };
+        let (w, h, fw, fh) = size_at(level)?;
+        let view_indices = match &opts.views {
+            Some(v) => {
+                if let Some(&bad) = v.iter().find(|&&i| i >= all_views.len()) {
+                    return Err(Error::Material(format!(
+                        "view {bad} outside the {} views",
+                        all_views.len()
+                    )));
+                }
+                v.clone()
+            }
+            None => {
+                let per_view = refl_bytes(1, nl, fw, fh, format).max(1);
+                let fit = (max / per_view) as usize;
+                if fit == 0 {
+                    return Err(Error::Material(format!(
+                        "one view of level {level} ({per_view} bytes) exceeds the device's buffer limit ({max} bytes)"
+                    )));
+                }
+                if fit >= all_views.len() {
+                    (0..all_views.len()).collect()
+                } else {
+                    spread_views(&all_views, fit)
+                }
+            }
+        };
+        if view_indices.is_empty() {
+            return Err(Error::Material("no view to load".into()));
+        }
+        Self::load_level(r, level, view_indices, (w, h, fw, fh), format)
+    }
+
+    fn load_level<S: ReadAt>(
+        r: &Reader<S>,
+        level: u64,
+        view_indices: Vec<usize>,
+        (w, h, fw, fh): (usize, usize, usize, usize),
+        format: TexelFormat,
+    ) -> Result<Self, Error> {
+        let meta = r.meta();
+        let c = meta.samples.channels.len().max(1);
+        let nl = meta.lights.len();
+        let id = r
+            .array(layers::REFLECTANCE, level)
+            .ok_or_else(|| Error::Material(format!("no reflectance at level {level}")))?;
+        let dtype = r.info(id).spec.dtype;
+        let n = fw * fh;
+        let mut reflectance = Vec::with_capacity(view_indices.len() * nl * n * format.words());
+        for &v in &view_indices {
+            let bytes = r.read_region(
+                id,
+                &[v as u64, 0, 0, 0, 0],
+                &[1, nl as u64, fh as u64, fw as u64, c as u64],
+            )?;
+            let get = |k: usize| -> [f32; 3] {
+                let ch = |i: usize| {
+                    let i = i.min(c - 1) + k * c;
+                    match dtype {
+                        DType::U8 => f32::from(bytes[i]),
+                        DType::F16 => f16::from_le_bytes([bytes[2 * i], bytes[2 * i + 1]]).to_f32(),
+                        _ => f32::from_le_bytes([
+                            bytes[4 * i],
+                            bytes[4 * i + 1],
+                            bytes[4 * i + 2],
+                            bytes[4 * i + 3],
+                        ]),
+                    }
+                };
+                if c == 2 {
+                    [ch(0), ch(1), 0.0]
+                } else {
+                    [ch(0), ch(1), ch(2)]
+                }
+            };
+            for k in 0..nl * n {
+                let s = get(k);
+                match format {
+                    TexelFormat::Srgb8 => {
+                        reflectance.push(s[0] as u32 | (s[1] as u32) << 8 | (s[2] as u32) << 16)
+                    }
+                    TexelFormat::Half => {
+                        let hb = |x: f32| u32::from(f16::from_f32(x).to_bits());
+                        reflectance.push(hb(s[0]) | hb(s[1]) << 16);
+                        reflectance.push(hb(s[2]));
+                    }
+                }
+            }
+        }
+        let has_vdim = r.array(layers::VDIM_REF, level).is_some()
+            && r.array(layers::VDIM_OFFSET, level).is_some();
+        let (vdim_ref, vdim_offset) = if has_vdim {
+            let rf = r.read_vdim_ref(level)?;
+            let mut off = Vec::with_capacity(view_indices.len() * w * h * 2);
+            for &v in &view_indices {
+                off.extend(r.read_vdim_offset(v as u64, level)?);
+            }
+            (rf, off)
+        } else {
+            let mut rf = Vec::with_capacity(w * h * 2);
+            for j in 0..h {
+                for i in 0..w {
+                    rf.push((i as f32 + 0.5) / w as f32);
+                    rf.push((j as f32 + 0.5) / h as f32);
+                }
+            }
+            (rf, vec![0.0; view_indices.len() * w * h * 2])
+        };
+        if vdim_ref.len() != w * h * 2 || vdim_offset.len() != view_indices.len() * w * h * 2 {
+            return Err(Error::Material(
+                "VDIM arrays do not match the reference size".into(),
+            ));
+        }
+        let vdim_grid = match r.array(layers::VDIM_GRID, level) {
+            Some(gid) => {
+                let info = r.info(gid);
+                let s = info.grid.shape().to_vec();
+                if s.len() != 5 || s[2] as usize != h || s[3] as usize != w || s[4] != 3 || s[0] < 2
+                {
+                    return Err(Error::Material(format!("vdim_grid has shape {s:?}")));
+                }
+                let theta_max_deg = info
+                    .spec
+                    .attrs
+                    .get("theta_max_deg")
+                    .and_then(|v| v.as_f64())
+                    .unwrap_or(80.0) as f32;
+                let f = fbtf::to_f32(DType::F32, &r.read_array(gid)?);
+                Some(VdimGridData {
+                    n_theta: s[0] as usize,
+                    n_phi: s[1] as usize,
+                    theta_max_deg,
+                    data: f.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+                })
+            }
+            None => None,
+        };
+        let views: Vec<(f64, f64)> = view_indices
+            .iter()
+            .map(|&v| {
+                let d = meta.views.directions[v];
+                (d.theta, d.phi)
+            })
+            .collect();
+        let lights: Vec<(f64, f64)> = meta
+            .lights
+            .directions
+            .iter()
+            .map(|d| (d.theta, d.phi))
+            .collect();
+        let mut m = Material {
+            level,
+            width: w,
+            height: h,
+            flat_width: fw,
+            flat_height: fh,
+            view_indices,
+            view_mesh: DirectionMesh::new(&views),
+            light_mesh: DirectionMesh::new(&lights),
+            views,
+            lights,
+            channels: c,
+            format,
+            reflectance,
+            vdim_ref,
+            vdim_offset,
+            has_vdim,
+            vdim_grid,
+            appearance: Vec::new(),
+            scheme: AppearanceScheme::default(),
+            appearance_source: AppearanceSource::File,
+        };
+        match r.array(layers::APPEARANCE_Q, level) {
+            Some(aid) => {
+                let info = r.info(aid);
+                let id = info
+                    .spec
+                    .attrs
+                    .get("scheme")
+                    .and_then(|v| v.as_str())
+                    .ok_or_else(|| Error::Material("appearance_q has no scheme".into()))?;
+                m.scheme = AppearanceScheme::from_id(id)?;
+                let b = r.read_array(aid)?;
+                m.appearance = b
+                    .chunks_exact(4)
+                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect();
+                if m.appearance.len() != n {
+                    return Err(Error::Material(
+                        "appearance_q does not match the flat size".into(),
+                    ));
+                }
+            }
+            None => {
+                m.appearance = m.derive_appearance()?;
+                m.appearance_source = AppearanceSource::Derived;
+            }
+        }
+        Ok(m)
+    }
+
+    /// Linear RGB of sample `(v, l, a, b)` (loaded view index `v`), as the kernels decode it.
+    #[inline]
+    pub fn sample(&self, v: usize, l: usize, a: usize, b: usize) -> [f32; 3] {
+        let t = ((v * self.lights.len() + l) * self.flat_height + b) * self.flat_width + a;
+        match self.format {
+            TexelFormat::Srgb8 => {
+                let w = self.reflectance[t];
+                let lut = srgb_lut();
+                [
+                    lut[(w & 255) as usize],
+                    lut[(w >> 8 & 255) as usize],
+                    lut[(w >> 16 & 255) as usize],
+                ]
+            }
+            TexelFormat::Half => {
+                let (w0, w1) = (self.reflectance[2 * t], self.reflectance[2 * t + 1]);
+                let h = |x: u32| f16::from_bits(x as u16).to_f32();
+                [h(w0 & 0xFFFF), h(w0 >> 16), h(w1 & 0xFFFF)]
+            }
+        }
+    }
+
+    /// Normal and albedo per flat texel by least squares over the lights of the view nearest the
+    /// zenith, quantized to words of the default scheme.
+    fn derive_appearance(&self) -> Result<Vec<u32>, Error> {
+        use rayon::prelude::*;
+        let v0 = (0..self.views.len())
+            .min_by(|&a, &b| self.views[a].0.total_cmp(&self.views[b].0))
+            .unwrap_or(0);
+        let ls: Vec<(usize, [f64; 3])> = self
+            .lights
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.0 <= 60.0)
+            .map(|(k, d)| (k, fbtf::Direction::new(d.0, d.1).to_vector()))
+            .collect();
+        let scheme = AppearanceScheme::default();
+        let fw = self.flat_width;
+        (0..fw * self.flat_height)
+            .into_par_iter()
+            .map(|t| {
+                let (a, b) = (t % fw, t / fw);
+                let samples: Vec<([f32; 3], [f64; 3])> = ls
+                    .iter()
+                    .map(|&(l, d)| (self.sample(v0, l, a, b), d))
+                    .collect();
+                let normal = solve_normal(&samples);
+                let mut albedo = [0.0f64; 3];
+                let mut den = 0.0f64;
+                for (s, d) in &samples {
+                    let c = (normal[0] * d[0] + normal[1] * d[1] + normal[2] * d[2]).max(0.0);
+                    den += c * c;
+                    for k in 0..3 {
+                        albedo[k] += f64::from(s[k]) * c;
+                    }
+                }
+                let rgb = albedo.map(|x| {
+                    let lin = if den > 0.0 { x / den } else { 0.0 };
+                    (linear_to_srgb(lin.clamp(0.0, 1.0) as f32) * 255.0).round() as u8
+                });
+                let n = [normal[0] as f32, normal[1] as f32, normal[2] as f32];
+                scheme.encode_rgb8(n, rgb).map_err(Error::from)
+            })
+            .collect()
+    }
+}
+
+/// Least-squares `g` of `I(l) ≈ g · l` on luminance, normalized; `+z` if degenerate.
+fn solve_normal(samples: &[([f32; 3], [f64; 3])]) -> [f64; 3] {
+    let mut ata = [[0.0f64; 3]; 3];
+    let mut atb = [0.0f64; 3];
+    for (s, d) in samples {
+        let y = 0.2126 * f64::from(s[0]) + 0.7152 * f64::from(s[1]) + 0.0722 * f64::from(s[2]);
+        for r in 0..3 {
+            atb[r] += d[r] * y;
+            for c in 0..3 {
+                ata[r][c] += d[r] * d[c];
+            }
+        }
+    }
+    let det = |m: &[[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
+    let d = det(&ata);
+    if d.abs() < 1e-12 {
+        return [0.0, 0.0, 1.0];
+    }
+    let mut g = [0.0f64; 3];
+    for (k, gk) in g.iter_mut().enumerate() {
+        let mut m = ata;
+        for r in 0..3 {
+            m[r][k] = atb[r];
+        }
+        *gk = det(&m) / d;
+    }
+    let len = (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+    if len < 1e-9 || g[2] <= 0.0 {
+        [0.0, 0.0, 1.0]
+    } else {
+        g.map(|x| x / len)
+    }
+}
+
+/// The sRGB decoding table of 8-bit values to linear `f32` (the kernels use the same table).
+pub fn srgb_lut() -> &'static [f32; 256] {
+    static LUT: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    LUT.get_or_init(|| {
+        let mut t = [0.0f32; 256];
+        for (k, v) in t.iter_mut().enumerate() {
+            let c = k as f64 / 255.0;
+            *v = if c <= 0.04045 {
+                c / 12.92
+            } else {
+                ((c + 0.055) / 1.055).powf(2.4)
+            } as f32;
+        }
+        t
+    })
+}
+
+/// Linear to sRGB-encoded, both in `[0, 1]`.
+#[inline]
+pub fn linear_to_srgb(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
+}

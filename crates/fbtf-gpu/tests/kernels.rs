@@ -1,0 +1,536 @@
+//! Each kernel on the device against its CPU reference, and the references against independent
+//! expectations. Without an adapter the device halves are skipped with a message, except under
+//! `CI=true`, where a missing adapter fails.
+
+use std::sync::OnceLock;
+
+use fbtf::{Reader, SampleEncoding};
+use fbtf_gpu::synthetic::{SyntheticOptions, synthetic};
+use fbtf_gpu::{
+    AppearanceSource, BACKGROUND, GpuContext, LoadOptions, Material, Mode, RenderParams, Shape,
+    cpu, render_cpu,
+};
+use fbtf_quant::AppearanceScheme;
+use fbtf_quant::rng::SplitMix64;
+
+fn gpu() -> Option<&'static GpuContext> {
+    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
+    CTX.get_or_init(|| match GpuContext::new() {
+        Ok(g) => {
+            eprintln!("GPU adapter: {}", g.describe());
+            Some(g)
+        }
+        Err(e) => {
+            if std::env::var("CI").is_ok_and(|v| v == "true") {
+                panic!("CI=true and no GPU adapter: {e}");
+            }
+            eprintln!("skipping the GPU half of this test: {e}");
+            None
+        }
+    })
+    .as_ref()
+}
+
+fn material(o: &SyntheticOptions) -> Material {
+    let r = Reader::from_bytes(synthetic(o).unwrap()).unwrap();
+    Material::load(&r, &LoadOptions::default()).unwrap()
+}
+
+fn default_material() -> &'static Material {
+    static M: OnceLock<Material> = OnceLock::new();
+    M.get_or_init(|| material(&SyntheticOptions::default()))
+}
+
+fn max_diff3(a: &[[f32; 3]], b: &[[f32; 3]]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| (0..3).map(move |k| (x[k] - y[k]).abs()))
+        .fold(0.0, f32::max)
+}
+
+fn rand_dir(rng: &mut SplitMix64, max_theta: f64) -> [f32; 3] {
+    let t = (rng.next_f64() * max_theta).to_radians();
+    let p = rng.next_f64() * std::f64::consts::TAU;
+    [
+        (t.sin() * p.cos()) as f32,
+        (t.sin() * p.sin()) as f32,
+        t.cos() as f32,
+    ]
+}
+
+// ---- Kernel 1 ----
+
+#[test]
+fn reconstruction_reference_reads_the_flat_texels_the_vdim_names() {
+    // Flat size = reference size, R at the flat texel centres: a zero offset reads texel (i, j)
+    // exactly, an offset of one flat texel reads the neighbour, half a texel the mean of two.
+    let mut m = material(&SyntheticOptions {
+        size: 8,
+        flat: 8,
+        ..Default::default()
+    });
+    for j in 0..8 {
+        for i in 0..8 {
+            let k = (j * 8 + i) * 2;
+            m.vdim_ref[k] = (i as f32 + 0.5) / 8.0;
+            m.vdim_ref[k + 1] = (j as f32 + 0.5) / 8.0;
+        }
+    }
+    let (v, l) = (3, 5);
+    let per_view = 8 * 8 * 2;
+    let set = |m: &mut Material, dx: f32| {
+        for k in 0..per_view {
+            m.vdim_offset[v * per_view + k] = if k % 2 == 0 { dx } else { 0.0 };
+        }
+    };
+    set(&mut m, 0.0);
+    let img = cpu::reconstruct(&m, v, l);
+    for j in 0..8 {
+        for i in 0..8 {
+            assert_eq!(img[j * 8 + i], m.sample(v, l, i, j));
+        }
+    }
+    set(&mut m, 1.0 / 8.0);
+    let img = cpu::reconstruct(&m, v, l);
+    for j in 0..8 {
+        for i in 0..8 {
+            let want = m.sample(v, l, (i + 1) % 8, j);
+            assert!(max_diff3(&[img[j * 8 + i]], &[want]) < 1e-6);
+        }
+    }
+    set(&mut m, -0.5 / 8.0);
+    let img = cpu::reconstruct(&m, v, l);
+    let (a, b) = (m.sample(v, l, 7, 2), m.sample(v, l, 0, 2));
+    let mean = [0, 1, 2].map(|k| 0.5 * (a[k] + b[k]));
+    assert!(max_diff3(&[img[2 * 8]], &[mean]) < 1e-6, "wrap at x = 0");
+    if let Some(g) = gpu() {
+        let gm = g.upload(&m).unwrap();
+        let d = g.reconstruct(&gm, v, l).unwrap();
+        assert!(max_diff3(&d, &img) < 1e-6);
+    }
+}
+
+#[test]
+fn reconstruction_on_the_device_matches_the_reference() {
+    let Some(g) = gpu() else { return };
+    for enc in [SampleEncoding::U8Srgb, SampleEncoding::F16Linear] {
+        let m = material(&SyntheticOptions {
+            encoding: enc,
+            ..Default::default()
+        });
+        let gm = g.upload(&m).unwrap();
+        for (v, l) in [(0, 0), (7, 3), (18, 12), (11, 18)] {
+            let want = cpu::reconstruct(&m, v, l);
+            let got = g.reconstruct(&gm, v, l).unwrap();
+            let d = max_diff3(&got, &want);
+            assert!(d < 1e-5, "{enc:?} ({v}, {l}): {d}");
+        }
+        assert!(g.reconstruct(&gm, m.views.len(), 0).is_err());
+    }
+}
+
+// ---- Kernel 2 ----
+
+fn meso_grid(m: &Material) -> fbtf_meso::VdimGrid {
+    let g = m.vdim_grid.as_ref().unwrap();
+    fbtf_meso::VdimGrid {
+        spec: fbtf_meso::VdimGridSpec {
+            n_theta: g.n_theta,
+            n_phi: g.n_phi,
+            theta_max_deg: f64::from(g.theta_max_deg),
+        },
+        width: m.width,
+        height: m.height,
+        reference: m.vdim_ref.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
+        data: g.data.clone(),
+    }
+}
+
+fn grid_queries(m: &Material, n: usize) -> Vec<(u32, u32, f32, f32)> {
+    let mut rng = SplitMix64::new(11);
+    let g = m.vdim_grid.as_ref().unwrap();
+    let mut q: Vec<(u32, u32, f32, f32)> = (0..n)
+        .map(|_| {
+            (
+                (rng.next_u64() % m.width as u64) as u32,
+                (rng.next_u64() % m.height as u64) as u32,
+                (rng.next_f64() * 95.0 - 5.0) as f32,
+                (rng.next_f64() * 400.0 - 20.0) as f32,
+            )
+        })
+        .collect();
+    // Grid views exactly, the pole, θ_max and φ = 0 / 360.
+    for p in 0..g.n_theta {
+        for b in 0..g.n_phi {
+            let t = p as f32 * g.theta_max_deg / (g.n_theta - 1) as f32;
+            q.push((3, 4, t, 360.0 * b as f32 / g.n_phi as f32));
+        }
+    }
+    q.extend([(0, 0, 0.0, 0.0), (1, 2, 80.0, 359.9), (5, 5, 40.0, 360.0)]);
+    q
+}
+
+#[test]
+fn grid_reference_follows_the_normative_rule() {
+    let m = default_material();
+    let g = m.vdim_grid.as_ref().unwrap();
+    let mg = meso_grid(m);
+    let mut worst = 0.0f32;
+    for (i, j, t, p) in grid_queries(m, 4000) {
+        let a = cpu::grid_offset(g, m.width, m.height, i as usize, j as usize, t, p);
+        let b = mg.offset(i as usize, j as usize, t, p);
+        worst = worst.max((a[0] - b[0]).abs()).max((a[1] - b[1]).abs());
+    }
+    assert!(worst < 1e-6, "{worst}");
+    // At a grid view the stored (d, δ) comes back.
+    let s = g.data[((3 * g.n_phi + 2) * m.height + 4) * m.width + 6];
+    let t = 3.0 * g.theta_max_deg / (g.n_theta - 1) as f32;
+    let o = cpu::grid_offset(g, m.width, m.height, 6, 4, t, 90.0);
+    assert!((o[0] - s[0] * s[1]).abs() < 1e-6 && (o[1] - s[0] * s[2]).abs() < 1e-6);
+}
+
+#[test]
+fn grid_on_the_device_matches_the_rule_through_buffer_and_texture() {
+    let Some(g) = gpu() else { return };
+    let m = default_material();
+    let gm = g.upload(m).unwrap();
+    let mg = meso_grid(m);
+    let q = grid_queries(m, 4000);
+    let want: Vec<[f32; 2]> = q
+        .iter()
+        .map(|&(i, j, t, p)| mg.offset(i as usize, j as usize, t, p))
+        .collect();
+    let diff = |got: &[[f32; 2]]| {
+        got.iter()
+            .zip(&want)
+            .map(|(a, b)| (a[0] - b[0]).abs().max((a[1] - b[1]).abs()))
+            .fold(0.0f32, f32::max)
+    };
+    let buf = g.vdim_grid(&gm, &q, false).unwrap();
+    assert!(diff(&buf) < 1e-5, "buffer path: {}", diff(&buf));
+    if gm.grid_texture {
+        let tex = g.vdim_grid(&gm, &q, true).unwrap();
+        // Hardware filtering may quantize its weights (8 fractional bits is common); the
+        // offsets here are below 0.25, so 1/256 of their range bounds the error.
+        let dmax = m
+            .vdim_grid
+            .as_ref()
+            .unwrap()
+            .data
+            .iter()
+            .map(|s| s[0])
+            .fold(0.0, f32::max);
+        let d = diff(&tex);
+        eprintln!("texture path: max error {d} (offsets up to {dmax})");
+        assert!(d < dmax / 128.0 + 1e-5, "texture path: {d}");
+    } else {
+        eprintln!("the device does not filter Rgba32Float: texture path not tested");
+        assert!(g.vdim_grid(&gm, &q, true).is_err());
+    }
+    assert!(
+        g.vdim_grid(&gm, &[(m.width as u32, 0, 0.0, 0.0)], false)
+            .is_err()
+    );
+}
+
+// ---- Kernel 3 ----
+
+#[test]
+fn dequantization_is_bit_exact_for_every_code_of_every_scheme() {
+    let mut rng = SplitMix64::new(3);
+    for scheme in AppearanceScheme::all() {
+        let m = material(&SyntheticOptions {
+            size: 4,
+            flat: 4,
+            views: fbtf_gpu::synthetic::small_directions()[..3].to_vec(),
+            lights: fbtf_gpu::synthetic::small_directions()[..3].to_vec(),
+            scheme: Some(scheme),
+            grid: None,
+            ..Default::default()
+        });
+        assert_eq!(m.scheme, scheme);
+        // Every 17-bit normal code with a random colour, plus all-ones and all-zeros words.
+        let mut words: Vec<u32> = (0..1u32 << 17)
+            .map(|n| fbtf_quant::pack(n, (rng.next_u64() & 0x7FFF) as u16))
+            .collect();
+        words.extend([0, u32::MAX, 0x7FFF_FFFF]);
+        let want = cpu::dequantize(scheme, &words);
+        let valid = want.iter().filter(|d| d.valid).count() as u32;
+        assert_eq!(
+            valid,
+            scheme.normal.valid_codes()
+                + 1
+                + u32::from(scheme.normal == fbtf_quant::NormalScheme::Sf17) * 2,
+            "{}",
+            scheme.id()
+        );
+        let Some(g) = gpu() else { continue };
+        let gm = g.upload(&m).unwrap();
+        let got = g.dequantize(&gm, &words).unwrap();
+        for (k, (a, b)) in got.iter().zip(&want).enumerate() {
+            assert!(
+                a.valid == b.valid
+                    && a.rgb == b.rgb
+                    && a.normal.map(f32::to_bits) == b.normal.map(f32::to_bits),
+                "{}: word {:#010x}: device {a:?}, fbtf-quant {b:?}",
+                scheme.id(),
+                words[k]
+            );
+        }
+    }
+}
+
+// ---- Kernel 4 ----
+
+#[test]
+fn btf_sampling_at_sample_directions_is_the_classic_image() {
+    let m = default_material();
+    let g = gpu().map(|g| (g, g.upload(m).unwrap()));
+    for (v, l) in [(0usize, 0usize), (4, 9), (13, 2), (18, 18)] {
+        let img = cpu::reconstruct(m, v, l);
+        let vd = fbtf::Direction::new(m.views[v].0, m.views[v].1)
+            .to_vector()
+            .map(|x| x as f32);
+        let ld = fbtf::Direction::new(m.lights[l].0, m.lights[l].1)
+            .to_vector()
+            .map(|x| x as f32);
+        let mut q = Vec::new();
+        for j in 0..m.height {
+            for i in 0..m.width {
+                let (x, y) = (
+                    (i as f32 + 0.5) / m.width as f32,
+                    (j as f32 + 0.5) / m.height as f32,
+                );
+                q.push(([x, y], vd, ld));
+            }
+        }
+        let s: Vec<[f32; 3]> = q
+            .iter()
+            .map(|(p, a, b)| cpu::btf_sample(m, p[0], p[1], *a, *b))
+            .collect();
+        assert!(
+            max_diff3(&s, &img) < 1e-4,
+            "({v}, {l}): {}",
+            max_diff3(&s, &img)
+        );
+        if let Some((g, gm)) = &g {
+            let d = g.btf_sample(gm, &q).unwrap();
+            assert!(max_diff3(&d, &img) < 1e-4);
+        }
+    }
+}
+
+#[test]
+fn btf_sampling_on_the_device_matches_the_reference_anywhere() {
+    let Some(g) = gpu() else { return };
+    let m = default_material();
+    let gm = g.upload(m).unwrap();
+    let mut rng = SplitMix64::new(5);
+    let q: Vec<([f32; 2], [f32; 3], [f32; 3])> = (0..20000)
+        .map(|_| {
+            (
+                [
+                    (rng.next_f64() * 3.0 - 1.0) as f32,
+                    (rng.next_f64() * 3.0 - 1.0) as f32,
+                ],
+                rand_dir(&mut rng, 85.0),
+                rand_dir(&mut rng, 85.0),
+            )
+        })
+        .collect();
+    let want: Vec<[f32; 3]> = q
+        .iter()
+        .map(|(p, a, b)| cpu::btf_sample(m, p[0], p[1], *a, *b))
+        .collect();
+    let got = g.btf_sample(&gm, &q).unwrap();
+    let d = max_diff3(&got, &want);
+    assert!(d < 1e-4, "{d}");
+    // The values vary: a kernel returning a constant would not pass.
+    let spread = want.iter().map(|c| c[0]).fold(0.0f32, f32::max)
+        - want.iter().map(|c| c[0]).fold(1.0f32, f32::min);
+    assert!(spread > 0.2, "{spread}");
+}
+
+// ---- Renderer ----
+
+fn compare_renders(a: &[u32], b: &[u32]) -> (usize, u32) {
+    let mut bad = 0;
+    let mut worst = 0;
+    for (x, y) in a.iter().zip(b) {
+        let d = (0..3)
+            .map(|k| ((x >> (8 * k)) & 255).abs_diff((y >> (8 * k)) & 255))
+            .max()
+            .unwrap_or(0);
+        worst = worst.max(d);
+        if d > 1 {
+            bad += 1;
+        }
+    }
+    (bad, worst)
+}
+
+#[test]
+fn renders_on_the_device_match_the_reference() {
+    let m = default_material();
+    let g = gpu().map(|g| (g, g.upload(m).unwrap()));
+    for shape in [Shape::Plane, Shape::Sphere] {
+        for mode in [Mode::Phong, Mode::Btf] {
+            let p = RenderParams {
+                width: 96,
+                height: 80,
+                shape,
+                mode,
+                view: (35.0, 20.0),
+                light: (40.0, 200.0),
+                tiles: 2.0,
+            };
+            let c = render_cpu(m, &p).unwrap();
+            let distinct: std::collections::HashSet<u32> = c.iter().copied().collect();
+            assert!(
+                distinct.len() > 50,
+                "{shape:?} {mode:?}: {} colours",
+                distinct.len()
+            );
+            if shape == Shape::Sphere {
+                assert_eq!(c[0], BACKGROUND);
+                assert_ne!(c[40 * 96 + 48], BACKGROUND);
+            }
+            if let Some((g, gm)) = &g {
+                let d = g.render(gm, &p).unwrap();
+                let (bad, worst) = compare_renders(&d, &c);
+                assert!(
+                    bad * 200 <= c.len(),
+                    "{shape:?} {mode:?}: {bad} pixels differ, up to {worst}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn parallax_moves_the_plane_render_with_the_view() {
+    let m = default_material();
+    let p = |t: f32| RenderParams {
+        width: 64,
+        height: 64,
+        shape: Shape::Plane,
+        mode: Mode::Phong,
+        view: (t, 0.0),
+        light: (0.0, 0.0),
+        tiles: 1.0,
+    };
+    let a = render_cpu(m, &p(0.0)).unwrap();
+    let b = render_cpu(m, &p(60.0)).unwrap();
+    let (bad, _) = compare_renders(&a, &b);
+    assert!(bad > 64 * 64 / 10, "only {bad} pixels moved");
+}
+
+// ---- Loading ----
+
+#[test]
+fn loading_falls_back_to_a_coarser_level_then_to_fewer_views() {
+    let bytes = synthetic(&SyntheticOptions {
+        level1: true,
+        ..Default::default()
+    })
+    .unwrap();
+    let r = Reader::from_bytes(bytes).unwrap();
+    let full = Material::load(&r, &LoadOptions::default()).unwrap();
+    assert_eq!((full.level, full.views.len(), full.flat_width), (0, 19, 24));
+    let l0 = (full.reflectance.len() * 4) as u64;
+    let m = Material::load(
+        &r,
+        &LoadOptions {
+            max_bytes: Some(l0 - 1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        (m.level, m.views.len(), m.flat_width, m.width),
+        (1, 19, 12, 8)
+    );
+    let m = Material::load(
+        &r,
+        &LoadOptions {
+            max_bytes: Some(l0 / 4 / 3),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(m.level, 1);
+    assert!(
+        m.views.len() < 19 && m.views.len() >= 5,
+        "{}",
+        m.views.len()
+    );
+    assert!((m.reflectance.len() * 4) as u64 <= l0 / 12);
+    assert!(m.view_indices.contains(&0), "the zenith is kept");
+    assert_eq!(m.view_mesh.points.len(), m.views.len());
+    assert!(
+        Material::load(
+            &r,
+            &LoadOptions {
+                max_bytes: Some(100),
+                ..Default::default()
+            }
+        )
+        .is_err()
+    );
+    let m = Material::load(
+        &r,
+        &LoadOptions {
+            views: Some(vec![0, 5]),
+            level: Some(1),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert_eq!(m.view_indices, vec![0, 5]);
+    assert_eq!(m.vdim_offset.len(), 2 * 8 * 8 * 2);
+}
+
+#[test]
+fn files_without_appearance_words_get_derived_normals() {
+    let m = material(&SyntheticOptions {
+        scheme: None,
+        flat: 16,
+        ..Default::default()
+    });
+    assert_eq!(m.appearance_source, AppearanceSource::Derived);
+    let truth = material(&SyntheticOptions {
+        flat: 16,
+        ..Default::default()
+    });
+    let mut sum = 0.0;
+    for (a, b) in m.appearance.iter().zip(&truth.appearance) {
+        let (na, _) = m.scheme.decode(*a).unwrap();
+        let (nb, _) = truth.scheme.decode(*b).unwrap();
+        let c = (na[0] * nb[0] + na[1] * nb[1] + na[2] * nb[2]).clamp(-1.0, 1.0);
+        sum += f64::from(c).acos().to_degrees();
+    }
+    let mean = sum / m.appearance.len() as f64;
+    assert!(mean < 8.0, "mean normal error {mean}°");
+}
+
+#[test]
+fn png_is_written_atomically_top_row_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("x.png");
+    let px: Vec<u32> = (0..6u32).map(|k| 0xFF00_0000 | (k * 40)).collect();
+    fbtf_gpu::write_png(&path, 3, 2, &px).unwrap();
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
+    let mut rd = dec.read_info().unwrap();
+    let mut buf = vec![0; rd.output_buffer_size().unwrap()];
+    let info = rd.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (3, 2));
+    let red: Vec<u8> = buf.chunks(3).map(|c| c[0]).collect();
+    assert_eq!(red, vec![0, 40, 80, 120, 160, 200]);
+    assert_eq!(
+        std::fs::read_dir(dir.path()).unwrap().count(),
+        1,
+        "no temporary left"
+    );
+    assert!(fbtf_gpu::write_png(&path, 4, 2, &px).is_err());
+}
