@@ -40,7 +40,9 @@ pub use material::{Geometry, Material, MaterialKind};
 pub use output::{
     ImageFormat, Progress, Report, SynthError, ubo_name, vdim_options, write_material,
 };
-pub use render::{FlatPrep, Scene, SceneError, SurfacePoint, SynthOptions, Tracer, push_pull};
+pub use render::{
+    ClassicStats, FlatPrep, Scene, SceneError, SurfacePoint, SynthOptions, Tracer, push_pull,
+};
 pub use shade::{Phong, srgb_to_linear, srgb_u8};
 
 /// Re-exported for callers building direction lists and view grids.

@@ -82,6 +82,11 @@ pub struct Report {
     pub images: usize,
     /// Primary rays of the classic render that hit nothing.
     pub misses: u64,
+    /// (hit, light) pairs of the classic render whose shadowing was decided (see
+    /// [`crate::Scene::render_classic_prepared`]).
+    pub shadow_tests: u64,
+    /// Of those, the ones decided by a shadow ray rather than by the Flat-BTF's samples.
+    pub shadow_rays: u64,
     /// Fraction of (view, flat texel) pairs masked undefined.
     pub masked_fraction: f64,
     /// Seconds per stage: setup, VDIM, rendering and writing.
@@ -344,7 +349,7 @@ pub fn write_material(
     let points = scene.flat_points();
     let prep = scene.prepare_flat(&points, &opts.lights);
     let mut masks = Vec::with_capacity(nv * n * n);
-    let mut misses = 0;
+    let (mut misses, mut shadow_tests, mut shadow_rays) = (0, 0, 0);
     let cv = chunks[0] as usize;
     let ext = format.extension();
     let mut done = 0;
@@ -358,8 +363,10 @@ pub fn write_material(
             }
             batch.extend(flat.iter().map(|&x| srgb_u8(f64::from(x))));
             masks.extend_from_slice(&mask);
-            let (classic, m) = scene.render_classic(*view, &opts.lights, n);
-            misses += m;
+            let (classic, st) = scene.render_classic_prepared(*view, &prep, n);
+            misses += st.misses;
+            shadow_tests += st.shadow_tests;
+            shadow_rays += st.shadow_rays;
             let per = n * n * 3;
             opts.lights
                 .par_iter()
@@ -387,6 +394,8 @@ pub fn write_material(
         height_scale,
         images: nv * nl,
         misses,
+        shadow_tests,
+        shadow_rays,
         masked_fraction: masked as f64 / masks.len().max(1) as f64,
         seconds: [
             (t1 - t0).as_secs_f64(),
@@ -457,7 +466,17 @@ fn write_image(
                 *p = image::Rgb([0, 1, 2].map(|c| srgb_u8(f64::from(lin[o + c]))));
             }
             if format == ImageFormat::Png {
-                img.save_with_format(path, image::ImageFormat::Png)?;
+                // fast deflate and one adaptive filter: thousands of images are written
+                use image::ImageEncoder as _;
+                use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+                let f = std::io::BufWriter::new(fs::File::create(path)?);
+                PngEncoder::new_with_quality(f, CompressionType::Fast, FilterType::Adaptive)
+                    .write_image(
+                        img.as_raw(),
+                        w as u32,
+                        h as u32,
+                        image::ExtendedColorType::Rgb8,
+                    )?;
             } else {
                 let f = fs::File::create(path)?;
                 let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(

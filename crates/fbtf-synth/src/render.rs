@@ -207,8 +207,13 @@ impl<'a> Scene<'a> {
 
     /// Whether the light in unit direction `l` reaches the point (facing it, not shadowed).
     pub fn lit(&self, sp: &SurfacePoint, l: DVec3) -> bool {
-        sp.shading.dot(l) > 0.0
-            && sp.geometric.dot(l) > 0.0
+        sp.shading.dot(l) > 0.0 && self.unshadowed(sp, l)
+    }
+
+    /// Whether the point's triangle faces the light in unit direction `l` and a shadow ray towards
+    /// it hits nothing (the shading normal is not looked at).
+    pub fn unshadowed(&self, sp: &SurfacePoint, l: DVec3) -> bool {
+        sp.geometric.dot(l) > 0.0
             && !self.tracer.occluded(
                 &Ray::new(sp.position + sp.geometric * EPS, l),
                 0.0,
@@ -374,8 +379,8 @@ impl<'a> Scene<'a> {
             .collect()
     }
 
-    /// Per fine flat sample, its shadow bits (one per light) and indirect factors: all that does
-    /// not depend on the view.
+    /// Per fine flat sample, its shadow bits (one per light: [`Scene::unshadowed`]) and indirect
+    /// factors: all that does not depend on the view.
     pub fn prepare_flat(&self, points: &[Option<SurfacePoint>], lights: &[Direction]) -> FlatPrep {
         let lv: Vec<DVec3> = lights.iter().map(|d| d.to_vec()).collect();
         let words = lv.len().div_ceil(64);
@@ -385,22 +390,163 @@ impl<'a> Scene<'a> {
             .map(|(k, sp)| {
                 let mut bits = vec![0u64; words];
                 let Some(sp) = sp else {
-                    return (bits, Vec::new());
+                    return (
+                        bits,
+                        vec![[0.0; 3]; if self.indirect > 0 { lv.len() } else { 0 }],
+                    );
                 };
                 for (l, d) in lv.iter().enumerate() {
-                    if self.lit(sp, *d) {
+                    if self.unshadowed(sp, *d) {
                         bits[l / 64] |= 1 << (l % 64);
                     }
                 }
-                (bits, self.indirect(sp, &lv, u64::MAX - k as u64))
+                let ind = if self.indirect > 0 {
+                    self.indirect(sp, &lv, u64::MAX - k as u64)
+                } else {
+                    Vec::new()
+                };
+                (bits, ind)
             })
             .collect();
-        let (lit, indirect) = per.into_iter().unzip();
+        let mut unshadowed = Vec::with_capacity(points.len() * words);
+        let mut indirect = Vec::new();
+        for (b, i) in per {
+            unshadowed.extend_from_slice(&b);
+            indirect.extend_from_slice(&i);
+        }
         FlatPrep {
-            lit,
+            words,
+            unshadowed,
             indirect,
+            defined: points.iter().map(Option::is_some).collect(),
+            width: self.geometry.width,
+            height: self.geometry.height,
             lights: lv,
         }
+    }
+
+    /// The classic BTF images of one view like [`Scene::render_classic`], with shadows reused
+    /// from the Flat-BTF's prepared samples: shadowing does not depend on the view, and each hit
+    /// is a surface point with flat coordinates. Per hit and light, when the four flat samples
+    /// around the hit's flat coordinates are all defined and agree (all lit or all shadowed), the
+    /// hit takes their answer; otherwise (near a shadow edge) a shadow ray is cast. Indirect light
+    /// is interpolated bilinearly from the samples' one-bounce estimates. The result equals the
+    /// exact render except where a shadow feature slips between four neighbouring samples.
+    /// Returns `[L, H, W, 3]` linear values, row `j = 0` first, and counts.
+    pub fn render_classic_prepared(
+        &self,
+        view: Direction,
+        prep: &FlatPrep,
+        size: usize,
+    ) -> (Vec<f32>, ClassicStats) {
+        let v = view.to_vec();
+        let lv = &prep.lights;
+        let nl = lv.len();
+        let words = prep.words;
+        let s = self.supersample as usize;
+        let z_start = self.tracer.z_range().1 + 1e-3;
+        let rows: Vec<(Vec<f64>, ClassicStats)> = (0..size)
+            .into_par_iter()
+            .map(|j| {
+                let mut row = vec![0.0; size * nl * 3];
+                let mut acc = vec![0.0; nl * 3];
+                let mut stats = ClassicStats::default();
+                let mut and = vec![0u64; words];
+                let mut or = vec![0u64; words];
+                for i in 0..size {
+                    acc.fill(0.0);
+                    let mut n = 0;
+                    for sb in 0..s {
+                        for sa in 0..s {
+                            let x = (i as f64 + (sa as f64 + 0.5) / s as f64) / size as f64;
+                            let y = (j as f64 + (sb as f64 + 0.5) / s as f64) / size as f64;
+                            let ray = Ray::from_viewer(x, y, v, z_start);
+                            let Some(hit) = self.tracer.intersect(&ray, 0.0, f64::INFINITY) else {
+                                stats.misses += 1;
+                                continue;
+                            };
+                            n += 1;
+                            let sp = self.surface_point(hit.face, hit.position);
+                            let (ks, ws) = prep.neighbours(hit.uv);
+                            let all_defined = ks.iter().all(|&k| prep.defined[k]);
+                            and.fill(u64::MAX);
+                            or.fill(0);
+                            for &k in &ks {
+                                let b = &prep.unshadowed[k * words..(k + 1) * words];
+                                for w in 0..words {
+                                    and[w] &= b[w];
+                                    or[w] |= b[w];
+                                }
+                            }
+                            for (l, d) in lv.iter().enumerate() {
+                                let a = &mut acc[3 * l..3 * l + 3];
+                                if !prep.indirect.is_empty() {
+                                    let mut wsum = 0.0;
+                                    let mut ind = [0.0; 3];
+                                    for (&k, &wk) in ks.iter().zip(&ws) {
+                                        if prep.defined[k] {
+                                            wsum += wk;
+                                            for (o, x) in
+                                                ind.iter_mut().zip(prep.indirect[k * nl + l])
+                                            {
+                                                *o += wk * x;
+                                            }
+                                        }
+                                    }
+                                    if wsum > 0.0 {
+                                        for ch in 0..3 {
+                                            a[ch] += sp.brdf.kd[ch] * ind[ch] / wsum;
+                                        }
+                                    }
+                                }
+                                if sp.shading.dot(*d) <= 0.0 || sp.geometric.dot(*d) <= 0.0 {
+                                    continue;
+                                }
+                                stats.shadow_tests += 1;
+                                let (w, bit) = (l / 64, 1u64 << (l % 64));
+                                let lit = if all_defined && (and[w] & bit) == (or[w] & bit) {
+                                    and[w] & bit != 0
+                                } else {
+                                    stats.shadow_rays += 1;
+                                    self.unshadowed(&sp, *d)
+                                };
+                                if lit {
+                                    let c = sp.brdf.radiance(sp.shading, *d, v);
+                                    for ch in 0..3 {
+                                        a[ch] += c[ch];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    if n > 0 {
+                        for (k, a) in acc.iter().enumerate() {
+                            let (l, ch) = (k / 3, k % 3);
+                            row[(l * size + i) * 3 + ch] = a / f64::from(n);
+                        }
+                    }
+                }
+                (row, stats)
+            })
+            .collect();
+        let mut out = vec![0.0f32; nl * size * size * 3];
+        let mut stats = ClassicStats::default();
+        for (j, (row, st)) in rows.into_iter().enumerate() {
+            stats.misses += st.misses;
+            stats.shadow_tests += st.shadow_tests;
+            stats.shadow_rays += st.shadow_rays;
+            for l in 0..nl {
+                let dst = ((l * size + j) * size) * 3;
+                let src = l * size * 3;
+                for (d, s) in out[dst..dst + size * 3]
+                    .iter_mut()
+                    .zip(&row[src..src + size * 3])
+                {
+                    *d = *s as f32;
+                }
+            }
+        }
+        (out, stats)
     }
 
     /// The Flat-BTF of one view (§6.5): per fine flat sample, a ray towards the viewer (blocked or
@@ -435,14 +581,16 @@ impl<'a> Scene<'a> {
                                 continue;
                             }
                             n += 1;
+                            let bits = &prep.unshadowed[k * prep.words..(k + 1) * prep.words];
                             for (l, d) in prep.lights.iter().enumerate() {
-                                if prep.lit[k][l / 64] >> (l % 64) & 1 == 1 {
+                                if bits[l / 64] >> (l % 64) & 1 == 1 {
+                                    // black where the shading normal faces away
                                     let c = sp.brdf.radiance(sp.shading, *d, v);
                                     for ch in 0..3 {
                                         acc[3 * l + ch] += c[ch];
                                     }
                                 }
-                                if let Some(ind) = prep.indirect[k].get(l) {
+                                if let Some(ind) = prep.indirect.get(k * nl + l) {
                                     for ch in 0..3 {
                                         acc[3 * l + ch] += sp.brdf.kd[ch] * ind[ch];
                                     }
@@ -479,9 +627,56 @@ impl<'a> Scene<'a> {
 /// View-independent data of the fine flat samples: shadow bits per light and indirect factors.
 #[derive(Clone, Debug)]
 pub struct FlatPrep {
-    lit: Vec<Vec<u64>>,
-    indirect: Vec<Vec<[f64; 3]>>,
+    /// `u64` words of shadow bits per sample.
+    words: usize,
+    /// Per sample, `words` words: bit `l` set when light `l` is unshadowed there.
+    unshadowed: Vec<u64>,
+    /// Per sample and light, the one-bounce indirect factors (empty without indirect light).
+    indirect: Vec<[f64; 3]>,
+    /// Whether a triangle covers the sample.
+    defined: Vec<bool>,
+    width: usize,
+    height: usize,
     lights: Vec<DVec3>,
+}
+
+impl FlatPrep {
+    /// Whether light `l` reaches fine flat sample `k` (row-major in the geometry images) unshadowed.
+    pub fn is_unshadowed(&self, k: usize, l: usize) -> bool {
+        self.unshadowed[k * self.words + l / 64] >> (l % 64) & 1 == 1
+    }
+
+    /// The four fine samples around flat coordinates `uv` (periodic) and their bilinear weights.
+    fn neighbours(&self, uv: DVec2) -> ([usize; 4], [f64; 4]) {
+        let (w, h) = (self.width, self.height);
+        let x = uv.x * w as f64 - 0.5;
+        let y = uv.y * h as f64 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let a0 = (x0 as i64).rem_euclid(w as i64) as usize;
+        let b0 = (y0 as i64).rem_euclid(h as i64) as usize;
+        let (a1, b1) = ((a0 + 1) % w, (b0 + 1) % h);
+        (
+            [b0 * w + a0, b0 * w + a1, b1 * w + a0, b1 * w + a1],
+            [
+                (1.0 - fx) * (1.0 - fy),
+                fx * (1.0 - fy),
+                (1.0 - fx) * fy,
+                fx * fy,
+            ],
+        )
+    }
+}
+
+/// Counts of a classic render with reused shadows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ClassicStats {
+    /// Primary rays that hit nothing.
+    pub misses: u64,
+    /// (hit, light) pairs facing each other, whose shadowing was decided.
+    pub shadow_tests: u64,
+    /// Of those, the ones decided by casting a shadow ray (the samples around disagreed).
+    pub shadow_rays: u64,
 }
 
 /// Fills the undefined texels (mask 0) of `images` (`n` images `[H, W, C]` sharing one mask

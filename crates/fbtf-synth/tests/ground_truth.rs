@@ -255,3 +255,55 @@ fn names_follow_the_ubo2003_convention() {
     );
     assert!(parse_ubo("tl15 pl060 tv030 pv090.png").is_none());
 }
+
+#[test]
+fn reused_shadows_match_shadow_rays() {
+    // The classic render decides shadows from the Flat-BTF's samples where the four samples
+    // around a hit agree and casts a ray elsewhere; compare with one ray per hit and light.
+    let n = 32;
+    let views = vec![
+        Direction::new(0.0, 0.0),
+        Direction::new(45.0, 100.0),
+        Direction::new(75.0, 300.0),
+    ];
+    let lights: Vec<Direction> = Direction::bonn81().into_iter().step_by(7).collect();
+    for kind in MaterialKind::ALL {
+        let m = Material::new(kind, 64, 1);
+        let opts = small_opts(n, views.clone(), lights.clone());
+        let scene = Scene::new(&m, &opts).unwrap();
+        let points = scene.flat_points();
+        let prep = scene.prepare_flat(&points, &lights);
+        let (mut differ, mut total, mut sum) = (0usize, 0usize, 0.0f64);
+        let (mut tests, mut rays) = (0, 0);
+        for view in &views {
+            let (exact, m0) = scene.render_classic(*view, &lights, n);
+            let (reused, st) = scene.render_classic_prepared(*view, &prep, n);
+            assert_eq!(m0, st.misses);
+            tests += st.shadow_tests;
+            rays += st.shadow_rays;
+            for (a, b) in exact.iter().zip(&reused) {
+                let e = f64::from((a.min(1.0) - b.min(1.0)).abs());
+                sum += e;
+                total += 1;
+                if e > 1.0 / 255.0 {
+                    differ += 1;
+                }
+            }
+        }
+        let frac = differ as f64 / total as f64;
+        let mean = sum / total as f64;
+        println!(
+            "{kind}: {:.2}% of values differ, mean |Δ| {mean:.5}; {:.1}% of {tests} shadow tests cast rays",
+            100.0 * frac,
+            100.0 * rays as f64 / tests as f64
+        );
+        assert!(
+            tests > 0 && rays > 0 && rays < tests / 2,
+            "{kind}: {rays} of {tests}"
+        );
+        assert!(
+            frac < 0.01 && mean < 0.002,
+            "{kind}: {frac} differ, mean {mean}"
+        );
+    }
+}
