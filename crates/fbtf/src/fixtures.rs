@@ -54,6 +54,7 @@ pub fn valid_small() -> Vec<u8> {
         batch_tiles: 4,
         empty_zero_tiles: true,
         allow_missing_tiles: false,
+        ..WriterOptions::default()
     };
     let build = || -> crate::Result<Vec<u8>> {
         let mut w = Writer::in_memory(meta, opts)?;

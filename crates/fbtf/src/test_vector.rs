@@ -37,6 +37,7 @@ pub fn build() -> Vec<u8> {
         batch_tiles: 1,
         empty_zero_tiles: true,
         allow_missing_tiles: false,
+        ..WriterOptions::default()
     };
     let build = || -> crate::Result<Vec<u8>> {
         let mut w = Writer::in_memory(meta, opts)?;

@@ -23,8 +23,11 @@ use crate::source::ReadAt;
 /// Options of a writer.
 #[derive(Debug, Clone, Copy)]
 pub struct WriterOptions {
-    /// Tiles compressed together in one parallel batch (bounds memory: one batch of raw tiles).
+    /// Most tiles compressed together in one parallel batch.
     pub batch_tiles: usize,
+    /// Most raw bytes held before a batch is compressed and written: with `batch_tiles`, the
+    /// bound on the writer's memory.
+    pub batch_bytes: usize,
     /// Store tiles whose raw bytes are all zero as empty tiles (spec §8.5).
     pub empty_zero_tiles: bool,
     /// Allow `finish` with tiles never written (they become empty, i.e. zero).
@@ -34,7 +37,10 @@ pub struct WriterOptions {
 impl Default for WriterOptions {
     fn default() -> Self {
         WriterOptions {
+            // Small batches keep a tile in cache from gathering to compression (measured:
+            // 1024-tile batches wrote 30% slower than 8-tile ones on 20 kB tiles).
             batch_tiles: 4 * rayon::current_num_threads().max(1),
+            batch_bytes: 64 << 20,
             empty_zero_tiles: true,
             allow_missing_tiles: false,
         }
@@ -75,6 +81,7 @@ pub struct Writer<W: Write + Seek = AtomicFile> {
     opts: WriterOptions,
     arrays: Vec<WArray>,
     pending: Vec<Pending>,
+    pending_bytes: usize,
     raw_sections: Vec<([u8; 4], u32, Vec<u8>)>,
     data_start: u64,
     data_end: u64,
@@ -135,6 +142,7 @@ impl<W: Write + Seek> Writer<W> {
             },
             arrays: Vec::new(),
             pending: Vec::new(),
+            pending_bytes: 0,
             raw_sections: Vec::new(),
             data_start: TILE_ALIGN,
             data_end: TILE_ALIGN,
@@ -227,7 +235,10 @@ impl<W: Write + Seek> Writer<W> {
             lin,
             raw: raw.to_vec(),
         });
-        if self.pending.len() >= self.opts.batch_tiles {
+        self.pending_bytes += raw.len();
+        if self.pending.len() >= self.opts.batch_tiles
+            || self.pending_bytes >= self.opts.batch_bytes
+        {
             self.flush_pending()?;
         }
         Ok(())
@@ -250,7 +261,14 @@ impl<W: Write + Seek> Writer<W> {
             )));
         }
         let count = a.grid.tile_count();
-        let batch = self.opts.batch_tiles as u64;
+        let tile_bytes = a
+            .spec
+            .dtype
+            .raw_len(a.grid.chunk_elements())
+            .unwrap_or(1)
+            .max(1);
+        let by_bytes = (self.opts.batch_bytes as u64 / tile_bytes).max(1);
+        let batch = (self.opts.batch_tiles as u64).min(by_bytes).max(1);
         let mut first = 0;
         while first < count {
             let last = (first + batch).min(count);
@@ -386,6 +404,7 @@ impl<W: Write + Seek> Writer<W> {
             return Ok(());
         }
         let pending = std::mem::take(&mut self.pending);
+        self.pending_bytes = 0;
         let arrays = &self.arrays;
         let skip_zero = self.opts.empty_zero_tiles;
         let encoded: Vec<io::Result<Option<Vec<u8>>>> = pending
