@@ -10,6 +10,7 @@ mod demo;
 mod info;
 mod synth;
 mod quantize;
+mod render;
 mod validate;
 
 /// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
@@ -35,6 +36,8 @@ enum Command {
     Validate(validate::Args),
     /// Quantize normals and colours of a PLY point stream to 32-bit words (and back), or report errors.
     Quantize(quantize::Args),
+    /// Render a material on a plane or a sphere with its parallax (GPU, or --cpu), as a PNG.
+    Render(render::Args),
 }
 
 fn main() -> ExitCode {
@@ -45,6 +48,7 @@ fn main() -> ExitCode {
         Command::Synth(a) => synth::run(a),
         Command::Validate(a) => validate::run(a),
         Command::Quantize(a) => quantize::run(a),
+        Command::Render(a) => render::run(a),
     };
     match result {
         Ok(code) => code,

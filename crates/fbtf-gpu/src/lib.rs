@@ -50,7 +50,7 @@ pub use material::{
     AppearanceSource, LoadOptions, Material, TexelFormat, VdimGridData, linear_to_srgb,
     spread_views, srgb_lut,
 };
-pub use render::{BACKGROUND, Mode, RenderParams, Shape, render_cpu, write_png};
+pub use render::{BACKGROUND, Mode, RenderParams, Shape, read_png, render_cpu, write_png};
 
 /// Errors of this crate.
 #[derive(Debug, thiserror::Error)]

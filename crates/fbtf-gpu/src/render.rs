@@ -257,3 +257,29 @@ pub fn write_png(path: &Path, width: u32, height: u32, pixels: &[u32]) -> Result
         }
     }
 }
+
+/// Reads an 8-bit RGB or RGBA PNG (as [`write_png`] writes them) into RGBA8 words, top row
+/// first: `(width, height, pixels)`.
+pub fn read_png(path: &Path) -> Result<(u32, u32, Vec<u32>), Error> {
+    let file = std::io::BufReader::new(std::fs::File::open(path)?);
+    let mut r = png::Decoder::new(file)
+        .read_info()
+        .map_err(|e| Error::Png(e.to_string()))?;
+    let size = r
+        .output_buffer_size()
+        .ok_or_else(|| Error::Png("image too large".into()))?;
+    let mut buf = vec![0; size];
+    let info = r
+        .next_frame(&mut buf)
+        .map_err(|e| Error::Png(e.to_string()))?;
+    let step = match (info.color_type, info.bit_depth) {
+        (png::ColorType::Rgb, png::BitDepth::Eight) => 3,
+        (png::ColorType::Rgba, png::BitDepth::Eight) => 4,
+        other => return Err(Error::Png(format!("unsupported PNG layout {other:?}"))),
+    };
+    let px = buf[..info.buffer_size()]
+        .chunks_exact(step)
+        .map(|c| u32::from(c[0]) | u32::from(c[1]) << 8 | u32::from(c[2]) << 16 | 0xFF00_0000)
+        .collect();
+    Ok((info.width, info.height, px))
+}
