@@ -213,7 +213,10 @@ impl HeightfieldTracer {
     ) -> Option<(f64, usize, usize, DVec2, u32, f64, f64)> {
         let top = self.levels.len() - 1;
         let (zlo, zhi) = self.levels[top].range[0];
-        let (mut t, t_end) = clip_slab(ray, zlo, zhi, t_min, t_max)?;
+        // The slab is padded: a hit on a face at exactly the lowest (or highest) height, such as a
+        // flat base, lies at the slab's end up to rounding and must not be cut off.
+        let pad = 1e-9 * (1.0 + zlo.abs().max(zhi.abs()));
+        let (mut t, t_end) = clip_slab(ray, zlo - pad, zhi + pad, t_min, t_max)?;
         let (nw, nh) = (self.hf.width(), self.hf.height());
         let (w, h) = (nw as f64, nh as f64);
         // grid space: texel centre (i, j) at integer (i, j); t is unchanged by this affine map

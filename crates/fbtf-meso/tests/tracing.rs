@@ -412,3 +412,27 @@ fn any_hit_occlusion_agrees_with_nearest_hit() {
     }
     assert!(blocked > 50 && blocked < total - 50, "{blocked} of {total}");
 }
+
+#[test]
+fn rays_from_the_viewer_hit_a_flat_base_at_the_lowest_height() {
+    // Studs on a base at exactly the minimum height: a hit on the base lies at the end of the
+    // ray's clip to the height range, which rounding must not cut off.
+    let hf = Heightfield::from_fn(64, 64, |x, y| {
+        let r = (x - 0.5).hypot(y - 0.5);
+        0.004 + if r < 0.2 { 0.05 } else { 0.0 }
+    });
+    let ht = HeightfieldTracer::new(hf.clone());
+    let mt = MeshTracer::new(hf.to_mesh(), None);
+    let z = ht.z_range().1 + 1e-3;
+    let mut rng = SplitMix64(5);
+    for view in Direction::bonn81() {
+        let v = view.to_vec();
+        for _ in 0..200 {
+            let ray = Ray::from_viewer(rng.next_f64(), rng.next_f64(), v, z);
+            let a = ht.intersect(&ray, 0.0, f64::INFINITY);
+            let b = mt.intersect(&ray, 0.0, f64::INFINITY);
+            let (a, b) = (a.expect("heightfield miss"), b.expect("mesh miss"));
+            assert!((a.t - b.t).abs() < 1e-9, "{view:?}: {} vs {}", a.t, b.t);
+        }
+    }
+}
