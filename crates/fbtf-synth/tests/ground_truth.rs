@@ -112,8 +112,19 @@ fn classic_images_equal_the_flat_btf_through_the_vdim() {
         Direction::new(60.0, 200.0),
     ];
     let lights = vec![Direction::new(15.0, 0.0), Direction::new(45.0, 120.0)];
-    // The diffuse heightfield materials; eponge's steep pit walls blur more under bilinear lookup.
-    for (kind, mean_tol) in [(MaterialKind::Tricot, 0.03), (MaterialKind::Eponge, 0.05)] {
+    // (material, median tolerance, mean tolerance). The errors are sampling limits: they shrink
+    // with the resolution (bouton at 30°, mean 0.053 / 0.033 / 0.018 at 32 / 64 / 128 texels;
+    // isba 0.031 / 0.033 / 0.021). Eponge's steep pit walls blur more under bilinear lookup;
+    // bouton's stud walls (slope ≈ 3) get few flat samples, since the mean value
+    // parameterization, close to conformal, gives steep walls little flat area, and its Phong
+    // highlights (exponent 60) change faster than one texel; isba's granite speckles are finer
+    // than a texel at 32 texels.
+    for (kind, median_tol, mean_tol) in [
+        (MaterialKind::Tricot, 0.02, 0.03),
+        (MaterialKind::Eponge, 0.02, 0.05),
+        (MaterialKind::Bouton, 0.02, 0.08),
+        (MaterialKind::Isba, 0.03, 0.07),
+    ] {
         let m = Material::new(kind, 64, 1);
         let opts = small_opts(n, views.clone(), lights.clone());
         let scene = Scene::new(&m, &opts).unwrap();
@@ -147,6 +158,10 @@ fn classic_images_equal_the_flat_btf_through_the_vdim() {
             let mean = sum / count as f64;
             errs.sort_by(f64::total_cmp);
             let median = errs[errs.len() / 2];
+            let p90 = errs[errs.len() * 9 / 10];
+            println!(
+                "{kind} view {view:?}: mean {mean:.4} median {median:.4} p90 {p90:.4} ({count} values)"
+            );
             // tolerance (values in [0, 1]): the two renderings sample the surface at different
             // points (reference texel centres vs flat texel centres) and bilinear lookup blurs
             // shadow edges
@@ -155,7 +170,7 @@ fn classic_images_equal_the_flat_btf_through_the_vdim() {
                 "{kind} view {view:?}: only {count} samples compared"
             );
             assert!(
-                median < 0.02 && mean < mean_tol,
+                median < median_tol && mean < mean_tol,
                 "{kind} view {view:?}: |classic − flat∘VDIM| mean {mean}, median {median}"
             );
         }
