@@ -6,7 +6,9 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod convert;
 mod demo;
+mod export;
 mod info;
 mod synth;
 mod quantize;
@@ -34,6 +36,10 @@ enum Command {
     Synth(synth::Args),
     /// Check files against every rule of the spec; coded findings as text or JSON.
     Validate(validate::Args),
+    /// Convert a classic BTF (folder, zip or manifest of images) to a Flat-BTF.
+    Convert(convert::Args),
+    /// Rebuild classic BTF images from a Flat-BTF (or dump its flat slices and masks).
+    Export(export::Args),
     /// Quantize normals and colours of a PLY point stream to 32-bit words (and back), or report errors.
     Quantize(quantize::Args),
     /// Render a material on a plane or a sphere with its parallax (GPU, or --cpu), as a PNG.
@@ -47,6 +53,8 @@ fn main() -> ExitCode {
         Command::Demo(a) => demo::run(a),
         Command::Synth(a) => synth::run(a),
         Command::Validate(a) => validate::run(a),
+        Command::Convert(a) => convert::run(a),
+        Command::Export(a) => export::run(a),
         Command::Quantize(a) => quantize::run(a),
         Command::Render(a) => render::run(a),
     };

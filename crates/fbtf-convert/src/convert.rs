@@ -381,8 +381,9 @@ fn write_mask_view(
     Ok(())
 }
 
-fn wrap01(x: f64) -> f64 {
-    let y = x - x.floor();
+/// `x` reduced to `[0, 1)` in `f32` (a value just below 1 would round up to 1).
+fn wrap01(x: f64) -> f32 {
+    let y = (x - x.floor()) as f32;
     if y >= 1.0 { 0.0 } else { y }
 }
 
@@ -535,7 +536,7 @@ pub fn convert(
     for (l, z) in lv.iter().zip(&zenith) {
         let r: Vec<f32> = z
             .iter()
-            .flat_map(|p| [wrap01(p.x) as f32, wrap01(p.y) as f32])
+            .flat_map(|p| [wrap01(p.x), wrap01(p.y)])
             .collect();
         write_spatial_f32(&mut wr, l.vref, None, &r, l.ref_size, 2).map_err(e)?;
     }

@@ -1,0 +1,218 @@
+//! `fbtf convert`: a classic BTF (folder, zip or manifest of images) to a Flat-BTF.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use fbtf::SampleEncoding;
+use fbtf_convert::{ConvertOptions, ImportOptions, Meso, image_io, meso};
+
+use crate::CliResult;
+
+/// How to estimate the mesostructure from the BTF itself.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Estimate {
+    /// Ambient-occlusion estimator of the zenith view (relative heights; needs --height-scale).
+    Ao,
+    /// Lambertian normals from the zenith view's lights, integrated by Frankot–Chellappa.
+    Photometric,
+}
+
+/// Output sample encoding.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Encoding {
+    /// 8-bit sRGB.
+    U8,
+    /// Half-float linear.
+    F16,
+}
+
+/// Arguments of `fbtf convert`.
+#[derive(clap::Args)]
+#[command(after_help = "Examples:\n  \
+  fbtf convert UBO_CORDUROY256.zip -o corduroy.fbtf --estimate-height ao --height-scale 0.05\n  \
+  fbtf convert btf-folder/ -o out.fbtf --height height.png --height-scale 0.08 --json\n  \
+  fbtf convert images.csv -o out.fbtf --mesh tile.obj --encoding f16 --levels 2\n\n\
+Inputs: a folder or zip of images named by their angles (`tl015 pl060 tv030 pv090.jpg`, per-view\n\
+folders, UTIA underscores, decimal angles, any case), or a manifest (.csv or .json:\n\
+path,theta_l,phi_l,theta_v,phi_v). JPEG/PNG are read as sRGB, EXR/HDR as linear.\n\
+Without --height, --mesh or --estimate-height the relief is taken as flat (no parallax).")]
+pub struct Args {
+    /// Folder, .zip, or manifest (.csv/.json) of the classic BTF images.
+    input: PathBuf,
+    /// Output .fbtf file.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Height map (8/16-bit PNG or EXR; pixels at texel centres, top row first).
+    #[arg(long, conflicts_with_all = ["mesh", "estimate_height"])]
+    height: Option<PathBuf>,
+    /// Height of the map's largest value (or of the estimate's highest point), in tile widths.
+    #[arg(long)]
+    height_scale: Option<f64>,
+    /// Tile mesh as Wavefront OBJ (positions in tile widths; its UVs are the parameterization).
+    #[arg(long, conflicts_with = "estimate_height")]
+    mesh: Option<PathBuf>,
+    /// Estimate the relief from the BTF.
+    #[arg(long, value_enum)]
+    estimate_height: Option<Estimate>,
+    /// Sample encoding of the output (default: u8 for JPEG/PNG sources, f16 for EXR/HDR).
+    #[arg(long, value_enum)]
+    encoding: Option<Encoding>,
+    /// Fill missing (view, light) images from the nearest light of the same view.
+    #[arg(long)]
+    allow_missing: bool,
+    /// Extra resolution levels (1..=N, each half the size of the previous).
+    #[arg(long, default_value_t = 0)]
+    levels: u32,
+    /// Rays per texel and axis for the VDIM.
+    #[arg(long, default_value_t = 2)]
+    rays: u32,
+    /// Material name (default: the input's name).
+    #[arg(long)]
+    name: Option<String>,
+    /// Print a machine-readable summary (stage timings, masked fraction per view) on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: Args) -> CliResult {
+    let started = Instant::now();
+    let catalog = fbtf_convert::scan(
+        &args.input,
+        &ImportOptions {
+            allow_missing: args.allow_missing,
+        },
+    )?;
+    let scan_s = started.elapsed().as_secs_f64();
+    if !args.json {
+        eprintln!(
+            "{}: {} images, {} views × {} lights, {}×{} {:?}{}",
+            catalog.source_name,
+            catalog.names.len(),
+            catalog.view_count(),
+            catalog.light_count(),
+            catalog.width,
+            catalog.height,
+            catalog.format,
+            if catalog.filled.is_empty() {
+                String::new()
+            } else {
+                format!(", {} pairs filled", catalog.filled.len())
+            }
+        );
+    }
+    let t = Instant::now();
+    let (w, h) = (catalog.width, catalog.height);
+    let (meso, note) = if let Some(p) = &args.height {
+        let bytes = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let (mw, mh, vals) =
+            image_io::decode_gray(&bytes).map_err(|e| format!("{}: {e}", p.display()))?;
+        let s = args.height_scale.ok_or("--height needs --height-scale")?;
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        (
+            Meso::Height(meso::height_from_map(mw, mh, &vals, s)?),
+            format!("height map {name}, scale {s}"),
+        )
+    } else if let Some(p) = &args.mesh {
+        let bytes = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let (m, uv) = meso::parse_obj(&bytes).map_err(|e| format!("{}: {e}", p.display()))?;
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        (Meso::Mesh(m, uv), format!("mesh {name}"))
+    } else if let Some(est) = args.estimate_height {
+        let zenith = catalog
+            .views
+            .iter()
+            .position(|d| d.theta == 0.0)
+            .ok_or("--estimate-height needs a zenith view (θv = 0)")?;
+        let imgs = catalog.read_view(zenith)?;
+        match est {
+            Estimate::Ao => {
+                let s = args.height_scale.unwrap_or(0.05);
+                (
+                    Meso::Height(meso::estimate_height_ao(&imgs, s)?),
+                    format!("ambient-occlusion estimate, scale {s}"),
+                )
+            }
+            Estimate::Photometric => (
+                Meso::Height(meso::estimate_height_photometric(
+                    &imgs,
+                    &catalog.lights,
+                    args.height_scale,
+                )?),
+                "photometric estimate (Frankot–Chellappa)".to_string(),
+            ),
+        }
+    } else {
+        (Meso::flat(w, h), "flat (none given)".to_string())
+    };
+    let meso_s = t.elapsed().as_secs_f64();
+    let encoding = match args.encoding {
+        Some(Encoding::U8) => SampleEncoding::U8Srgb,
+        Some(Encoding::F16) => SampleEncoding::F16Linear,
+        None if catalog.format.is_srgb() => SampleEncoding::U8Srgb,
+        None => SampleEncoding::F16Linear,
+    };
+    let command: Vec<String> = std::env::args()
+        .skip(1)
+        .map(|a| {
+            std::path::Path::new(&a).file_name().map_or(a.clone(), |n| {
+                if a.contains('/') {
+                    n.to_string_lossy().to_string()
+                } else {
+                    a.clone()
+                }
+            })
+        })
+        .collect();
+    let opts = ConvertOptions {
+        encoding,
+        levels: args.levels.min(12),
+        rays_per_axis: args.rays,
+        material: args.name.clone().unwrap_or_else(|| {
+            let s = catalog.source_name.clone();
+            s.rsplit_once('.').map_or(s.clone(), |(a, _)| a.to_string())
+        }),
+        command: format!("fbtf {}", command.join(" ")),
+        meso_note: note,
+        progress: !args.json,
+        ..ConvertOptions::default()
+    };
+    let summary = fbtf_convert::convert(&catalog, &meso, &args.output, &opts)?;
+    if args.json {
+        let v = serde_json::json!({
+            "output": args.output.display().to_string(),
+            "scan_s": scan_s,
+            "mesostructure_s": meso_s,
+            "mesostructure": opts.meso_note,
+            "total_s": started.elapsed().as_secs_f64(),
+            "convert": summary,
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        let masked = summary
+            .per_view
+            .iter()
+            .map(|v| v.masked_fraction)
+            .sum::<f64>()
+            / summary.per_view.len().max(1) as f64;
+        eprintln!(
+            "wrote {} in {:.1} s (scan {:.1} s, decode {:.1} s, VDIM {:.1} s, scatter {:.1} s, push-pull {:.1} s, write {:.1} s); {:.1}% of flat samples undefined on average",
+            args.output.display(),
+            started.elapsed().as_secs_f64(),
+            scan_s,
+            summary.times.decode_s,
+            summary.times.vdim_s,
+            summary.times.scatter_s,
+            summary.times.pushpull_s,
+            summary.times.write_s,
+            masked * 100.0
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,633 @@
+//! End-to-end tests of `fbtf convert` and `fbtf export`: import layouts and error reports, the
+//! convert → export round trip on flat and bumpy relief, zips, HDR with ATRIUM's header,
+//! manifests, masks and push-pull, validation of the output.
+//!
+//! Inputs are written at test time: small classic BTFs rendered from a known flat-space texture
+//! through the true VDIM of a known heightfield, so the parallax is known.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use fbtf_convert::image_io::{self, Format, Image};
+use fbtf_meso::{Direction as MDir, Heightfield, HeightfieldTracer, Sine, VdimOptions, vdim_map};
+
+fn fbtf(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fbtf"))
+        .args(args)
+        .output()
+        .expect("run fbtf")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+const VIEWS: [(f64, f64); 5] = [
+    (0.0, 0.0),
+    (30.0, 0.0),
+    (30.0, 120.0),
+    (60.0, 90.0),
+    (60.0, 270.0),
+];
+const LIGHTS: [(f64, f64); 4] = [(0.0, 0.0), (45.0, 0.0), (45.0, 180.0), (45.0, 270.0)];
+
+/// A smooth periodic flat-space texture for light `l`, linear RGB in (0.05, 0.8).
+fn texture(u: f64, v: f64, l: usize) -> [f32; 3] {
+    let t = std::f64::consts::TAU;
+    let base = 0.4 + 0.25 * (t * u).sin() * (t * v).cos();
+    let k = 1.0 - 0.2 * l as f64;
+    [
+        (base * k) as f32,
+        ((0.35 + 0.2 * (t * (u + v)).cos()) * k) as f32,
+        ((0.3 + 0.15 * (t * 2.0 * v).sin()) * k) as f32,
+    ]
+}
+
+fn bumpy(n: usize) -> Heightfield {
+    Heightfield::sines(
+        n,
+        n,
+        0.03,
+        &[
+            Sine {
+                kx: 1,
+                ky: 1,
+                amplitude: 0.015,
+                phase: 0.3,
+            },
+            Sine {
+                kx: 2,
+                ky: 0,
+                amplitude: 0.01,
+                phase: 1.0,
+            },
+        ],
+    )
+}
+
+/// Classic images `(view, light, image)` of the texture seen through the heightfield's VDIM.
+fn render(n: usize, hf: &Heightfield) -> Vec<(usize, usize, Image)> {
+    let tracer = HeightfieldTracer::new(hf.clone());
+    let opts = VdimOptions::new(n, n);
+    let mut out = Vec::new();
+    for (v, &(t, p)) in VIEWS.iter().enumerate() {
+        let map = vdim_map(&tracer, MDir::new(t, p), &opts).0;
+        for l in 0..LIGHTS.len() {
+            let rgb = map.iter().flat_map(|q| texture(q.x, q.y, l)).collect();
+            out.push((
+                v,
+                l,
+                Image {
+                    width: n,
+                    height: n,
+                    rgb,
+                },
+            ));
+        }
+    }
+    out
+}
+
+/// Lambertian images of a grey albedo on the heightfield (for the photometric estimate).
+fn render_lambert(n: usize, hf: &Heightfield) -> Vec<(usize, usize, Image)> {
+    let tracer = HeightfieldTracer::new(hf.clone());
+    let opts = VdimOptions::new(n, n);
+    let mut out = Vec::new();
+    for (v, &(t, p)) in VIEWS.iter().enumerate() {
+        let map = vdim_map(&tracer, MDir::new(t, p), &opts).0;
+        for (l, &(lt, lp)) in LIGHTS.iter().enumerate() {
+            let ld = MDir::new(lt, lp).to_vec();
+            let rgb = map
+                .iter()
+                .flat_map(|q| {
+                    let c = (0.7 * hf.normal_at(q.x, q.y).dot(ld).max(0.0)) as f32;
+                    [c, c, c]
+                })
+                .collect();
+            out.push((
+                v,
+                l,
+                Image {
+                    width: n,
+                    height: n,
+                    rgb,
+                },
+            ));
+        }
+    }
+    out
+}
+
+/// Writes images with names from `name(view, light)`.
+fn write_btf(
+    dir: &Path,
+    imgs: &[(usize, usize, Image)],
+    fmt: Format,
+    mut name: impl FnMut((f64, f64), (f64, f64)) -> String,
+) {
+    for (v, l, img) in imgs {
+        let p = dir.join(name(VIEWS[*v], LIGHTS[*l]));
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(&p, image_io::encode(fmt, img).unwrap()).unwrap();
+    }
+}
+
+fn utia(v: (f64, f64), l: (f64, f64)) -> String {
+    format!(
+        "tv{:03}_pv{:03}/tl{:03}_pl{:03}_tv{:03}_pv{:03}.png",
+        v.0 as u32, v.1 as u32, l.0 as u32, l.1 as u32, v.0 as u32, v.1 as u32
+    )
+}
+
+fn ubo(v: (f64, f64), l: (f64, f64)) -> String {
+    format!("{}.png", fbtf_convert::ubo_name(l.0, l.1, v.0, v.1))
+}
+
+fn decode(path: &Path) -> Image {
+    image_io::decode(&std::fs::read(path).unwrap()).unwrap().1
+}
+
+/// Mean and max absolute difference in 8-bit sRGB codes.
+fn diff8(a: &Image, b: &Image) -> (f64, f64) {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    let mut sum = 0.0;
+    let mut max = 0f64;
+    for (x, y) in a.rgb.iter().zip(&b.rgb) {
+        let d = (f64::from(image_io::linear_to_srgb8(*x))
+            - f64::from(image_io::linear_to_srgb8(*y)))
+        .abs();
+        sum += d;
+        max = max.max(d);
+    }
+    (sum / a.rgb.len() as f64, max)
+}
+
+fn validate(file: &Path) {
+    let o = fbtf(&["validate", s(file)]);
+    assert!(o.status.success(), "validate: {}", text(&o));
+}
+
+fn reflectance(file: &Path) -> Vec<u8> {
+    let r = fbtf::Reader::open(file).unwrap();
+    r.read_array(r.array("reflectance", 0).unwrap()).unwrap()
+}
+
+#[test]
+fn flat_relief_round_trips_exactly_and_zip_equals_folder() {
+    let n = 16;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    let imgs = render(n, &Heightfield::flat(n, n, 0.0));
+    write_btf(&src, &imgs, Format::Png, utia);
+    std::fs::write(src.join("README.txt"), "not an image").unwrap();
+    let out = dir.path().join("flat.fbtf");
+    let o = fbtf(&["convert", s(&src), "-o", s(&out), "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let per_view = summary["convert"]["per_view"].as_array().unwrap();
+    assert_eq!(per_view.len(), VIEWS.len());
+    for v in per_view {
+        assert_eq!(
+            v["masked_fraction"], 0.0,
+            "flat relief: every sample defined: {v}"
+        );
+    }
+    assert!(summary["convert"]["times"]["scatter_s"].is_number());
+    validate(&out);
+    let r = fbtf::Reader::open(&out).unwrap();
+    assert_eq!(
+        r.meta().views.len(),
+        VIEWS.len(),
+        "views come from the names"
+    );
+    assert_eq!(r.meta().lights.len(), LIGHTS.len());
+    for v in 0..VIEWS.len() as u64 {
+        assert!(r.read_mask(v, 0).unwrap().iter().all(|&b| b == 1));
+    }
+
+    // Export: the same images, exactly.
+    let back = dir.path().join("back");
+    let o = fbtf(&["export", s(&out), "-o", s(&back)]);
+    assert!(o.status.success(), "{}", text(&o));
+    for (v, l, img) in &imgs {
+        let got = decode(&back.join(ubo(VIEWS[*v], LIGHTS[*l])));
+        assert_eq!(diff8(img, &got).1, 0.0, "view {v} light {l}");
+    }
+
+    // The exported zip (UBO2003 names) converts to the same Flat-BTF as the folder.
+    let zip = dir.path().join("again.zip");
+    let o = fbtf(&["export", s(&out), "-o", s(&zip)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out2 = dir.path().join("from-zip.fbtf");
+    let o = fbtf(&["convert", s(&zip), "-o", s(&out2)]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(reflectance(&out), reflectance(&out2));
+
+    // --flat dumps the slices and one all-white mask per view, named by its angles.
+    let flat = dir.path().join("flatdump");
+    let o = fbtf(&[
+        "export",
+        s(&out),
+        "-o",
+        s(&flat),
+        "--flat",
+        "--view",
+        "30,120",
+        "--light",
+        "0",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let m = image::open(flat.join("masks/tv030 pv120.png"))
+        .unwrap()
+        .into_luma8();
+    assert!(m.pixels().all(|p| p.0[0] == 255));
+    assert!(flat.join("tl000 pl000 tv030 pv120.png").exists());
+    assert_eq!(
+        std::fs::read_dir(&flat).unwrap().count(),
+        2,
+        "one slice and masks/"
+    );
+}
+
+#[test]
+fn bumpy_relief_round_trips_approximately_and_recovers_the_texture() {
+    let n = 32;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    let hf = bumpy(n);
+    let imgs = render(n, &hf);
+    // UBO2003 per-view folders with counters.
+    let mut k = 0;
+    write_btf(&src, &imgs, Format::Png, |v, l| {
+        k += 1;
+        format!(
+            "MANYFILES/tv{:03}_pv{:03}/{:05} {}",
+            v.0 as u32,
+            v.1 as u32,
+            k,
+            ubo(v, l)
+        )
+    });
+    // The height map as 16-bit PNG, top row first, its maximum at the true maximum height.
+    let (lo, hi) = hf.min_max();
+    assert!(lo >= 0.0);
+    let top: Vec<u16> = (0..n)
+        .rev()
+        .flat_map(|j| (0..n).map(move |i| (j, i)))
+        .map(|(j, i)| (hf.heights()[j * n + i] / hi * 65535.0).round() as u16)
+        .collect();
+    let hpath = dir.path().join("height.png");
+    image::ImageBuffer::<image::Luma<u16>, _>::from_raw(n as u32, n as u32, top)
+        .unwrap()
+        .save(&hpath)
+        .unwrap();
+    let out = dir.path().join("bumpy.fbtf");
+    let scale = format!("{hi}");
+    let o = fbtf(&[
+        "convert",
+        s(&src),
+        "-o",
+        s(&out),
+        "--height",
+        s(&hpath),
+        "--height-scale",
+        &scale,
+        "--levels",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    validate(&out);
+    let r = fbtf::Reader::open(&out).unwrap();
+    assert!(r.array("reflectance", 2).is_some() && r.array("mask", 2).is_some());
+    // Flat samples where defined are the texture at the flat texel centres. The scatter blurs by
+    // less than a texel; measured max 2 codes at 32×32, asserted ≤ 4.
+    let mut worst = 0f64;
+    for v in 0..VIEWS.len() {
+        let mask = r.read_mask(v as u64, 0).unwrap();
+        for l in 0..LIGHTS.len() {
+            let img = r.read_image(v as u64, l as u64, 0).unwrap();
+            for b in 0..n {
+                for a in 0..n {
+                    if mask[b * n + a] == 0 {
+                        continue;
+                    }
+                    let t = texture((a as f64 + 0.5) / n as f64, (b as f64 + 0.5) / n as f64, l);
+                    for c in 0..3 {
+                        let d = (f64::from(img[(b * n + a) * 3 + c])
+                            - f64::from(image_io::linear_to_srgb8(t[c])))
+                        .abs();
+                        worst = worst.max(d);
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("bumpy: flat samples vs texture, max {worst} codes");
+    assert!(
+        worst <= 4.0,
+        "flat samples differ from the texture by {worst} codes"
+    );
+    // Parallax was removed: the grazing views have non-zero offsets.
+    let off = r.read_vdim_offset(3, 0).unwrap();
+    assert!(off.iter().any(|d| d.abs() > 0.5 / n as f32));
+
+    let back = dir.path().join("back");
+    let o = fbtf(&["export", s(&out), "-o", s(&back)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (mut mean_all, mut max_all) = (0.0, 0f64);
+    for (v, l, img) in &imgs {
+        let got = decode(&back.join(ubo(VIEWS[*v], LIGHTS[*l])));
+        let (mean, max) = diff8(img, &got);
+        mean_all += mean / imgs.len() as f64;
+        max_all = max_all.max(max);
+    }
+    // Measured: mean 0.22, max 2 codes (bilinear lookup of a slightly blurred texture);
+    // asserted mean < 0.5, max ≤ 4.
+    eprintln!("bumpy: round trip mean {mean_all:.3}, max {max_all} codes");
+    assert!(
+        mean_all < 0.5 && max_all <= 4.0,
+        "round trip error mean {mean_all}, max {max_all}"
+    );
+}
+
+#[test]
+fn import_problems_are_reported_together_by_file_name() {
+    let n = 8;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    let imgs = render(n, &Heightfield::flat(n, n, 0.0));
+    write_btf(&src, &imgs, Format::Png, ubo);
+    // Missing pair, duplicate (other layout, same angles), mixed size, unreadable, non-image.
+    std::fs::remove_file(src.join(ubo(VIEWS[1], LIGHTS[2]))).unwrap();
+    let dup = src.join("tv060_pv090/tl045_pl000_tv060_pv090.png");
+    std::fs::create_dir_all(dup.parent().unwrap()).unwrap();
+    std::fs::copy(src.join(ubo(VIEWS[3], LIGHTS[1])), &dup).unwrap();
+    let small = Image {
+        width: 4,
+        height: 4,
+        rgb: vec![0.5; 48],
+    };
+    std::fs::write(
+        src.join(ubo(VIEWS[2], LIGHTS[0])),
+        image_io::encode(Format::Png, &small).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        src.join(ubo(VIEWS[4], LIGHTS[0])),
+        b"\x89PNG\r\n\x1a\ngarbage",
+    )
+    .unwrap();
+    std::fs::write(src.join("tl000 pl000 tv000 pv000.txt"), b"hello").unwrap();
+    std::fs::write(
+        src.join("preview.png"),
+        image_io::encode(Format::Png, &small).unwrap(),
+    )
+    .unwrap();
+    let out = dir.path().join("x.fbtf");
+    let o = fbtf(&["convert", s(&src), "-o", s(&out)]);
+    assert!(!o.status.success());
+    let t = text(&o);
+    for needle in [
+        "tl045 pl180 tv030 pv000.png: missing",
+        "tv060_pv090/tl045_pl000_tv060_pv090.png: duplicate of tl045 pl000 tv060 pv090.png",
+        "tl000 pl000 tv030 pv120.png: image is 4×4, the others are 8×8",
+        "tl000 pl000 tv060 pv270.png: unreadable",
+        "tl000 pl000 tv000 pv000.txt: named by angles but not an image",
+        "preview.png: image whose name does not give the four angles",
+    ] {
+        assert!(t.contains(needle), "{needle:?} not in:\n{t}");
+    }
+    assert!(!out.exists(), "nothing written");
+}
+
+#[test]
+fn allow_missing_fills_from_the_nearest_light_and_records_it() {
+    let n = 8;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    let imgs = render(n, &Heightfield::flat(n, n, 0.0));
+    write_btf(&src, &imgs, Format::Png, ubo);
+    std::fs::remove_file(src.join(ubo(VIEWS[1], LIGHTS[2]))).unwrap();
+    let out = dir.path().join("x.fbtf");
+    let o = fbtf(&["convert", s(&src), "-o", s(&out), "--allow-missing"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r = fbtf::Reader::open(&out).unwrap();
+    let filled = &r.meta().provenance.extra["convert"]["filled_from_nearest_light"];
+    assert_eq!(filled.as_array().unwrap().len(), 1, "{filled}");
+    assert_eq!(filled[0]["light"], serde_json::json!([45.0, 180.0]));
+    assert_eq!(
+        r.read_image(1, 2, 0).unwrap(),
+        r.read_image(1, filled_light(filled), 0).unwrap()
+    );
+}
+
+fn filled_light(f: &serde_json::Value) -> u64 {
+    let from = f[0]["from_light"].as_array().unwrap();
+    let d = (from[0].as_f64().unwrap(), from[1].as_f64().unwrap());
+    LIGHTS.iter().position(|l| *l == d).unwrap() as u64
+}
+
+#[test]
+fn hdr_with_atrium_header_through_a_manifest() {
+    let n = 12;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("hdr");
+    std::fs::create_dir_all(&src).unwrap();
+    let imgs = render(n, &Heightfield::flat(n, n, 0.0));
+    let mut csv = String::from("path,theta_l,phi_l,theta_v,phi_v\n");
+    for (k, (v, l, img)) in imgs.iter().enumerate() {
+        // ATRIUM writes "+X W -Y H" and stores the bottom row first.
+        let std_hdr = image_io::encode(Format::Hdr, img).unwrap();
+        let text_end = std_hdr.windows(2).position(|w| w == b"\n-").unwrap() + 1;
+        let data = text_end
+            + std_hdr[text_end..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .unwrap()
+            + 1;
+        let mut atrium = std_hdr[..text_end].to_vec();
+        atrium.extend_from_slice(format!("+X {n} -Y {n}\n").as_bytes());
+        // Rows bottom first: re-encode the flipped image and take its pixel data.
+        let flipped = Image {
+            width: n,
+            height: n,
+            rgb: image_io::flip_rows(&img.rgb, n * 3, n),
+        };
+        let fl = image_io::encode(Format::Hdr, &flipped).unwrap();
+        atrium.extend_from_slice(&fl[data..]);
+        let name = format!("img{k:03}.hdr");
+        std::fs::write(src.join(&name), atrium).unwrap();
+        let (vt, vp) = VIEWS[*v];
+        let (lt, lp) = LIGHTS[*l];
+        csv.push_str(&format!("{name},{lt},{lp},{vt},{vp}\n"));
+    }
+    let manifest = src.join("images.csv");
+    std::fs::write(&manifest, csv).unwrap();
+    let out = dir.path().join("hdr.fbtf");
+    let o = fbtf(&["convert", s(&manifest), "-o", s(&out)]);
+    assert!(o.status.success(), "{}", text(&o));
+    validate(&out);
+    let r = fbtf::Reader::open(&out).unwrap();
+    assert_eq!(
+        r.meta().samples.encoding,
+        fbtf::SampleEncoding::F16Linear,
+        "HDR sources default to f16"
+    );
+    let back = dir.path().join("back");
+    let o = fbtf(&["export", s(&out), "-o", s(&back)]);
+    assert!(o.status.success(), "{}", text(&o));
+    for (v, l, img) in &imgs {
+        let name = format!(
+            "{}.hdr",
+            fbtf_convert::ubo_name(LIGHTS[*l].0, LIGHTS[*l].1, VIEWS[*v].0, VIEWS[*v].1)
+        );
+        let got = decode(&back.join(name));
+        for (pa, pb) in img.rgb.chunks(3).zip(got.rgb.chunks(3)) {
+            // RGBE keeps 8 bits relative to the pixel's largest channel, twice (import and
+            // export), plus f16 in between.
+            let m = pa.iter().copied().fold(0f32, f32::max);
+            for (a, b) in pa.iter().zip(pb) {
+                assert!((a - b).abs() <= m / 64.0 + 1e-4, "{a} vs {b}");
+            }
+        }
+    }
+}
+
+#[test]
+fn estimated_heights_and_help() {
+    let n = 32;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    let hf = Heightfield::sines(
+        n,
+        n,
+        0.03,
+        &[Sine {
+            kx: 1,
+            ky: 1,
+            amplitude: 0.02,
+            phase: 0.3,
+        }],
+    );
+    write_btf(&src, &render_lambert(n, &hf), Format::Png, ubo);
+    let truth = hf.heights();
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    let corr = |a: &[f64], b: &[f64]| {
+        let (ma, mb) = (mean(a), mean(b));
+        let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+        let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+        let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+        cov / (va * vb).sqrt()
+    };
+    for method in ["ao", "photometric"] {
+        let out = dir.path().join(format!("{method}.fbtf"));
+        let o = fbtf(&[
+            "convert",
+            s(&src),
+            "-o",
+            s(&out),
+            "--estimate-height",
+            method,
+            "--height-scale",
+            "0.04",
+        ]);
+        assert!(o.status.success(), "{method}: {}", text(&o));
+        let r = fbtf::Reader::open(&out).unwrap();
+        let h = fbtf::to_f32(
+            fbtf::DType::F32,
+            &r.read_array(r.array("meso_height", 0).unwrap()).unwrap(),
+        );
+        let max = h.iter().copied().fold(0f32, f32::max);
+        assert!(
+            (max - 0.04).abs() < 1e-6,
+            "{method}: highest point at the given scale, got {max}"
+        );
+        validate(&out);
+        if method == "photometric" {
+            // Matte relief lit from four directions: the integrated normals give the shape back.
+            let h: Vec<f64> = h.iter().map(|&x| f64::from(x)).collect();
+            let c = corr(&h, truth);
+            assert!(
+                c > 0.95,
+                "photometric estimate correlates {c} with the true heights"
+            );
+        }
+    }
+    let o = fbtf(&["convert", "--help"]);
+    assert!(text(&o).contains("Examples:") && text(&o).contains("--estimate-height"));
+    let o = fbtf(&["export", "--help"]);
+    assert!(text(&o).contains("--flat"));
+}
+
+#[test]
+fn push_pull_fills_masked_samples_in_range() {
+    // A tall narrow ridge hides flat texels from grazing views; they are masked and filled.
+    let n = 32;
+    let hf = Heightfield::from_fn(
+        n,
+        n,
+        |x, _| if (0.45..0.55).contains(&x) { 0.15 } else { 0.0 },
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    write_btf(&src, &render(n, &hf), Format::Png, ubo);
+    let hmap = dir.path().join("h.png");
+    let top: Vec<u8> = hf
+        .heights()
+        .iter()
+        .map(|h| if *h > 0.0 { 255 } else { 0 })
+        .collect();
+    image::GrayImage::from_raw(n as u32, n as u32, top)
+        .unwrap()
+        .save(&hmap)
+        .unwrap();
+    let out = dir.path().join("ridge.fbtf");
+    let o = fbtf(&[
+        "convert",
+        s(&src),
+        "-o",
+        s(&out),
+        "--height",
+        s(&hmap),
+        "--height-scale",
+        "0.15",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let masked: Vec<f64> = summary["convert"]["per_view"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["masked_fraction"].as_f64().unwrap())
+        .collect();
+    assert_eq!(masked[0], 0.0, "zenith sees everything");
+    assert!(
+        masked[1] > 0.02,
+        "θ = 30° towards +x hides texels behind the ridge: {masked:?}"
+    );
+    let r = fbtf::Reader::open(&out).unwrap();
+    let mask = r.read_mask(1, 0).unwrap();
+    let img = r.read_image(1, 0, 0).unwrap();
+    for (t, &m) in mask.iter().enumerate() {
+        if m == 0 {
+            // Filled from neighbours: inside the texture's range, not left at 0.
+            for c in 0..3 {
+                assert!(
+                    img[t * 3 + c] > 20,
+                    "texel {t} channel {c}: {}",
+                    img[t * 3 + c]
+                );
+            }
+        }
+    }
+    validate(&out);
+}
