@@ -46,7 +46,8 @@ pub struct Args {
     /// Height map (8/16-bit PNG or EXR; pixels at texel centres, top row first).
     #[arg(long, conflicts_with_all = ["mesh", "estimate_height"])]
     height: Option<PathBuf>,
-    /// Height of the map's largest value (or of the estimate's highest point), in tile widths.
+    /// Height in tile widths of the map's full-scale value (255 or 65535; float maps default to
+    /// 1, heights given in tile widths), or of the estimate's highest point.
     #[arg(long)]
     height_scale: Option<f64>,
     /// Tile mesh as Wavefront OBJ (positions in tile widths; its UVs are the parameterization).
@@ -105,15 +106,19 @@ pub fn run(args: Args) -> CliResult {
     let (w, h) = (catalog.width, catalog.height);
     let (meso, note) = if let Some(p) = &args.height {
         let bytes = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
-        let (mw, mh, vals) =
+        let (mw, mh, vals, full) =
             image_io::decode_gray(&bytes).map_err(|e| format!("{}: {e}", p.display()))?;
-        let s = args.height_scale.ok_or("--height needs --height-scale")?;
+        let s = match args.height_scale {
+            Some(s) => s,
+            None if full == 1.0 => 1.0,
+            None => return Err("an 8/16-bit --height map needs --height-scale".into()),
+        };
         let name = p
             .file_name()
             .map(|n| n.to_string_lossy().to_string())
             .unwrap_or_default();
         (
-            Meso::Height(meso::height_from_map(mw, mh, &vals, s)?),
+            Meso::Height(meso::height_from_map(mw, mh, &vals, full, s)?),
             format!("height map {name}, scale {s}"),
         )
     } else if let Some(p) = &args.mesh {

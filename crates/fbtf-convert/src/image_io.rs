@@ -229,10 +229,11 @@ pub fn flip_rows<T: Copy>(data: &[T], stride: usize, rows: usize) -> Vec<T> {
     out
 }
 
-/// A single-channel height map: values in texel order and the largest value the format can hold
-/// (255, 65535, or 1 for float formats).
-pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>), String> {
+/// A single-channel height map: width, height, values in texel order, and the largest value the
+/// format can hold (255, 65535, or 1 for float formats).
+pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>, f64), String> {
     let (f, w, h) = probe(bytes)?;
+    let mut full = 1.0;
     let top_first: Vec<f64> = match f {
         Format::Hdr => hdr::decode(bytes, MAX_PIXELS)?
             .rgb
@@ -247,21 +248,25 @@ pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>), String> {
                 image::ColorType::L8
                 | image::ColorType::La8
                 | image::ColorType::Rgb8
-                | image::ColorType::Rgba8 => img
-                    .into_luma8()
-                    .into_raw()
-                    .into_iter()
-                    .map(f64::from)
-                    .collect(),
+                | image::ColorType::Rgba8 => {
+                    full = 255.0;
+                    img.into_luma8()
+                        .into_raw()
+                        .into_iter()
+                        .map(f64::from)
+                        .collect()
+                }
                 image::ColorType::L16
                 | image::ColorType::La16
                 | image::ColorType::Rgb16
-                | image::ColorType::Rgba16 => img
-                    .into_luma16()
-                    .into_raw()
-                    .into_iter()
-                    .map(f64::from)
-                    .collect(),
+                | image::ColorType::Rgba16 => {
+                    full = 65535.0;
+                    img.into_luma16()
+                        .into_raw()
+                        .into_iter()
+                        .map(f64::from)
+                        .collect()
+                }
                 _ => img
                     .into_rgb32f()
                     .into_raw()
@@ -274,7 +279,7 @@ pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>), String> {
     if top_first.iter().any(|v| !v.is_finite()) {
         return Err("height map holds non-finite values".into());
     }
-    Ok((w, h, flip_rows(&top_first, w, h)))
+    Ok((w, h, flip_rows(&top_first, w, h), full))
 }
 
 /// Encodes an image given in texel order (linear RGB) to `format`: JPEG (quality 95) and PNG as

@@ -29,27 +29,26 @@ use crate::input::Dir;
 /// Most vertices or faces accepted from an OBJ file.
 pub const MAX_OBJ_ELEMENTS: usize = 4_000_000;
 
-/// A heightfield from a grey map in texel order: the map's largest value is `scale` tile widths,
-/// 0 is the reference plane. A constant-zero map gives a flat heightfield.
+/// A heightfield from a grey map in texel order: a pixel of value `full` (the largest value the
+/// format holds: 255, 65535, or 1 for float formats) is `scale` tile widths high, 0 is the
+/// reference plane. So a float map already in tile widths takes `scale = 1`.
 pub fn height_from_map(
     w: usize,
     h: usize,
     values: &[f64],
+    full: f64,
     scale: f64,
 ) -> Result<Heightfield, String> {
-    if !(scale.is_finite() && (0.0..=1.0).contains(&scale)) {
-        return Err(format!(
-            "height scale {scale} is outside [0, 1] tile widths"
-        ));
+    if !(scale.is_finite() && scale > 0.0 && scale <= 10.0) {
+        return Err(format!("height scale {scale} is outside (0, 10]"));
     }
     if values.iter().any(|v| *v < 0.0) {
         return Err("height map holds negative values".into());
     }
-    let max = values.iter().copied().fold(0.0, f64::max);
-    let hs = values
-        .iter()
-        .map(|v| if max > 0.0 { v / max * scale } else { 0.0 })
-        .collect();
+    let hs: Vec<f64> = values.iter().map(|v| v / full * scale).collect();
+    if hs.iter().any(|v| *v > 1.0) {
+        return Err("heights above one tile width: check --height-scale".into());
+    }
     Ok(Heightfield::new(w, h, hs))
 }
 
