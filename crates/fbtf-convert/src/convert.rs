@@ -293,11 +293,11 @@ fn write_reflectance_view(
         })
         .map(|(tl, tb, ta)| {
             let mut raw = Vec::new();
-            for l in tl * cl..((tl + 1) * cl).min(nl) {
+            for img in &imgs[tl * cl..((tl + 1) * cl).min(nl)] {
                 for b in tb * cb..((tb + 1) * cb).min(hf) {
                     for a in ta * ca..((ta + 1) * ca).min(wf) {
                         for k in 0..3 {
-                            let x = imgs[l][(b * wf + a) * 3 + k];
+                            let x = img[(b * wf + a) * 3 + k];
                             match enc {
                                 SampleEncoding::U8Srgb => raw.push(linear_to_srgb8(x)),
                                 SampleEncoding::F16Linear => {

@@ -75,7 +75,7 @@ pub fn read_header(
     let num = |s: &str| -> Result<usize, String> {
         s.parse::<usize>()
             .ok()
-            .filter(|&n| n >= 1 && n <= 1 << 20)
+            .filter(|n| (1..=1 << 20).contains(n))
             .ok_or_else(|| format!("HDR resolution line {res:?}: bad size {s:?}"))
     };
     let (a, na, b, nb) = (parts[0], num(parts[1])?, parts[2], num(parts[3])?);
@@ -251,7 +251,7 @@ fn read_scanline(data: &mut &[u8], line: &mut [[u8; 4]]) -> Result<(), String> {
 
 fn f32_to_rgbe(c: [f32; 3]) -> [u8; 4] {
     let v = c[0].max(c[1]).max(c[2]);
-    if !(v >= 1e-32) || !v.is_finite() {
+    if v.is_nan() || v < 1e-32 || !v.is_finite() {
         return [0; 4];
     }
     // v = m · 2^e with m in [0.5, 1).
