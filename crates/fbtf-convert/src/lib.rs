@@ -28,5 +28,8 @@ mod pushpull;
 pub use convert::{ConvertOptions, ConvertSummary, Meso, StageTimes, ViewSummary, convert};
 pub use export::{ExportOptions, ExportSummary, Select, export};
 pub use input::{Catalog, Dir, Filled, ImportError, ImportOptions, Problem, scan};
-pub use names::{ImageAngles, ManifestEntry, parse_manifest, parse_name, ubo_name, ubo_view_name};
+pub use names::{
+    ImageAngles, MAX_MANIFEST_BYTES, MAX_MANIFEST_ROWS, ManifestEntry, parse_manifest, parse_name,
+    ubo_name, ubo_view_name,
+};
 pub use pushpull::push_pull;
