@@ -32,19 +32,58 @@ fn demo_writes_a_readable_material() {
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("views        81 (ubo2003-81)"), "{s}");
     assert!(s.contains("reflectance@0"), "{s}");
+    assert!(s.contains("validation: valid"), "{s}");
+    // The classic images rebuilt through the VDIM are close to the rendered ones.
+    let mean: f64 = s
+        .split("mean |rendered - rebuilt| = ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|x| x.parse().ok())
+        .unwrap_or_else(|| panic!("no mean error in {s}"));
+    assert!(mean > 0.0 && mean < 0.06, "mean error {mean}");
 
-    let file = out.join("demo.fbtf");
+    let file = out.join("tricot.fbtf");
     let r = fbtf::Reader::open(&file).unwrap();
     r.verify_data().unwrap();
-    // Parallax is there: offsets grow with the view angle and are zero at the zenith.
+    let report = fbtf_validate::validate_path(
+        &file,
+        &fbtf_validate::Options {
+            deep: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(report.valid, "{}", report.to_text());
+    let views = &r.meta().views.directions;
+    assert_eq!(views.len(), 81);
+    // Parallax is there: offsets are zero at the zenith and grow towards grazing views.
     let zenith = r.read_vdim_offset(0, 0).unwrap();
     assert!(zenith.iter().all(|&d| d == 0.0));
-    let grazing = r.read_vdim_offset(80, 0).unwrap();
-    let mean: f32 = grazing.iter().map(|d| d.abs()).sum::<f32>() / grazing.len() as f32;
-    assert!(mean > 0.005, "mean |offset| at θ = 75° is {mean}");
+    let mean_offset = |theta: f64| {
+        let (mut sum, mut count) = (0.0f64, 0);
+        for (v, d) in views.iter().enumerate() {
+            if d.theta == theta {
+                let off = r.read_vdim_offset(v as u64, 0).unwrap();
+                sum += off.chunks(2).map(|o| f64::from(o[0]).hypot(f64::from(o[1]))).sum::<f64>();
+                count += off.len() / 2;
+            }
+        }
+        sum / count as f64
+    };
+    let (m15, m45, m75) = (mean_offset(15.0), mean_offset(45.0), mean_offset(75.0));
+    assert!(
+        0.0 < m15 && m15 < m45 && m45 < m75 && m75 > 0.005,
+        "mean |offset| at 15°, 45°, 75°: {m15} {m45} {m75}"
+    );
     // Masks: everything visible from the zenith, some texels hidden at 75°.
     assert!(r.read_mask(0, 0).unwrap().iter().all(|&m| m == 1));
-    assert!(r.read_mask(80, 0).unwrap().contains(&0));
+    let grazing = views.iter().position(|d| d.theta == 75.0).unwrap();
+    assert!(r.read_mask(grazing as u64, 0).unwrap().contains(&0));
+    // The outputs the demo names are there.
+    let classic = std::fs::read_dir(out.join("classic")).unwrap().count();
+    assert_eq!(classic, 81 * 81);
+    let preview = image::open(out.join("preview.png")).unwrap();
+    assert!(preview.width() > 4 * 16 && preview.height() > 16);
 
     let o = fbtf(&["info", "--json", file.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));

@@ -1,275 +1,367 @@
-//! `fbtf demo`: a small procedural Flat-BTF built without any input, to try the tool chain.
+//! `fbtf demo`: the whole pipeline on a small synthetic material made on the spot, no input.
 //!
-//! The material is a tileable bumpy heightfield `h(x, y)` with a procedural albedo, lit by a
-//! Lambert + Phong BRDF with hard shadows, sampled on the 81 × 81 Bonn directions. The flat space is
-//! the heightfield's own `(x, y)` (identity parameterization), so a flat texel is one surface point
-//! in every view; VDIM offsets and visibility masks come from ray marching the heightfield.
+//! It synthesizes a knit (`tricot`, see `fbtf synth`) on the 81 × 81 Bonn directions: the classic
+//! BTF rendered from the reference plane and its ground-truth Flat-BTF with masks, VDIM and
+//! mesostructure, written to one `.fbtf`. It then reads the file back (checksums), validates it,
+//! rebuilds every classic image from the Flat-BTF through the VDIM (spec 9.3, thesis eq. 5.1) and
+//! compares it with the rendered one, and writes a preview PNG a person can look at.
 
-use std::f64::consts::TAU;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use fbtf::{
-    ArraySpec, DType, DirectionSet, Mesostructure, Metadata, Provenance, Resolution,
-    SampleEncoding, Samples, Writer, layers,
+use fbtf::Reader;
+use fbtf_synth::{
+    Direction, ImageFormat, Material, MaterialKind, SynthOptions, srgb_to_linear, srgb_u8,
+    ubo_name, write_material,
 };
-
 use rayon::prelude::*;
 
 use crate::CliResult;
 
 /// Arguments of `fbtf demo`.
 #[derive(clap::Args)]
-#[command(after_help = "Examples:\n  fbtf demo demo-out\n  fbtf demo --size 128 /tmp/demo")]
+#[command(after_help = "Examples:\n  fbtf demo\n  fbtf demo --size 64 /tmp/demo")]
 pub struct Args {
-    /// Output folder (created); the file is `demo.fbtf` inside it.
+    /// Output folder (created): classic/, tricot.fbtf, preview.png, height map, README.txt.
     #[arg(default_value = "demo-out")]
     out: PathBuf,
-    /// Flat and reference resolution (texels per side).
-    #[arg(long, default_value_t = 64)]
-    size: u64,
+    /// Reference and flat resolution of the demo material (texels per side, 8 to 128).
+    #[arg(long, default_value_t = 40)]
+    size: usize,
 }
 
-const AMP: f64 = 0.06;
-
-fn height(x: f64, y: f64) -> f64 {
-    let b = (TAU * 2.0 * x).sin() * (TAU * 2.0 * y).sin();
-    AMP * (0.5 + 0.5 * b) * (0.75 + 0.25 * (TAU * x).cos())
-}
-
-fn normal(x: f64, y: f64) -> [f64; 3] {
-    let e = 1e-4;
-    let dx = (height(x + e, y) - height(x - e, y)) / (2.0 * e);
-    let dy = (height(x, y + e) - height(x, y - e)) / (2.0 * e);
-    let n = [-dx, -dy, 1.0];
-    let l = (n[0] * n[0] + n[1] * n[1] + 1.0).sqrt();
-    [n[0] / l, n[1] / l, n[2] / l]
-}
-
-/// March from the surface point at `(x, y)` towards `dir`; true if the heightfield blocks it.
-fn blocked(x: f64, y: f64, dir: [f64; 3]) -> bool {
-    if dir[2] <= 1e-6 {
-        return true;
-    }
-    let z0 = height(x, y);
-    let step = 0.004;
-    let mut t = step;
-    while z0 + t * dir[2] <= AMP {
-        let (px, py, pz) = (x + t * dir[0], y + t * dir[1], z0 + t * dir[2]);
-        if height(px, py) > pz + 1e-9 {
-            return true;
-        }
-        t += step;
-    }
-    false
-}
-
-/// The surface point seen through reference-plane point `(x, y, 0)` from direction `dir`
-/// (spec §9.3): the hit nearest to the viewer along the line, found by marching down from above.
-fn visible_point(x: f64, y: f64, dir: [f64; 3]) -> (f64, f64) {
-    if dir[2] >= 1.0 - 1e-12 {
-        return (x, y);
-    }
-    let tmax = AMP / dir[2];
-    let step = 0.002 / (dir[0].hypot(dir[1]) + 1e-3).min(1.0);
-    let mut t = tmax;
-    while t > 0.0 {
-        let (px, py, pz) = (x + t * dir[0], y + t * dir[1], t * dir[2]);
-        if height(px, py) >= pz {
-            return (px, py);
-        }
-        t -= step.min(t).max(1e-6);
-        if t <= 1e-9 {
-            break;
-        }
-    }
-    (x, y)
-}
-
-fn albedo(x: f64, y: f64) -> [f64; 3] {
-    let h = height(x, y) / AMP;
-    let stripe = 0.5 + 0.5 * (TAU * 4.0 * (x + y)).sin();
-    [0.25 + 0.6 * h, 0.2 + 0.3 * stripe, 0.55 - 0.35 * h]
-}
-
-/// Lambert + Phong with a hard shadow, plus a little ambient light.
-fn shade(x: f64, y: f64, nn: [f64; 3], alb: [f64; 3], lv: [f64; 3], view: [f64; 3]) -> [f64; 3] {
-    let cos_l = nn[0] * lv[0] + nn[1] * lv[1] + nn[2] * lv[2];
-    let mut c = [0.02 * alb[0], 0.02 * alb[1], 0.02 * alb[2]];
-    if cos_l > 0.0 && !blocked(x, y, lv) {
-        let r = [
-            2.0 * cos_l * nn[0] - lv[0],
-            2.0 * cos_l * nn[1] - lv[1],
-            2.0 * cos_l * nn[2] - lv[2],
-        ];
-        let spec = (r[0] * view[0] + r[1] * view[1] + r[2] * view[2])
-            .max(0.0)
-            .powi(24);
-        for k in 0..3 {
-            c[k] += alb[k] * cos_l * 0.9 + 0.25 * spec * cos_l;
-        }
-    }
-    c
-}
-
-fn srgb(v: f64) -> u8 {
-    let v = v.clamp(0.0, 1.0);
-    let s = if v <= 0.0031308 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0).round() as u8
-}
-
-fn wrap(v: f64) -> f64 {
-    v - v.floor()
-}
+/// The view and light of the preview: an oblique view, where parallax and masking show.
+const PREVIEW_VIEW: Direction = Direction::new(60.0, 0.0);
+const PREVIEW_LIGHT: Direction = Direction::new(45.0, 120.0);
 
 pub fn run(args: Args) -> CliResult {
-    let n = args.size.clamp(4, 1024);
-    std::fs::create_dir_all(&args.out)?;
-    let path = args.out.join("demo.fbtf");
+    let n = args.size;
+    if !(8..=128).contains(&n) {
+        return Err("--size must be in 8..=128".into());
+    }
     let started = Instant::now();
-    let dirs = DirectionSet::preset("ubo2003-81").ok_or("missing preset")?;
-    let (v_n, l_n) = (dirs.len() as u64, dirs.len() as u64);
-    let mut meta = Metadata::new(
-        "demo-bumps",
-        Resolution {
-            width: n,
-            height: n,
-        },
-        Resolution {
-            width: n,
-            height: n,
-        },
-        dirs.clone(),
-        dirs.clone(),
-        Samples::rgb(SampleEncoding::U8Srgb),
-        Provenance::this_tool(format!("fbtf demo --size {n}"), vec![]),
+    let kind = MaterialKind::Tricot;
+    let mut opts = SynthOptions::new(n);
+    opts.push_pull = true;
+    let (nv, nl) = (opts.views.len(), opts.lights.len());
+    println!(
+        "fbtf demo: a synthetic {kind} ({}) at {n}x{n} texels, {nv} views x {nl} lights",
+        kind.description()
     );
-    meta.material.description =
-        Some("procedural bumps, Lambert + Phong, hard shadows, identity parameterization".into());
-    meta.mesostructure = Some(Mesostructure {
-        units: "tile_width".into(),
-        max_height: Some(AMP),
-        tile_size_mm: None,
-        extra: Default::default(),
-    });
-    let mut w = Writer::create(&path, meta)?;
-    let shape = [v_n, l_n, n, n, 3];
-    let refl = w.add_array(ArraySpec::new(
-        layers::REFLECTANCE,
-        0,
-        DType::U8,
-        &shape,
-        &layers::default_reflectance_chunks(shape),
-    ))?;
-    let mask_id = w.add_array(ArraySpec::new(
-        layers::MASK,
-        0,
-        DType::Bit,
-        &[v_n, n, n],
-        &[1, n.min(64), n.min(64)],
-    ))?;
-    let vref = w.add_array(ArraySpec::new(
-        layers::VDIM_REF,
-        0,
-        DType::F32,
-        &[n, n, 2],
-        &[n.min(64), n.min(64), 2],
-    ))?;
-    let voff = w.add_array(ArraySpec::new(
-        layers::VDIM_OFFSET,
-        0,
-        DType::F16,
-        &[v_n, n, n, 2],
-        &[1, n.min(64), n.min(64), 2],
-    ))?;
-    let hm = w.add_array(ArraySpec::new(
-        layers::MESO_HEIGHT,
-        0,
-        DType::F32,
-        &[n, n],
-        &[n.min(64), n.min(64)],
-    ))?;
 
-    let texel = |i: u64| (i as f64 + 0.5) / n as f64;
-    let light_vecs: Vec<[f64; 3]> = dirs.directions.iter().map(|d| d.to_vector()).collect();
-    // Reflectance, shaded per flat texel = surface point (x, y, h(x, y)).
-    let mut samples = vec![0u8; (v_n * l_n * n * n * 3) as usize];
-    let mut mask = vec![0u8; (v_n * n * n) as usize];
-    let mut offsets = vec![0u8; (v_n * n * n * 2 * 2) as usize];
-    let per_view = (l_n * n * n * 3) as usize;
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    samples
-        .par_chunks_mut(per_view)
-        .zip(mask.par_chunks_mut((n * n) as usize))
-        .zip(offsets.par_chunks_mut((n * n * 4) as usize))
-        .zip(dirs.directions.par_iter())
-        .for_each(|(((samples, mask), offsets), vd)| {
-            let view = vd.to_vector();
-            for b in 0..n {
-                for a in 0..n {
-                    let (x, y) = (texel(a), texel(b));
-                    let visible = !blocked(x, y, view);
-                    mask[(b * n + a) as usize] = u8::from(visible);
-                    let nn = normal(x, y);
-                    let alb = albedo(x, y);
-                    for (l, lv) in light_vecs.iter().enumerate() {
-                        let c = shade(x, y, nn, alb, *lv, view);
-                        let o = (((l as u64 * n + b) * n + a) * 3) as usize;
-                        for k in 0..3 {
-                            samples[o + k] = srgb(c[k]);
-                        }
-                    }
-                }
-            }
-            // VDIM: per reference texel, the flat coordinates of the visible point (identity
-            // parameterization), minus the zenith view's (spec §9.3).
-            for j in 0..n {
-                for i in 0..n {
-                    let (x, y) = (texel(i), texel(j));
-                    let (px, py) = visible_point(x, y, view);
-                    let (rx, ry) = visible_point(x, y, [0.0, 0.0, 1.0]);
-                    let mut d = [wrap(px) - wrap(rx), wrap(py) - wrap(ry)];
-                    for c in &mut d {
-                        if *c > 0.5 {
-                            *c -= 1.0;
-                        } else if *c <= -0.5 {
-                            *c += 1.0;
-                        }
-                    }
-                    let o = ((j * n + i) * 4) as usize;
-                    offsets[o..o + 2].copy_from_slice(&half::f16::from_f64(d[0]).to_le_bytes());
-                    offsets[o + 2..o + 4].copy_from_slice(&half::f16::from_f64(d[1]).to_le_bytes());
-                }
-            }
-            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            if k.is_multiple_of(27) {
-                eprintln!("  {k}/{v_n} views shaded");
-            }
-        });
-    w.write_array(refl, &samples)?;
-    w.write_array(mask_id, &mask)?;
-    let mut r = Vec::with_capacity((n * n * 8) as usize);
-    let mut h = Vec::with_capacity((n * n * 4) as usize);
-    for j in 0..n {
-        for i in 0..n {
-            let (x, y) = (texel(i), texel(j));
-            r.extend_from_slice(&(wrap(x) as f32).to_le_bytes());
-            r.extend_from_slice(&(wrap(y) as f32).to_le_bytes());
-            h.extend_from_slice(&(height(x, y) as f32).to_le_bytes());
+    // 1. synthesize and write
+    let material = Material::new(kind, opts.relief(), opts.seed);
+    let command = format!("fbtf demo --size {n}");
+    let report = write_material(
+        &material,
+        &opts,
+        ImageFormat::Png,
+        &args.out,
+        &command,
+        &|_, _, _| {},
+    )
+    .map_err(|e| e.to_string())?;
+    let path = report.fbtf.clone();
+    let bytes = std::fs::metadata(&path)?.len();
+    println!(
+        "  1. synthesized in {:.1} s: {} classic images rendered from the reference plane, and the \
+         ground truth (Flat-BTF, masks, VDIM, mesostructure) in {} ({:.1} MiB)",
+        started.elapsed().as_secs_f64(),
+        report.images,
+        path.display(),
+        bytes as f64 / (1024.0 * 1024.0)
+    );
+
+    // 2. read back
+    let t = Instant::now();
+    let r = Reader::open(&path)?;
+    r.verify_data()?;
+    let valid = fbtf_validate::validate_path(
+        &path,
+        &fbtf_validate::Options {
+            deep: true,
+            ..Default::default()
+        },
+    )?;
+    if !valid.valid {
+        return Err(format!("the written file does not validate:\n{}", valid.to_text()).into());
+    }
+    let mut codes: Vec<(String, usize)> = Vec::new();
+    for f in &valid.findings {
+        match codes.iter_mut().find(|c| c.0 == f.code) {
+            Some(c) => c.1 += 1,
+            None => codes.push((f.code.to_string(), 1)),
         }
     }
-    w.write_array(vref, &r)?;
-    w.write_array(voff, &offsets)?;
-    w.write_array(hm, &h)?;
-    w.finish()?;
-    eprintln!(
-        "wrote {} in {:.1} s",
-        path.display(),
-        started.elapsed().as_secs_f64()
+    let codes: Vec<String> = codes.iter().map(|(c, k)| format!("{c} x{k}")).collect();
+    println!(
+        "  2. read it back: every checksum verified; validation: valid ({} warnings, {} infos{}) in {:.1} s",
+        valid.counts.warning,
+        valid.counts.info,
+        if codes.is_empty() {
+            String::new()
+        } else {
+            format!(": {}; 'fbtf validate' explains them", codes.join(", "))
+        },
+        t.elapsed().as_secs_f64()
     );
+
+    // 3. rebuild the classic images through the VDIM
+    let t = Instant::now();
+    let check = rebuild_and_compare(&r, &opts, &report.classic_dir)?;
+    println!(
+        "  3. rebuilt all {} classic images from the Flat-BTF through the VDIM \
+         (BTF(v,l,x) = FlatBTF(v,l,VDIM_v(x)), bilinear) in {:.1} s:",
+        nv * nl,
+        t.elapsed().as_secs_f64()
+    );
+    println!(
+        "     mean |rendered - rebuilt| = {:.4} (8-bit sRGB / 255); per view elevation:",
+        check.mean
+    );
+    let rings: Vec<String> = check
+        .per_theta
+        .iter()
+        .map(|(th, e)| format!("{th:.0}° {e:.4}"))
+        .collect();
+    println!("     {}", rings.join("  "));
+    println!(
+        "     masked (hidden from the view) flat texels: {:.1}% over all views, {:.1}% at 75°",
+        100.0 * report.masked_fraction,
+        100.0 * check.masked_75
+    );
+
+    // 4. preview
+    let preview = args.out.join("preview.png");
+    write_preview(&r, &opts, &report.classic_dir, &preview)?;
+    println!(
+        "  4. preview {}: view θ {:.0}° φ {:.0}°, light θ {:.0}° φ {:.0}°, left to right: \
+         the rendered classic image, the one rebuilt from the Flat-BTF, |difference| x4, the \
+         Flat-BTF image (magenta: hidden from this view)",
+        preview.display(),
+        PREVIEW_VIEW.theta_deg,
+        PREVIEW_VIEW.phi_deg,
+        PREVIEW_LIGHT.theta_deg,
+        PREVIEW_LIGHT.phi_deg
+    );
+    println!("outputs in {}:", args.out.display());
+    println!(
+        "  {:<16}{} classic images, UBO2003 names ('tl045 pl120 tv060 pv000.png')",
+        "classic/", report.images
+    );
+    println!(
+        "  {:<16}the Flat-BTF ground truth ('fbtf info' below)",
+        file_name(&path)
+    );
+    println!("  {:<16}what you see above, side by side", "preview.png");
+    if !report.height_files.is_empty() {
+        let names: Vec<String> = report.height_files.iter().map(|p| file_name(p)).collect();
+        println!("  {:<16}the height map ({})", "height.*", names.join(", "));
+    }
+    println!("  {:<16}what is where", "README.txt");
+    println!("done in {:.1} s\n", started.elapsed().as_secs_f64());
     crate::info::run_one(&path)
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map(|f| f.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// What the rebuild found.
+struct Check {
+    /// Mean absolute difference over every image, texel and channel, in 8-bit sRGB / 255.
+    mean: f64,
+    /// The mean per view elevation θ.
+    per_theta: Vec<(f64, f64)>,
+    /// Fraction of flat texels masked at θ = 75°.
+    masked_75: f64,
+}
+
+/// 8-bit sRGB to linear, as a table.
+fn linear_table() -> [f32; 256] {
+    std::array::from_fn(|c| srgb_to_linear(c as u8) as f32)
+}
+
+/// One view's VDIM as flat coordinates `[H, W]` (`R + Δ_v`, wrapped).
+fn vdim_coords(r: &Reader, view: usize) -> Result<Vec<(f64, f64)>, fbtf::Error> {
+    let re = r.read_vdim_ref(0)?;
+    let off = r.read_vdim_offset(view as u64, 0)?;
+    Ok(re
+        .chunks_exact(2)
+        .zip(off.chunks_exact(2))
+        .map(|(a, d)| {
+            let u = f64::from(a[0]) + f64::from(d[0]);
+            let v = f64::from(a[1]) + f64::from(d[1]);
+            (u - u.floor(), v - v.floor())
+        })
+        .collect())
+}
+
+/// Bilinear periodic lookup of a linear flat image `[n, n, 3]` at flat `(u, v)`.
+fn bilinear(img: &[f32], n: usize, u: f64, v: f64) -> [f64; 3] {
+    let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let at = |a: f64, b: f64| {
+        let a = (a as i64).rem_euclid(n as i64) as usize;
+        let b = (b as i64).rem_euclid(n as i64) as usize;
+        (b * n + a) * 3
+    };
+    let ks = [
+        (at(x0, y0), (1.0 - fx) * (1.0 - fy)),
+        (at(x0 + 1.0, y0), fx * (1.0 - fy)),
+        (at(x0, y0 + 1.0), (1.0 - fx) * fy),
+        (at(x0 + 1.0, y0 + 1.0), fx * fy),
+    ];
+    std::array::from_fn(|c| ks.iter().map(|(k, w)| w * f64::from(img[k + c])).sum())
+}
+
+/// The classic image of one view rebuilt from the Flat-BTF: `[H, W, 3]` 8-bit sRGB, row `j = 0`
+/// first.
+fn rebuild(
+    r: &Reader,
+    lin: &[f32; 256],
+    coords: &[(f64, f64)],
+    view: usize,
+    light: usize,
+    n: usize,
+) -> Result<Vec<u8>, fbtf::Error> {
+    let flat: Vec<f32> = r
+        .read_image(view as u64, light as u64, 0)?
+        .iter()
+        .map(|&c| lin[usize::from(c)])
+        .collect();
+    Ok(coords
+        .iter()
+        .flat_map(|&(u, v)| bilinear(&flat, n, u, v).map(srgb_u8))
+        .collect())
+}
+
+/// A classic PNG as `[H, W, 3]` 8-bit sRGB with row `j = 0` first (files store the top row,
+/// `j = H−1`, first).
+fn read_classic(dir: &Path, light: Direction, view: Direction) -> Result<Vec<u8>, String> {
+    let path = dir.join(ubo_name(light, view, "png"));
+    let img = image::open(&path)
+        .map_err(|e| format!("reading {}: {e}", path.display()))?
+        .to_rgb8();
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let raw = img.into_raw();
+    Ok((0..h)
+        .rev()
+        .flat_map(|r| raw[r * w * 3..(r + 1) * w * 3].iter().copied())
+        .collect())
+}
+
+fn rebuild_and_compare(
+    r: &Reader,
+    opts: &SynthOptions,
+    classic: &Path,
+) -> Result<Check, Box<dyn std::error::Error>> {
+    let n = opts.size;
+    let lin = linear_table();
+    let per_view: Vec<(f64, usize, f64)> = opts
+        .views
+        .par_iter()
+        .enumerate()
+        .map(|(v, view)| -> Result<_, String> {
+            let coords = vdim_coords(r, v).map_err(|e| e.to_string())?;
+            let mut sum = 0u64;
+            for (l, light) in opts.lights.iter().enumerate() {
+                let rebuilt = rebuild(r, &lin, &coords, v, l, n).map_err(|e| e.to_string())?;
+                let rendered = read_classic(classic, *light, *view)?;
+                sum += rendered
+                    .iter()
+                    .zip(&rebuilt)
+                    .map(|(a, b)| u64::from(a.abs_diff(*b)))
+                    .sum::<u64>();
+            }
+            let mask = r.read_mask(v as u64, 0).map_err(|e| e.to_string())?;
+            let hidden = mask.iter().filter(|&&m| m == 0).count();
+            Ok((sum as f64 / 255.0, hidden, view.theta_deg))
+        })
+        .collect::<Result<_, _>>()?;
+    let per_image = (n * n * 3 * opts.lights.len()) as f64;
+    let total: f64 = per_view.iter().map(|p| p.0).sum();
+    let mut per_theta: Vec<(f64, f64, usize)> = Vec::new();
+    let (mut hidden_75, mut views_75) = (0, 0);
+    for (sum, hidden, theta) in &per_view {
+        match per_theta.iter_mut().find(|p| p.0 == *theta) {
+            Some(p) => {
+                p.1 += sum;
+                p.2 += 1;
+            }
+            None => per_theta.push((*theta, *sum, 1)),
+        }
+        if *theta == 75.0 {
+            hidden_75 += hidden;
+            views_75 += 1;
+        }
+    }
+    Ok(Check {
+        mean: total / (per_image * per_view.len() as f64),
+        per_theta: per_theta
+            .into_iter()
+            .map(|(t, s, c)| (t, s / (per_image * c as f64)))
+            .collect(),
+        masked_75: hidden_75 as f64 / ((n * n * views_75.max(1)) as f64),
+    })
+}
+
+/// Four panels side by side, each scaled up: rendered, rebuilt, |difference| ×4, the flat image
+/// with hidden texels in magenta. Every panel shows row `j = H−1` at the top.
+fn write_preview(
+    r: &Reader,
+    opts: &SynthOptions,
+    classic: &Path,
+    path: &Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let n = opts.size;
+    let find = |dirs: &[Direction], d: Direction| {
+        dirs.iter()
+            .position(|x| x.theta_deg == d.theta_deg && x.phi_deg == d.phi_deg)
+            .ok_or("the preview direction is not in the direction set")
+    };
+    let (v, l) = (
+        find(&opts.views, PREVIEW_VIEW)?,
+        find(&opts.lights, PREVIEW_LIGHT)?,
+    );
+    let rendered = read_classic(classic, PREVIEW_LIGHT, PREVIEW_VIEW)?;
+    let rebuilt = rebuild(r, &linear_table(), &vdim_coords(r, v)?, v, l, n)?;
+    let diff: Vec<u8> = rendered
+        .iter()
+        .zip(&rebuilt)
+        .map(|(a, b)| a.abs_diff(*b).saturating_mul(4))
+        .collect();
+    let mask = r.read_mask(v as u64, 0)?;
+    let mut flat = r.read_image(v as u64, l as u64, 0)?;
+    for (k, m) in mask.iter().enumerate() {
+        if *m == 0 {
+            flat[k * 3..k * 3 + 3].copy_from_slice(&[255, 0, 255]);
+        }
+    }
+    let scale = (256 / n).clamp(1, 8);
+    let gap = 6;
+    let side = n * scale;
+    let panels = [&rendered, &rebuilt, &diff, &flat];
+    let width = panels.len() * side + (panels.len() + 1) * gap;
+    let height = side + 2 * gap;
+    let mut img = image::RgbImage::from_pixel(width as u32, height as u32, image::Rgb([32; 3]));
+    for (p, data) in panels.iter().enumerate() {
+        let x0 = gap + p * (side + gap);
+        for y in 0..side {
+            let j = n - 1 - y / scale;
+            for x in 0..side {
+                let o = (j * n + x / scale) * 3;
+                img.put_pixel(
+                    (x0 + x) as u32,
+                    (gap + y) as u32,
+                    image::Rgb([data[o], data[o + 1], data[o + 2]]),
+                );
+            }
+        }
+    }
+    img.save_with_format(path, image::ImageFormat::Png)?;
+    Ok(())
 }
