@@ -361,7 +361,7 @@ pub fn write_material(
             if opts.push_pull {
                 push_pull(&mut flat, &mask, n, n, 3);
             }
-            batch.extend(flat.iter().map(|&x| srgb_u8(f64::from(x))));
+            batch.par_extend(flat.par_iter().map(|&x| srgb_u8(f64::from(x))));
             masks.extend_from_slice(&mask);
             let (classic, st) = scene.render_classic_prepared(*view, &prep, n);
             misses += st.misses;

@@ -345,22 +345,9 @@ impl<'a> Scene<'a> {
                 (row, misses)
             })
             .collect();
-        let mut out = vec![0.0f32; nl * size * size * 3];
-        let mut misses = 0;
-        for (j, (row, m)) in rows.into_iter().enumerate() {
-            misses += m;
-            for l in 0..nl {
-                let dst = ((l * size + j) * size) * 3;
-                let src = l * size * 3;
-                for (d, s) in out[dst..dst + size * 3]
-                    .iter_mut()
-                    .zip(&row[src..src + size * 3])
-                {
-                    *d = *s as f32;
-                }
-            }
-        }
-        (out, misses)
+        let misses = rows.iter().map(|r| r.1).sum();
+        let rows: Vec<Vec<f64>> = rows.into_iter().map(|r| r.0).collect();
+        (light_major(&rows, nl, size), misses)
     }
 
     /// The shading points of the fine flat grid (geometry images at `s·size`), `None` where no
@@ -529,24 +516,14 @@ impl<'a> Scene<'a> {
                 (row, stats)
             })
             .collect();
-        let mut out = vec![0.0f32; nl * size * size * 3];
         let mut stats = ClassicStats::default();
-        for (j, (row, st)) in rows.into_iter().enumerate() {
+        for (_, st) in &rows {
             stats.misses += st.misses;
             stats.shadow_tests += st.shadow_tests;
             stats.shadow_rays += st.shadow_rays;
-            for l in 0..nl {
-                let dst = ((l * size + j) * size) * 3;
-                let src = l * size * 3;
-                for (d, s) in out[dst..dst + size * 3]
-                    .iter_mut()
-                    .zip(&row[src..src + size * 3])
-                {
-                    *d = *s as f32;
-                }
-            }
         }
-        (out, stats)
+        let rows: Vec<Vec<f64>> = rows.into_iter().map(|r| r.0).collect();
+        (light_major(&rows, nl, size), stats)
     }
 
     /// The Flat-BTF of one view (§6.5): per fine flat sample, a ray towards the viewer (blocked or
@@ -612,16 +589,32 @@ impl<'a> Scene<'a> {
             })
             .collect();
         let mut out = vec![0.0f32; nl * size * size * 3];
-        let mut mask = Vec::with_capacity(size * size);
-        for (b, (row, m)) in rows.into_iter().enumerate() {
-            mask.extend_from_slice(&m);
-            for l in 0..nl {
-                let dst = ((l * size + b) * size) * 3;
-                out[dst..dst + size * 3].copy_from_slice(&row[l * size * 3..(l + 1) * size * 3]);
-            }
-        }
+        let mask = rows.iter().flat_map(|r| r.1.iter().copied()).collect();
+        out.par_chunks_mut(size * size * 3)
+            .enumerate()
+            .for_each(|(l, img)| {
+                for (dst, (row, _)) in img.chunks_mut(size * 3).zip(&rows) {
+                    dst.copy_from_slice(&row[l * size * 3..(l + 1) * size * 3]);
+                }
+            });
         (out, mask)
     }
+}
+
+/// Rows `[H][L, W, 3]` (row `j` holding every light) as images `[L, H, W, 3]` of `f32`, in
+/// parallel over the lights.
+fn light_major(rows: &[Vec<f64>], nl: usize, size: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; nl * size * size * 3];
+    out.par_chunks_mut(size * size * 3)
+        .enumerate()
+        .for_each(|(l, img)| {
+            for (dst, row) in img.chunks_mut(size * 3).zip(rows) {
+                for (d, s) in dst.iter_mut().zip(&row[l * size * 3..(l + 1) * size * 3]) {
+                    *d = *s as f32;
+                }
+            }
+        });
+    out
 }
 
 /// View-independent data of the fine flat samples: shadow bits per light and indirect factors.
