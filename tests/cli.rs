@@ -42,9 +42,10 @@ fn demo_writes_a_readable_material() {
         .unwrap_or_else(|| panic!("no mean error in {s}"));
     assert!(mean > 0.0 && mean < 0.06, "mean error {mean}");
 
-    let file = out.join("tricot.fbtf");
+    let file = out.join("demo.fbtf");
     let r = fbtf::Reader::open(&file).unwrap();
     r.verify_data().unwrap();
+    assert_eq!(r.meta().material.name, "tricot");
     let report = fbtf_validate::validate_path(
         &file,
         &fbtf_validate::Options {
@@ -64,7 +65,10 @@ fn demo_writes_a_readable_material() {
         for (v, d) in views.iter().enumerate() {
             if d.theta == theta {
                 let off = r.read_vdim_offset(v as u64, 0).unwrap();
-                sum += off.chunks(2).map(|o| f64::from(o[0]).hypot(f64::from(o[1]))).sum::<f64>();
+                sum += off
+                    .chunks(2)
+                    .map(|o| f64::from(o[0]).hypot(f64::from(o[1])))
+                    .sum::<f64>();
                 count += off.len() / 2;
             }
         }

@@ -22,7 +22,7 @@ use crate::CliResult;
 #[derive(clap::Args)]
 #[command(after_help = "Examples:\n  fbtf demo\n  fbtf demo --size 64 /tmp/demo")]
 pub struct Args {
-    /// Output folder (created): classic/, tricot.fbtf, preview.png, height map, README.txt.
+    /// Output folder (created): classic/, demo.fbtf, preview.png, height map, README.txt.
     #[arg(default_value = "demo-out")]
     out: PathBuf,
     /// Reference and flat resolution of the demo material (texels per side, 8 to 128).
@@ -43,6 +43,7 @@ pub fn run(args: Args) -> CliResult {
     let kind = MaterialKind::Tricot;
     let mut opts = SynthOptions::new(n);
     opts.push_pull = true;
+    opts.file_stem = Some("demo".into());
     let (nv, nl) = (opts.views.len(), opts.lights.len());
     println!(
         "fbtf demo: a synthetic {kind} ({}) at {n}x{n} texels, {nv} views x {nl} lights",

@@ -120,7 +120,8 @@ pub fn vdim_options(opts: &SynthOptions) -> VdimOptions {
     }
 }
 
-/// Synthesizes `material` and writes everything into `dir` (created): `NAME.fbtf`, the classic
+/// Synthesizes `material` and writes everything into `dir` (created): `NAME.fbtf` (or
+/// [`SynthOptions::file_stem`]`.fbtf`), the classic
 /// images in `dir/classic/`, the height map or mesh, and `README.txt`. `command` is recorded as
 /// the provenance.
 pub fn write_material(
@@ -158,7 +159,11 @@ pub fn write_material(
     let classic_dir = dir.join("classic");
     fs::create_dir_all(&classic_dir)?;
     let name = material.kind.name();
-    let fbtf_path = dir.join(format!("{name}.fbtf"));
+    let stem = opts.file_stem.as_deref().unwrap_or(name);
+    if stem.is_empty() || stem.contains(['/', '\\']) {
+        return Err(format!("file stem '{stem}' is not a plain file name").into());
+    }
+    let fbtf_path = dir.join(format!("{stem}.fbtf"));
     progress("parameterizing", 0, 1);
     let scene = Scene::new(material, opts)?;
     let (nv, nl) = (opts.views.len(), opts.lights.len());

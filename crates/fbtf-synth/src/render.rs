@@ -38,6 +38,8 @@ pub struct SynthOptions {
     pub vdim_grid: Option<VdimGridSpec>,
     /// Relief grid cells per side (default: `max(size, 64)`, at most 512).
     pub relief_resolution: Option<usize>,
+    /// File stem of the written `.fbtf` (default: the material's name).
+    pub file_stem: Option<String>,
 }
 
 impl SynthOptions {
@@ -54,6 +56,7 @@ impl SynthOptions {
             push_pull: false,
             vdim_grid: Some(VdimGridSpec::new(8, 32)),
             relief_resolution: None,
+            file_stem: None,
         }
     }
 
