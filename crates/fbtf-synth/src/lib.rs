@@ -3,8 +3,11 @@
 //! For a material ([`MaterialKind`]: `bouton`, `isba`, `tricot`, `eponge`), a direction set, a
 //! resolution and a supersampling factor, [`write_material`] produces
 //! - the classic BTF, rendered from the reference plane (thesis §6.4): per reference texel and
-//!   view, rays through the texel's sub-sample points towards the viewer, the nearest hit, a shadow
-//!   ray per light, shading ([`Scene::render_classic`]);
+//!   view, rays through the texel's sub-sample points towards the viewer, the nearest hit, its
+//!   shadowing per light, shading. [`Scene::render_classic`] casts one shadow ray per hit and
+//!   light; [`write_material`] uses [`Scene::render_classic_prepared`], which takes the answer
+//!   of the Flat-BTF's samples around the hit where they agree (shadowing does not depend on the
+//!   view) and casts a ray only near shadow edges — about 6% of the decisions at 256 texels;
 //! - the Flat-BTF (§6.5): geometry images of the mean value parameterization at `s×` resolution;
 //!   per fine flat sample and view, a ray towards the viewer — blocked or facing away: undefined
 //!   (mask 0) — else shading per light, filtered down ([`Scene::render_flat`]); undefined samples
