@@ -30,7 +30,8 @@ struct Cli {
 enum Command {
     /// Show what a .fbtf file holds: arrays, sizes, compression, directions, levels, provenance.
     Info(info::Args),
-    /// Write a small procedural Flat-BTF (no input needed) and show its info.
+    /// Run the pipeline on a small synthetic material (no input needed): synthesize, write, read
+    /// back, validate, rebuild classic images through the VDIM, write a preview PNG.
     Demo(demo::Args),
     /// Synthesize a procedural material with its ground truth (classic BTF folder, .fbtf, height map).
     Synth(synth::Args),
