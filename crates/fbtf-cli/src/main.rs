@@ -10,9 +10,9 @@ mod convert;
 mod demo;
 mod export;
 mod info;
-mod synth;
 mod quantize;
 mod render;
+mod synth;
 mod validate;
 
 /// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
