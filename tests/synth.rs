@@ -73,6 +73,14 @@ fn synth_writes_classic_images_ground_truth_and_height_map() {
         v["misses"], 0,
         "rays from the viewer always hit a heightfield"
     );
+    let (tests, rays) = (
+        v["shadow_tests"].as_u64().unwrap(),
+        v["shadow_rays"].as_u64().unwrap(),
+    );
+    assert!(
+        rays > 0 && rays < tests / 2,
+        "{rays} shadow rays for {tests} decisions"
+    );
     let masked = v["masked_fraction"].as_f64().unwrap();
     assert!(masked > 0.0 && masked < 0.5, "masked fraction {masked}");
     let fbtf_path = Path::new(v["fbtf"].as_str().unwrap()).to_path_buf();

@@ -197,6 +197,8 @@ pub fn run(a: Args) -> CliResult {
             "readme": report.readme,
             "masked_fraction": report.masked_fraction,
             "misses": report.misses,
+            "shadow_tests": report.shadow_tests,
+            "shadow_rays": report.shadow_rays,
             "seconds": secs,
         });
         println!("{}", serde_json::to_string_pretty(&doc)?);
@@ -217,6 +219,12 @@ pub fn run(a: Args) -> CliResult {
         println!(
             "  masked: {:.1}% of (view, flat texel) pairs undefined",
             100.0 * report.masked_fraction
+        );
+        println!(
+            "  shadows of the classic images: {:.1}% of {} (hit, light) decisions by a shadow ray, \
+             the rest from the Flat-BTF's samples",
+            100.0 * report.shadow_rays as f64 / report.shadow_tests.max(1) as f64,
+            report.shadow_tests
         );
     }
     Ok(ExitCode::SUCCESS)
