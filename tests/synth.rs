@@ -215,3 +215,57 @@ fn the_same_command_twice_gives_identical_bytes() {
     assert!(o.status.success(), "{}", text(&o));
     assert!(read(&out.join("height.png")) != read(&a.join("height.png")));
 }
+
+#[test]
+fn the_classic_folder_and_height_map_convert_back() {
+    // Our own importer reads the Bonn-style folder (UBO2003 names) with the 16-bit height map and
+    // the scale its sidecar gives.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t");
+    let o = fbtf(&[
+        "synth",
+        "tricot",
+        "-o",
+        out.to_str().unwrap(),
+        "--size",
+        "16",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let height: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("height.json")).unwrap()).unwrap();
+    let scale = height["png_scale"].as_f64().unwrap().to_string();
+    let conv = out.join("converted.fbtf");
+    let o = fbtf(&[
+        "convert",
+        out.join("classic").to_str().unwrap(),
+        "--height",
+        out.join("height.png").to_str().unwrap(),
+        "--height-scale",
+        &scale,
+        "-o",
+        conv.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r = fbtf::Reader::open(&conv).unwrap();
+    r.verify_data().unwrap();
+    assert_eq!((r.meta().views.len(), r.meta().lights.len()), (81, 81));
+    assert_eq!(r.meta().reference.width, 16);
+    // its parallax grows towards grazing views like the ground truth's
+    let truth = fbtf::Reader::open(out.join("tricot.fbtf")).unwrap();
+    let grazing = r
+        .meta()
+        .views
+        .directions
+        .iter()
+        .position(|d| d.theta == 75.0)
+        .unwrap() as u64;
+    let mean = |r: &fbtf::Reader<_>| {
+        let off = r.read_vdim_offset(grazing, 0).unwrap();
+        off.iter().map(|d| f64::from(d.abs())).sum::<f64>() / off.len() as f64
+    };
+    let (a, b) = (mean(&r), mean(&truth));
+    assert!(
+        a > 0.5 * b && a < 2.0 * b,
+        "mean |offset| at 75°: converted {a}, truth {b}"
+    );
+}
