@@ -631,3 +631,65 @@ fn push_pull_fills_masked_samples_in_range() {
     }
     validate(&out);
 }
+
+#[test]
+fn reference_plane_at_the_top_removes_the_parallax_of_a_raised_plane() {
+    // A flat relief at height 0.05 photographed with the images registered to its own surface:
+    // no parallax in the images. With --reference-plane 0.05 the VDIM has none either and the
+    // round trip is exact; with the default plane (the base) every view is shifted.
+    let n = 16;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("src");
+    let imgs = render(n, &Heightfield::flat(n, n, 0.0));
+    write_btf(&src, &imgs, Format::Png, ubo);
+    let height = dir.path().join("h.png");
+    image::ImageBuffer::<image::Luma<u16>, _>::from_pixel(
+        n as u32,
+        n as u32,
+        image::Luma([65535u16]),
+    )
+    .save(&height)
+    .unwrap();
+    for (plane, exact) in [("0.05", true), ("0", false)] {
+        let out = dir.path().join(format!("p{plane}.fbtf"));
+        let o = fbtf(&[
+            "convert",
+            s(&src),
+            "-o",
+            s(&out),
+            "--height",
+            s(&height),
+            "--height-scale",
+            "0.05",
+            "--reference-plane",
+            plane,
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        validate(&out);
+        let r = fbtf::Reader::open(&out).unwrap();
+        let grazing = r.read_vdim_offset(VIEWS.len() as u64 - 1, 0).unwrap();
+        let max = grazing.iter().fold(0f32, |m, d| m.max(d.abs()));
+        if exact {
+            assert!(max < 1e-6, "plane at the surface: offsets {max}");
+            assert_eq!(
+                r.meta()
+                    .mesostructure
+                    .as_ref()
+                    .and_then(|m| m.reference_plane),
+                Some(0.05)
+            );
+            let back = dir.path().join("back");
+            let o = fbtf(&["export", s(&out), "-o", s(&back)]);
+            assert!(o.status.success(), "{}", text(&o));
+            for (v, l, img) in &imgs {
+                let got = decode(&back.join(ubo(VIEWS[*v], LIGHTS[*l])));
+                assert_eq!(diff8(img, &got).1, 0.0, "view {v} light {l}");
+            }
+        } else {
+            assert!(
+                max > 0.01,
+                "plane at the base: offsets {max} should show the 0.05 height"
+            );
+        }
+    }
+}

@@ -68,6 +68,10 @@ pub struct Args {
     /// Rays per texel and axis for the VDIM.
     #[arg(long, default_value_t = 2)]
     rays: u32,
+    /// Height (tile widths) of the plane the images are registered to: 0 is the sample's base
+    /// (spec §2.2); e.g. the relief's top for data rectified at the surface.
+    #[arg(long, default_value_t = 0.0)]
+    reference_plane: f64,
     /// Material name (default: the input's name).
     #[arg(long)]
     name: Option<String>,
@@ -186,6 +190,7 @@ pub fn run(args: Args) -> CliResult {
         command: format!("fbtf {}", command.join(" ")),
         meso_note: note,
         progress: !args.json,
+        reference_plane: args.reference_plane,
         ..ConvertOptions::default()
     };
     let summary = fbtf_convert::convert(&catalog, &meso, &args.output, &opts)?;

@@ -55,6 +55,9 @@ pub struct ConvertOptions {
     pub meso_note: String,
     /// Show a progress bar on standard error.
     pub progress: bool,
+    /// Height (tile widths) of the plane the input images are registered to (spec §2.2); VDIM
+    /// rays start from it. 0: the sample's base.
+    pub reference_plane: f64,
 }
 
 impl Default for ConvertOptions {
@@ -68,6 +71,7 @@ impl Default for ConvertOptions {
             command: String::new(),
             meso_note: String::new(),
             progress: false,
+            reference_plane: 0.0,
         }
     }
 }
@@ -449,6 +453,7 @@ pub fn convert(
         units: "tile_width".into(),
         max_height: Some(tracer.max_height().max(0.0)),
         tile_size_mm: None,
+        reference_plane: (opts.reference_plane != 0.0).then_some(opts.reference_plane),
         extra: Default::default(),
     });
     let mut wr = Writer::create(out, meta).map_err(e)?;
@@ -527,7 +532,7 @@ pub fn convert(
             width: l.ref_size.0,
             height: l.ref_size.1,
             samples: SubTexel::Stratified(opts.rays_per_axis.clamp(1, 8) << k.min(3)),
-            reference_z: 0.0,
+            reference_z: opts.reference_plane,
         })
         .collect();
     let mut times = StageTimes::default();

@@ -201,6 +201,7 @@ pub fn write_material(
         units: "tile_width".into(),
         max_height: Some(material.max_height),
         tile_size_mm: None,
+        reference_plane: None,
         extra: Default::default(),
     });
     let mut w = Writer::create(&fbtf_path, meta)?;

@@ -304,6 +304,10 @@ pub struct Mesostructure {
     /// Physical width of one tile in millimetres, if known.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tile_size_mm: Option<f64>,
+    /// Height (tile widths) of the plane the classic images are registered to; absent = 0, the
+    /// sample's base (spec §2.2, §9.3).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_plane: Option<f64>,
     /// Unknown keys, kept.
     #[serde(flatten)]
     pub extra: Extra,
