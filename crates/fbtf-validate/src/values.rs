@@ -307,15 +307,23 @@ pub(crate) fn check<S: ReadAt>(
                 if !(u.is_finite() && w.is_finite()) {
                     continue;
                 }
-                let a = ((u - u.floor()) * wf as f32).floor().min(wf as f32 - 1.0) as u64;
-                let b = ((w - w.floor()) * hf as f32).floor().min(hf as f32 - 1.0) as u64;
-                if mask[(b * wf + a) as usize] == 0 {
+                // The four flat texels a bilinear lookup at the target blends (periodic, §2.5):
+                // hidden only if none of them is defined.
+                let x = (u - u.floor()) * wf as f32 - 0.5;
+                let y = (w - w.floor()) * hf as f32 - 0.5;
+                let (x0, y0) = (x.floor() as i64, y.floor() as i64);
+                let defined = [(0, 0), (1, 0), (0, 1), (1, 1)].iter().any(|(dx, dy)| {
+                    let a = (x0 + dx).rem_euclid(wf as i64) as u64;
+                    let b = (y0 + dy).rem_euclid(hf as i64) as u64;
+                    mask[(b * wf + a) as usize] != 0
+                });
+                if !defined {
                     hidden += 1;
                 }
             }
             if hidden * 100 > texels {
                 chk.note(finding("FB6005", Severity::Warning, Location::array(format!("mask@{lv}")), format!(
-                    "view {v}: {hidden} of {texels} reference texels ({:.1}%) see a flat texel the mask marks undefined, expected at most 1%",
+                    "view {v}: {hidden} of {texels} reference texels ({:.1}%) look up flat texels the mask marks undefined (all four bilinear neighbours), expected at most 1%",
                     100.0 * hidden as f64 / texels as f64)));
             }
         }
