@@ -234,6 +234,68 @@ fn table_and_direct_encoders_agree() {
     }
 }
 
+/// The warped coordinate (in cells) of `u` with the library `atan` and with the polynomial.
+fn warped(u: f32) -> (f32, f32) {
+    let scale = 256.0 / std::f32::consts::PI;
+    (u.atan() * scale - 0.5, cube::atan01(u) * scale - 0.5)
+}
+
+#[test]
+fn polynomial_atan_stays_well_inside_the_fallback_margin() {
+    // Every 16th f32 in [0, 1] (about 67 M values; between two tested values both functions
+    // move by less than 16 ulp x 82 cells/rad, under 1e-4 cells) and both ends exactly.
+    let end = 1.0f32.to_bits();
+    let worst = (0..=end / 16)
+        .into_par_iter()
+        .map(|k| {
+            let (a, b) = warped(f32::from_bits((k * 16).min(end)));
+            (a - b).abs()
+        })
+        .reduce(|| 0.0, f32::max);
+    let (a, b) = warped(1.0);
+    let worst = worst.max((a - b).abs());
+    assert!(
+        worst < cube::ATAN_MARGIN / 4.0,
+        "polynomial atan off by {worst} cells"
+    );
+    // Against f64 atan: the minimax error is below 2e-8 rad plus f32 rounding.
+    let mut rng = SplitMix64::new(11);
+    for _ in 0..100_000 {
+        let u = (rng.next_u64() >> 40) as f32 / (1u64 << 24) as f32;
+        let e = (cube::atan01(u) as f64 - (u as f64).atan()).abs();
+        assert!(e < 2e-7, "atan01({u}) off by {e}");
+    }
+}
+
+#[test]
+fn fast_direct_encoder_equals_the_reference() {
+    // Random directions, directions next to cell boundaries (where the fallbacks act), and
+    // non-unit lengths.
+    let mut rng = SplitMix64::new(12);
+    let edge = |k: f64| (std::f64::consts::PI * k / 256.0).tan();
+    let mut pts: Vec<[f32; 3]> = (0..300_000).map(|_| f32v(rng.unit_vector())).collect();
+    for _ in 0..300_000 {
+        let i = (rng.next_u64() % 65) as f64;
+        let j = rng.next_u64() % 6400;
+        let jitter = ((rng.next_u64() % 2001) as f64 - 1000.0) * 1e-7;
+        let (u, v) = (edge(i + jitter), edge(j as f64 / 100.0));
+        let s = [1.0f64, -1.0][(rng.next_u64() & 1) as usize];
+        let p = [s, u, v];
+        let sc = [1.0f32, 3.5e-10, 7e12][(rng.next_u64() % 3) as usize];
+        pts.push(f32v(p).map(|c| c * sc));
+        pts.push([p[2] as f32, p[0] as f32, p[1] as f32]);
+    }
+    pts.extend(hard_cases(1, 13).into_iter().map(f32v));
+    let bad = pts
+        .par_iter()
+        .filter(|&&p| {
+            let p = fbtf_quant::prepare_normal(p).expect("valid");
+            cube::encode_direct(p) != cube::encode_direct_reference(p)
+        })
+        .count();
+    assert_eq!(bad, 0, "{bad} of {} differ", pts.len());
+}
+
 #[test]
 fn fast_sf_inverse_is_checked_against_the_exact_encoder() {
     // Keinert et al.'s inverse is not proven exact: compare it with the exact encoder. It has

@@ -112,19 +112,14 @@ pub(crate) fn decode_with(lut: &[[f32; 3]], code: u32) -> [f32; 3] {
 fn quarter(n: [f32; 3]) -> (u32, f32, f32, f32) {
     let a = [n[0].abs(), n[1].abs(), n[2].abs()];
     // Ties between axes go to the lower axis; both sides of a tie are equally near.
-    let is_x = a[0] >= a[1] && a[0] >= a[2];
-    let is_y = !is_x && a[1] >= a[2];
+    // Bitwise `&` (not `&&`): no branches.
+    let is_x = (a[0] >= a[1]) & (a[0] >= a[2]);
+    let is_y = !is_x & (a[1] >= a[2]);
     // Table-space (x, y, z) per face: X: (n0, n1, n2), Y: (n1, n2, n0), Z: (n2, n1, n0).
-    let m = if is_x {
-        n[0]
-    } else if is_y {
-        n[1]
-    } else {
-        n[2]
-    };
-    let ly = if is_y { n[2] } else { n[1] };
-    let lz = if is_x { n[2] } else { n[0] };
-    let axis = u32::from(!is_x) + u32::from(!is_x && !is_y);
+    // Selected by index rather than by branches (random directions defeat branch prediction).
+    let axis = u32::from(!is_x) + u32::from(!is_x & !is_y);
+    let ax = axis as usize;
+    let (m, ly, lz) = (n[ax], n[[1, 2, 1][ax]], n[[2, 0, 0][ax]]);
     let face = 2 * axis + u32::from(m < 0.0);
     let header = face << 2 | u32::from(ly < 0.0) << 1 | u32::from(lz < 0.0);
     (header, m.abs(), ly.abs(), lz.abs())
@@ -134,9 +129,101 @@ fn quarter(n: [f32; 3]) -> (u32, f32, f32, f32) {
 /// the 2x2 cell centres around the direction (the nearest code overall; the nearest sample of a
 /// direction always lies in its own quarter face, by the mirror symmetries of the sample set).
 ///
+/// The fast path inverts the warp with a polynomial [`atan01`] and compares the four candidates
+/// with `f32` dot products; it falls back to [`encode_direct_reference`] (library `atan`,
+/// `f64` dot products) where either could change the answer: when a warped coordinate lies
+/// within [`ATAN_MARGIN`] cells of a cell boundary, or when the two best `f32` dot products are
+/// within their rounding error of each other. The result is always that of
+/// [`encode_direct_reference`].
+///
 /// `n` must be finite and non-zero (see [`crate::prepare_normal`]).
 #[inline]
 pub fn encode_direct(n: [f32; 3]) -> u32 {
+    encode_direct_with(lut(), n)
+}
+
+/// Width (in cells of the warped coordinate) of the band around a cell boundary where the fast
+/// direct encoder falls back to the reference. The polynomial `atan` and the library's differ by
+/// far less (the tests bound the difference at a quarter of this over `[0, 1]`).
+pub const ATAN_MARGIN: f32 = 1.0 / 1024.0;
+
+/// Polynomial `atan` on `[0, 1]` (Abramowitz & Stegun 4.4.49, a minimax fit with error
+/// below `2e-8` rad), evaluated in `f32`.
+#[inline]
+pub fn atan01(x: f32) -> f32 {
+    // The published coefficients of x^3, x^5, ..., x^17, rounded to f32.
+    const C: [f64; 8] = [
+        -0.333_331_452_8,
+        0.199_935_508_5,
+        -0.142_088_994_4,
+        0.106_562_639_3,
+        -0.075_289_640_0,
+        0.042_909_613_8,
+        -0.016_165_736_7,
+        0.002_866_225_7,
+    ];
+    let c = C.map(|v| v as f32);
+    // Estrin's scheme in x^2 (shorter dependency chains than Horner's rule).
+    let x2 = x * x;
+    let x4 = x2 * x2;
+    let x8 = x4 * x4;
+    let p01 = c[0] + c[1] * x2;
+    let p23 = c[2] + c[3] * x2;
+    let p45 = c[4] + c[5] * x2;
+    let p67 = c[6] + c[7] * x2;
+    let p = (p01 + p23 * x4) + (p45 + p67 * x4) * x8;
+    x + x * x2 * p
+}
+
+/// The lower cell index of the 2x2 block along one axis for the warped coordinate `a` (in
+/// cells, cell centres at integers), and 1 where `a` is within [`ATAN_MARGIN`] of a boundary
+/// that changes the block.
+#[inline]
+fn block_base(a: f32) -> (usize, u32) {
+    // `a` is in [-0.5, 63.5]: truncation is the floor except on (-0.5, 0), clamped to 0 anyway.
+    let i = a as i32;
+    let f = a - i as f32;
+    // Blocks start at 0..=62: boundaries at 1..=62 matter, crossing 0 or 63 does not.
+    // Sign bits and unsigned range tests in integer arithmetic: bools here become branches.
+    let lo = (f - ATAN_MARGIN).to_bits() >> 31 & u32::from(((i - 1) as u32) < 62);
+    let hi = (1.0 - ATAN_MARGIN - f).to_bits() >> 31 & u32::from((i as u32) < 62);
+    (i.clamp(0, K as i32 - 2) as usize, lo | hi)
+}
+
+/// [`encode_direct`] with the `f32` table passed in.
+#[inline]
+pub(crate) fn encode_direct_with(lut: &[[f32; 3]], n: [f32; 3]) -> u32 {
+    let (header, x, y, z) = quarter(n);
+    let inv = 1.0 / x;
+    let scale = (4 * K) as f32 / std::f32::consts::PI;
+    let (i0, ni) = block_base(atan01((y * inv).min(1.0)) * scale - 0.5);
+    let (j0, nj) = block_base(atan01((z * inv).min(1.0)) * scale - 0.5);
+    let base = i0 * K + j0;
+    let dot = |k: usize| {
+        let p = lut[base + k];
+        p[0] * x + p[1] * y + p[2] * z
+    };
+    let d = [dot(0), dot(1), dot(K), dot(K + 1)];
+    let m = d[0].max(d[1]).max(d[2].max(d[3]));
+    // All terms are non-negative, so each f32 dot product is within a relative 4 * 2^-24 of
+    // the f64 one against the exact directions (table rounding, three products, two sums):
+    // a lead of 2^-20 m, over twice that, cannot be reversed in f64.
+    let t = m - m * (1.0 / 1_048_576.0);
+    // `d > t` as the sign bit of `t - d` (no NaN here; `d == t` gives +0).
+    let above = d.map(|v| ((t - v).to_bits() >> 31) as usize);
+    let count = above[0] + above[1] + above[2] + above[3];
+    if (ni | nj) != 0 || count != 1 {
+        return encode_direct_reference(n);
+    }
+    let off = above[1] + above[2] * K + above[3] * (K + 1);
+    header << 12 | (base + off) as u32
+}
+
+/// The reference direct encoder: library `atan` for the cell, `f64` dot products against the
+/// exact directions ([`lut64`]) for the 2x2 candidates (ties to the smallest code).
+///
+/// `n` must be finite and non-zero (see [`crate::prepare_normal`]).
+pub fn encode_direct_reference(n: [f32; 3]) -> u32 {
     let lut = lut64();
     let (header, x, y, z) = quarter(n);
     let inv = 1.0 / x;

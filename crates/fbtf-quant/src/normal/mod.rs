@@ -242,7 +242,10 @@ impl NormalEncoder {
                 let (t, lut) = cube::tables();
                 run(normals, out, |n| cube::encode_table_with(t, lut, n))
             }
-            NormalEncoder::CubeDirect => run(normals, out, cube::encode_direct),
+            NormalEncoder::CubeDirect => {
+                let lut = cube::lut();
+                run(normals, out, |n| cube::encode_direct_with(lut, n))
+            }
             NormalEncoder::OctPrecise => run(normals, out, oct::encode_precise),
             NormalEncoder::OctNearest => run(normals, out, oct::encode_nearest),
             NormalEncoder::SfFast => run(normals, out, sf::encode_fast),
