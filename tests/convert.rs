@@ -693,3 +693,160 @@ fn reference_plane_at_the_top_removes_the_parallax_of_a_raised_plane() {
         }
     }
 }
+
+/// CIE L*a*b* (D65 white) of a linear sRGB colour.
+fn lab(rgb: &[f32]) -> [f64; 3] {
+    let [r, g, b] = [0, 1, 2].map(|k| f64::from(rgb[k]).clamp(0.0, 1.0));
+    let x = 0.412_456_4 * r + 0.357_576_1 * g + 0.180_437_5 * b;
+    let y = 0.212_672_9 * r + 0.715_152_2 * g + 0.072_175_0 * b;
+    let z = 0.019_333_9 * r + 0.119_192_0 * g + 0.950_304_1 * b;
+    let f = |t: f64| {
+        if t > (6.0f64 / 29.0).powi(3) {
+            t.cbrt()
+        } else {
+            t / (3.0 * (6.0f64 / 29.0).powi(2)) + 4.0 / 29.0
+        }
+    };
+    let (fx, fy, fz) = (f(x / 0.950_47), f(y), f(z / 1.088_83));
+    [116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)]
+}
+
+/// Mean and max CIE76 ΔE between the images of two folders with the same names (every file of
+/// `a`), and the mean per view elevation θv.
+fn delta_e(a: &Path, b: &Path) -> (f64, f64, Vec<(u32, f64)>) {
+    let (mut sum, mut max, mut n) = (0.0, 0f64, 0usize);
+    let mut per_theta = std::collections::BTreeMap::<u32, (f64, usize)>::new();
+    for entry in std::fs::read_dir(a).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        let (x, y) = (decode(&a.join(&name)), decode(&b.join(&name)));
+        assert_eq!((x.width, x.height), (y.width, y.height), "{name}");
+        let theta: u32 = name.split(" tv").nth(1).unwrap()[..3].parse().unwrap();
+        let t = per_theta.entry(theta).or_default();
+        for (p, q) in x.rgb.chunks(3).zip(y.rgb.chunks(3)) {
+            let (p, q) = (lab(p), lab(q));
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            sum += d;
+            max = max.max(d);
+            n += 1;
+            t.0 += d;
+            t.1 += 1;
+        }
+    }
+    assert!(n > 0);
+    let per = per_theta
+        .into_iter()
+        .map(|(k, (s, c))| (k, s / c as f64))
+        .collect();
+    (sum / n as f64, max, per)
+}
+
+#[test]
+fn synth_classic_with_its_exr_height_map_converts_close_to_the_ground_truth() {
+    // `fbtf synth` writes the classic images, the ground-truth Flat-BTF and its height map as a
+    // one-channel (Y) float EXR in tile widths, so no --height-scale is needed.
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t");
+    let o = fbtf(&["synth", "tricot", "-o", s(&t), "--size", "32"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let conv = dir.path().join("converted.fbtf");
+    let o = fbtf(&[
+        "convert",
+        s(&t.join("classic")),
+        "--height",
+        s(&t.join("height.exr")),
+        "-o",
+        s(&conv),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    validate(&conv);
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let masked: f64 = summary["convert"]["per_view"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["masked_fraction"].as_f64().unwrap())
+        .sum();
+    // The 16-bit PNG with its scale gives nearly the same relief.
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(t.join("height.json")).unwrap()).unwrap();
+    let scale = json["png_scale"].as_f64().unwrap().to_string();
+    let conv_png = dir.path().join("converted-png.fbtf");
+    let o = fbtf(&[
+        "convert",
+        s(&t.join("classic")),
+        "--height",
+        s(&t.join("height.png")),
+        "--height-scale",
+        &scale,
+        "-o",
+        s(&conv_png),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (a, b) = (
+        fbtf::Reader::open(&conv).unwrap(),
+        fbtf::Reader::open(&conv_png).unwrap(),
+    );
+    let grazing = a
+        .meta()
+        .views
+        .directions
+        .iter()
+        .position(|d| d.theta == 75.0)
+        .unwrap() as u64;
+    let (oa, ob) = (
+        a.read_vdim_offset(grazing, 0).unwrap(),
+        b.read_vdim_offset(grazing, 0).unwrap(),
+    );
+    let worst = oa
+        .iter()
+        .zip(&ob)
+        .map(|(x, y)| (f64::from(*x) - f64::from(*y)).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 0.05,
+        "EXR and PNG VDIM offsets differ by {worst} texels"
+    );
+
+    // The flat spaces differ (synth parameterizes by mean values, convert by identity), so the
+    // comparison is on the classic images: rebuilt from the converted file vs synth's renders,
+    // and, as the floor of what eq. 5.1 can give, rebuilt from the ground truth vs the renders.
+    let back = dir.path().join("back");
+    let o = fbtf(&["export", s(&conv), "-o", s(&back), "--format", "png"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let truth_back = dir.path().join("truth-back");
+    let o = fbtf(&[
+        "export",
+        s(&t.join("tricot.fbtf")),
+        "-o",
+        s(&truth_back),
+        "--format",
+        "png",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (mean, max, per) = delta_e(&t.join("classic"), &back);
+    let (tmean, tmax, tper) = delta_e(&t.join("classic"), &truth_back);
+    eprintln!(
+        "masked fraction sum {masked:.4}; converted: mean ΔE {mean:.3}, max {max:.2}, per θv {per:.3?}; \
+         ground truth: mean {tmean:.3}, max {tmax:.2}, per θv {tper:.3?}"
+    );
+    // Measured (32×32 tricot, 81×81, 8-bit PNG): converted mean ΔE 4.94, max 55.0, per θv
+    // 0.00 (0°), 5.36, 5.61, 5.28, 4.98, 4.41 (75°); rebuilt ground truth mean 5.17, max 70.4,
+    // 3.08 at 0°. Thresholds:
+    // * zenith view: the VDIM is the identity there, so only 8-bit rounding remains (< 0.5);
+    // * mean < 7: within the thesis's 2.9–10.2 reconstruction errors, about 40% above the
+    //   measurement, and no more than 1.25× what the ground-truth file itself reconstructs to
+    //   (measured 0.95×), so a conversion that loses the relief fails it;
+    // * every θv's mean < 8 (measured ≤ 5.6);
+    // * max < 75: single texels at shadow and occlusion edges dominate it on a 32-texel tile;
+    //   the ground truth's own rebuild reaches 70, so a tighter bound would ask more of the
+    //   conversion than eq. 5.1 gives the true file.
+    assert!(per[0].0 == 0 && per[0].1 < 0.5, "zenith view: {per:?}");
+    assert!(mean < 7.0, "mean ΔE {mean}");
+    assert!(
+        mean < 1.25 * tmean,
+        "mean ΔE {mean} vs ground truth's {tmean}"
+    );
+    assert!(per.iter().all(|&(_, m)| m < 8.0), "per θv: {per:?}");
+    assert!(max < 75.0, "max ΔE {max}");
+}

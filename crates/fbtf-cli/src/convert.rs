@@ -43,7 +43,8 @@ pub struct Args {
     /// Output .fbtf file.
     #[arg(short, long)]
     output: PathBuf,
-    /// Height map (8/16-bit PNG or EXR; pixels at texel centres, top row first).
+    /// Height map (8/16-bit PNG, or EXR: its only channel, else Y, else R; pixels at texel
+    /// centres, top row first).
     #[arg(long, conflicts_with_all = ["mesh", "estimate_height"])]
     height: Option<PathBuf>,
     /// Height in tile widths of the map's full-scale value (255 or 65535; float maps default to

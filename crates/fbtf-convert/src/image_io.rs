@@ -144,6 +144,10 @@ pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), String> {
             let (w, h, _, _) = hdr::read_header(bytes, MAX_PIXELS)?;
             (w, h)
         }
+        Format::Exr => {
+            let (w, h, _) = exr_header(bytes)?;
+            (w, h)
+        }
         _ => {
             let (w, h) = reader(bytes, f)
                 .into_dimensions()
@@ -170,6 +174,10 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
     let (f, w, h) = probe(bytes)?;
     let top_first: Vec<f32> = match f {
         Format::Hdr => hdr::decode(bytes, MAX_PIXELS)?.rgb,
+        Format::Exr if !exr_has_rgb(&exr_header(bytes)?.2) => exr_single_channel(bytes)?
+            .into_iter()
+            .flat_map(|v| [v; 3])
+            .collect(),
         Format::Exr => {
             let img = reader(bytes, f)
                 .decode()
@@ -220,6 +228,76 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
     ))
 }
 
+/// The size and channel names of an EXR's first layer, from its header, within the size limits.
+fn exr_header(bytes: &[u8]) -> Result<(usize, usize, Vec<String>), String> {
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
+        .map_err(|e| format!("unreadable EXR header: {e}"))?;
+    let header = meta.headers.first().ok_or("EXR without layers")?;
+    let size = header.layer_size;
+    let names = header
+        .channels
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    Ok((size.x(), size.y(), names))
+}
+
+/// Whether an EXR layer's channels include R, G and B (any case).
+fn exr_has_rgb(names: &[String]) -> bool {
+    ["R", "G", "B"]
+        .iter()
+        .all(|c| names.iter().any(|n| n.eq_ignore_ascii_case(c)))
+}
+
+/// One channel of an EXR's first flat layer, top row first: the only channel if there is one,
+/// else `Y`, else `R` (any case).
+fn exr_single_channel(bytes: &[u8]) -> Result<Vec<f32>, String> {
+    use exr::prelude::*;
+    let (w, h, _) = exr_header(bytes)?;
+    if w == 0 || h == 0 || w > MAX_SIDE as usize || h > MAX_SIDE as usize {
+        return Err(format!(
+            "image size {w}×{h} is outside the limits (1 to {MAX_SIDE} per side)"
+        ));
+    }
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(Cursor::new(bytes))
+        .map_err(|e| format!("unreadable EXR: {e}"))?;
+    let layer = &image.layer_data;
+    let channels = &layer.channel_data.list;
+    let chosen = if channels.len() == 1 {
+        channels.first()
+    } else {
+        ["Y", "R"].iter().find_map(|want| {
+            channels
+                .iter()
+                .find(|c| c.name.to_string().eq_ignore_ascii_case(want))
+        })
+    };
+    let Some(channel) = chosen else {
+        let names: Vec<String> = channels.iter().map(|c| c.name.to_string()).collect();
+        return Err(format!(
+            "EXR has no Y or R channel and more than one channel ({})",
+            names.join(", ")
+        ));
+    };
+    let (lw, lh) = (layer.size.x(), layer.size.y());
+    let values: Vec<f32> = channel.sample_data.values_as_f32().collect();
+    if values.len() != lw * lh || (lw, lh) != (w, h) {
+        return Err(format!(
+            "EXR channel {} holds {} samples, expected {w}×{h}",
+            channel.name,
+            values.len()
+        ));
+    }
+    Ok(values)
+}
+
 /// Reverses the row order of a `rows × stride` buffer (file order ↔ texel order).
 pub fn flip_rows<T: Copy>(data: &[T], stride: usize, rows: usize) -> Vec<T> {
     let mut out = Vec::with_capacity(data.len());
@@ -239,6 +317,10 @@ pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>, f64), String
             .rgb
             .chunks(3)
             .map(|p| f64::from(p[0]))
+            .collect(),
+        Format::Exr => exr_single_channel(bytes)?
+            .into_iter()
+            .map(f64::from)
             .collect(),
         _ => {
             let img = reader(bytes, f)
@@ -371,6 +453,60 @@ mod tests {
             raw.get_pixel(0, (h - 1) as u32).0[0],
             linear_to_srgb8(img.rgb[0])
         );
+    }
+
+    /// A one-channel float EXR written the way `fbtf synth` writes `height.exr`: channel `name`,
+    /// top row first, value `f(x, row)`.
+    fn one_channel_exr(
+        name: &str,
+        w: usize,
+        h: usize,
+        f: impl Fn(usize, usize) -> f32 + Sync,
+    ) -> Vec<u8> {
+        use exr::prelude::*;
+        let channel = SpecificChannels::build()
+            .with_channel(name)
+            .with_pixel_fn(|p: Vec2<usize>| (f(p.x(), p.y()),));
+        let mut out = Cursor::new(Vec::new());
+        Image::from_channels((w, h), channel)
+            .write()
+            .to_buffered(&mut out)
+            .unwrap();
+        out.into_inner()
+    }
+
+    #[test]
+    fn single_channel_exr_height_maps_and_images() {
+        let (w, h) = (5, 3);
+        let f = |x: usize, r: usize| 0.01 * x as f32 + 0.1 * r as f32;
+        for name in ["Y", "Z", "height"] {
+            let bytes = one_channel_exr(name, w, h, f);
+            assert_eq!(probe(&bytes).unwrap(), (Format::Exr, w, h));
+            let (gw, gh, v, full) = decode_gray(&bytes).unwrap();
+            assert_eq!((gw, gh, full), (w, h, 1.0));
+            // texel order: texel row j is file row h - 1 - j
+            for j in 0..h {
+                for i in 0..w {
+                    assert_eq!(
+                        v[j * w + i],
+                        f64::from(f(i, h - 1 - j)),
+                        "{name} ({i}, {j})"
+                    );
+                }
+            }
+            // as a BTF image: grey expanded to RGB
+            let (fmt, img) = decode(&bytes).unwrap();
+            assert_eq!((fmt, img.width, img.height), (Format::Exr, w, h));
+            assert_eq!(&img.rgb[..3], &[f(0, h - 1); 3]);
+        }
+        // RGB EXRs still read as height maps (their R channel)
+        let img = Image {
+            width: 2,
+            height: 1,
+            rgb: vec![0.25, 0.5, 0.75, 0.125, 0.0, 1.0],
+        };
+        let bytes = encode(Format::Exr, &img).unwrap();
+        assert_eq!(decode_gray(&bytes).unwrap().2, vec![0.25, 0.125]);
     }
 
     #[test]
