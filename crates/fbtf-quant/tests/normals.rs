@@ -294,6 +294,38 @@ fn fast_direct_encoder_equals_the_reference() {
         })
         .count();
     assert_eq!(bad, 0, "{bad} of {} differ", pts.len());
+    // The block-wise slice encoder too (odd length: a partial last block).
+    let pts = &pts[..pts.len() / 2 * 2 - 1];
+    let mut codes = vec![0u32; pts.len()];
+    NormalEncoder::CubeDirect
+        .encode_slice(pts, &mut codes)
+        .expect("valid normals");
+    let bad = (0..pts.len())
+        .into_par_iter()
+        .filter(|&k| {
+            let p = fbtf_quant::prepare_normal(pts[k]).expect("valid");
+            codes[k] != cube::encode_direct_reference(p)
+        })
+        .count();
+    assert_eq!(bad, 0, "slice encoder: {bad} of {} differ", pts.len());
+}
+
+#[test]
+fn slice_encoders_stop_at_the_first_invalid_normal() {
+    let mut rng = SplitMix64::new(14);
+    let mut normals: Vec<[f32; 3]> = (0..300).map(|_| f32v(rng.unit_vector())).collect();
+    normals[200] = [f32::NAN, 0.0, 1.0];
+    normals[250] = [0.0; 3];
+    for e in NormalEncoder::ALL {
+        let mut codes = vec![u32::MAX; normals.len()];
+        match e.encode_slice(&normals, &mut codes) {
+            Err(Error::InvalidNormal { normal }) => assert!(normal[0].is_nan(), "{e:?}"),
+            other => panic!("{e:?}: {other:?}"),
+        }
+        for k in 0..200 {
+            assert_eq!(codes[k], e.encode(normals[k]).expect("valid"), "{e:?} {k}");
+        }
+    }
 }
 
 #[test]

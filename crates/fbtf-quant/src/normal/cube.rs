@@ -180,8 +180,12 @@ pub fn atan01(x: f32) -> f32 {
 /// that changes the block.
 #[inline]
 fn block_base(a: f32) -> (usize, u32) {
-    // `a` is in [-0.5, 63.5]: truncation is the floor except on (-0.5, 0), clamped to 0 anyway.
-    let i = a as i32;
+    // `a` is in [-0.5, 63.5]. `i` is the floor of `a` by rounding `a - 0.5` to an integer with
+    // the 1.5 * 2^23 trick (a saturating `as` cast does not vectorize well). Where that rounding
+    // is off by one (`a` within 1e-5 of an integer), `f` is within the margin of 0 or 1 and the
+    // direction is flagged, except at the ends, where the clamped block is the same anyway.
+    const MAGIC: f32 = 12_582_912.0;
+    let i = ((a - 0.5 + MAGIC).to_bits() & 0x7F_FFFF) as i32 - 0x40_0000;
     let f = a - i as f32;
     // Blocks start at 0..=62: boundaries at 1..=62 matter, crossing 0 or 63 does not.
     // Sign bits and unsigned range tests in integer arithmetic: bools here become branches.
@@ -385,4 +389,98 @@ fn compute_error_bound() -> f64 {
         }
     }
     worst
+}
+
+/// Normals per block of [`encode_direct_slice`].
+const BLOCK: usize = 64;
+
+/// [`encode_direct`] over a slice, in blocks: each block is validated by
+/// [`crate::prepare_normal`]'s rules, then encoded in branch-free passes (quarter face and
+/// polynomial `atan`, which the compiler can vectorize; then the four `f32` dot products),
+/// and only the directions flagged for the fallback take [`encode_direct_reference`]. Returns
+/// the index of the first invalid normal, if any; codes before it are written.
+pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Option<usize> {
+    let lut = lut();
+    let scale = (4 * K) as f32 / std::f32::consts::PI;
+    // Structure of arrays, so that the first pass vectorizes.
+    let mut prep = [[1f32, 0.0, 0.0]; BLOCK];
+    let (mut p0, mut p1, mut p2) = ([1f32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
+    let (mut xs, mut ys, mut zs) = ([0f32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
+    let mut hdr = [0u32; BLOCK];
+    let mut base = [0u32; BLOCK];
+    let mut flag = [0u32; BLOCK];
+    for (bi, (nb, ob)) in normals.chunks(BLOCK).zip(out.chunks_mut(BLOCK)).enumerate() {
+        let mut len = nb.len();
+        let mut bad = None;
+        for (k, &n) in nb.iter().enumerate() {
+            match super::prepare(n) {
+                Some(p) => {
+                    prep[k] = p;
+                    (p0[k], p1[k], p2[k]) = (p[0], p[1], p[2]);
+                }
+                None => {
+                    (len, bad) = (k, Some(bi * BLOCK + k));
+                    break;
+                }
+            }
+        }
+        // Whole blocks (the tail past `len` holds earlier, valid directions): straight-line
+        // code with selects only, which the compiler vectorizes. As [`quarter`] (inputs
+        // carry no `-0.0`, so sign bits are `< 0` tests).
+        for k in 0..BLOCK {
+            let n = [p0[k], p1[k], p2[k]];
+            let a = [n[0].abs(), n[1].abs(), n[2].abs()];
+            let is_x = (a[0] >= a[1]) & (a[0] >= a[2]);
+            let is_y = !is_x & (a[1] >= a[2]);
+            let m = if is_x {
+                n[0]
+            } else if is_y {
+                n[1]
+            } else {
+                n[2]
+            };
+            let ly = if is_y { n[2] } else { n[1] };
+            let lz = if is_x { n[2] } else { n[0] };
+            let axis = u32::from(!is_x) + u32::from(!is_x & !is_y);
+            let face = 2 * axis + (m.to_bits() >> 31);
+            hdr[k] = face << 2 | (ly.to_bits() >> 31) << 1 | lz.to_bits() >> 31;
+            let (x, y, z) = (m.abs(), ly.abs(), lz.abs());
+            let inv = 1.0 / x;
+            let (u, v) = (y * inv, z * inv);
+            let ai = atan01(if u < 1.0 { u } else { 1.0 }) * scale - 0.5;
+            let aj = atan01(if v < 1.0 { v } else { 1.0 }) * scale - 0.5;
+            let (i0, ni) = block_base(ai);
+            let (j0, nj) = block_base(aj);
+            (xs[k], ys[k], zs[k]) = (x, y, z);
+            base[k] = (i0 * K + j0) as u32;
+            flag[k] = ni | nj;
+        }
+        for k in 0..len {
+            let (x, y, z) = (xs[k], ys[k], zs[k]);
+            let b = base[k] as usize;
+            let dot = |o: usize| {
+                let p = lut[b + o];
+                p[0] * x + p[1] * y + p[2] * z
+            };
+            let d = [dot(0), dot(1), dot(K), dot(K + 1)];
+            // No NaN here: plain comparisons (cheaper than `f32::max`).
+            let mx = |a: f32, b: f32| if a > b { a } else { b };
+            let m = mx(mx(d[0], d[1]), mx(d[2], d[3]));
+            let t = m - m * (1.0 / 1_048_576.0);
+            let above = d.map(|v| (t - v).to_bits() >> 31);
+            let count = above[0] + above[1] + above[2] + above[3];
+            let off = above[1] + above[2] * K as u32 + above[3] * (K as u32 + 1);
+            flag[k] |= u32::from(count != 1);
+            ob[k] = hdr[k] << 12 | (base[k] + off);
+        }
+        for k in 0..len {
+            if flag[k] != 0 {
+                ob[k] = encode_direct_reference(prep[k]);
+            }
+        }
+        if bad.is_some() {
+            return bad;
+        }
+    }
+    None
 }

@@ -242,10 +242,10 @@ impl NormalEncoder {
                 let (t, lut) = cube::tables();
                 run(normals, out, |n| cube::encode_table_with(t, lut, n))
             }
-            NormalEncoder::CubeDirect => {
-                let lut = cube::lut();
-                run(normals, out, |n| cube::encode_direct_with(lut, n))
-            }
+            NormalEncoder::CubeDirect => match cube::encode_direct_slice(normals, out) {
+                Some(k) => Err(Error::InvalidNormal { normal: normals[k] }),
+                None => Ok(()),
+            },
             NormalEncoder::OctPrecise => run(normals, out, oct::encode_precise),
             NormalEncoder::OctNearest => run(normals, out, oct::encode_nearest),
             NormalEncoder::SfFast => run(normals, out, sf::encode_fast),
