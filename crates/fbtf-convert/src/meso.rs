@@ -1,7 +1,8 @@
 //! Mesostructures for conversion: height maps, OBJ meshes, and heights estimated from the BTF.
 //!
 //! * **Height map** (`--height`): exact where the map is right; the usual choice when a scan or
-//!   the synthesis gives the relief.
+//!   the synthesis gives the relief. 8/16-bit PNG (scaled by `--height-scale`) or float EXR in
+//!   tile widths: its only channel, else `Y` (as `fbtf synth` writes `height.exr`), else `R`.
 //! * **Mesh** (`--mesh`, OBJ with UVs): for relief that folds over (not a heightfield); its UVs are
 //!   the parameterization, so flat space is whatever the modeller chose.
 //! * **Ambient-occlusion estimate** ([`estimate_height_ao`], thesis §4.2.1 eq. 4.3): per texel of
