@@ -281,7 +281,7 @@ fn fast_direct_encoder_equals_the_reference() {
         let (u, v) = (edge(i + jitter), edge(j as f64 / 100.0));
         let s = [1.0f64, -1.0][(rng.next_u64() & 1) as usize];
         let p = [s, u, v];
-        let sc = [1.0f32, 3.5e-10, 7e12][(rng.next_u64() % 3) as usize];
+        let sc = [1.0f32, 3.5e-10, 7e12, 1e-25, 1e25][(rng.next_u64() % 5) as usize];
         pts.push(f32v(p).map(|c| c * sc));
         pts.push([p[2] as f32, p[0] as f32, p[1] as f32]);
     }

@@ -400,27 +400,38 @@ const BLOCK: usize = 64;
 /// and only the directions flagged for the fallback take [`encode_direct_reference`]. Returns
 /// the index of the first invalid normal, if any; codes before it are written.
 pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Option<usize> {
-    let lut = lut();
+    // A fixed-size table: indices masked to 12 bits need no bounds checks.
+    let lut: &[[f32; 3]; K * K] = lut().try_into().expect("the table has K * K entries");
     let scale = (4 * K) as f32 / std::f32::consts::PI;
     // Structure of arrays, so that the first pass vectorizes.
-    let mut prep = [[1f32, 0.0, 0.0]; BLOCK];
     let (mut p0, mut p1, mut p2) = ([1f32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
     let (mut xs, mut ys, mut zs) = ([0f32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
     let mut hdr = [0u32; BLOCK];
     let mut base = [0u32; BLOCK];
     let mut flag = [0u32; BLOCK];
     for (bi, (nb, ob)) in normals.chunks(BLOCK).zip(out.chunks_mut(BLOCK)).enumerate() {
+        // The common case, branch-free: every normal finite with its largest component in
+        // [1e-18, 1e18] (as integers, the magnitude bits order like the values, and NaN and
+        // infinities lie above 1e18), so `prepare` only turns `-0.0` into `+0.0`.
+        const LO: u32 = 1e-18f32.to_bits();
+        const HI: u32 = 1e18f32.to_bits();
+        let mut out_of_range = 0u32;
+        for (k, n) in nb.iter().enumerate() {
+            let b = n.map(|c| c.to_bits() & 0x7FFF_FFFF);
+            let mb = b[0].max(b[1]).max(b[2]);
+            out_of_range |= u32::from(mb < LO) | u32::from(mb > HI);
+            (p0[k], p1[k], p2[k]) = (n[0] + 0.0, n[1] + 0.0, n[2] + 0.0);
+        }
         let mut len = nb.len();
         let mut bad = None;
-        for (k, &n) in nb.iter().enumerate() {
-            match super::prepare(n) {
-                Some(p) => {
-                    prep[k] = p;
-                    (p0[k], p1[k], p2[k]) = (p[0], p[1], p[2]);
-                }
-                None => {
-                    (len, bad) = (k, Some(bi * BLOCK + k));
-                    break;
+        if out_of_range != 0 {
+            for (k, &n) in nb.iter().enumerate() {
+                match super::prepare(n) {
+                    Some(p) => (p0[k], p1[k], p2[k]) = (p[0], p[1], p[2]),
+                    None => {
+                        (len, bad) = (k, Some(bi * BLOCK + k));
+                        break;
+                    }
                 }
             }
         }
@@ -459,7 +470,7 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
             let (x, y, z) = (xs[k], ys[k], zs[k]);
             let b = base[k] as usize;
             let dot = |o: usize| {
-                let p = lut[b + o];
+                let p = lut[(b + o) & (K * K - 1)];
                 p[0] * x + p[1] * y + p[2] * z
             };
             let d = [dot(0), dot(1), dot(K), dot(K + 1)];
@@ -475,7 +486,7 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
         }
         for k in 0..len {
             if flag[k] != 0 {
-                ob[k] = encode_direct_reference(prep[k]);
+                ob[k] = encode_direct_reference([p0[k], p1[k], p2[k]]);
             }
         }
         if bad.is_some() {
