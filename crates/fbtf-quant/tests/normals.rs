@@ -325,6 +325,10 @@ fn slice_encoders_stop_at_the_first_invalid_normal() {
         for k in 0..200 {
             assert_eq!(codes[k], e.encode(normals[k]).expect("valid"), "{e:?} {k}");
         }
+        assert!(
+            codes[200..].iter().all(|&c| c == u32::MAX),
+            "{e:?} wrote past it"
+        );
     }
 }
 

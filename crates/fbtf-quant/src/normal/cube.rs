@@ -409,6 +409,8 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
     let mut hdr = [0u32; BLOCK];
     let mut base = [0u32; BLOCK];
     let mut flag = [0u32; BLOCK];
+    let mut cand = [[[0f32; BLOCK]; 3]; 4];
+    let mut codes = [0u32; BLOCK];
     for (bi, (nb, ob)) in normals.chunks(BLOCK).zip(out.chunks_mut(BLOCK)).enumerate() {
         // The common case, branch-free: every normal finite with its largest component in
         // [1e-18, 1e18] (as integers, the magnitude bits order like the values, and NaN and
@@ -466,14 +468,18 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
             base[k] = (i0 * K + j0) as u32;
             flag[k] = ni | nj;
         }
-        for k in 0..len {
-            let (x, y, z) = (xs[k], ys[k], zs[k]);
+        // Gather the four candidates per direction into arrays, then compare them in
+        // straight-line (vectorizable) code.
+        for k in 0..BLOCK {
             let b = base[k] as usize;
-            let dot = |o: usize| {
-                let p = lut[(b + o) & (K * K - 1)];
-                p[0] * x + p[1] * y + p[2] * z
-            };
-            let d = [dot(0), dot(1), dot(K), dot(K + 1)];
+            for (o, c) in cand.iter_mut().zip([0, 1, K, K + 1]) {
+                let p = lut[(b + c) & (K * K - 1)];
+                (o[0][k], o[1][k], o[2][k]) = (p[0], p[1], p[2]);
+            }
+        }
+        for k in 0..BLOCK {
+            let (x, y, z) = (xs[k], ys[k], zs[k]);
+            let d = [0, 1, 2, 3].map(|o| cand[o][0][k] * x + cand[o][1][k] * y + cand[o][2][k] * z);
             // No NaN here: plain comparisons (cheaper than `f32::max`).
             let mx = |a: f32, b: f32| if a > b { a } else { b };
             let m = mx(mx(d[0], d[1]), mx(d[2], d[3]));
@@ -482,8 +488,9 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
             let count = above[0] + above[1] + above[2] + above[3];
             let off = above[1] + above[2] * K as u32 + above[3] * (K as u32 + 1);
             flag[k] |= u32::from(count != 1);
-            ob[k] = hdr[k] << 12 | (base[k] + off);
+            codes[k] = hdr[k] << 12 | (base[k] + off);
         }
+        ob[..len].copy_from_slice(&codes[..len]);
         for k in 0..len {
             if flag[k] != 0 {
                 ob[k] = encode_direct_reference([p0[k], p1[k], p2[k]]);
