@@ -303,6 +303,7 @@ fn quarter_table() -> &'static QuarterTable {
 /// Builds the table encoder's lookup table now (it is otherwise built on first use).
 pub fn warm_up() {
     let _ = lut();
+    let _ = direct_tables();
     let _ = quarter_table();
 }
 
@@ -391,6 +392,24 @@ fn compute_error_bound() -> f64 {
     worst
 }
 
+/// The tables of [`encode_direct_slice`]: the warped coordinates `tan(pi (k + 1/2) / 256)` of
+/// the cell centres and, per cell, `1 / |(1, t_i, t_j)|`, both computed in `f64` and rounded
+/// to `f32` (16 KiB in all).
+fn direct_tables() -> (&'static [f32; K + 1], &'static [f32; K * K]) {
+    static T: OnceLock<([f32; K + 1], Box<[f32; K * K]>)> = OnceLock::new();
+    let t = T.get_or_init(|| {
+        // One entry past the last cell, so that masked indices need no bounds checks.
+        let tan = std::array::from_fn(|k| warp(k) as f32);
+        let mut r = Box::new([0f32; K * K]);
+        for (k, v) in r.iter_mut().enumerate() {
+            let (a, b) = (warp(k / K), warp(k % K));
+            *v = (1.0 / (1.0 + a * a + b * b).sqrt()) as f32;
+        }
+        (tan, r)
+    });
+    (&t.0, &t.1)
+}
+
 /// Normals per block of [`encode_direct_slice`].
 const BLOCK: usize = 64;
 
@@ -400,8 +419,7 @@ const BLOCK: usize = 64;
 /// and only the directions flagged for the fallback take [`encode_direct_reference`]. Returns
 /// the index of the first invalid normal, if any; codes before it are written.
 pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Option<usize> {
-    // A fixed-size table: indices masked to 12 bits need no bounds checks.
-    let lut: &[[f32; 3]; K * K] = lut().try_into().expect("the table has K * K entries");
+    let (tan, rtab) = direct_tables();
     let scale = (4 * K) as f32 / std::f32::consts::PI;
     // Structure of arrays, so that the first pass vectorizes.
     let (mut p0, mut p1, mut p2) = ([1f32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
@@ -409,7 +427,8 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
     let mut hdr = [0u32; BLOCK];
     let mut base = [0u32; BLOCK];
     let mut flag = [0u32; BLOCK];
-    let mut cand = [[[0f32; BLOCK]; 3]; 4];
+    let (mut ti, mut tj) = ([[0f32; BLOCK]; 2], [[0f32; BLOCK]; 2]);
+    let mut rn = [[0f32; BLOCK]; 4];
     let mut codes = [0u32; BLOCK];
     for (bi, (nb, ob)) in normals.chunks(BLOCK).zip(out.chunks_mut(BLOCK)).enumerate() {
         // The common case, branch-free: every normal finite with its largest component in
@@ -468,18 +487,33 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
             base[k] = (i0 * K + j0) as u32;
             flag[k] = ni | nj;
         }
-        // Gather the four candidates per direction into arrays, then compare them in
-        // straight-line (vectorizable) code.
+        // Gather, per direction, the warped coordinates of the 2x2 block and the four
+        // normalization factors (small tables that stay in the first-level cache), then
+        // compare in straight-line (vectorizable) code. The direction of cell (i, j) is
+        // (1, t_i, t_j) r_ij, so its dot product with (x, y, z) is (x + t_i y + t_j z) r_ij:
+        // in f32 within a relative 6 * 2^-24 of the f64 one (rounded t and r, two products,
+        // two sums, the product by r), so a lead of 2^-20 m still cannot be reversed.
         for k in 0..BLOCK {
             let b = base[k] as usize;
-            for (o, c) in cand.iter_mut().zip([0, 1, K, K + 1]) {
-                let p = lut[(b + c) & (K * K - 1)];
-                (o[0][k], o[1][k], o[2][k]) = (p[0], p[1], p[2]);
+            let (i, j) = ((b / K) & (K - 1), b % K);
+            ti[0][k] = tan[i];
+            ti[1][k] = tan[i + 1];
+            tj[0][k] = tan[j];
+            tj[1][k] = tan[j + 1];
+            for (o, c) in rn.iter_mut().zip([0, 1, K, K + 1]) {
+                o[k] = rtab[(b + c) & (K * K - 1)];
             }
         }
         for k in 0..BLOCK {
             let (x, y, z) = (xs[k], ys[k], zs[k]);
-            let d = [0, 1, 2, 3].map(|o| cand[o][0][k] * x + cand[o][1][k] * y + cand[o][2][k] * z);
+            let (s0, s1) = (x + ti[0][k] * y, x + ti[1][k] * y);
+            let (z0, z1) = (tj[0][k] * z, tj[1][k] * z);
+            let d = [
+                (s0 + z0) * rn[0][k],
+                (s0 + z1) * rn[1][k],
+                (s1 + z0) * rn[2][k],
+                (s1 + z1) * rn[3][k],
+            ];
             // No NaN here: plain comparisons (cheaper than `f32::max`).
             let mx = |a: f32, b: f32| if a > b { a } else { b };
             let m = mx(mx(d[0], d[1]), mx(d[2], d[3]));
