@@ -416,10 +416,13 @@ const BLOCK: usize = 64;
 /// [`encode_direct`] over a slice, in blocks: each block is validated by
 /// [`crate::prepare_normal`]'s rules, then encoded in branch-free passes (quarter face and
 /// polynomial `atan`, which the compiler can vectorize; then the four `f32` dot products),
-/// and only the directions flagged for the fallback take [`encode_direct_reference`]. Returns
+/// then the few flagged directions: those near a cell boundary take [`encode_direct_reference`],
+/// those whose two best `f32` dot products are too close compare the same four candidates in
+/// `f64` as the reference does. The codes are always the reference's. Returns
 /// the index of the first invalid normal, if any; codes before it are written.
 pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Option<usize> {
     let (tan, rtab) = direct_tables();
+    let lut64 = lut64();
     let scale = (4 * K) as f32 / std::f32::consts::PI;
     // Structure of arrays, so that the first pass vectorizes.
     let (mut p0, mut p1, mut p2) = ([1f32; BLOCK], [0f32; BLOCK], [0f32; BLOCK]);
@@ -485,7 +488,7 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
             let (j0, nj) = block_base(aj);
             (xs[k], ys[k], zs[k]) = (x, y, z);
             base[k] = (i0 * K + j0) as u32;
-            flag[k] = ni | nj;
+            flag[k] = (ni | nj) << 1;
         }
         // Gather, per direction, the warped coordinates of the 2x2 block and the four
         // normalization factors (small tables that stay in the first-level cache), then
@@ -526,8 +529,23 @@ pub(crate) fn encode_direct_slice(normals: &[[f32; 3]], out: &mut [u32]) -> Opti
         }
         ob[..len].copy_from_slice(&codes[..len]);
         for k in 0..len {
-            if flag[k] != 0 {
+            if flag[k] > 1 {
+                // Near a cell boundary: the block itself may differ from the reference's.
                 ob[k] = encode_direct_reference([p0[k], p1[k], p2[k]]);
+            } else if flag[k] == 1 {
+                // The block is the reference's: compare its four candidates in f64 as the
+                // reference does (in this order, strict `>`: ties to the smallest code).
+                let (x, y, z) = (xs[k] as f64, ys[k] as f64, zs[k] as f64);
+                let b = base[k] as usize;
+                let mut best = (b, f64::NEG_INFINITY);
+                for idx in [b, b + 1, b + K, b + K + 1] {
+                    let p = lut64[idx];
+                    let d = p[0] * x + p[1] * y + p[2] * z;
+                    if d > best.1 {
+                        best = (idx, d);
+                    }
+                }
+                ob[k] = hdr[k] << 12 | best.0 as u32;
             }
         }
         if bad.is_some() {
