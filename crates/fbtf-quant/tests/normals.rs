@@ -285,6 +285,21 @@ fn fast_direct_encoder_equals_the_reference() {
         pts.push(f32v(p).map(|c| c * sc));
         pts.push([p[2] as f32, p[0] as f32, p[1] as f32]);
     }
+    // Directions on and next to the bisector of two neighbouring samples, where the f32 dot
+    // products of the fast path cannot tell the two apart.
+    let lut = cube::lut64();
+    for _ in 0..300_000 {
+        let (i, j) = (
+            (rng.next_u64() % 63) as usize,
+            (rng.next_u64() % 63) as usize,
+        );
+        let (di, dj) = [(1, 0), (0, 1), (1, 1)][(rng.next_u64() % 3) as usize];
+        let (a, b) = (lut[i * 64 + j], lut[(i + di) * 64 + j + dj]);
+        let e = 1e-8 * ((rng.next_u64() % 201) as f64 - 100.0);
+        let m = [a[0] + b[0], a[1] + b[1] + e, a[2] + b[2] - e];
+        pts.push(f32v(m));
+        pts.push([-m[1] as f32, m[0] as f32, -m[2] as f32]);
+    }
     pts.extend(hard_cases(1, 13).into_iter().map(f32v));
     let bad = pts
         .par_iter()
