@@ -53,6 +53,17 @@ fn bench(c: &mut Criterion) {
             b.iter(|| e.encode_slice(black_box(&normals), &mut codes))
         });
     }
+    // The direct encoder's reference path (library atan, f64 dot products) per normal, as the
+    // fast path's baseline.
+    g.bench_function("cube17 direct-reference", |b| {
+        b.iter(|| {
+            for (o, &n) in codes.iter_mut().zip(black_box(&normals)) {
+                *o = fbtf_quant::prepare_normal(n)
+                    .map(fbtf_quant::normal::cube::encode_direct_reference)
+                    .unwrap_or(0);
+            }
+        })
+    });
     g.finish();
 
     let mut g = c.benchmark_group("normal decode");
