@@ -100,7 +100,8 @@ impl NormalScheme {
     /// The scheme's default encoder (always an exact nearest-code encoder).
     pub fn default_encoder(self) -> NormalEncoder {
         match self {
-            NormalScheme::Cube17 => NormalEncoder::CubeTable,
+            // The direct encoder returns the same codes as the table and is about twice as fast.
+            NormalScheme::Cube17 => NormalEncoder::CubeDirect,
             NormalScheme::Oct17 => NormalEncoder::OctNearest,
             NormalScheme::Sf17 => NormalEncoder::SfNearest,
         }
