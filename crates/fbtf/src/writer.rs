@@ -65,8 +65,11 @@ struct Pending {
 ///
 /// ```no_run
 /// use fbtf::*;
-/// # fn meta() -> Metadata { unimplemented!() }
-/// let meta: Metadata = meta();
+/// let zenith = DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]);
+/// let size = Resolution { width: 4, height: 4 };
+/// let samples = Samples::rgb(SampleEncoding::U8Srgb);
+/// let provenance = Provenance::this_tool("example", vec![]);
+/// let meta = Metadata::new("m", size, size, zenith.clone(), zenith, samples, provenance);
 /// let mut w = Writer::create("out.fbtf", meta)?;
 /// let shape = [1, 1, 4, 4, 3];
 /// let refl = w.add_array(ArraySpec::new("reflectance", 0, DType::U8, &shape, &[1, 1, 4, 4, 3]))?;
