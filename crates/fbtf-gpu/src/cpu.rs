@@ -208,7 +208,6 @@ pub fn grid_uv(
     phi: f32,
 ) -> [f32; 2] {
     let p = grid_pos(g, theta, phi);
-    let _ = p.s;
     [
         ((i * g.n_theta) as f32 + 0.5 + p.s) / (w * g.n_theta) as f32,
         ((j * (g.n_phi + 1)) as f32 + 0.5 + p.t) / (h * (g.n_phi + 1)) as f32,

@@ -17,8 +17,8 @@
 use std::path::Path;
 
 use fbtf::{
-    ArrayId, Checker, DType, Error, Finding, Limits, Location, ReadAt, ReadOptions, Reader,
-    Severity, layers,
+    ArrayId, Checker, Error, Finding, Limits, Location, ReadAt, ReadOptions, Reader, Severity,
+    layers,
 };
 use serde::Serialize;
 
@@ -185,11 +185,6 @@ pub(crate) fn finding(
         location,
         message,
     }
-}
-
-/// Element type helpers for value checks.
-pub(crate) fn floats(dtype: DType, bytes: &[u8]) -> Vec<f32> {
-    fbtf::to_f32(dtype, bytes)
 }
 
 /// The golden outputs of a conformance case: `validate --deep` as text and as JSON.

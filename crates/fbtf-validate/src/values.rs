@@ -3,7 +3,7 @@
 use fbtf::{ArrayId, Checker, DType, Location, ReadAt, Reader, Result, Severity, layers};
 use fbtf_quant::AppearanceScheme;
 
-use crate::{finding, floats};
+use crate::finding;
 
 /// Bytes one slab read may hold.
 const SLAB_BYTES: u64 = 64 << 20;
@@ -96,7 +96,7 @@ fn scan_floats<S: ReadAt>(
     let dtype = info.spec.dtype;
     let mut bad = Bad::new();
     slabs(r, id, |start, bytes| {
-        let v = floats(dtype, bytes);
+        let v = fbtf::to_f32(dtype, bytes);
         for (g, group) in v.chunks_exact(vec).enumerate() {
             if let Some(what) = bad_if(group) {
                 let k = start * per_row + (g * vec) as u64;

@@ -133,7 +133,11 @@ impl<S: ReadAt> Reader<S> {
         let Some(o) = open::open(&src, &opts.limits, &mut chk)? else {
             return Err(Error::usage("file could not be opened"));
         };
-        Ok(Reader {
+        Ok(Self::from_opened(src, opts, o, chk.findings))
+    }
+
+    fn from_opened(src: S, opts: ReadOptions, o: open::Opened, notices: Vec<Finding>) -> Self {
+        Reader {
             src,
             opts,
             header: o.header,
@@ -143,8 +147,8 @@ impl<S: ReadAt> Reader<S> {
             tiles: o.tiles,
             skipped: o.skipped,
             unknown_sections: o.unknown_sections,
-            notices: chk.findings,
-        })
+            notices,
+        }
     }
 
     /// Open in collecting mode (the validator's structural pass): every finding is recorded in
@@ -153,18 +157,8 @@ impl<S: ReadAt> Reader<S> {
         let Some(o) = open::open(&src, &opts.limits, chk)? else {
             return Ok(None);
         };
-        Ok(Some(Reader {
-            src,
-            opts,
-            header: o.header,
-            sections: o.sections,
-            meta: o.meta,
-            arrays: o.arrays,
-            tiles: o.tiles,
-            skipped: o.skipped,
-            unknown_sections: o.unknown_sections,
-            notices: Vec::new(),
-        }))
+        // In collecting mode the notices are in `chk` with everything else.
+        Ok(Some(Self::from_opened(src, opts, o, Vec::new())))
     }
 
     /// The metadata.
