@@ -850,3 +850,148 @@ fn synth_classic_with_its_exr_height_map_converts_close_to_the_ground_truth() {
     assert!(per.iter().all(|&(_, m)| m < 8.0), "per θv: {per:?}");
     assert!(max < 75.0, "max ΔE {max}");
 }
+
+/// CIE76 ΔE between two u8-sRGB Flat-BTFs of the same shape over the samples both define
+/// (masks).
+struct FlatDiff {
+    mean: f64,
+    max: f64,
+    median: f64,
+    /// Mean per view elevation θv (whole degrees).
+    per_theta: Vec<(u32, f64)>,
+    /// Fraction of all samples compared.
+    compared: f64,
+}
+
+fn flat_delta_e(a: &Path, b: &Path) -> FlatDiff {
+    let (ra, rb) = (
+        fbtf::Reader::open(a).unwrap(),
+        fbtf::Reader::open(b).unwrap(),
+    );
+    let (ma, mb) = (ra.meta(), rb.meta());
+    assert_eq!(ma.views, mb.views);
+    assert_eq!(ma.lights, mb.lights);
+    assert_eq!(ma.flat, mb.flat);
+    let t = fbtf_convert::image_io::srgb8_table();
+    let to_lab = |px: &[u8]| lab(&[0, 1, 2].map(|k| t[usize::from(px[k])]));
+    let (mut all, mut total) = (Vec::new(), 0usize);
+    let mut per_theta = std::collections::BTreeMap::<u32, (f64, usize)>::new();
+    for (v, dir) in ma.views.directions.iter().enumerate() {
+        let v = v as u64;
+        let both: Vec<bool> = ra
+            .read_mask(v, 0)
+            .unwrap()
+            .iter()
+            .zip(rb.read_mask(v, 0).unwrap())
+            .map(|(&x, y)| x == 1 && y == 1)
+            .collect();
+        let th = per_theta.entry(dir.theta.round() as u32).or_default();
+        for l in 0..ma.lights.len() as u64 {
+            let (x, y) = (
+                ra.read_image(v, l, 0).unwrap(),
+                rb.read_image(v, l, 0).unwrap(),
+            );
+            for ((p, q), &ok) in x.chunks(3).zip(y.chunks(3)).zip(&both) {
+                total += 1;
+                if !ok {
+                    continue;
+                }
+                let (p, q) = (to_lab(p), to_lab(q));
+                let d =
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                all.push(d);
+                th.0 += d;
+                th.1 += 1;
+            }
+        }
+    }
+    assert!(!all.is_empty());
+    let n = all.len();
+    let mean = all.iter().sum::<f64>() / n as f64;
+    let max = all.iter().copied().fold(0.0, f64::max);
+    all.sort_by(f64::total_cmp);
+    FlatDiff {
+        mean,
+        max,
+        median: all[n / 2],
+        per_theta: per_theta
+            .into_iter()
+            .map(|(k, (s, c))| (k, s / c.max(1) as f64))
+            .collect(),
+        compared: n as f64 / total as f64,
+    }
+}
+
+/// Synthesizes `material` at `size`, converts its classic images through the tile mesh synth
+/// wrote (the ground truth's own flat coordinates) and compares the two Flat-BTFs.
+fn synth_convert_flat(dir: &Path, material: &str, size: usize) -> FlatDiff {
+    let t = dir.join(format!("{material}-{size}"));
+    let o = fbtf(&["synth", material, "-o", s(&t), "--size", &size.to_string()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let conv = dir.join(format!("{material}-{size}-converted.fbtf"));
+    let o = fbtf(&[
+        "convert",
+        s(&t.join("classic")),
+        "--mesh",
+        s(&t.join(format!("{material}.obj"))),
+        "-o",
+        s(&conv),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    validate(&conv);
+    let d = flat_delta_e(&t.join(format!("{material}.fbtf")), &conv);
+    eprintln!(
+        "{material} {size}x{size}: flat space, {:.1}% of samples defined in both: mean ΔE {:.3}, \
+         median {:.3}, max {:.2}, per θv {:.3?}",
+        100.0 * d.compared,
+        d.mean,
+        d.median,
+        d.max,
+        d.per_theta
+    );
+    d
+}
+
+#[test]
+fn synth_converted_through_its_own_mesh_matches_the_ground_truth_in_flat_space() {
+    // `fbtf synth` writes the tile mesh with the ground truth's flat coordinates; converting the
+    // classic images with `--mesh` then works in the same flat space, so the converted Flat-BTF
+    // can be compared sample by sample with the ground truth where both define the sample.
+    let dir = tempfile::tempdir().unwrap();
+    let mut report = Vec::new();
+    // Measured (64×64, 81×81, 8-bit PNG; samples defined in both): mean ΔE76 bouton 8.66,
+    // isba 3.39, tricot 2.70, eponge 4.46; medians 0.7–1.3; max 68–100 (a hard shadow edge
+    // one texel off is black against lit). The error is resampling: the classic images see
+    // steep faces with few pixels that the flat space stretches, and it halves when the
+    // resolution doubles (bouton 12.8 at 32², 8.66 at 64², 4.82 at 128²; eponge 4.46 → 2.44
+    // from 64² to 128², measured with `fbtf export --flat`). Thresholds:
+    // * mean below 1.25× the measurement and never above the thesis's worst reconstruction
+    //   error (10.2), so a conversion that misplaces samples fails;
+    // * median < 2: most samples agree; the mean comes from edges;
+    // * bouton's mean at 64² at most 0.8× its mean at 32² (measured 0.68): the error shrinks
+    //   with resolution, as resampling error does and a systematic one would not.
+    for (m, bound) in [
+        ("bouton", 10.2),
+        ("isba", 4.3),
+        ("tricot", 3.4),
+        ("eponge", 5.6),
+    ] {
+        report.push((m, bound, synth_convert_flat(dir.path(), m, 64)));
+    }
+    let small = synth_convert_flat(dir.path(), "bouton", 32);
+    for (m, bound, d) in &report {
+        assert!(
+            d.compared > 0.6,
+            "{m}: only {} of samples compared",
+            d.compared
+        );
+        assert!(d.mean < *bound, "{m}: mean ΔE {} (bound {bound})", d.mean);
+        assert!(d.median < 2.0, "{m}: median ΔE {}", d.median);
+    }
+    assert!(
+        report[0].2.mean <= 0.8 * small.mean,
+        "bouton: mean ΔE {} at 64² vs {} at 32²",
+        report[0].2.mean,
+        small.mean
+    );
+}

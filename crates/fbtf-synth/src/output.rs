@@ -72,7 +72,8 @@ pub struct Report {
     pub classic_dir: PathBuf,
     /// Height map files (16-bit PNG, EXR, sidecar JSON), for heightfield materials.
     pub height_files: Vec<PathBuf>,
-    /// The mesh as OBJ with its flat coordinates, for mesh materials.
+    /// The tile mesh as OBJ with its flat coordinates (the ground truth's parameterization):
+    /// for every material, so `fbtf convert --mesh` can reproduce the ground truth's flat space.
     pub mesh_obj: Option<PathBuf>,
     /// The README.
     pub readme: PathBuf,
@@ -265,7 +266,6 @@ pub fn write_material(
     let (nvx, ntr) = (mesh.positions.len() as u64, mesh.triangles.len() as u64);
     let mut height_files = Vec::new();
     let mut height_scale = None;
-    let mut mesh_obj = None;
     if let Some(hf) = material.heightfield() {
         let (hw, hh) = (hf.width() as u64, hf.height() as u64);
         let id = w.add_array(ArraySpec::new(
@@ -279,11 +279,10 @@ pub fn write_material(
         let scale = material.max_height.max(1e-9);
         height_scale = Some(scale);
         height_files = write_height_map(hf, scale, dir)?;
-    } else {
-        let obj = dir.join(format!("{name}.obj"));
-        write_obj(material, &scene.uvs, &obj)?;
-        mesh_obj = Some(obj);
     }
+    let obj = dir.join(format!("{name}.obj"));
+    write_obj(material, &scene.uvs, &obj)?;
+    let mesh_obj = Some(obj);
     let id = w.add_array(ArraySpec::new(
         layers::MESO_VERTICES,
         0,
@@ -630,7 +629,10 @@ fn readme_text(
     }
     if let Some(obj) = &r.mesh_obj {
         s += &format!(
-            "{:<13} the tile mesh (tile widths), vt = its flat coordinates, vn = smooth normals.\n",
+            "{:<13} the tile mesh (tile widths), vt = its flat coordinates (the ground truth's\n\
+             \x20             parameterization: 'fbtf convert classic --mesh {}' works in the same flat\n\
+             \x20             space), vn = smooth normals.\n",
+            file(obj),
             file(obj)
         );
     }
