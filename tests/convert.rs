@@ -995,3 +995,61 @@ fn synth_converted_through_its_own_mesh_matches_the_ground_truth_in_flat_space()
         small.mean
     );
 }
+
+/// A UTIA-style float EXR: half-float channels X, Y, Z (CIE 1931, D65 white at Y = 1), top row
+/// first, from a linear sRGB image in texel order.
+fn xyz_exr(img: &Image) -> Vec<u8> {
+    use exr::prelude::*;
+    let (w, h) = (img.width, img.height);
+    let xyz = |x: usize, row: usize| {
+        let k = ((h - 1 - row) * w + x) * 3;
+        let [r, g, b] = [img.rgb[k], img.rgb[k + 1], img.rgb[k + 2]];
+        (
+            f16::from_f32(0.412_456_4 * r + 0.357_576_1 * g + 0.180_437_5 * b),
+            f16::from_f32(0.212_672_9 * r + 0.715_152_2 * g + 0.072_175 * b),
+            f16::from_f32(0.019_333_9 * r + 0.119_192 * g + 0.950_304_1 * b),
+        )
+    };
+    let channels = SpecificChannels::build()
+        .with_channel("X")
+        .with_channel("Y")
+        .with_channel("Z")
+        .with_pixel_fn(|p: Vec2<usize>| xyz(p.x(), p.y()));
+    let mut out = std::io::Cursor::new(Vec::new());
+    exr::prelude::Image::from_channels((w, h), channels)
+        .write()
+        .to_buffered(&mut out)
+        .unwrap();
+    out.into_inner()
+}
+
+#[test]
+fn utia_float_exr_images_in_xyz_convert_to_linear_rgb() {
+    // The UTIA database's float images are half-float EXRs with X, Y, Z channels; the converter
+    // turns them into linear sRGB (f16 output by default for float sources).
+    let n = 8;
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("utia-exr");
+    let imgs = render(n, &Heightfield::flat(n, n, 0.0));
+    for (v, l, img) in &imgs {
+        let p = src.join(utia(VIEWS[*v], LIGHTS[*l]).replace(".png", ".exr"));
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::write(&p, xyz_exr(img)).unwrap();
+    }
+    let out = dir.path().join("utia.fbtf");
+    let o = fbtf(&["convert", s(&src), "-o", s(&out)]);
+    assert!(o.status.success(), "{}", text(&o));
+    validate(&out);
+    let r = fbtf::Reader::open(&out).unwrap();
+    assert_eq!(r.meta().samples.encoding, fbtf::SampleEncoding::F16Linear);
+    let mut worst = 0f32;
+    for (v, l, img) in &imgs {
+        let got = r.read_image(*v as u64, *l as u64, 0).unwrap();
+        for (k, want) in img.rgb.iter().enumerate() {
+            let g = half::f16::from_le_bytes([got[2 * k], got[2 * k + 1]]).to_f32();
+            worst = worst.max((g - want).abs());
+        }
+    }
+    // half-float XYZ, then the matrix back and half-float RGB: a few ulps of f16 at ≤ 0.8
+    assert!(worst < 2e-3, "XYZ → RGB differs by {worst}");
+}

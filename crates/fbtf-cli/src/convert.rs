@@ -35,7 +35,8 @@ pub enum Encoding {
   fbtf convert images.csv -o out.fbtf --mesh tile.obj --encoding f16 --levels 2\n\n\
 Inputs: a folder or zip of images named by their angles (`tl015 pl060 tv030 pv090.jpg`, per-view\n\
 folders, UTIA underscores, decimal angles, any case), or a manifest (.csv or .json:\n\
-path,theta_l,phi_l,theta_v,phi_v). JPEG/PNG are read as sRGB, EXR/HDR as linear.\n\
+path,theta_l,phi_l,theta_v,phi_v). JPEG/PNG are read as sRGB, EXR/HDR as linear (EXR with X, Y, Z channels,\n\
+as UTIA stores them, as CIE XYZ converted to linear sRGB).\n\
 Without --height, --mesh or --estimate-height the relief is taken as flat (no parallax).")]
 pub struct Args {
     /// Folder, .zip, or manifest (.csv/.json) of the classic BTF images.

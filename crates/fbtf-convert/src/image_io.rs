@@ -169,15 +169,25 @@ pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), String> {
 }
 
 /// Decodes an image to linear RGB in texel order. 8- and 16-bit JPEG/PNG values are sRGB
-/// encoded; EXR and HDR values are linear. Grey images are expanded to RGB; alpha is dropped.
+/// encoded; EXR and HDR values are linear. An EXR with X, Y and Z channels but no R, G, B (the
+/// UTIA database's float images) is CIE XYZ and converted to linear sRGB. Grey images are
+/// expanded to RGB; alpha is dropped.
 pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
     let (f, w, h) = probe(bytes)?;
     let top_first: Vec<f32> = match f {
         Format::Hdr => hdr::decode(bytes, MAX_PIXELS)?.rgb,
-        Format::Exr if !exr_has_rgb(&exr_header(bytes)?.2) => exr_single_channel(bytes)?
-            .into_iter()
-            .flat_map(|v| [v; 3])
-            .collect(),
+        Format::Exr
+            if exr_has(&exr_header(bytes)?.2, &["X", "Y", "Z"])
+                && !exr_has(&exr_header(bytes)?.2, &["R", "G", "B"]) =>
+        {
+            xyz_to_linear_srgb(&exr_channels(bytes, &["X", "Y", "Z"])?)
+        }
+        Format::Exr if !exr_has(&exr_header(bytes)?.2, &["R", "G", "B"]) => {
+            exr_single_channel(bytes)?
+                .into_iter()
+                .flat_map(|v| [v; 3])
+                .collect()
+        }
         Format::Exr => {
             let img = reader(bytes, f)
                 .decode()
@@ -243,16 +253,57 @@ fn exr_header(bytes: &[u8]) -> Result<(usize, usize, Vec<String>), String> {
     Ok((size.x(), size.y(), names))
 }
 
-/// Whether an EXR layer's channels include R, G and B (any case).
-fn exr_has_rgb(names: &[String]) -> bool {
-    ["R", "G", "B"]
-        .iter()
+/// Whether an EXR layer's channels include all of `want` (any case).
+fn exr_has(names: &[String], want: &[&str]) -> bool {
+    want.iter()
         .all(|c| names.iter().any(|n| n.eq_ignore_ascii_case(c)))
+}
+
+/// CIE XYZ (D65 white, Y = 1 for white) to linear sRGB primaries, the inverse of the sRGB
+/// matrix of IEC 61966-2-1. Out-of-gamut colours come out negative and are kept: a float output
+/// stores them, an 8-bit one clamps when it encodes.
+const XYZ_TO_SRGB: [[f32; 3]; 3] = [
+    [3.240_454_2, -1.537_138_5, -0.498_531_4],
+    [-0.969_266, 1.876_010_8, 0.041_556],
+    [0.055_643_4, -0.204_025_9, 1.057_225_2],
+];
+
+/// Interleaved linear sRGB from three planes X, Y, Z (UTIA's float EXR images store XYZ).
+fn xyz_to_linear_srgb(planes: &[Vec<f32>]) -> Vec<f32> {
+    let [x, y, z] = [&planes[0], &planes[1], &planes[2]];
+    let mut out = Vec::with_capacity(x.len() * 3);
+    for k in 0..x.len() {
+        let c = [x[k], y[k], z[k]];
+        for row in XYZ_TO_SRGB {
+            out.push(row[0] * c[0] + row[1] * c[1] + row[2] * c[2]);
+        }
+    }
+    out
 }
 
 /// One channel of an EXR's first flat layer, top row first: the only channel if there is one,
 /// else `Y`, else `R` (any case).
 fn exr_single_channel(bytes: &[u8]) -> Result<Vec<f32>, String> {
+    let (_, _, names) = exr_header(bytes)?;
+    let chosen = if names.len() == 1 {
+        names[0].clone()
+    } else {
+        ["Y", "R"]
+            .iter()
+            .find(|want| names.iter().any(|n| n.eq_ignore_ascii_case(want)))
+            .map(|s| (*s).to_string())
+            .ok_or_else(|| {
+                format!(
+                    "EXR has no Y or R channel and more than one channel ({})",
+                    names.join(", ")
+                )
+            })?
+    };
+    Ok(exr_channels(bytes, &[chosen.as_str()])?.remove(0))
+}
+
+/// The named channels (any case) of an EXR's first flat layer, each top row first.
+fn exr_channels(bytes: &[u8], want: &[&str]) -> Result<Vec<Vec<f32>>, String> {
     use exr::prelude::*;
     let (w, h, _) = exr_header(bytes)?;
     if w == 0 || h == 0 || w > MAX_SIDE as usize || h > MAX_SIDE as usize {
@@ -270,32 +321,24 @@ fn exr_single_channel(bytes: &[u8]) -> Result<Vec<f32>, String> {
         .map_err(|e| format!("unreadable EXR: {e}"))?;
     let layer = &image.layer_data;
     let channels = &layer.channel_data.list;
-    let chosen = if channels.len() == 1 {
-        channels.first()
-    } else {
-        ["Y", "R"].iter().find_map(|want| {
-            channels
-                .iter()
-                .find(|c| c.name.to_string().eq_ignore_ascii_case(want))
-        })
-    };
-    let Some(channel) = chosen else {
-        let names: Vec<String> = channels.iter().map(|c| c.name.to_string()).collect();
-        return Err(format!(
-            "EXR has no Y or R channel and more than one channel ({})",
-            names.join(", ")
-        ));
-    };
     let (lw, lh) = (layer.size.x(), layer.size.y());
-    let values: Vec<f32> = channel.sample_data.values_as_f32().collect();
-    if values.len() != lw * lh || (lw, lh) != (w, h) {
-        return Err(format!(
-            "EXR channel {} holds {} samples, expected {w}×{h}",
-            channel.name,
-            values.len()
-        ));
-    }
-    Ok(values)
+    want.iter()
+        .map(|name| {
+            let channel = channels
+                .iter()
+                .find(|c| c.name.to_string().eq_ignore_ascii_case(name))
+                .ok_or_else(|| format!("EXR has no {name} channel"))?;
+            let values: Vec<f32> = channel.sample_data.values_as_f32().collect();
+            if values.len() != lw * lh || (lw, lh) != (w, h) {
+                return Err(format!(
+                    "EXR channel {} holds {} samples, expected {w}×{h}",
+                    channel.name,
+                    values.len()
+                ));
+            }
+            Ok(values)
+        })
+        .collect()
 }
 
 /// Reverses the row order of a `rows × stride` buffer (file order ↔ texel order).
@@ -507,6 +550,42 @@ mod tests {
         };
         let bytes = encode(Format::Exr, &img).unwrap();
         assert_eq!(decode_gray(&bytes).unwrap().2, vec![0.25, 0.125]);
+    }
+
+    #[test]
+    fn xyz_exr_reads_as_linear_srgb() {
+        use exr::prelude::*;
+        // D65 white, sRGB red, a dark grey, and a colour outside the sRGB gamut
+        let px: [(f32, f32, f32); 4] = [
+            (0.950_47, 1.0, 1.088_83),
+            (0.412_456_4, 0.212_672_9, 0.019_333_9),
+            (0.019, 0.02, 0.0218),
+            (0.2, 0.5, 0.05),
+        ];
+        let channels = SpecificChannels::build()
+            .with_channel("X")
+            .with_channel("Y")
+            .with_channel("Z")
+            .with_pixel_fn(|p: Vec2<usize>| px[p.x()]);
+        let mut out = Cursor::new(Vec::new());
+        exr::prelude::Image::from_channels((4, 1), channels)
+            .write()
+            .to_buffered(&mut out)
+            .unwrap();
+        let bytes = out.into_inner();
+        let (f, img) = decode(&bytes).unwrap();
+        assert_eq!((f, img.width, img.height), (Format::Exr, 4, 1));
+        let want = [[1.0, 1.0, 1.0], [1.0, 0.0, 0.0], [0.02, 0.02, 0.02]];
+        for (k, w) in want.iter().enumerate() {
+            for c in 0..3 {
+                let got = img.rgb[3 * k + c];
+                assert!((got - w[c]).abs() < 1e-4, "pixel {k} channel {c}: {got}");
+            }
+        }
+        // out of gamut: negative red kept for float outputs
+        assert!(img.rgb[9] < 0.0, "{:?}", &img.rgb[9..]);
+        // as a height map the luminance Y is read
+        assert_eq!(decode_gray(&bytes).unwrap().2[0], 1.0);
     }
 
     #[test]
