@@ -577,9 +577,9 @@ mod tests {
         assert_eq!((f, img.width, img.height), (Format::Exr, 4, 1));
         let want = [[1.0, 1.0, 1.0], [1.0, 0.0, 0.0], [0.02, 0.02, 0.02]];
         for (k, w) in want.iter().enumerate() {
-            for c in 0..3 {
+            for (c, want) in w.iter().enumerate() {
                 let got = img.rgb[3 * k + c];
-                assert!((got - w[c]).abs() < 1e-4, "pixel {k} channel {c}: {got}");
+                assert!((got - want).abs() < 1e-4, "pixel {k} channel {c}: {got}");
             }
         }
         // out of gamut: negative red kept for float outputs
