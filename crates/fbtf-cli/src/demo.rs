@@ -11,8 +11,7 @@ use std::time::Instant;
 
 use fbtf::Reader;
 use fbtf_synth::{
-    Direction, ImageFormat, Material, MaterialKind, SynthOptions, srgb_to_linear, srgb_u8,
-    ubo_name, write_material,
+    Direction, ImageFormat, Material, MaterialKind, SynthOptions, srgb_u8, ubo_name, write_material,
 };
 use rayon::prelude::*;
 
@@ -180,63 +179,19 @@ struct Check {
     masked_75: f64,
 }
 
-/// 8-bit sRGB to linear, as a table.
-fn linear_table() -> [f32; 256] {
-    std::array::from_fn(|c| srgb_to_linear(c as u8) as f32)
-}
-
-/// One view's VDIM as flat coordinates `[H, W]` (`R + Δ_v`, wrapped).
-fn vdim_coords(r: &Reader, view: usize) -> Result<Vec<(f64, f64)>, fbtf::Error> {
-    let re = r.read_vdim_ref(0)?;
-    let off = r.read_vdim_offset(view as u64, 0)?;
-    Ok(re
-        .chunks_exact(2)
-        .zip(off.chunks_exact(2))
-        .map(|(a, d)| {
-            let u = f64::from(a[0]) + f64::from(d[0]);
-            let v = f64::from(a[1]) + f64::from(d[1]);
-            (u - u.floor(), v - v.floor())
-        })
-        .collect())
-}
-
-/// Bilinear periodic lookup of a linear flat image `[n, n, 3]` at flat `(u, v)`.
-fn bilinear(img: &[f32], n: usize, u: f64, v: f64) -> [f64; 3] {
-    let (x, y) = (u * n as f64 - 0.5, v * n as f64 - 0.5);
-    let (x0, y0) = (x.floor(), y.floor());
-    let (fx, fy) = (x - x0, y - y0);
-    let at = |a: f64, b: f64| {
-        let a = (a as i64).rem_euclid(n as i64) as usize;
-        let b = (b as i64).rem_euclid(n as i64) as usize;
-        (b * n + a) * 3
-    };
-    let ks = [
-        (at(x0, y0), (1.0 - fx) * (1.0 - fy)),
-        (at(x0 + 1.0, y0), fx * (1.0 - fy)),
-        (at(x0, y0 + 1.0), (1.0 - fx) * fy),
-        (at(x0 + 1.0, y0 + 1.0), fx * fy),
-    ];
-    std::array::from_fn(|c| ks.iter().map(|(k, w)| w * f64::from(img[k + c])).sum())
-}
-
-/// The classic image of one view rebuilt from the Flat-BTF: `[H, W, 3]` 8-bit sRGB, row `j = 0`
-/// first.
+/// The classic image of one view rebuilt from the Flat-BTF (eq. 5.1): `[H, W, 3]` 8-bit sRGB,
+/// row `j = 0` first.
 fn rebuild(
     r: &Reader,
-    lin: &[f32; 256],
-    coords: &[(f64, f64)],
-    view: usize,
+    view: &fbtf::rebuild::ClassicView,
+    v: usize,
     light: usize,
-    n: usize,
 ) -> Result<Vec<u8>, fbtf::Error> {
-    let flat: Vec<f32> = r
-        .read_image(view as u64, light as u64, 0)?
-        .iter()
-        .map(|&c| lin[usize::from(c)])
-        .collect();
-    Ok(coords
-        .iter()
-        .flat_map(|&(u, v)| bilinear(&flat, n, u, v).map(srgb_u8))
+    let flat = r.read_image_linear(v as u64, light as u64, 0)?;
+    Ok(view
+        .rebuild(&flat)
+        .into_iter()
+        .map(|x| srgb_u8(f64::from(x)))
         .collect())
 }
 
@@ -261,16 +216,15 @@ fn rebuild_and_compare(
     classic: &Path,
 ) -> Result<Check, Box<dyn std::error::Error>> {
     let n = opts.size;
-    let lin = linear_table();
     let per_view: Vec<(f64, usize, f64)> = opts
         .views
         .par_iter()
         .enumerate()
         .map(|(v, view)| -> Result<_, String> {
-            let coords = vdim_coords(r, v).map_err(|e| e.to_string())?;
+            let view_map = r.classic_view(v as u64, 0).map_err(|e| e.to_string())?;
             let mut sum = 0u64;
             for (l, light) in opts.lights.iter().enumerate() {
-                let rebuilt = rebuild(r, &lin, &coords, v, l, n).map_err(|e| e.to_string())?;
+                let rebuilt = rebuild(r, &view_map, v, l).map_err(|e| e.to_string())?;
                 let rendered = read_classic(classic, *light, *view)?;
                 sum += rendered
                     .iter()
@@ -329,7 +283,7 @@ fn write_preview(
         find(&opts.lights, PREVIEW_LIGHT)?,
     );
     let rendered = read_classic(classic, PREVIEW_LIGHT, PREVIEW_VIEW)?;
-    let rebuilt = rebuild(r, &linear_table(), &vdim_coords(r, v)?, v, l, n)?;
+    let rebuilt = rebuild(r, &r.classic_view(v as u64, 0)?, v, l)?;
     let diff: Vec<u8> = rendered
         .iter()
         .zip(&rebuilt)

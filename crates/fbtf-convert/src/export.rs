@@ -7,9 +7,9 @@ use std::path::{Path, PathBuf};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use fbtf::{DType, Reader, layers, to_f32};
+use fbtf::{DType, Reader, layers};
 
-use crate::image_io::{self, Format, Image, srgb8_table};
+use crate::image_io::{self, Format, Image};
 use crate::names::{ubo_name, ubo_view_name};
 
 /// Which views or lights to export.
@@ -103,28 +103,6 @@ impl Sink {
     }
 }
 
-/// Periodic bilinear lookup of `[hf][wf][3]` at flat coordinates `(u, v)` (spec §2.5).
-fn bilinear(img: &[f32], wf: usize, hf: usize, u: f64, v: f64) -> [f32; 3] {
-    let fx = u * wf as f64 - 0.5;
-    let fy = v * hf as f64 - 0.5;
-    let (x0, y0) = (fx.floor(), fy.floor());
-    let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
-    let wrap = |i: f64, n: usize| (i as i64).rem_euclid(n as i64) as usize;
-    let (xa, xb, ya, yb) = (
-        wrap(x0, wf),
-        wrap(x0 + 1.0, wf),
-        wrap(y0, hf),
-        wrap(y0 + 1.0, hf),
-    );
-    let mut out = [0f32; 3];
-    for (k, o) in out.iter_mut().enumerate() {
-        let s = |x: usize, y: usize| img[(y * wf + x) * 3 + k];
-        *o = (1.0 - ay) * ((1.0 - ax) * s(xa, ya) + ax * s(xb, ya))
-            + ay * ((1.0 - ax) * s(xa, yb) + ax * s(xb, yb));
-    }
-    out
-}
-
 /// Rebuilds the classic BTF images of a Flat-BTF, `BTF_{v,l}(i, j) = FlatBTF_{v,l}(VDIM_v(i, j))`
 /// (eq. 5.1, bilinear in flat space with periodic wrap, interpolating linear values), and writes
 /// them with UBO2003 names (`tl015 pl060 tv030 pv090.png`) into a folder or, if `out` ends in
@@ -152,10 +130,6 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
         ));
     }
     let dtype = info.spec.dtype;
-    let (w, h) = (
-        meta.reference.width as usize,
-        meta.reference.height as usize,
-    );
     let src_format = meta
         .provenance
         .extra
@@ -195,20 +169,14 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
         Sink::Folder(out.to_path_buf())
     };
-    let table = srgb8_table();
     let e = |err: fbtf::Error| err.to_string();
-    let vref = if has_vdim {
-        r.read_vdim_ref(0).map_err(e)?
-    } else {
-        Vec::new()
-    };
     let (mut images, mut masks) = (0, 0);
     for &v in &views {
         let vd = meta.views.directions[v];
-        let offs = if opts.flat {
-            Vec::new()
+        let view = if opts.flat {
+            None
         } else {
-            r.read_vdim_offset(v as u64, 0).map_err(e)?
+            Some(r.classic_view(v as u64, 0).map_err(e)?)
         };
         let encoded: Vec<(String, Result<Vec<u8>, String>)> = lights
             .par_iter()
@@ -220,30 +188,18 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
                     format.extension()
                 );
                 let res = (|| {
-                    let raw = r.read_image(v as u64, l as u64, 0).map_err(e)?;
-                    let vals: Vec<f32> = if dtype == DType::U8 {
-                        raw.iter().map(|&b| table[usize::from(b)]).collect()
-                    } else {
-                        to_f32(dtype, &raw)
-                    };
-                    let img = if opts.flat {
-                        Image {
+                    let vals = r.read_image_linear(v as u64, l as u64, 0).map_err(e)?;
+                    let img = match &view {
+                        None => Image {
                             width: wf,
                             height: hf,
                             rgb: vals,
-                        }
-                    } else {
-                        let mut rgb = Vec::with_capacity(w * h * 3);
-                        for t in 0..w * h {
-                            let u = f64::from(vref[t * 2]) + f64::from(offs[t * 2]);
-                            let vv = f64::from(vref[t * 2 + 1]) + f64::from(offs[t * 2 + 1]);
-                            rgb.extend(bilinear(&vals, wf, hf, u, vv));
-                        }
-                        Image {
-                            width: w,
-                            height: h,
-                            rgb,
-                        }
+                        },
+                        Some(view) => Image {
+                            width: view.width(),
+                            height: view.height(),
+                            rgb: view.rebuild(&vals),
+                        },
                     };
                     image_io::encode(format, &img)
                 })();

@@ -49,6 +49,7 @@ mod limits;
 mod meta;
 mod open;
 mod reader;
+pub mod rebuild;
 mod source;
 #[doc(hidden)]
 pub mod test_vector;

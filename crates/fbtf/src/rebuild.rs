@@ -1,0 +1,249 @@
+//! Samples as linear values and classic BTF images rebuilt from a Flat-BTF through its VDIM:
+//! `BTF_{v,l}(i, j) = FlatBTF_{v,l}(R(i, j) + Δ_v(i, j))` (spec §9.3, thesis eq. 5.1), looked up
+//! bilinearly in flat space with periodic wrap (spec §2.5).
+//!
+//! With a [`Reader`]: `reader.classic_view(v, 0)?.rebuild(&reader.read_image_linear(v, l, 0)?)`.
+//! The lookup itself:
+//!
+//! ```
+//! use fbtf::rebuild::ClassicView;
+//! // a 2×1 reference grid whose texels show the flat texel centres swapped
+//! let vref = [0.25, 0.5, 0.75, 0.5];
+//! let offsets = [0.5, 0.0, -0.5, 0.0];
+//! let view = ClassicView::new(&vref, &offsets, (2, 1), (2, 1), 1)?;
+//! assert_eq!(view.rebuild(&[10.0, 20.0]), vec![20.0, 10.0]);
+//! # Ok::<(), fbtf::Error>(())
+//! ```
+
+use std::sync::OnceLock;
+
+use crate::meta::SampleEncoding;
+use crate::reader::{Reader, to_f32};
+use crate::source::ReadAt;
+use crate::{DType, Error, Result, layers};
+
+/// sRGB-encoded value in `[0, 1]` to linear (IEC 61966-2-1).
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.040_45 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// The linear values of the 256 8-bit sRGB codes.
+pub fn srgb8_table() -> &'static [f32; 256] {
+    static TABLE: OnceLock<[f32; 256]> = OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|k| srgb_to_linear(k as f32 / 255.0)))
+}
+
+/// Stored reflectance samples (little-endian elements of `encoding`) as linear values: `u8_srgb`
+/// through the sRGB curve, `f16_linear`/`f32_linear` as they are (spec §9.1).
+pub fn samples_to_linear(encoding: SampleEncoding, raw: &[u8]) -> Vec<f32> {
+    match encoding {
+        SampleEncoding::U8Srgb => {
+            let t = srgb8_table();
+            raw.iter().map(|&b| t[usize::from(b)]).collect()
+        }
+        SampleEncoding::F16Linear => to_f32(DType::F16, raw),
+        SampleEncoding::F32Linear => to_f32(DType::F32, raw),
+    }
+}
+
+/// Periodic bilinear lookup of a `[hf][wf][c]` image at flat coordinates `(u, v)` into `out`
+/// (`c` values): the continuous texel coordinate is `u·wf − ½` (spec §2.5), indices wrap.
+pub fn bilinear_periodic(img: &[f32], wf: usize, hf: usize, u: f64, v: f64, out: &mut [f32]) {
+    let c = out.len();
+    let fx = u * wf as f64 - 0.5;
+    let fy = v * hf as f64 - 0.5;
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
+    let wrap = |i: f64, n: usize| (i as i64).rem_euclid(n as i64) as usize;
+    let (xa, xb, ya, yb) = (
+        wrap(x0, wf),
+        wrap(x0 + 1.0, wf),
+        wrap(y0, hf),
+        wrap(y0 + 1.0, hf),
+    );
+    for (k, o) in out.iter_mut().enumerate() {
+        let s = |x: usize, y: usize| img[(y * wf + x) * c + k];
+        *o = (1.0 - ay) * ((1.0 - ax) * s(xa, ya) + ax * s(xb, ya))
+            + ay * ((1.0 - ax) * s(xa, yb) + ax * s(xb, yb));
+    }
+}
+
+/// One view's indirection, ready to rebuild that view's classic images from flat ones.
+#[derive(Clone, Debug)]
+pub struct ClassicView {
+    /// `R(i, j) + Δ_v(i, j)` per reference texel, `[H][W]` flat coordinates (unwrapped).
+    targets: Vec<(f64, f64)>,
+    width: usize,
+    height: usize,
+    flat_width: usize,
+    flat_height: usize,
+    channels: usize,
+}
+
+impl ClassicView {
+    /// Builds a view's lookup from `vdim_ref` and that view's `vdim_offset` (both `[H][W][2]`).
+    pub fn new(
+        vref: &[f32],
+        offsets: &[f32],
+        (width, height): (usize, usize),
+        (flat_width, flat_height): (usize, usize),
+        channels: usize,
+    ) -> Result<Self> {
+        let n = width
+            .checked_mul(height)
+            .and_then(|n| n.checked_mul(2))
+            .ok_or_else(|| Error::usage("reference size overflows"))?;
+        if vref.len() != n || offsets.len() != n {
+            return Err(Error::usage(format!(
+                "VDIM of {} and {} values for a {width}x{height} reference grid (expected {n})",
+                vref.len(),
+                offsets.len()
+            )));
+        }
+        if flat_width == 0 || flat_height == 0 || channels == 0 {
+            return Err(Error::usage("empty flat grid or no channels"));
+        }
+        let targets = vref
+            .chunks_exact(2)
+            .zip(offsets.chunks_exact(2))
+            .map(|(r, d)| {
+                (
+                    f64::from(r[0]) + f64::from(d[0]),
+                    f64::from(r[1]) + f64::from(d[1]),
+                )
+            })
+            .collect();
+        Ok(ClassicView {
+            targets,
+            width,
+            height,
+            flat_width,
+            flat_height,
+            channels,
+        })
+    }
+
+    /// Reference grid width `W`.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Reference grid height `H`.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Values per sample.
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    /// Flat coordinates `(u, v)` (unwrapped) that reference texel `(i, j)` shows in this view.
+    pub fn target(&self, i: usize, j: usize) -> (f64, f64) {
+        self.targets[j * self.width + i]
+    }
+
+    /// The classic image `[H][W][C]` of a flat image `[Hf][Wf][C]` (linear values) in this view.
+    ///
+    /// # Panics
+    /// If `flat` does not hold `Hf·Wf·C` values.
+    pub fn rebuild(&self, flat: &[f32]) -> Vec<f32> {
+        let c = self.channels;
+        assert_eq!(
+            flat.len(),
+            self.flat_width * self.flat_height * c,
+            "flat image size"
+        );
+        let mut out = vec![0f32; self.targets.len() * c];
+        for (o, &(u, v)) in out.chunks_exact_mut(c).zip(&self.targets) {
+            bilinear_periodic(flat, self.flat_width, self.flat_height, u, v, o);
+        }
+        out
+    }
+}
+
+impl<S: ReadAt> Reader<S> {
+    /// One `(view, light)` flat image of `reflectance` as linear values `[Hf][Wf][C]`
+    /// (spec §9.1: `u8_srgb` decoded through the sRGB curve).
+    pub fn read_image_linear(&self, view: u64, light: u64, level: u64) -> Result<Vec<f32>> {
+        let raw = self.read_image(view, light, level)?;
+        Ok(samples_to_linear(self.meta().samples.encoding, &raw))
+    }
+
+    /// The lookup that rebuilds view `view`'s classic images at a level from `vdim_ref` and
+    /// `vdim_offset` (spec §9.3). Errors if the file has no VDIM.
+    pub fn classic_view(&self, view: u64, level: u64) -> Result<ClassicView> {
+        let refl = self
+            .array(layers::REFLECTANCE, level)
+            .ok_or_else(|| Error::usage(format!("no reflectance array at level {level}")))?;
+        let shape = self.info(refl).spec.shape.clone();
+        let (hf, wf, c) = (shape[2] as usize, shape[3] as usize, shape[4] as usize);
+        let vid = self
+            .array(layers::VDIM_REF, level)
+            .ok_or_else(|| Error::usage(format!("no vdim_ref array at level {level}")))?;
+        let vs = &self.info(vid).spec.shape;
+        let (h, w) = (vs[0] as usize, vs[1] as usize);
+        let vref = self.read_vdim_ref(level)?;
+        let offs = self.read_vdim_offset(view, level)?;
+        ClassicView::new(&vref, &offs, (w, h), (wf, hf), c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_wraps_and_interpolates() {
+        // 2×1 image, one channel: values 0 and 1 at texel centres u = 0.25, 0.75
+        let img = [0.0f32, 1.0];
+        let mut o = [0f32];
+        bilinear_periodic(&img, 2, 1, 0.25, 0.5, &mut o);
+        assert_eq!(o[0], 0.0);
+        bilinear_periodic(&img, 2, 1, 0.5, 0.5, &mut o);
+        assert_eq!(o[0], 0.5);
+        // u = 0 is half-way between texel 1 (wrapped, at −0.25) and texel 0
+        bilinear_periodic(&img, 2, 1, 0.0, 0.5, &mut o);
+        assert_eq!(o[0], 0.5);
+        bilinear_periodic(&img, 2, 1, 1.25, 7.5, &mut o);
+        assert_eq!(o[0], 0.0);
+        bilinear_periodic(&img, 2, 1, -0.25, 0.5, &mut o);
+        assert_eq!(o[0], 1.0);
+    }
+
+    #[test]
+    fn identity_vdim_rebuilds_the_flat_image() {
+        let (w, h) = (4, 3);
+        let vref: Vec<f32> = (0..h)
+            .flat_map(|j| {
+                (0..w).flat_map(move |i| [(i as f32 + 0.5) / w as f32, (j as f32 + 0.5) / h as f32])
+            })
+            .collect();
+        let zero = vec![0f32; w * h * 2];
+        let flat: Vec<f32> = (0..w * h * 3).map(|k| k as f32).collect();
+        let cv = ClassicView::new(&vref, &zero, (w, h), (w, h), 3).unwrap();
+        let got = cv.rebuild(&flat);
+        for (a, b) in got.iter().zip(&flat) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+        // a whole-period offset rebuilds the same image
+        let one = vec![1f32; w * h * 2];
+        let cv = ClassicView::new(&vref, &one, (w, h), (w, h), 3).unwrap();
+        for (a, b) in cv.rebuild(&flat).iter().zip(&flat) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+        assert!(ClassicView::new(&vref[2..], &zero, (w, h), (w, h), 3).is_err());
+    }
+
+    #[test]
+    fn srgb_table_matches_the_curve() {
+        let t = srgb8_table();
+        assert_eq!(t[0], 0.0);
+        assert_eq!(t[255], 1.0);
+        assert!((t[128] - 0.215_861).abs() < 1e-5);
+    }
+}
