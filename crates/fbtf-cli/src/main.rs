@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod analyze;
 mod convert;
 mod demo;
 mod export;
@@ -45,6 +46,9 @@ enum Command {
     Quantize(quantize::Args),
     /// Render a material on a plane or a sphere with its parallax (GPU, or --cpu), as a PNG.
     Render(render::Args),
+    /// Measure a material: appearance coherence, reconstruction error, ABRDF images, ambient
+    /// occlusion, VDIM sampling, and the thesis's tables side by side with ours.
+    Analyze(analyze::Args),
 }
 
 fn main() -> ExitCode {
@@ -58,6 +62,7 @@ fn main() -> ExitCode {
         Command::Export(a) => export::run(a),
         Command::Quantize(a) => quantize::run(a),
         Command::Render(a) => render::run(a),
+        Command::Analyze(a) => analyze::run(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,1 @@
+//! End-to-end tests of `fbtf analyze ao` and `fbtf analyze vdim-sampling` (being written).
