@@ -9,6 +9,9 @@
 #![forbid(unsafe_code)]
 
 pub mod ao;
+pub mod coherence;
 pub mod lab;
 pub mod plot;
+pub mod reconstruction;
+pub mod source;
 pub mod vdim_sampling;

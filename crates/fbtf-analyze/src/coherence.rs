@@ -1,0 +1,347 @@
+//! Appearance coherence across views (thesis §7.2, Table 7.1, Fig. 7.2).
+//!
+//! For a texel `t` and a view `k`, `L_k(t)` is the vector of the texel's colours over the `L`
+//! lights, each in CIE L\*a\*b\*. The thesis measures "the variance of this vector" across views,
+//! "in Lab distance", and tabulates its mean and maximum over texels. We compute, for each texel,
+//!
+//! ```text
+//! μ_l(t)  = (1/|K|) Σ_{k∈K} Lab_{k,l}(t)                              (mean over views, per light)
+//! σ²(t)   = (1/|K|) Σ_{k∈K} (1/L) Σ_l ‖Lab_{k,l}(t) − μ_l(t)‖²         (ΔE76², per light averaged)
+//! σ(t)    = √σ²(t)                                                    (ΔE76 units)
+//! ```
+//!
+//! and report the mean and maximum of `σ(t)` over texels as *the* coherence figures, with the
+//! variance `σ²` beside them. `K` is every view for a classic BTF and for a Flat-BTF with its
+//! undefined samples filled (thesis "(1)"); with undefined samples ignored ("(2)") `K` is the set
+//! of views whose mask defines the texel, and texels defined in fewer than two views have no
+//! figure (they are counted, not averaged).
+//!
+//! Where the thesis is ambiguous: it does not say whether the vector's "Lab distance" is taken per
+//! light and averaged (ours), or as one Euclidean norm over all `3L` components (which is `√L`
+//! times ours), nor whether its table holds the variance (ΔE²) or its square root. Its figures
+//! (means 1.4–40 with maxima 10–42) are read here as ΔE units, so we tabulate `σ`; the ratios
+//! Flat/classic the thesis's claims are about are then conservative (the ratio of variances is
+//! the square of ours). This choice was made before any result was seen and is not tuned.
+
+use rayon::prelude::*;
+
+use crate::lab::lab;
+
+/// Accumulates per-texel sums over views; feed it one view at a time.
+#[derive(Clone, Debug)]
+pub struct Accumulator {
+    texels: usize,
+    lights: usize,
+    /// `Σ_k Lab_{k,l}(t)` at `(t·L + l)·3`.
+    sum: Vec<f64>,
+    /// `Σ_k Σ_l ‖Lab_{k,l}(t)‖²`.
+    sumsq: Vec<f64>,
+    /// `|K(t)|`.
+    count: Vec<u32>,
+}
+
+/// Coherence figures of one BTF or Flat-BTF variant.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Figures {
+    /// Mean of `σ(t)` over the texels that have a figure (ΔE76).
+    pub mean: f64,
+    /// Maximum of `σ(t)` (ΔE76).
+    pub max: f64,
+    /// Mean of `σ²(t)` (ΔE76²).
+    pub mean_variance: f64,
+    /// Maximum of `σ²(t)` (ΔE76²).
+    pub max_variance: f64,
+    /// Texels with a figure.
+    pub texels: usize,
+    /// Texels defined in fewer than two views (ignored mode only), without a figure.
+    pub texels_without_figure: usize,
+}
+
+impl Accumulator {
+    /// An empty accumulator for `texels` texels and `lights` lights.
+    pub fn new(texels: usize, lights: usize) -> Self {
+        Accumulator {
+            texels,
+            lights,
+            sum: vec![0.0; texels * lights * 3],
+            sumsq: vec![0.0; texels],
+            count: vec![0; texels],
+        }
+    }
+
+    /// Adds one view: `lab[l][t]` are the L\*a\*b\* colours of texel `t` under light `l`; with a
+    /// mask, only texels with `mask[t] == 1` take part.
+    ///
+    /// # Panics
+    /// If the sizes differ from the accumulator's.
+    pub fn add_view(&mut self, lab: &[Vec<[f32; 3]>], mask: Option<&[u8]>) {
+        assert_eq!(lab.len(), self.lights, "lights");
+        assert!(lab.iter().all(|img| img.len() == self.texels), "texels");
+        if let Some(m) = mask {
+            assert_eq!(m.len(), self.texels, "mask");
+        }
+        let l_n = self.lights;
+        self.sum
+            .par_chunks_mut(l_n * 3)
+            .zip(self.sumsq.par_iter_mut())
+            .zip(self.count.par_iter_mut())
+            .enumerate()
+            .for_each(|(t, ((sum, sq), count))| {
+                if mask.is_some_and(|m| m[t] != 1) {
+                    return;
+                }
+                *count += 1;
+                for (l, img) in lab.iter().enumerate() {
+                    let c = img[t];
+                    for k in 0..3 {
+                        let x = f64::from(c[k]);
+                        sum[l * 3 + k] += x;
+                        *sq += x * x;
+                    }
+                }
+            });
+    }
+
+    /// `σ²(t)` per texel (`None` where fewer than two views took part).
+    pub fn variances(&self) -> Vec<Option<f64>> {
+        let l_n = self.lights as f64;
+        self.sum
+            .par_chunks(self.lights * 3)
+            .zip(self.sumsq.par_iter())
+            .zip(self.count.par_iter())
+            .map(|((sum, &sq), &n)| {
+                if n < 2 {
+                    return None;
+                }
+                let n = f64::from(n);
+                let mean_sq: f64 = sum.iter().map(|s| (s / n) * (s / n)).sum::<f64>();
+                Some((sq / (n * l_n) - mean_sq / l_n).max(0.0))
+            })
+            .collect()
+    }
+
+    /// The figures over texels.
+    pub fn figures(&self) -> Figures {
+        figures(&self.variances())
+    }
+}
+
+/// Mean and max of `σ` and `σ²` over the texels that have a variance.
+pub fn figures(var: &[Option<f64>]) -> Figures {
+    let (mut n, mut s, mut s2, mut mx, mut mx2) = (0usize, 0.0, 0.0, 0f64, 0f64);
+    for v in var.iter().flatten() {
+        n += 1;
+        s += v.sqrt();
+        s2 += v;
+        mx = mx.max(v.sqrt());
+        mx2 = mx2.max(*v);
+    }
+    let d = n.max(1) as f64;
+    Figures {
+        mean: s / d,
+        max: mx,
+        mean_variance: s2 / d,
+        max_variance: mx2,
+        texels: n,
+        texels_without_figure: var.len() - n,
+    }
+}
+
+/// Linear RGB images (`[..][3]` each) as L\*a\*b\* colours, in parallel.
+pub fn lab_images(images: &[Vec<f32>]) -> Vec<Vec<[f32; 3]>> {
+    images
+        .par_iter()
+        .map(|img| {
+            img.chunks_exact(3)
+                .map(|p| lab([p[0], p[1], p[2]]))
+                .collect()
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grey(l: f32, n: usize) -> Vec<[f32; 3]> {
+        vec![[l, 0.0, 0.0]; n]
+    }
+
+    #[test]
+    fn constant_btf_has_zero_variance() {
+        let mut a = Accumulator::new(4, 3);
+        for _ in 0..5 {
+            a.add_view(&[grey(50.0, 4), grey(20.0, 4), grey(70.0, 4)], None);
+        }
+        let f = a.figures();
+        assert_eq!((f.mean, f.max, f.texels), (0.0, 0.0, 4));
+    }
+
+    #[test]
+    fn two_views_apart_by_a_known_distance() {
+        // one light, two views: L* 40 and 60 → μ = 50, each 10 away: σ² = 100, σ = 10
+        let mut a = Accumulator::new(1, 1);
+        a.add_view(&[grey(40.0, 1)], None);
+        a.add_view(&[grey(60.0, 1)], None);
+        let f = a.figures();
+        assert!((f.mean - 10.0).abs() < 1e-9 && (f.max_variance - 100.0).abs() < 1e-9);
+        // two lights, only one differs: σ² = (100 + 0)/2 = 50 (per-light average)
+        let mut a = Accumulator::new(1, 2);
+        a.add_view(&[grey(40.0, 1), grey(10.0, 1)], None);
+        a.add_view(&[grey(60.0, 1), grey(10.0, 1)], None);
+        assert!((a.figures().mean_variance - 50.0).abs() < 1e-9);
+        // a* and b* count like L*: distances (0, 3, 4) → 5 away from the mean of two views
+        let mut a = Accumulator::new(1, 1);
+        a.add_view(&[vec![[50.0, 3.0, 4.0]]], None);
+        a.add_view(&[vec![[50.0, -3.0, -4.0]]], None);
+        assert!((a.figures().mean - 5.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn masks_drop_views_and_texels_without_two_views() {
+        // texel 0 defined in views 0 and 2 (same colour) but view 1 differs; texel 1 only in one
+        let mut a = Accumulator::new(2, 1);
+        a.add_view(&[vec![[30.0, 0.0, 0.0], [10.0, 0.0, 0.0]]], Some(&[1, 1]));
+        a.add_view(&[vec![[90.0, 0.0, 0.0], [20.0, 0.0, 0.0]]], Some(&[0, 0]));
+        a.add_view(&[vec![[30.0, 0.0, 0.0], [30.0, 0.0, 0.0]]], Some(&[1, 0]));
+        let v = a.variances();
+        assert_eq!(v, vec![Some(0.0), None]);
+        let f = a.figures();
+        assert_eq!((f.texels, f.texels_without_figure), (1, 1));
+    }
+
+    #[test]
+    fn a_shifted_texture_is_less_coherent_than_the_same_texture() {
+        // classic: the texture moves by one texel from view to view; flat: it stays put
+        let tex = |t: usize| [(t % 4) as f32 * 20.0, 0.0, 0.0];
+        let (mut classic, mut flat) = (Accumulator::new(4, 1), Accumulator::new(4, 1));
+        for k in 0..4 {
+            classic.add_view(&[(0..4).map(|t| tex(t + k)).collect()], None);
+            flat.add_view(&[(0..4).map(tex).collect()], None);
+        }
+        // each texel sees 0, 20, 40, 60 across views: μ = 30, σ² = (900+100+100+900)/4 = 500
+        let c = classic.figures();
+        assert!((c.mean_variance - 500.0).abs() < 1e-9, "{c:?}");
+        assert_eq!(flat.figures().max, 0.0);
+    }
+}
+
+/// The three variants of Table 7.1 for one material.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Coherence {
+    /// The classic BTF.
+    pub classic: Figures,
+    /// The Flat-BTF with its undefined samples as stored (filled, e.g. by push-pull).
+    pub flat_filled: Figures,
+    /// The Flat-BTF with its undefined samples ignored (masks).
+    pub flat_ignored: Figures,
+    /// Flat/classic ratio of the mean σ, filled.
+    pub ratio_mean_filled: f64,
+    /// Flat/classic ratio of the mean σ, ignored.
+    pub ratio_mean_ignored: f64,
+    /// Flat/classic ratio of the max σ, filled.
+    pub ratio_max_filled: f64,
+    /// Flat/classic ratio of the max σ, ignored.
+    pub ratio_max_ignored: f64,
+    /// Where the classic BTF came from.
+    pub classic_source: String,
+    /// Views and lights used.
+    pub views: usize,
+    /// Lights used.
+    pub lights: usize,
+    /// Whether the Flat-BTF has masks (without, "ignored" equals "filled").
+    pub masks: bool,
+}
+
+/// Per-texel `σ` images of the three variants (`None` = no figure), for Fig. 7.2.
+#[derive(Clone, Debug)]
+pub struct Maps {
+    /// Classic, `[H][W]`.
+    pub classic: Vec<Option<f64>>,
+    /// Classic grid size.
+    pub classic_size: (usize, usize),
+    /// Flat, filled, `[Hf][Wf]`.
+    pub flat_filled: Vec<Option<f64>>,
+    /// Flat, ignored.
+    pub flat_ignored: Vec<Option<f64>>,
+    /// Flat grid size.
+    pub flat_size: (usize, usize),
+}
+
+fn ratio(a: f64, b: f64) -> f64 {
+    if b > 0.0 { a / b } else { f64::NAN }
+}
+
+/// Measures the coherence of a classic BTF and of a Flat-BTF over the Flat-BTF's views and lights
+/// (the classic BTF must have them; matched by angle). When `classic` is rebuilt from the same
+/// file as `flat`, each view's flat images are read once. `progress(done, total)` per view.
+pub fn coherence(
+    classic: &crate::source::Classic,
+    flat: &crate::source::Flat,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(Coherence, Maps), crate::source::Error> {
+    use crate::source::{Classic, match_dirs};
+    let (views, lights) = (flat.views(), flat.lights());
+    let vmap = match_dirs(&views, &classic.views(), "view")?;
+    let lmap = match_dirs(&lights, &classic.lights(), "light")?;
+    let (w, h) = classic.size();
+    let (wf, hf) = flat.size();
+    let shared = match classic {
+        Classic::Rebuilt { path, .. } => path == &flat.path,
+        Classic::Images { .. } => false,
+    };
+    let nl = lights.len();
+    let mut acc_c = Accumulator::new(w * h, nl);
+    let mut acc_f = Accumulator::new(wf * hf, nl);
+    let mut acc_i = Accumulator::new(wf * hf, nl);
+    for v in 0..views.len() {
+        progress(v, views.len());
+        let flat_imgs = flat.read_view(v)?;
+        let classic_imgs: Vec<Vec<f32>> = if shared {
+            let view = flat
+                .reader
+                .classic_view(v as u64, 0)
+                .map_err(|e| format!("{}: {e}", flat.path.display()))?;
+            flat_imgs.par_iter().map(|f| view.rebuild(f)).collect()
+        } else {
+            let all = classic.read_view(vmap[v])?;
+            lmap.iter().map(|&l| all[l].clone()).collect()
+        };
+        acc_c.add_view(&lab_images(&classic_imgs), None);
+        drop(classic_imgs);
+        let lab_f = lab_images(&flat_imgs);
+        drop(flat_imgs);
+        acc_f.add_view(&lab_f, None);
+        let mask = flat.read_mask(v)?;
+        acc_i.add_view(&lab_f, Some(&mask));
+    }
+    progress(views.len(), views.len());
+    let maps = Maps {
+        classic: acc_c.variances(),
+        classic_size: (w, h),
+        flat_filled: acc_f.variances(),
+        flat_ignored: acc_i.variances(),
+        flat_size: (wf, hf),
+    };
+    let (c, f, i) = (
+        figures(&maps.classic),
+        figures(&maps.flat_filled),
+        figures(&maps.flat_ignored),
+    );
+    Ok((
+        Coherence {
+            ratio_mean_filled: ratio(f.mean, c.mean),
+            ratio_mean_ignored: ratio(i.mean, c.mean),
+            ratio_max_filled: ratio(f.max, c.max),
+            ratio_max_ignored: ratio(i.max, c.max),
+            classic: c,
+            flat_filled: f,
+            flat_ignored: i,
+            classic_source: classic.describe(),
+            views: views.len(),
+            lights: nl,
+            masks: flat.has_masks(),
+        },
+        maps,
+    ))
+}

@@ -1,0 +1,250 @@
+//! Where the analysed images come from: a classic BTF (a Bonn-style folder or zip of images, or
+//! the classic images rebuilt from a `.fbtf` through its VDIM) and a Flat-BTF (a `.fbtf`, with its
+//! masks). Images are linear RGB, `[H][W][3]` in texel order (row `j = 0` first, spec §2.3).
+
+use std::path::{Path, PathBuf};
+
+use fbtf::{FileSource, Reader, layers};
+use fbtf_convert::{Catalog, ImportOptions};
+use rayon::prelude::*;
+
+/// Errors of the analyses: one message naming the file and what was wrong.
+pub type Error = String;
+
+/// A direction `(θ, φ)` in degrees.
+pub type Dir = (f64, f64);
+
+/// Opens a `.fbtf` file with the default reader limits.
+pub fn open_fbtf(path: &Path) -> Result<Reader<FileSource>, Error> {
+    Reader::open(path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// Whether a path names a `.fbtf` file (by its extension).
+pub fn is_fbtf(path: &Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("fbtf"))
+}
+
+fn dirs_of(set: &fbtf::DirectionSet) -> Vec<Dir> {
+    set.directions.iter().map(|d| (d.theta, d.phi)).collect()
+}
+
+fn need_rgb(r: &Reader<FileSource>, path: &Path) -> Result<(), Error> {
+    let id = r
+        .array(layers::REFLECTANCE, 0)
+        .ok_or_else(|| format!("{}: no reflectance array", path.display()))?;
+    let c = r.info(id).spec.shape[4];
+    if c != 3 {
+        return Err(format!(
+            "{}: {c} channels per sample, the analyses need RGB (3)",
+            path.display()
+        ));
+    }
+    Ok(())
+}
+
+/// A classic BTF: one image per (view, light) on the reference grid.
+pub enum Classic {
+    /// Images of a Bonn-style folder, zip or manifest.
+    Images {
+        /// The scanned input.
+        catalog: Box<Catalog>,
+        /// Where it is.
+        path: PathBuf,
+    },
+    /// Rebuilt from a Flat-BTF through its VDIM (eq. 5.1).
+    Rebuilt {
+        /// The file.
+        reader: Box<Reader<FileSource>>,
+        /// Where it is.
+        path: PathBuf,
+    },
+}
+
+impl Classic {
+    /// Opens a classic BTF: a `.fbtf` (its classic images rebuilt through the VDIM) or a folder,
+    /// zip or manifest of images named by their angles.
+    pub fn open(path: &Path) -> Result<Self, Error> {
+        if is_fbtf(path) {
+            let reader = open_fbtf(path)?;
+            Self::rebuilt(reader, path)
+        } else {
+            let catalog = fbtf_convert::scan(path, &ImportOptions::default())
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            Ok(Classic::Images {
+                catalog: Box::new(catalog),
+                path: path.to_path_buf(),
+            })
+        }
+    }
+
+    /// The classic BTF rebuilt from an open `.fbtf` (which must have a VDIM).
+    pub fn rebuilt(reader: Reader<FileSource>, path: &Path) -> Result<Self, Error> {
+        need_rgb(&reader, path)?;
+        if reader.array(layers::VDIM_REF, 0).is_none()
+            || reader.array(layers::VDIM_OFFSET, 0).is_none()
+        {
+            return Err(format!(
+                "{}: no VDIM (vdim_ref, vdim_offset) to rebuild the classic BTF from; name the \
+                 classic images with --classic",
+                path.display()
+            ));
+        }
+        Ok(Classic::Rebuilt {
+            reader: Box::new(reader),
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// What it is, for summaries: `images in DIR` or `rebuilt from FILE through its VDIM`.
+    pub fn describe(&self) -> String {
+        match self {
+            Classic::Images { path, .. } => format!("images in {}", path.display()),
+            Classic::Rebuilt { path, .. } => {
+                format!("rebuilt from {} through its VDIM", path.display())
+            }
+        }
+    }
+
+    /// View directions, in the source's order.
+    pub fn views(&self) -> Vec<Dir> {
+        match self {
+            Classic::Images { catalog, .. } => {
+                catalog.views.iter().map(|d| (d.theta, d.phi)).collect()
+            }
+            Classic::Rebuilt { reader, .. } => dirs_of(&reader.meta().views),
+        }
+    }
+
+    /// Light directions, in the source's order.
+    pub fn lights(&self) -> Vec<Dir> {
+        match self {
+            Classic::Images { catalog, .. } => {
+                catalog.lights.iter().map(|d| (d.theta, d.phi)).collect()
+            }
+            Classic::Rebuilt { reader, .. } => dirs_of(&reader.meta().lights),
+        }
+    }
+
+    /// Image size `(W, H)`.
+    pub fn size(&self) -> (usize, usize) {
+        match self {
+            Classic::Images { catalog, .. } => (catalog.width, catalog.height),
+            Classic::Rebuilt { reader, .. } => {
+                let r = &reader.meta().reference;
+                (r.width as usize, r.height as usize)
+            }
+        }
+    }
+
+    /// The images of view `v` for every light (source order), linear RGB `[H][W][3]`.
+    pub fn read_view(&self, v: usize) -> Result<Vec<Vec<f32>>, Error> {
+        match self {
+            Classic::Images { catalog, .. } => Ok(catalog
+                .read_view(v)?
+                .into_iter()
+                .map(|img| img.rgb)
+                .collect()),
+            Classic::Rebuilt { reader, path } => {
+                let e = |err: fbtf::Error| format!("{}: {err}", path.display());
+                let view = reader.classic_view(v as u64, 0).map_err(e)?;
+                (0..reader.meta().lights.len() as u64)
+                    .into_par_iter()
+                    .map(|l| Ok(view.rebuild(&reader.read_image_linear(v as u64, l, 0).map_err(e)?)))
+                    .collect()
+            }
+        }
+    }
+}
+
+/// A Flat-BTF: flat images per (view, light) and a mask per view.
+pub struct Flat {
+    /// The file.
+    pub reader: Reader<FileSource>,
+    /// Where it is.
+    pub path: PathBuf,
+}
+
+impl Flat {
+    /// Opens a `.fbtf` file's Flat-BTF.
+    pub fn open(path: &Path) -> Result<Self, Error> {
+        let reader = open_fbtf(path)?;
+        need_rgb(&reader, path)?;
+        Ok(Flat {
+            reader,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// View directions.
+    pub fn views(&self) -> Vec<Dir> {
+        dirs_of(&self.reader.meta().views)
+    }
+
+    /// Light directions.
+    pub fn lights(&self) -> Vec<Dir> {
+        dirs_of(&self.reader.meta().lights)
+    }
+
+    /// Flat grid size `(Wf, Hf)`.
+    pub fn size(&self) -> (usize, usize) {
+        let f = &self.reader.meta().flat;
+        (f.width as usize, f.height as usize)
+    }
+
+    /// Whether the file has a `mask` array (without one every sample is defined, spec §9.2).
+    pub fn has_masks(&self) -> bool {
+        self.reader.array(layers::MASK, 0).is_some()
+    }
+
+    fn err(&self, e: fbtf::Error) -> Error {
+        format!("{}: {e}", self.path.display())
+    }
+
+    /// The flat images of view `v` for every light, linear RGB `[Hf][Wf][3]`.
+    pub fn read_view(&self, v: usize) -> Result<Vec<Vec<f32>>, Error> {
+        (0..self.reader.meta().lights.len() as u64)
+            .into_par_iter()
+            .map(|l| {
+                self.reader
+                    .read_image_linear(v as u64, l, 0)
+                    .map_err(|e| self.err(e))
+            })
+            .collect()
+    }
+
+    /// The mask of view `v`: `[Hf][Wf]`, 1 = defined.
+    pub fn read_mask(&self, v: usize) -> Result<Vec<u8>, Error> {
+        self.reader.read_mask(v as u64, 0).map_err(|e| self.err(e))
+    }
+}
+
+/// Two directions are the same when both angles agree within 0.01° (φ modulo 360, any φ at the
+/// pole).
+pub fn same_dir(a: Dir, b: Dir) -> bool {
+    let dphi = ((a.1 - b.1).rem_euclid(360.0)).min((b.1 - a.1).rem_euclid(360.0));
+    (a.0 - b.0).abs() < 0.01 && (dphi < 0.01 || a.0.abs() < 0.01)
+}
+
+/// For each direction of `want`, its index in `have`; an error names the directions missing.
+pub fn match_dirs(want: &[Dir], have: &[Dir], what: &str) -> Result<Vec<usize>, Error> {
+    let mut idx = Vec::with_capacity(want.len());
+    let mut missing = Vec::new();
+    for &d in want {
+        match have.iter().position(|&h| same_dir(d, h)) {
+            Some(k) => idx.push(k),
+            None => missing.push(format!("({}, {})", d.0, d.1)),
+        }
+    }
+    if missing.is_empty() {
+        Ok(idx)
+    } else {
+        let n = missing.len();
+        missing.truncate(8);
+        Err(format!(
+            "{n} {what} directions (θ, φ) of the Flat-BTF are not in the classic BTF: {}{}",
+            missing.join(", "),
+            if n > 8 { ", ..." } else { "" }
+        ))
+    }
+}
