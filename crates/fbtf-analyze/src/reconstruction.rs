@@ -260,7 +260,11 @@ mod tests {
         assert_eq!(r.mean(), 3.0);
         assert_eq!(r.variance(), 3.5);
         assert_eq!(r.max, 6.0);
-        assert!((r.quantile(0.5) - 2.0).abs() <= 0.011, "{}", r.quantile(0.5));
+        assert!(
+            (r.quantile(0.5) - 2.0).abs() <= 0.011,
+            "{}",
+            r.quantile(0.5)
+        );
         assert_eq!(r.quantile(1.0), 6.0);
     }
 

@@ -150,7 +150,9 @@ impl Classic {
                 let view = reader.classic_view(v as u64, 0).map_err(e)?;
                 (0..reader.meta().lights.len() as u64)
                     .into_par_iter()
-                    .map(|l| Ok(view.rebuild(&reader.read_image_linear(v as u64, l, 0).map_err(e)?)))
+                    .map(
+                        |l| Ok(view.rebuild(&reader.read_image_linear(v as u64, l, 0).map_err(e)?)),
+                    )
                     .collect()
             }
         }

@@ -6,6 +6,8 @@ use clap::{Args as ClapArgs, Subcommand};
 use crate::CliResult;
 
 mod ao;
+mod coherence;
+mod reconstruction;
 mod vdim_sampling;
 
 /// Analyse a BTF or Flat-BTF.
@@ -25,6 +27,10 @@ pub struct Args {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Appearance coherence across views: classic BTF vs Flat-BTF, filled and ignored (Table 7.1).
+    Coherence(coherence::Args),
+    /// Error of the classic images rebuilt through the VDIM against reference images (Table 7.3).
+    Reconstruction(reconstruction::Args),
     /// Ambient-occlusion estimate per view (thesis eq. 4.3), as PNGs.
     Ao(ao::Args),
     /// Interpolated (VDIM grid, eq. 8.2) vs ray-cast indirection over random views (Fig. 8.4).
@@ -33,7 +39,38 @@ enum Command {
 
 pub fn run(a: Args) -> CliResult {
     match a.command {
+        Command::Coherence(a) => coherence::run(a),
+        Command::Reconstruction(a) => reconstruction::run(a),
         Command::Ao(a) => ao::run(a),
         Command::VdimSampling(a) => vdim_sampling::run(a),
     }
+}
+
+/// Progress on stderr (every tenth of the views), silent with `--json` or when `quiet`.
+pub fn progress(stage: &'static str, quiet: bool) -> impl Fn(usize, usize) + Sync {
+    move |done: usize, total: usize| {
+        if quiet || total == 0 {
+            return;
+        }
+        if done == 0 {
+            eprintln!("  {stage}: 0/{total} views");
+        } else if done == total || done * 10 / total != (done - 1) * 10 / total {
+            eprintln!("  {stage}: {done}/{total} views");
+        }
+    }
+}
+
+/// Writes an 8-bit RGB image given in texel order (row `j = 0` first) as a PNG with the top
+/// row (`j = H − 1`) first, like every image the tool writes.
+pub fn write_rgb_png(
+    path: &std::path::Path,
+    w: usize,
+    h: usize,
+    texel_order: &[u8],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let top = fbtf_convert::image_io::flip_rows(texel_order, w * 3, h);
+    let img = image::RgbImage::from_raw(w as u32, h as u32, top).ok_or("image size")?;
+    img.save(path)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(())
 }

@@ -1,0 +1,189 @@
+//! `fbtf analyze coherence`: Table 7.1 and the variance images of Fig. 7.2.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use fbtf_analyze::coherence::{Accumulator, Maps, coherence, lab_images};
+use fbtf_analyze::source::{Classic, Flat, is_fbtf};
+
+use super::{progress, write_rgb_png};
+use crate::CliResult;
+
+#[derive(clap::Args)]
+#[command(after_help = "Examples:\n  \
+  fbtf analyze coherence tricot/tricot.fbtf\n  \
+  fbtf analyze coherence tricot/tricot.fbtf --classic tricot/classic --images tricot/coherence\n  \
+  fbtf analyze coherence corduroy.zip --json\n\n\
+Per texel t and view k, the colours of t over all lights in CIE Lab form a vector; sigma(t) is the\n\
+root mean square Lab distance (CIE76, averaged over lights) of these vectors from their mean over\n\
+the views. The mean and max of sigma over texels are given for the classic BTF, for the Flat-BTF\n\
+as stored (undefined samples filled) and with undefined samples ignored (masks). The exact\n\
+formula and where the thesis is ambiguous: the fbtf_analyze::coherence documentation.")]
+pub struct Args {
+    /// A .fbtf file (Flat-BTF; its classic side is rebuilt through the VDIM unless --classic is
+    /// given), or a classic BTF folder/zip/manifest alone
+    file: PathBuf,
+    /// The original classic BTF (folder, zip or manifest) to use instead of the rebuilt one
+    #[arg(long)]
+    classic: Option<PathBuf>,
+    /// Write the per-texel sigma images (Fig. 7.2) into this folder
+    #[arg(long, value_name = "DIR")]
+    images: Option<PathBuf>,
+    /// Print one JSON object on stdout
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: Args) -> CliResult {
+    let t0 = std::time::Instant::now();
+    if !is_fbtf(&a.file) {
+        if a.classic.is_some() {
+            return Err("--classic goes with a .fbtf file".into());
+        }
+        return classic_only(&a, t0);
+    }
+    let flat = Flat::open(&a.file)?;
+    let classic = match &a.classic {
+        Some(p) => Classic::open(p)?,
+        None => Classic::rebuilt(fbtf_analyze::source::open_fbtf(&a.file)?, &a.file)?,
+    };
+    let (c, maps) = coherence(&classic, &flat, &progress("coherence", a.json))?;
+    let images = match &a.images {
+        Some(dir) => write_maps(dir, &maps)?,
+        None => Vec::new(),
+    };
+    let secs = t0.elapsed().as_secs_f64();
+    if a.json {
+        let mut j = serde_json::to_value(&c)?;
+        j["file"] = serde_json::json!(a.file);
+        j["images"] = serde_json::json!(images);
+        j["seconds"] = serde_json::json!(secs);
+        j["unit"] =
+            serde_json::json!("CIE76 delta E (sigma); *_variance fields in delta E squared");
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!(
+            "coherence of {} ({} views x {} lights), sigma in CIE76 delta E:",
+            a.file.display(),
+            c.views,
+            c.lights
+        );
+        println!("  classic: {}", c.classic_source);
+        println!("  {:<22} {:>8} {:>8} {:>10}", "", "mean", "max", "texels");
+        for (name, f) in [
+            ("classic BTF", &c.classic),
+            ("Flat-BTF, filled", &c.flat_filled),
+            ("Flat-BTF, ignored", &c.flat_ignored),
+        ] {
+            println!(
+                "  {name:<22} {:>8.3} {:>8.3} {:>10}",
+                f.mean, f.max, f.texels
+            );
+        }
+        println!(
+            "  Flat/classic: mean {:.2} (filled), {:.2} (ignored); max {:.2}, {:.2}",
+            c.ratio_mean_filled, c.ratio_mean_ignored, c.ratio_max_filled, c.ratio_max_ignored
+        );
+        if !c.masks {
+            println!("  the file has no masks: every sample counts as defined");
+        }
+        if c.flat_ignored.texels_without_figure > 0 {
+            println!(
+                "  {} flat texels are defined in fewer than two views (no figure when ignoring)",
+                c.flat_ignored.texels_without_figure
+            );
+        }
+        for p in &images {
+            println!("  wrote {}", p.display());
+        }
+        println!("  in {secs:.1} s");
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
+    let classic = Classic::open(&a.file)?;
+    let (w, h) = classic.size();
+    let views = classic.views();
+    let mut acc = Accumulator::new(w * h, classic.lights().len());
+    let p = progress("coherence", a.json);
+    for v in 0..views.len() {
+        p(v, views.len());
+        acc.add_view(&lab_images(&classic.read_view(v)?), None);
+    }
+    p(views.len(), views.len());
+    let var = acc.variances();
+    let f = fbtf_analyze::coherence::figures(&var);
+    let mut images = Vec::new();
+    if let Some(dir) = &a.images {
+        std::fs::create_dir_all(dir)?;
+        let scale = f.max.max(1e-9);
+        let path = dir.join("sigma-classic.png");
+        write_rgb_png(&path, w, h, &sigma_pixels(&var, scale))?;
+        images.push(path);
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    if a.json {
+        let j = serde_json::json!({
+            "file": a.file,
+            "classic": f,
+            "flat_filled": null,
+            "flat_ignored": null,
+            "classic_source": classic.describe(),
+            "views": views.len(),
+            "lights": classic.lights().len(),
+            "images": images,
+            "seconds": secs,
+        });
+        println!("{}", serde_json::to_string_pretty(&j)?);
+    } else {
+        println!(
+            "coherence of the classic BTF {}: sigma mean {:.3}, max {:.3} (CIE76 delta E, {} texels) in {secs:.1} s",
+            classic.describe(),
+            f.mean,
+            f.max,
+            f.texels
+        );
+        for p in &images {
+            println!("  wrote {}", p.display());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Grey levels for sigma on a shared scale (white = `scale`); texels without a figure in a dark
+/// red.
+fn sigma_pixels(var: &[Option<f64>], scale: f64) -> Vec<u8> {
+    var.iter()
+        .flat_map(|v| match v {
+            Some(v) => {
+                let g = (v.sqrt() / scale * 255.0).round().clamp(0.0, 255.0) as u8;
+                [g, g, g]
+            }
+            None => [110, 0, 0],
+        })
+        .collect()
+}
+
+/// Writes the three sigma images with one scale (the largest sigma of the three).
+fn write_maps(dir: &Path, m: &Maps) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
+    std::fs::create_dir_all(dir)?;
+    let scale = m
+        .classic
+        .iter()
+        .chain(&m.flat_filled)
+        .chain(&m.flat_ignored)
+        .flatten()
+        .fold(1e-9f64, |a, &v| a.max(v.sqrt()));
+    let mut out = Vec::new();
+    for (name, var, (w, h)) in [
+        ("sigma-classic.png", &m.classic, m.classic_size),
+        ("sigma-flat-filled.png", &m.flat_filled, m.flat_size),
+        ("sigma-flat-ignored.png", &m.flat_ignored, m.flat_size),
+    ] {
+        let path = dir.join(name);
+        write_rgb_png(&path, w, h, &sigma_pixels(var, scale))?;
+        out.push(path);
+    }
+    Ok(out)
+}
