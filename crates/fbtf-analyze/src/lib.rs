@@ -8,10 +8,12 @@
 
 #![forbid(unsafe_code)]
 
+pub mod abrdf;
 pub mod ao;
 pub mod coherence;
 pub mod lab;
 pub mod plot;
 pub mod reconstruction;
 pub mod source;
+pub mod storage;
 pub mod vdim_sampling;

@@ -5,9 +5,11 @@ use clap::{Args as ClapArgs, Subcommand};
 
 use crate::CliResult;
 
+mod abrdf;
 mod ao;
 mod coherence;
 mod reconstruction;
+mod storage;
 mod vdim_sampling;
 
 /// Analyse a BTF or Flat-BTF.
@@ -29,6 +31,10 @@ pub struct Args {
 enum Command {
     /// Appearance coherence across views: classic BTF vs Flat-BTF, filled and ignored (Table 7.1).
     Coherence(coherence::Args),
+    /// A texel's ABRDF as spiral-ordered images, classic and flat side by side, with PNG/JPEG sizes.
+    Abrdf(abrdf::Args),
+    /// Stored size of the whole material: classic BTF vs Flat-BTF (+ VDIM + masks), same codecs.
+    Storage(storage::Args),
     /// Error of the classic images rebuilt through the VDIM against reference images (Table 7.3).
     Reconstruction(reconstruction::Args),
     /// Ambient-occlusion estimate per view (thesis eq. 4.3), as PNGs.
@@ -40,6 +46,8 @@ enum Command {
 pub fn run(a: Args) -> CliResult {
     match a.command {
         Command::Coherence(a) => coherence::run(a),
+        Command::Abrdf(a) => abrdf::run(a),
+        Command::Storage(a) => storage::run(a),
         Command::Reconstruction(a) => reconstruction::run(a),
         Command::Ao(a) => ao::run(a),
         Command::VdimSampling(a) => vdim_sampling::run(a),

@@ -1,0 +1,262 @@
+//! ABRDFs as images (thesis §4.3.1, Figs. 7.4–7.5, Table 7.2): one texel's samples with one row
+//! per view and one column per light, both ordered along a spiral from the pole outwards.
+//!
+//! The spiral order is the order of increasing `θ` (ring by ring, θ compared to 0.01°), then
+//! increasing `φ` in `[0°, 360°)` within a ring: for ring-sampled sets such as UBO2003's 81
+//! directions this walks outwards from the pole ring after ring, like the thesis's figures.
+//!
+//! The classic ABRDF is that of a reference texel `(i, j)`; the flat one is that of the flat texel
+//! at `R(i, j)` (`vdim_ref`: the surface point the zenith view sees there), so both show the same
+//! surface point at the zenith view. Views whose mask leaves the flat texel undefined are the
+//! "undefined rows".
+
+use std::io::Cursor;
+
+use fbtf::rebuild::samples_to_linear;
+use fbtf::{Reader, layers};
+use image::ImageEncoder;
+
+use crate::source::{Classic, Dir, Error, Flat, match_dirs};
+
+/// Indices of `dirs` in spiral order.
+pub fn spiral_order(dirs: &[Dir]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..dirs.len()).collect();
+    let key = |d: Dir| ((d.0 * 100.0).round() as i64, d.1.rem_euclid(360.0));
+    idx.sort_by(|&a, &b| {
+        let (ka, kb) = (key(dirs[a]), key(dirs[b]));
+        ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
+    });
+    idx
+}
+
+/// One texel's ABRDF as an image: `rows × cols` linear RGB, row-major, first row = first view of
+/// the spiral.
+#[derive(Clone, Debug)]
+pub struct AbrdfImage {
+    /// Rows (views).
+    pub rows: usize,
+    /// Columns (lights).
+    pub cols: usize,
+    /// Linear RGB, `[rows][cols][3]`.
+    pub rgb: Vec<f32>,
+    /// Per row, whether the sample is defined (always true on the classic side).
+    pub defined: Vec<bool>,
+}
+
+impl AbrdfImage {
+    /// 8-bit sRGB pixels, first row first (as the image is displayed).
+    pub fn srgb8(&self) -> Vec<u8> {
+        self.rgb
+            .iter()
+            .map(|&x| fbtf_convert::image_io::linear_to_srgb8(x))
+            .collect()
+    }
+
+    /// The image as a PNG (default compression of the `image` crate).
+    pub fn png(&self) -> Result<Vec<u8>, Error> {
+        let mut out = Vec::new();
+        image::codecs::png::PngEncoder::new(Cursor::new(&mut out))
+            .write_image(
+                &self.srgb8(),
+                self.cols as u32,
+                self.rows as u32,
+                image::ExtendedColorType::Rgb8,
+            )
+            .map_err(|e| format!("PNG: {e}"))?;
+        Ok(out)
+    }
+
+    /// The image as a JPEG at the highest quality (100), as Table 7.2 measures.
+    pub fn jpeg(&self) -> Result<Vec<u8>, Error> {
+        let mut out = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(Cursor::new(&mut out), 100)
+            .write_image(
+                &self.srgb8(),
+                self.cols as u32,
+                self.rows as u32,
+                image::ExtendedColorType::Rgb8,
+            )
+            .map_err(|e| format!("JPEG: {e}"))?;
+        Ok(out)
+    }
+}
+
+/// The flat texel `(a, b)` at `R(i, j)` of a file with a VDIM (the texel itself without one, when
+/// the grids have the same size).
+pub fn flat_texel_of<S: fbtf::ReadAt>(
+    r: &Reader<S>,
+    i: usize,
+    j: usize,
+) -> Result<(usize, usize), Error> {
+    let m = r.meta();
+    let (w, h) = (m.reference.width as usize, m.reference.height as usize);
+    let (wf, hf) = (m.flat.width as usize, m.flat.height as usize);
+    if i >= w || j >= h {
+        return Err(format!(
+            "texel ({i}, {j}) is outside the {w}x{h} reference grid"
+        ));
+    }
+    if r.array(layers::VDIM_REF, 0).is_none() {
+        if (w, h) == (wf, hf) {
+            return Ok((i, j));
+        }
+        return Err("the file has no vdim_ref and its grids differ in size".into());
+    }
+    let vref = r.read_vdim_ref(0).map_err(|e| e.to_string())?;
+    let k = (j * w + i) * 2;
+    let (u, v) = (f64::from(vref[k]), f64::from(vref[k + 1]));
+    let a = ((u.rem_euclid(1.0) * wf as f64) as usize).min(wf - 1);
+    let b = ((v.rem_euclid(1.0) * hf as f64) as usize).min(hf - 1);
+    Ok((a, b))
+}
+
+/// The flat ABRDF of flat texel `(a, b)` in spiral order, with its undefined rows.
+pub fn flat_abrdf(flat: &Flat, a: usize, b: usize) -> Result<AbrdfImage, Error> {
+    let r = &flat.reader;
+    let e = |err: fbtf::Error| format!("{}: {err}", flat.path.display());
+    let (views, lights) = (flat.views(), flat.lights());
+    let (wf, hf) = flat.size();
+    if a >= wf || b >= hf {
+        return Err(format!(
+            "flat texel ({a}, {b}) is outside the {wf}x{hf} flat grid"
+        ));
+    }
+    let raw = r.read_abrdf(a as u64, b as u64, 0).map_err(e)?;
+    let lin = samples_to_linear(r.meta().samples.encoding, &raw);
+    let (vo, lo) = (spiral_order(&views), spiral_order(&lights));
+    let nl = lights.len();
+    let mut rgb = Vec::with_capacity(views.len() * nl * 3);
+    let mut defined = Vec::with_capacity(views.len());
+    for &v in &vo {
+        for &l in &lo {
+            let k = (v * nl + l) * 3;
+            rgb.extend_from_slice(&lin[k..k + 3]);
+        }
+        defined.push(flat.read_mask(v)?[b * wf + a] == 1);
+    }
+    Ok(AbrdfImage {
+        rows: views.len(),
+        cols: nl,
+        rgb,
+        defined,
+    })
+}
+
+/// The classic ABRDF of reference texel `(i, j)` over the given views and lights (matched by
+/// angle in the classic BTF), in spiral order.
+pub fn classic_abrdf(
+    classic: &Classic,
+    views: &[Dir],
+    lights: &[Dir],
+    i: usize,
+    j: usize,
+) -> Result<AbrdfImage, Error> {
+    let (w, h) = classic.size();
+    if i >= w || j >= h {
+        return Err(format!(
+            "texel ({i}, {j}) is outside the {w}x{h} reference grid"
+        ));
+    }
+    let vmap = match_dirs(views, &classic.views(), "view")?;
+    let lmap = match_dirs(lights, &classic.lights(), "light")?;
+    let (vo, lo) = (spiral_order(views), spiral_order(lights));
+    let mut rgb = Vec::with_capacity(views.len() * lights.len() * 3);
+    for &v in &vo {
+        let row = classic_texel(classic, vmap[v], i, j)?;
+        for &l in &lo {
+            rgb.extend_from_slice(&row[lmap[l]]);
+        }
+    }
+    Ok(AbrdfImage {
+        rows: views.len(),
+        cols: lights.len(),
+        rgb,
+        defined: vec![true; views.len()],
+    })
+}
+
+/// Texel `(i, j)` of every light's image of classic view `v` (classic light order). A rebuilt
+/// classic BTF reads only the four flat texels around the view's VDIM target.
+fn classic_texel(classic: &Classic, v: usize, i: usize, j: usize) -> Result<Vec<[f32; 3]>, Error> {
+    match classic {
+        Classic::Images { .. } => {
+            let w = classic.size().0;
+            Ok(classic
+                .read_view(v)?
+                .iter()
+                .map(|img| {
+                    let k = (j * w + i) * 3;
+                    [img[k], img[k + 1], img[k + 2]]
+                })
+                .collect())
+        }
+        Classic::Rebuilt { reader, path } => {
+            let e = |err: fbtf::Error| format!("{}: {err}", path.display());
+            let view = reader.classic_view(v as u64, 0).map_err(e)?;
+            let (u, vv) = view.target(i, j);
+            let m = reader.meta();
+            let (wf, hf) = (m.flat.width as usize, m.flat.height as usize);
+            let nl = m.lights.len();
+            let id = reader
+                .array(layers::REFLECTANCE, 0)
+                .ok_or_else(|| format!("{}: no reflectance", path.display()))?;
+            let fx = u * wf as f64 - 0.5;
+            let fy = vv * hf as f64 - 0.5;
+            let (x0, y0) = (fx.floor(), fy.floor());
+            let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
+            let wrap = |t: f64, n: usize| (t as i64).rem_euclid(n as i64) as u64;
+            let mut out = vec![[0f32; 3]; nl];
+            for (dx, dy, wgt) in [
+                (0.0, 0.0, (1.0 - ax) * (1.0 - ay)),
+                (1.0, 0.0, ax * (1.0 - ay)),
+                (0.0, 1.0, (1.0 - ax) * ay),
+                (1.0, 1.0, ax * ay),
+            ] {
+                let (a, b) = (wrap(x0 + dx, wf), wrap(y0 + dy, hf));
+                let raw = reader
+                    .read_region(id, &[v as u64, 0, b, a, 0], &[1, nl as u64, 1, 1, 3])
+                    .map_err(e)?;
+                let lin = samples_to_linear(m.samples.encoding, &raw);
+                for (l, o) in out.iter_mut().enumerate() {
+                    for c in 0..3 {
+                        o[c] += wgt * lin[l * 3 + c];
+                    }
+                }
+            }
+            Ok(out)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spiral_goes_ring_by_ring_then_by_azimuth() {
+        let dirs = [
+            (30.0, 90.0),
+            (0.0, 0.0),
+            (15.0, 300.0),
+            (15.0, 0.0),
+            (30.0, -90.0),
+            (15.0, 60.0),
+        ];
+        assert_eq!(spiral_order(&dirs), vec![1, 3, 5, 2, 0, 4]);
+    }
+
+    #[test]
+    fn abrdf_images_encode() {
+        let img = AbrdfImage {
+            rows: 3,
+            cols: 4,
+            rgb: (0..36).map(|k| k as f32 / 36.0).collect(),
+            defined: vec![true; 3],
+        };
+        let png = img.png().unwrap();
+        let back = image::load_from_memory(&png).unwrap().to_rgb8();
+        assert_eq!((back.width(), back.height()), (4, 3));
+        assert_eq!(back.into_raw(), img.srgb8());
+        assert!(!img.jpeg().unwrap().is_empty());
+    }
+}
