@@ -14,6 +14,7 @@ pub mod coherence;
 pub mod lab;
 pub mod plot;
 pub mod reconstruction;
+pub mod report;
 pub mod source;
 pub mod storage;
 pub mod vdim_sampling;

@@ -9,6 +9,7 @@ mod abrdf;
 mod ao;
 mod coherence;
 mod reconstruction;
+mod report;
 mod storage;
 mod vdim_sampling;
 
@@ -35,6 +36,8 @@ enum Command {
     Abrdf(abrdf::Args),
     /// Stored size of the whole material: classic BTF vs Flat-BTF (+ VDIM + masks), same codecs.
     Storage(storage::Args),
+    /// The thesis's tables on the four synthetic materials, ours beside theirs, and its claims.
+    Report(report::Args),
     /// Error of the classic images rebuilt through the VDIM against reference images (Table 7.3).
     Reconstruction(reconstruction::Args),
     /// Ambient-occlusion estimate per view (thesis eq. 4.3), as PNGs.
@@ -47,6 +50,7 @@ pub fn run(a: Args) -> CliResult {
     match a.command {
         Command::Coherence(a) => coherence::run(a),
         Command::Abrdf(a) => abrdf::run(a),
+        Command::Report(a) => report::run(a),
         Command::Storage(a) => storage::run(a),
         Command::Reconstruction(a) => reconstruction::run(a),
         Command::Ao(a) => ao::run(a),
