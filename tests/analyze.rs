@@ -1,1 +1,313 @@
-//! End-to-end tests of `fbtf analyze` (being written).
+//! End-to-end tests of `fbtf analyze coherence | reconstruction | abrdf | storage | report` on
+//! hand-computable inputs (a constant BTF, a pure one-texel shift between black and white) and on
+//! small synthetic materials.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use fbtf_convert::image_io::{self, Format, Image};
+
+fn fbtf(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_fbtf"))
+        .args(args)
+        .output()
+        .expect("run fbtf")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+fn json(args: &[&str]) -> serde_json::Value {
+    let o = fbtf(args);
+    assert!(o.status.success(), "{args:?}: {}", text(&o));
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{args:?}: {e}: {}", text(&o)))
+}
+
+const VIEWS: [(f64, f64); 4] = [(0.0, 0.0), (30.0, 0.0), (30.0, 180.0), (60.0, 90.0)];
+const LIGHTS: [(f64, f64); 2] = [(0.0, 0.0), (45.0, 90.0)];
+const N: usize = 4;
+
+/// Writes a classic BTF (UBO2003 names, 8-bit PNG) whose image of view `v`, light `l` is
+/// `pixel(v, l, i, j)` (linear RGB).
+fn write_classic(dir: &Path, pixel: impl Fn(usize, usize, usize, usize) -> f32) {
+    std::fs::create_dir_all(dir).unwrap();
+    for (v, vd) in VIEWS.iter().enumerate() {
+        for (l, ld) in LIGHTS.iter().enumerate() {
+            let rgb = (0..N)
+                .flat_map(|j| (0..N).map(move |i| (i, j)))
+                .flat_map(|(i, j)| [pixel(v, l, i, j); 3])
+                .collect();
+            let img = Image {
+                width: N,
+                height: N,
+                rgb,
+            };
+            let name = format!("{}.png", fbtf_convert::ubo_name(ld.0, ld.1, vd.0, vd.1));
+            std::fs::write(dir.join(name), image_io::encode(Format::Png, &img).unwrap()).unwrap();
+        }
+    }
+}
+
+/// Converts a classic folder with a flat relief (VDIM = identity: the Flat-BTF is the images).
+fn convert_flat(src: &Path, out: &Path) {
+    let o = fbtf(&["convert", s(src), "-o", s(out)]);
+    assert!(o.status.success(), "{}", text(&o));
+}
+
+fn close(a: &serde_json::Value, want: f64, tol: f64) -> bool {
+    a.as_f64().is_some_and(|x| (x - want).abs() <= tol)
+}
+
+#[test]
+fn a_constant_btf_has_zero_variance_and_zero_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("constant");
+    write_classic(&src, |_, l, _, _| [0.2, 0.6][l]);
+    let file = dir.path().join("constant.fbtf");
+    convert_flat(&src, &file);
+    let j = json(&["analyze", "coherence", s(&file), "--json"]);
+    for k in ["classic", "flat_filled", "flat_ignored"] {
+        assert!(close(&j[k]["mean"], 0.0, 1e-9), "{k}: {j}");
+        assert!(close(&j[k]["max"], 0.0, 1e-9), "{k}: {j}");
+        assert_eq!(j[k]["texels"], (N * N) as u64, "{k}");
+    }
+    let j = json(&[
+        "analyze",
+        "reconstruction",
+        s(&file),
+        "--classic",
+        s(&src),
+        "--json",
+    ]);
+    assert!(close(&j["samples"]["max"], 0.0, 1e-9), "{j}");
+    assert_eq!(j["per_image"]["images"], 8);
+    assert_eq!(j["per_view"].as_array().unwrap().len(), VIEWS.len());
+    // a classic folder alone: the classic figures only
+    let j = json(&["analyze", "coherence", s(&src), "--json"]);
+    assert!(close(&j["classic"]["max"], 0.0, 1e-9), "{j}");
+    assert!(j["flat_filled"].is_null());
+}
+
+#[test]
+fn a_pure_shift_between_black_and_white_gives_the_known_figures() {
+    // Columns alternate black and white; views 1 and 2 see the pattern shifted by one texel.
+    let dir = tempfile::tempdir().unwrap();
+    let stripes = |shift: usize| move |i: usize| ((i + shift) % 2) as f32;
+    let src = dir.path().join("stripes");
+    write_classic(&src, |v, _, i, _| stripes(usize::from(v == 1 || v == 2))(i));
+    let file = dir.path().join("stripes.fbtf");
+    convert_flat(&src, &file);
+    // Every texel is black in two views and white in two: μ has L* 50 and every view is 50 away.
+    let j = json(&["analyze", "coherence", s(&file), "--json"]);
+    for k in ["classic", "flat_filled", "flat_ignored"] {
+        assert!(close(&j[k]["mean"], 50.0, 0.01), "{k}: {j}");
+        assert!(close(&j[k]["max"], 50.0, 0.01), "{k}: {j}");
+        assert!(close(&j[k]["mean_variance"], 2500.0, 1.0), "{k}: {j}");
+    }
+    // Against a reference shifted by one texel everywhere, every sample is black against white.
+    let shifted = dir.path().join("shifted");
+    write_classic(&shifted, |v, _, i, _| {
+        stripes(1 + usize::from(v == 1 || v == 2))(i)
+    });
+    let j = json(&[
+        "analyze",
+        "reconstruction",
+        s(&file),
+        "--classic",
+        s(&shifted),
+        "--json",
+    ]);
+    assert!(close(&j["samples"]["mean"], 100.0, 0.01), "{j}");
+    assert!(close(&j["samples"]["max"], 100.0, 0.01), "{j}");
+    assert!(close(&j["samples"]["variance"], 0.0, 1e-6), "{j}");
+    assert!(close(&j["per_image"]["max"], 100.0, 0.01), "{j}");
+    // and against itself, nothing
+    let j = json(&[
+        "analyze",
+        "reconstruction",
+        s(&file),
+        "--classic",
+        s(&src),
+        "--json",
+    ]);
+    assert!(close(&j["samples"]["max"], 0.0, 1e-9), "{j}");
+}
+
+#[test]
+fn errors_name_what_is_wrong() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path().join("c");
+    write_classic(&src, |_, _, _, _| 0.5);
+    let file = dir.path().join("c.fbtf");
+    convert_flat(&src, &file);
+    // a reference missing one view
+    let fewer = dir.path().join("fewer");
+    std::fs::create_dir_all(&fewer).unwrap();
+    for e in std::fs::read_dir(&src).unwrap() {
+        let p = e.unwrap().path();
+        if !p.to_str().unwrap().contains("tv060") {
+            std::fs::copy(&p, fewer.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    let o = fbtf(&[
+        "analyze",
+        "reconstruction",
+        s(&file),
+        "--classic",
+        s(&fewer),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("(60, 90)"), "{}", text(&o));
+    let o = fbtf(&["analyze", "reconstruction", s(&file)]);
+    assert!(text(&o).contains("--classic"), "{}", text(&o));
+    let o = fbtf(&["analyze", "abrdf", s(&file), "--texel", "9,0"]);
+    assert!(text(&o).contains("outside the 4x4"), "{}", text(&o));
+    let o = fbtf(&["analyze", "abrdf", s(&file), "--texel", "a,b"]);
+    assert!(text(&o).contains("not a texel index"), "{}", text(&o));
+    let o = fbtf(&["analyze", "coherence", s(&dir.path().join("missing.fbtf"))]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("missing.fbtf"), "{}", text(&o));
+}
+
+#[test]
+fn synthetic_material_coherence_abrdf_and_storage() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("tricot");
+    let o = fbtf(&[
+        "synth",
+        "tricot",
+        "-o",
+        s(&t),
+        "--size",
+        "16",
+        "--push-pull",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let file = t.join("tricot.fbtf");
+    let classic = t.join("classic");
+    let maps = dir.path().join("maps");
+    let j = json(&[
+        "analyze",
+        "coherence",
+        s(&file),
+        "--classic",
+        s(&classic),
+        "--images",
+        s(&maps),
+        "--json",
+    ]);
+    let (c, f, i) = (
+        j["classic"]["mean"].as_f64().unwrap(),
+        j["flat_filled"]["mean"].as_f64().unwrap(),
+        j["flat_ignored"]["mean"].as_f64().unwrap(),
+    );
+    // the relief's parallax makes the classic BTF less coherent than its Flat-BTF
+    assert!(
+        c > 1.0 && f < c && i <= f,
+        "classic {c}, filled {f}, ignored {i}"
+    );
+    assert!((j["ratio_mean_filled"].as_f64().unwrap() - f / c).abs() < 1e-9);
+    for name in [
+        "sigma-classic.png",
+        "sigma-flat-filled.png",
+        "sigma-flat-ignored.png",
+    ] {
+        let img = image::open(maps.join(name)).unwrap();
+        assert_eq!((img.width(), img.height()), (16, 16), "{name}");
+    }
+    // the rebuilt classic side is close to the synthesized images' figure
+    let j2 = json(&["analyze", "coherence", s(&file), "--json"]);
+    assert!(j2["classic_source"].as_str().unwrap().contains("rebuilt"));
+    assert_eq!(j2["flat_filled"], j["flat_filled"]);
+
+    let out = dir.path().join("ab/abrdf.png");
+    let j = json(&[
+        "analyze",
+        "abrdf",
+        s(&file),
+        "--texel",
+        "5,7",
+        "-o",
+        s(&out),
+        "--json",
+    ]);
+    assert_eq!(
+        (j["rows"].as_u64(), j["cols"].as_u64()),
+        (Some(81), Some(81))
+    );
+    for side in ["classic", "flat"] {
+        let png = j["sizes"][side]["png"].as_u64().unwrap();
+        let p = dir.path().join(format!("ab/abrdf-{side}.png"));
+        assert_eq!(std::fs::metadata(&p).unwrap().len(), png, "{side}");
+        let img = image::open(&p).unwrap();
+        assert_eq!((img.width(), img.height()), (81, 81));
+        assert!(j["sizes"][side]["jpeg"].as_u64().unwrap() > 0);
+    }
+    let img = image::open(&out).unwrap();
+    assert_eq!(img.height(), 81 * 4);
+
+    let j = json(&[
+        "analyze",
+        "storage",
+        s(&file),
+        "--classic",
+        s(&classic),
+        "--json",
+    ]);
+    let (ct, ft) = (
+        j["classic_reflectance"].as_u64().unwrap(),
+        j["flat_total"].as_u64().unwrap(),
+    );
+    assert_eq!(
+        ft,
+        j["flat_reflectance"].as_u64().unwrap()
+            + j["flat_vdim"].as_u64().unwrap()
+            + j["flat_masks"].as_u64().unwrap()
+    );
+    assert!(ct > 0 && ft > 0);
+    assert_eq!(j["raw_reflectance"], 81 * 81 * 16 * 16 * 3);
+}
+
+#[test]
+fn report_on_a_small_material() {
+    let dir = tempfile::tempdir().unwrap();
+    let md = dir.path().join("REPORT.md");
+    let j = json(&[
+        "analyze",
+        "report",
+        "--size",
+        "16",
+        "--material",
+        "eponge",
+        "--dir",
+        s(dir.path()),
+        "-o",
+        s(&md),
+        "--json",
+    ]);
+    let m = &j["materials"][0];
+    assert_eq!(m["material"], "eponge");
+    assert!(m["coherence"]["classic"]["mean"].as_f64().unwrap() > 0.0);
+    assert!(m["converted"]["coherence"]["flat_filled"]["mean"].is_number());
+    assert_eq!(m["thesis"]["coherence_mean"][0], 39.82);
+    assert_eq!(j["claims"].as_array().unwrap().len(), 6);
+    let text = std::fs::read_to_string(&md).unwrap();
+    assert!(text.contains("### Table 7.1"), "{text}");
+    assert!(text.contains("| mean, BTF |"), "{text}");
+    assert!(dir.path().join("eponge/eponge.fbtf").exists());
+    let o = fbtf(&["analyze", "report", "--material", "velvet"]);
+    assert!(
+        text(&o).contains("unknown material 'velvet'"),
+        "{}",
+        text(&o)
+    );
+}
