@@ -228,6 +228,49 @@ fn classic_texel(classic: &Classic, v: usize, i: usize, j: usize) -> Result<Vec<
     }
 }
 
+/// Classic on the left, flat on the right, a gap between, a red bar right of undefined rows.
+pub fn side_by_side(c: &AbrdfImage, f: &AbrdfImage, zoom: usize) -> image::RgbImage {
+    let gap = 2 * zoom;
+    let bar = 2 * zoom;
+    let (w, h) = (
+        (c.cols + f.cols) * zoom + gap + bar + gap / 2,
+        c.rows.max(f.rows) * zoom,
+    );
+    let mut img = image::RgbImage::from_pixel(w as u32, h as u32, image::Rgb([255, 255, 255]));
+    let put = |img: &AbrdfImage, x0: usize, img_out: &mut image::RgbImage| {
+        let px = img.srgb8();
+        for r in 0..img.rows {
+            for col in 0..img.cols {
+                let k = (r * img.cols + col) * 3;
+                let p = image::Rgb([px[k], px[k + 1], px[k + 2]]);
+                for dy in 0..zoom {
+                    for dx in 0..zoom {
+                        img_out.put_pixel((x0 + col * zoom + dx) as u32, (r * zoom + dy) as u32, p);
+                    }
+                }
+            }
+        }
+    };
+    put(c, 0, &mut img);
+    let fx = c.cols * zoom + gap;
+    put(f, fx, &mut img);
+    let bx = fx + f.cols * zoom + gap / 2;
+    for (r, d) in f.defined.iter().enumerate() {
+        if !d {
+            for dy in 0..zoom {
+                for dx in 0..bar {
+                    img.put_pixel(
+                        (bx + dx) as u32,
+                        (r * zoom + dy) as u32,
+                        image::Rgb([220, 0, 0]),
+                    );
+                }
+            }
+        }
+    }
+    img
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -268,6 +268,51 @@ pub struct Maps {
     pub flat_size: (usize, usize),
 }
 
+/// Grey levels for `σ` on a shared scale (white = `scale`), texels without a figure in dark red;
+/// RGB in texel order.
+pub fn sigma_pixels(var: &[Option<f64>], scale: f64) -> Vec<u8> {
+    var.iter()
+        .flat_map(|v| match v {
+            Some(v) => {
+                let g = (v.sqrt() / scale * 255.0).round().clamp(0.0, 255.0) as u8;
+                [g, g, g]
+            }
+            None => [110, 0, 0],
+        })
+        .collect()
+}
+
+impl Maps {
+    /// Writes `sigma-classic.png`, `sigma-flat-filled.png` and `sigma-flat-ignored.png` into
+    /// `dir` with one grey scale (white = the largest `σ` of the three), top row = texel row
+    /// `H − 1`; returns the paths.
+    pub fn write_pngs(&self, dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let scale = self
+            .classic
+            .iter()
+            .chain(&self.flat_filled)
+            .chain(&self.flat_ignored)
+            .flatten()
+            .fold(1e-9f64, |a, &v| a.max(v.sqrt()));
+        let mut out = Vec::new();
+        for (name, var, (w, h)) in [
+            ("sigma-classic.png", &self.classic, self.classic_size),
+            ("sigma-flat-filled.png", &self.flat_filled, self.flat_size),
+            ("sigma-flat-ignored.png", &self.flat_ignored, self.flat_size),
+        ] {
+            let path = dir.join(name);
+            let top = fbtf_convert::image_io::flip_rows(&sigma_pixels(var, scale), w * 3, h);
+            image::RgbImage::from_raw(w as u32, h as u32, top)
+                .ok_or("sigma image size")?
+                .save(&path)
+                .map_err(|e| format!("{}: {e}", path.display()))?;
+            out.push(path);
+        }
+        Ok(out)
+    }
+}
+
 fn ratio(a: f64, b: f64) -> f64 {
     if b > 0.0 { a / b } else { f64::NAN }
 }

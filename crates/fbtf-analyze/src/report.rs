@@ -11,7 +11,7 @@ use fbtf_convert::{ConvertOptions, ImportOptions, Meso};
 use fbtf_synth::{ImageFormat, Material, MaterialKind, SynthOptions, write_material};
 use serde::Serialize;
 
-use crate::abrdf::{classic_abrdf, flat_abrdf, flat_texel_of};
+use crate::abrdf::{classic_abrdf, flat_abrdf, flat_texel_of, side_by_side};
 use crate::coherence::{Coherence, coherence};
 use crate::reconstruction::{Reconstruction, reconstruction};
 use crate::source::{Classic, Error, Flat};
@@ -136,7 +136,7 @@ pub struct MaterialReport {
     pub size: usize,
     /// Views × lights.
     pub directions: (usize, usize),
-    /// Folder of the synthesized material.
+    /// Folder of the synthesized material (pictures in `pictures/`: σ images, ABRDF images).
     pub dir: PathBuf,
     /// Synthesis seconds.
     pub synth_seconds: f64,
@@ -194,18 +194,24 @@ pub fn material_report(
     let classic = Classic::open(&synth.classic_dir)?;
     let flat = Flat::open(&synth.fbtf)?;
     log(&format!("{name}: coherence"));
-    let (coh, _) = coherence(&classic, &flat, &quiet)?;
+    let (coh, maps) = coherence(&classic, &flat, &quiet)?;
+    let pictures = dir.join("pictures");
+    maps.write_pngs(&pictures)?;
     log(&format!("{name}: reconstruction"));
     let rebuilt = Classic::rebuilt(crate::source::open_fbtf(&synth.fbtf)?, &synth.fbtf)?;
     let rec = reconstruction(&classic, &rebuilt, &quiet)?;
     log(&format!("{name}: ABRDF images"));
     let mut abrdf = Vec::new();
-    for &(fx, fy) in &opts.abrdf_texels {
+    for (k, &(fx, fy)) in opts.abrdf_texels.iter().enumerate() {
         let i = ((fx * opts.size as f64) as usize).min(opts.size - 1);
         let j = ((fy * opts.size as f64) as usize).min(opts.size - 1);
         let (a, b) = flat_texel_of(&flat.reader, i, j)?;
         let c = classic_abrdf(&classic, &flat.views(), &flat.lights(), i, j)?;
         let f = flat_abrdf(&flat, a, b)?;
+        let p = pictures.join(format!("abrdf-texel{}-{i}-{j}.png", k + 1));
+        side_by_side(&c, &f, 4)
+            .save(&p)
+            .map_err(|e| format!("{}: {e}", p.display()))?;
         abrdf.push(AbrdfSizes {
             texel: (i, j),
             flat_texel: (a, b),

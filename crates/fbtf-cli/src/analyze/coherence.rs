@@ -119,7 +119,12 @@ fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
         std::fs::create_dir_all(dir)?;
         let scale = f.max.max(1e-9);
         let path = dir.join("sigma-classic.png");
-        write_rgb_png(&path, w, h, &sigma_pixels(&var, scale))?;
+        write_rgb_png(
+            &path,
+            w,
+            h,
+            &fbtf_analyze::coherence::sigma_pixels(&var, scale),
+        )?;
         images.push(path);
     }
     let secs = t0.elapsed().as_secs_f64();
@@ -151,39 +156,7 @@ fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
     Ok(ExitCode::SUCCESS)
 }
 
-/// Grey levels for sigma on a shared scale (white = `scale`); texels without a figure in a dark
-/// red.
-fn sigma_pixels(var: &[Option<f64>], scale: f64) -> Vec<u8> {
-    var.iter()
-        .flat_map(|v| match v {
-            Some(v) => {
-                let g = (v.sqrt() / scale * 255.0).round().clamp(0.0, 255.0) as u8;
-                [g, g, g]
-            }
-            None => [110, 0, 0],
-        })
-        .collect()
-}
-
 /// Writes the three sigma images with one scale (the largest sigma of the three).
 fn write_maps(dir: &Path, m: &Maps) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
-    std::fs::create_dir_all(dir)?;
-    let scale = m
-        .classic
-        .iter()
-        .chain(&m.flat_filled)
-        .chain(&m.flat_ignored)
-        .flatten()
-        .fold(1e-9f64, |a, &v| a.max(v.sqrt()));
-    let mut out = Vec::new();
-    for (name, var, (w, h)) in [
-        ("sigma-classic.png", &m.classic, m.classic_size),
-        ("sigma-flat-filled.png", &m.flat_filled, m.flat_size),
-        ("sigma-flat-ignored.png", &m.flat_ignored, m.flat_size),
-    ] {
-        let path = dir.join(name);
-        write_rgb_png(&path, w, h, &sigma_pixels(var, scale))?;
-        out.push(path);
-    }
-    Ok(out)
+    Ok(m.write_pngs(dir)?)
 }
