@@ -165,23 +165,50 @@ fn lab_l(y: f64) -> f64 {
     116.0 * f - 16.0
 }
 
-/// The thesis's ambient-occlusion estimate (eq. 4.3) from the zenith view's images (one per
-/// light, texel order, linear RGB): `A = Σ L* / (K · max L*)` per texel, rescaled so that the
-/// lowest texel is at 0 and the highest at `scale` tile widths.
-pub fn estimate_height_ao(images: &[Image], scale: f64) -> Result<Heightfield, String> {
-    let first = images.first().ok_or("no zenith images")?;
+/// CIE L\* of a linear sRGB texel (`[r, g, b]`) as the ambient-occlusion estimate uses it: the
+/// Rec. 709 luminance `Y`, negative values taken as 0, white `Y = 1` at 100 (HDR values above
+/// white go above 100).
+pub fn texel_lightness(rgb: &[f32]) -> f64 {
+    lab_l(luminance(rgb).max(0.0))
+}
+
+/// The thesis's ambient-occlusion estimate (eq. 4.3) per texel of one view's images (one per
+/// light, texel order, linear RGB): `A = Σ L* / (K · max L*)`, the maximum over the `K` lights
+/// of that texel, 0 where every light gives L\* = 0. Values lie in `[1/K, 1]` elsewhere. Errors if
+/// there are no images or their sizes differ.
+pub fn ao_per_texel(images: &[Image]) -> Result<Vec<f64>, String> {
+    let first = images.first().ok_or("no images")?;
     let (w, h) = (first.width, first.height);
+    if let Some(k) = images
+        .iter()
+        .position(|i| (i.width, i.height) != (w, h) || i.rgb.len() != w * h * 3)
+    {
+        return Err(format!(
+            "image {k} is {}x{}, the first {w}x{h}",
+            images[k].width, images[k].height
+        ));
+    }
     let k = images.len() as f64;
     let mut a = vec![0f64; w * h];
     for (t, out) in a.iter_mut().enumerate() {
         let (mut sum, mut max) = (0.0, 0.0f64);
         for img in images {
-            let l = lab_l(luminance(&img.rgb[t * 3..t * 3 + 3]).max(0.0));
+            let l = texel_lightness(&img.rgb[t * 3..t * 3 + 3]);
             sum += l;
             max = max.max(l);
         }
         *out = if max > 0.0 { sum / (k * max) } else { 0.0 };
     }
+    Ok(a)
+}
+
+/// The thesis's ambient-occlusion estimate (eq. 4.3) from the zenith view's images (one per
+/// light, texel order, linear RGB): [`ao_per_texel`], rescaled so that the lowest texel is at 0
+/// and the highest at `scale` tile widths.
+pub fn estimate_height_ao(images: &[Image], scale: f64) -> Result<Heightfield, String> {
+    let first = images.first().ok_or("no zenith images")?;
+    let (w, h) = (first.width, first.height);
+    let a = ao_per_texel(images)?;
     Ok(rescale(w, h, a, Some(scale)))
 }
 
