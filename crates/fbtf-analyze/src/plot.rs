@@ -429,9 +429,11 @@ impl LinePlot {
                 if let Some(a) = prev {
                     draw_line(&mut img, a, p, 2, ser.color, ser.dotted, &mut phase);
                 }
-                if !ser.dotted {
-                    fill_rect(&mut img, p.0 as i64 - 2, p.1 as i64 - 2, 5, 5, ser.color);
-                }
+                // markers: 5 pixels for solid series, 3 for dotted ones (so that an isolated
+                // point still shows)
+                let m = if ser.dotted { 3 } else { 5 };
+                let r = i64::from(m / 2);
+                fill_rect(&mut img, p.0 as i64 - r, p.1 as i64 - r, m, m, ser.color);
                 prev = Some(p);
             }
         }
