@@ -592,7 +592,8 @@ pub fn ao_file_name(theta: f64, phi: f64) -> String {
 pub struct AoOptions {
     /// The normalization.
     pub normalize: Normalize,
-    /// Tile size of the contact sheet in pixels; 0: the image size, between 48 and 128.
+    /// Tile size of the contact sheet in pixels (at most 512); 0: the image size, between 48
+    /// and 128.
     pub sheet_tile: usize,
     /// Stretch the grey scale to the 1st–99th percentiles of `A` over the views written
     /// ([`GreyScale::stretch`]) instead of 0 black, 1 white.
@@ -660,7 +661,7 @@ pub fn write_ao(
         });
     }
     let tile = if opts.sheet_tile > 0 {
-        opts.sheet_tile.min(1024)
+        opts.sheet_tile.min(512)
     } else {
         width.max(height).clamp(48, 128)
     };

@@ -52,7 +52,8 @@ pub struct Args {
     /// scale for all of them) instead of A = 0 black, A = 1 white.
     #[arg(long)]
     stretch: bool,
-    /// Tile size of the contact sheet in pixels (default: the image size, between 48 and 128).
+    /// Tile size of the contact sheet in pixels, at most 512 (default: the image size, between
+    /// 48 and 128).
     #[arg(long, default_value_t = 0)]
     sheet_tile: usize,
     /// Print one JSON object on stdout instead of the summary.
