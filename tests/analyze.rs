@@ -300,9 +300,9 @@ fn report_on_a_small_material() {
     assert!(m["converted"]["coherence"]["flat_filled"]["mean"].is_number());
     assert_eq!(m["thesis"]["coherence_mean"][0], 39.82);
     assert_eq!(j["claims"].as_array().unwrap().len(), 6);
-    let text = std::fs::read_to_string(&md).unwrap();
-    assert!(text.contains("### Table 7.1"), "{text}");
-    assert!(text.contains("| mean, BTF |"), "{text}");
+    let report = std::fs::read_to_string(&md).unwrap();
+    assert!(report.contains("### Table 7.1"), "{report}");
+    assert!(report.contains("| mean, BTF |"), "{report}");
     assert!(dir.path().join("eponge/eponge.fbtf").exists());
     let o = fbtf(&["analyze", "report", "--material", "velvet"]);
     assert!(

@@ -339,7 +339,7 @@ pub fn coherence(
     let mut acc_c = Accumulator::new(w * h, nl);
     let mut acc_f = Accumulator::new(wf * hf, nl);
     let mut acc_i = Accumulator::new(wf * hf, nl);
-    for v in 0..views.len() {
+    for (v, &cv) in vmap.iter().enumerate() {
         progress(v, views.len());
         let flat_imgs = flat.read_view(v)?;
         let classic_imgs: Vec<Vec<f32>> = if shared {
@@ -349,7 +349,7 @@ pub fn coherence(
                 .map_err(|e| format!("{}: {e}", flat.path.display()))?;
             flat_imgs.par_iter().map(|f| view.rebuild(f)).collect()
         } else {
-            let all = classic.read_view(vmap[v])?;
+            let all = classic.read_view(cv)?;
             lmap.iter().map(|&l| all[l].clone()).collect()
         };
         acc_c.add_view(&lab_images(&classic_imgs), None);

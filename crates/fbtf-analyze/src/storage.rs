@@ -69,7 +69,7 @@ pub fn storage(
     let esize = spec.dtype.size();
     // the classic file: the flat file's metadata with the reference grid as its flat grid
     let mut meta: Metadata = r.meta().clone();
-    meta.flat = meta.reference.clone();
+    meta.flat = meta.reference;
     meta.mesostructure = None;
     let tmp = tempfile::tempdir().map_err(|err| format!("temporary folder: {err}"))?;
     let tmp_file = tmp.path().join("classic.fbtf");
@@ -86,7 +86,7 @@ pub fn storage(
         return Err(format!(
             "{}: chunks of {cv} views need {} MiB per group; too much to re-store the classic side",
             flat.path.display(),
-            cv * view_bytes >> 20
+            (cv * view_bytes) >> 20
         ));
     }
     let counts = wr.grid(cid).counts().to_vec();
@@ -96,8 +96,8 @@ pub fn storage(
         progress(v0, nv);
         // [views of the group][L][H][W][3] encoded samples
         let mut buf = Vec::with_capacity((v1 - v0) * view_bytes);
-        for v in v0..v1 {
-            let imgs = classic.read_view(vmap[v])?;
+        for &cvw in &vmap[v0..v1] {
+            let imgs = classic.read_view(cvw)?;
             for &l in &lmap {
                 buf.extend(encode(encoding, &imgs[l]));
             }
