@@ -939,6 +939,11 @@ fn synth_convert_flat(dir: &Path, material: &str, size: usize) -> FlatDiff {
     ]);
     assert!(o.status.success(), "{}", text(&o));
     validate(&conv);
+    // the converted file carries the mesh and its flat coordinates
+    let r = fbtf::Reader::open(&conv).unwrap();
+    for layer in ["meso_vertices", "meso_uv", "meso_triangles"] {
+        assert!(r.array(layer, 0).is_some(), "{material}: no {layer}");
+    }
     let d = flat_delta_e(&t.join(format!("{material}.fbtf")), &conv);
     eprintln!(
         "{material} {size}x{size}: flat space, {:.1}% of samples defined in both: mean ΔE {:.3}, \
