@@ -304,6 +304,25 @@ fn report_on_a_small_material() {
     assert!(report.contains("### Table 7.1"), "{report}");
     assert!(report.contains("| mean, BTF |"), "{report}");
     assert!(dir.path().join("eponge/eponge.fbtf").exists());
+    let grids = m["vdim_sampling"]["grids"].as_array().unwrap();
+    assert_eq!(grids.len(), 2);
+    assert!(
+        grids
+            .iter()
+            .all(|g| g["overall"]["mean"].as_f64().unwrap() >= 0.0)
+    );
+    assert_eq!(m["ao_per_theta"].as_array().unwrap().len(), 6);
+    let pictures = dir.path().join("eponge/pictures");
+    for p in [
+        "sigma-classic.png",
+        "sigma-flat-filled.png",
+        "sigma-flat-ignored.png",
+        "vdim-sampling.png",
+        "ao/ao-sheet.png",
+    ] {
+        assert!(pictures.join(p).exists(), "{p}");
+    }
+    assert!(report.contains("### Fig. 8.4"), "{report}");
     let o = fbtf(&["analyze", "report", "--material", "velvet"]);
     assert!(
         text(&o).contains("unknown material 'velvet'"),

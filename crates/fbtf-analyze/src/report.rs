@@ -150,6 +150,12 @@ pub struct MaterialReport {
     pub storage: Storage,
     /// The converted Flat-BTF, when asked.
     pub converted: Option<Converted>,
+    /// Mean ambient-occlusion estimate (eq. 4.3) of the classic images per view elevation
+    /// `(θ, mean A)`; the images are in `pictures/ao/`.
+    pub ao_per_theta: Vec<(f64, f64)>,
+    /// The VDIM-grid sampling experiment (Fig. 8.4) on the material's mesostructure; the plot is
+    /// `pictures/vdim-sampling.png`.
+    pub vdim_sampling: crate::vdim_sampling::SamplingReport,
     /// The thesis's figures.
     pub thesis: Thesis,
     /// Analysis seconds (everything but synthesis and conversion).
@@ -222,6 +228,24 @@ pub fn material_report(
     }
     log(&format!("{name}: storage"));
     let sto = storage(&classic, &flat, &quiet)?;
+    log(&format!("{name}: ambient occlusion"));
+    let ao_input = crate::ao::AoInput::open(&synth.classic_dir)?;
+    let ao = crate::ao::write_ao(
+        &ao_input,
+        &[],
+        &pictures.join("ao"),
+        &crate::ao::AoOptions::default(),
+    )?;
+    let ao_per_theta = ao.rings.iter().map(|r| (r.theta, r.mean)).collect();
+    log(&format!("{name}: VDIM grid sampling"));
+    let surface = crate::vdim_sampling::file_surface(&synth.fbtf)?;
+    let mut sopts = crate::vdim_sampling::SamplingOptions::new(opts.size);
+    sopts.vdim.reference_z = surface.reference_z;
+    sopts.flat_size = surface.flat;
+    let vs = crate::vdim_sampling::vdim_sampling(&surface.tracer, &sopts)?;
+    let plot = pictures.join("vdim-sampling.png");
+    std::fs::write(&plot, crate::vdim_sampling::plot(&vs).to_png()?)
+        .map_err(|e| format!("{}: {e}", plot.display()))?;
     let mut analysis_seconds = t_an.elapsed().as_secs_f64();
     let converted = if opts.convert {
         log(&format!(
@@ -281,6 +305,8 @@ pub fn material_report(
         converted,
         thesis: thesis(kind),
         analysis_seconds,
+        ao_per_theta,
+        vdim_sampling: vs,
     })
 }
 
@@ -514,6 +540,39 @@ pub fn markdown(reports: &[MaterialReport]) -> String {
                 .as_ref()
                 .map_or("–".to_string(), |c| format!("{:.3}", c.storage.ratio))
         });
+    }
+    if let Some(first) = reports.first() {
+        let _ = writeln!(
+            s,
+            "\n### Fig. 8.4 — VDIM grid interpolation vs ray casting ({} random views, mean error in \
+             flat texels; overall / θ 70–80°)\n",
+            first.vdim_sampling.views.len()
+        );
+        head(&mut s, "grid");
+        for (k, g) in first.vdim_sampling.grids.iter().enumerate() {
+            row(&mut s, &g.grid, &|r| {
+                r.vdim_sampling.grids.get(k).map_or("–".into(), |g| {
+                    let last = g.bins.iter().rev().find(|b| b.views > 0);
+                    format!(
+                        "{:.3} / {}",
+                        g.overall.mean,
+                        last.map_or("–".into(), |b| format!("{:.3}", b.stats.mean))
+                    )
+                })
+            });
+        }
+        let _ = writeln!(
+            s,
+            "\n### Fig. 4.3 — ambient-occlusion estimate (eq. 4.3), mean A of the classic images per θv\n"
+        );
+        head(&mut s, "θv");
+        for (k, (theta, _)) in first.ao_per_theta.iter().enumerate() {
+            row(&mut s, &format!("{theta}°"), &|r| {
+                r.ao_per_theta
+                    .get(k)
+                    .map_or("–".into(), |(_, a)| format!("{a:.3}"))
+            });
+        }
     }
     let _ = writeln!(s, "\n### Claims\n");
     for r in reports {

@@ -414,6 +414,49 @@ pub fn vdim_sampling(
     })
 }
 
+/// The Fig. 8.4 plot: mean (solid) and 95th-percentile (dotted) error per θ bin, one colour per
+/// grid.
+pub fn plot(r: &SamplingReport) -> crate::plot::LinePlot {
+    use crate::plot::{LinePlot, Series, palette};
+    let mut p = LinePlot::new(
+        format!(
+            "VDIM GRID INTERPOLATION ERROR, {} RANDOM VIEWS, {}X{} TEXELS",
+            r.views.len(),
+            r.width,
+            r.height
+        ),
+        "VIEW THETA (DEG)",
+        "ERROR (FLAT TEXELS): MEAN SOLID, P95 DOTTED",
+    );
+    p.x_range = Some((0.0, r.theta_max_deg));
+    p.x_step = Some(r.bin_deg.max(r.theta_max_deg / 20.0));
+    for (k, g) in r.grids.iter().enumerate() {
+        let pts = |f: &dyn Fn(&BinReport) -> f64| {
+            g.bins
+                .iter()
+                .map(|b| {
+                    let y = if b.views > 0 { f(b) } else { f64::NAN };
+                    ((b.theta_lo + b.theta_hi) / 2.0, y)
+                })
+                .collect::<Vec<_>>()
+        };
+        p.series.push(Series::new(
+            format!("{} MEAN {:.3}", g.grid.to_uppercase(), g.overall.mean),
+            palette(k),
+            pts(&|b| b.stats.mean),
+        ));
+        p.series.push(
+            Series::new(
+                format!("{} P95 {:.3}", g.grid.to_uppercase(), g.overall.p95),
+                palette(k),
+                pts(&|b| b.stats.p95),
+            )
+            .dotted(),
+        );
+    }
+    p
+}
+
 /// A mesostructure to measure, with the grids it lives on.
 #[derive(Debug)]
 pub struct Surface {

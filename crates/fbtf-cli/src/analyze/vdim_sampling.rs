@@ -4,10 +4,9 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use fbtf_analyze::plot::{LinePlot, Series, palette};
 use fbtf_analyze::vdim_sampling::{
-    DEFAULT_GRIDS, SamplingOptions, SamplingReport, Surface, file_surface, material_surface,
-    parse_grid, vdim_sampling,
+    DEFAULT_GRIDS, SamplingOptions, Surface, file_surface, material_surface, parse_grid,
+    vdim_sampling,
 };
 use fbtf_meso::{SubTexel, VdimOptions};
 use fbtf_synth::MaterialKind;
@@ -64,46 +63,6 @@ pub struct Args {
     json: bool,
 }
 
-fn plot(r: &SamplingReport) -> LinePlot {
-    let mut p = LinePlot::new(
-        format!(
-            "VDIM GRID INTERPOLATION ERROR, {} RANDOM VIEWS, {}X{} TEXELS",
-            r.views.len(),
-            r.width,
-            r.height
-        ),
-        "VIEW THETA (DEG)",
-        "ERROR (FLAT TEXELS): MEAN SOLID, P95 DOTTED",
-    );
-    p.x_range = Some((0.0, r.theta_max_deg));
-    p.x_step = Some(r.bin_deg.max(r.theta_max_deg / 20.0));
-    for (k, g) in r.grids.iter().enumerate() {
-        let pts = |f: &dyn Fn(&fbtf_analyze::vdim_sampling::BinReport) -> f64| {
-            g.bins
-                .iter()
-                .map(|b| {
-                    let y = if b.views > 0 { f(b) } else { f64::NAN };
-                    ((b.theta_lo + b.theta_hi) / 2.0, y)
-                })
-                .collect::<Vec<_>>()
-        };
-        p.series.push(Series::new(
-            format!("{} MEAN {:.3}", g.grid.to_uppercase(), g.overall.mean),
-            palette(k),
-            pts(&|b| b.stats.mean),
-        ));
-        p.series.push(
-            Series::new(
-                format!("{} P95 {:.3}", g.grid.to_uppercase(), g.overall.p95),
-                palette(k),
-                pts(&|b| b.stats.p95),
-            )
-            .dotted(),
-        );
-    }
-    p
-}
-
 pub fn run(a: Args) -> CliResult {
     if !(1..=8).contains(&a.rays) {
         return Err("--rays must be in 1..=8".into());
@@ -149,7 +108,7 @@ pub fn run(a: Args) -> CliResult {
         if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
         }
-        let png = plot(&report).to_png()?;
+        let png = fbtf_analyze::vdim_sampling::plot(&report).to_png()?;
         std::fs::write(out, png).map_err(|e| format!("{}: {e}", out.display()))?;
     }
     let total_s = started.elapsed().as_secs_f64();
