@@ -27,12 +27,16 @@ use rayon::prelude::*;
 
 use crate::lab::lab;
 
+/// Texels per chunk of the accumulator's sums.
+const CHUNK: usize = 512;
+
 /// Accumulates per-texel sums over views; feed it one view at a time.
 #[derive(Clone, Debug)]
 pub struct Accumulator {
     texels: usize,
     lights: usize,
-    /// `Σ_k Lab_{k,l}(t)` at `(t·L + l)·3`.
+    /// `Σ_k Lab_{k,l}(t)`, in chunks of [`CHUNK`] texels, light-major inside a chunk: texel
+    /// `t = c·CHUNK + k` of a chunk of `n` texels at `c·CHUNK·L·3 + (l·n + k)·3`.
     sum: Vec<f64>,
     /// `Σ_k Σ_l ‖Lab_{k,l}(t)‖²`.
     sumsq: Vec<f64>,
@@ -81,22 +85,35 @@ impl Accumulator {
             assert_eq!(m.len(), self.texels, "mask");
         }
         let l_n = self.lights;
+        // Texels in chunks, lights inside: each light's image is read and its sums written
+        // sequentially.
         self.sum
-            .par_chunks_mut(l_n * 3)
-            .zip(self.sumsq.par_iter_mut())
-            .zip(self.count.par_iter_mut())
+            .par_chunks_mut(CHUNK * l_n * 3)
+            .zip(self.sumsq.par_chunks_mut(CHUNK))
+            .zip(self.count.par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(t, ((sum, sq), count))| {
-                if mask.is_some_and(|m| m[t] != 1) {
-                    return;
+            .for_each(|(c, ((sum, sq), count))| {
+                let t0 = c * CHUNK;
+                let n = count.len();
+                let on = |k: usize| mask.is_none_or(|m| m[t0 + k] == 1);
+                for (k, cnt) in count.iter_mut().enumerate() {
+                    if on(k) {
+                        *cnt += 1;
+                    }
                 }
-                *count += 1;
                 for (l, img) in lab.iter().enumerate() {
-                    let c = img[t];
-                    for k in 0..3 {
-                        let x = f64::from(c[k]);
-                        sum[l * 3 + k] += x;
-                        *sq += x * x;
+                    for (k, px) in img[t0..t0 + n].iter().enumerate() {
+                        if !on(k) {
+                            continue;
+                        }
+                        let base = (l * n + k) * 3;
+                        let mut q = 0.0;
+                        for (ch, &x) in px.iter().enumerate() {
+                            let x = f64::from(x);
+                            sum[base + ch] += x;
+                            q += x * x;
+                        }
+                        sq[k] += q;
                     }
                 }
             });
@@ -104,20 +121,30 @@ impl Accumulator {
 
     /// `σ²(t)` per texel (`None` where fewer than two views took part).
     pub fn variances(&self) -> Vec<Option<f64>> {
-        let l_n = self.lights as f64;
-        self.sum
-            .par_chunks(self.lights * 3)
-            .zip(self.sumsq.par_iter())
-            .zip(self.count.par_iter())
-            .map(|((sum, &sq), &n)| {
-                if n < 2 {
+        let l_n = self.lights;
+        let mut out = Vec::with_capacity(self.texels);
+        for ((sum, sq), count) in self
+            .sum
+            .chunks(CHUNK * l_n * 3)
+            .zip(self.sumsq.chunks(CHUNK))
+            .zip(self.count.chunks(CHUNK))
+        {
+            let n = count.len();
+            out.par_extend((0..n).into_par_iter().map(|k| {
+                if count[k] < 2 {
                     return None;
                 }
-                let n = f64::from(n);
-                let mean_sq: f64 = sum.iter().map(|s| (s / n) * (s / n)).sum::<f64>();
-                Some((sq / (n * l_n) - mean_sq / l_n).max(0.0))
-            })
-            .collect()
+                let c = f64::from(count[k]);
+                let mean_sq: f64 = (0..l_n)
+                    .map(|l| {
+                        let b = (l * n + k) * 3;
+                        (0..3).map(|ch| (sum[b + ch] / c).powi(2)).sum::<f64>()
+                    })
+                    .sum();
+                Some((sq[k] / (c * l_n as f64) - mean_sq / l_n as f64).max(0.0))
+            }));
+        }
+        out
     }
 
     /// The figures over texels.
@@ -208,6 +235,48 @@ mod tests {
         assert_eq!(v, vec![Some(0.0), None]);
         let f = a.figures();
         assert_eq!((f.texels, f.texels_without_figure), (1, 1));
+    }
+
+    #[test]
+    fn chunked_sums_match_a_direct_computation() {
+        // more texels than one chunk, a partial last chunk, a mask, three lights, five views
+        let (texels, lights, views) = (2 * CHUNK + 77, 3, 5);
+        let val = |v: usize, l: usize, t: usize| -> [f32; 3] {
+            let h = (v * 7919 + l * 104_729 + t * 1_299_709) % 1000;
+            [h as f32 / 10.0, (h % 37) as f32 - 18.0, (h % 11) as f32]
+        };
+        let defined = |v: usize, t: usize| !(v + t).is_multiple_of(4);
+        let mut acc = Accumulator::new(texels, lights);
+        for v in 0..views {
+            let lab: Vec<Vec<[f32; 3]>> = (0..lights)
+                .map(|l| (0..texels).map(|t| val(v, l, t)).collect())
+                .collect();
+            let mask: Vec<u8> = (0..texels).map(|t| u8::from(defined(v, t))).collect();
+            acc.add_view(&lab, Some(&mask));
+        }
+        let got = acc.variances();
+        for (t, g) in got.iter().enumerate() {
+            let ks: Vec<usize> = (0..views).filter(|&v| defined(v, t)).collect();
+            let n = ks.len() as f64;
+            let mut var = 0.0;
+            for l in 0..lights {
+                let mu: [f64; 3] = std::array::from_fn(|c| {
+                    ks.iter().map(|&v| f64::from(val(v, l, t)[c])).sum::<f64>() / n
+                });
+                for &v in &ks {
+                    let x = val(v, l, t);
+                    var += (0..3)
+                        .map(|c| (f64::from(x[c]) - mu[c]).powi(2))
+                        .sum::<f64>();
+                }
+            }
+            let want = var / (n * lights as f64);
+            let g = g.expect("defined in at least three views");
+            assert!(
+                (g - want).abs() < 1e-6 * want.max(1.0),
+                "texel {t}: {g} vs {want}"
+            );
+        }
     }
 
     #[test]
