@@ -32,18 +32,18 @@ pub struct Args {
 enum Command {
     /// Appearance coherence across views: classic BTF vs Flat-BTF, filled and ignored (Table 7.1).
     Coherence(coherence::Args),
+    /// Error of the classic images rebuilt through the VDIM against reference images (Table 7.3).
+    Reconstruction(reconstruction::Args),
     /// A texel's ABRDF as spiral-ordered images, classic and flat side by side, with PNG/JPEG sizes.
     Abrdf(abrdf::Args),
     /// Stored size of the whole material: classic BTF vs Flat-BTF (+ VDIM + masks), same codecs.
     Storage(storage::Args),
-    /// The thesis's tables on the four synthetic materials, ours beside theirs, and its claims.
-    Report(report::Args),
-    /// Error of the classic images rebuilt through the VDIM against reference images (Table 7.3).
-    Reconstruction(reconstruction::Args),
     /// Ambient-occlusion estimate per view (thesis eq. 4.3), as PNGs.
     Ao(ao::Args),
     /// Interpolated (VDIM grid, eq. 8.2) vs ray-cast indirection over random views (Fig. 8.4).
     VdimSampling(vdim_sampling::Args),
+    /// The thesis's tables on the four synthetic materials, ours beside theirs, and its claims.
+    Report(report::Args),
 }
 
 pub fn run(a: Args) -> CliResult {
