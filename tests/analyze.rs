@@ -278,7 +278,7 @@ fn synthetic_material_coherence_abrdf_and_storage() {
 }
 
 #[test]
-fn report_on_a_small_material() {
+fn report_on_small_materials() {
     let dir = tempfile::tempdir().unwrap();
     let md = dir.path().join("REPORT.md");
     let j = json(&[
@@ -286,20 +286,35 @@ fn report_on_a_small_material() {
         "report",
         "--size",
         "16",
-        "--material",
-        "eponge",
         "--dir",
         s(dir.path()),
         "-o",
         s(&md),
         "--json",
     ]);
-    let m = &j["materials"][0];
-    assert_eq!(m["material"], "eponge");
+    let names: Vec<&str> = j["materials"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["material"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["bouton", "isba", "tricot", "eponge"]);
+    let m = &j["materials"][3];
     assert!(m["coherence"]["classic"]["mean"].as_f64().unwrap() > 0.0);
     assert!(m["converted"]["coherence"]["flat_filled"]["mean"].is_number());
     assert_eq!(m["thesis"]["coherence_mean"][0], 39.82);
-    assert_eq!(j["claims"].as_array().unwrap().len(), 6);
+    assert_eq!(j["claims"].as_array().unwrap().len(), 4 * 6);
+    // every material: the Flat-BTF with undefined samples ignored is at least as coherent as
+    // the filled one, and both more than the classic BTF
+    for m in j["materials"].as_array().unwrap() {
+        let c = &m["coherence"];
+        let (cl, fi, ig) = (
+            c["classic"]["mean"].as_f64().unwrap(),
+            c["flat_filled"]["mean"].as_f64().unwrap(),
+            c["flat_ignored"]["mean"].as_f64().unwrap(),
+        );
+        assert!(ig <= fi && fi < cl, "{}: {cl} {fi} {ig}", m["material"]);
+    }
     let report = std::fs::read_to_string(&md).unwrap();
     assert!(report.contains("### Table 7.1"), "{report}");
     assert!(report.contains("| mean, BTF |"), "{report}");
