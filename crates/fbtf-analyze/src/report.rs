@@ -234,7 +234,10 @@ pub fn material_report(
         &ao_input,
         &[],
         &pictures.join("ao"),
-        &crate::ao::AoOptions::default(),
+        &crate::ao::AoOptions {
+            stretch: true,
+            ..crate::ao::AoOptions::default()
+        },
     )?;
     let ao_per_theta = ao.rings.iter().map(|r| (r.theta, r.mean)).collect();
     log(&format!("{name}: VDIM grid sampling"));
