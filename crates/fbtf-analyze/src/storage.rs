@@ -62,6 +62,15 @@ pub fn storage(
     let vmap = match_dirs(&views, &classic.views(), "view")?;
     let lmap = match_dirs(&lights, &classic.lights(), "light")?;
     let (w, h) = classic.size();
+    let rref = r.meta().reference;
+    if (w as u64, h as u64) != (rref.width, rref.height) {
+        return Err(format!(
+            "the classic images are {w}x{h}, the reference grid of {} is {}x{}",
+            flat.path.display(),
+            rref.width,
+            rref.height
+        ));
+    }
     let (nv, nl) = (views.len(), lights.len());
     let shape = [nv as u64, nl as u64, h as u64, w as u64, 3];
     let cs = spec.chunk_shape.clone();
