@@ -345,3 +345,45 @@ fn report_on_small_materials() {
         text(&o)
     );
 }
+
+#[test]
+fn hostile_and_odd_files_give_errors_not_panics() {
+    // Every committed fixture (valid, invalid, one per validation code) through every analysis
+    // that takes a .fbtf: exit 0 or 2 with a message, never a panic (101) or a hang.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures");
+    let mut files = Vec::new();
+    for sub in ["valid", "invalid", "conformance"] {
+        for e in std::fs::read_dir(root.join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "fbtf") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    assert!(files.len() > 100, "{} fixtures", files.len());
+    let dir = tempfile::tempdir().unwrap();
+    let ao = dir.path().join("ao");
+    let ab = dir.path().join("ab.png");
+    for f in &files {
+        for args in [
+            vec!["analyze", "coherence", s(f), "--json"],
+            vec!["analyze", "abrdf", s(f), "--texel", "0,0", "-o", s(&ab)],
+            vec!["analyze", "storage", s(f)],
+            vec!["analyze", "reconstruction", s(f), "--classic", s(f)],
+            vec!["analyze", "ao", s(f), "-o", s(&ao)],
+            vec!["analyze", "vdim-sampling", s(f), "--views", "4"],
+        ] {
+            let o = fbtf(&args);
+            let code = o.status.code();
+            assert!(
+                matches!(code, Some(0) | Some(2)),
+                "{args:?}: exit {code:?}: {}",
+                text(&o)
+            );
+            if code == Some(2) {
+                assert!(text(&o).contains("fbtf: "), "{args:?}: {}", text(&o));
+            }
+        }
+    }
+}
