@@ -37,7 +37,6 @@ use image::{Rgb, RgbImage};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use fbtf::rebuild::samples_to_linear;
 use fbtf::{Reader, layers};
 use fbtf_convert::image_io::{self, Image};
 use fbtf_convert::meso::texel_lightness;
@@ -492,22 +491,12 @@ impl AoInput {
                 };
                 let (w, h) = cv.as_ref().map_or((wf, hf), |v| (v.width(), v.height()));
                 let mut acc = AoAccumulator::new(w, h);
-                // the whole view at once: its tiles are decoded once, not once per light
-                let nl = shape[1];
-                let raw = reader
-                    .read_region(
-                        refl,
-                        &[view as u64, 0, 0, 0, 0],
-                        &[1, nl, shape[2], shape[3], shape[4]],
-                    )
-                    .map_err(e)?;
-                let encoding = reader.meta().samples.encoding;
-                let per = hf * wf * c * reader.info(refl).spec.dtype.size();
-                if per == 0 || raw.len() != per * nl as usize {
-                    return Err(format!("view {view}: reflectance of unexpected size"));
-                }
-                for (l, chunk) in raw.chunks_exact(per).enumerate() {
-                    let flat = samples_to_linear(encoding, chunk);
+                for (l, flat) in reader
+                    .read_view_linear(view as u64, 0)
+                    .map_err(e)?
+                    .into_iter()
+                    .enumerate()
+                {
                     let img = match &cv {
                         Some(v) => v.rebuild(&flat),
                         None => flat,

@@ -148,12 +148,8 @@ impl Classic {
             Classic::Rebuilt { reader, path } => {
                 let e = |err: fbtf::Error| format!("{}: {err}", path.display());
                 let view = reader.classic_view(v as u64, 0).map_err(e)?;
-                (0..reader.meta().lights.len() as u64)
-                    .into_par_iter()
-                    .map(
-                        |l| Ok(view.rebuild(&reader.read_image_linear(v as u64, l, 0).map_err(e)?)),
-                    )
-                    .collect()
+                let flat = reader.read_view_linear(v as u64, 0).map_err(e)?;
+                Ok(flat.par_iter().map(|f| view.rebuild(f)).collect())
             }
         }
     }
@@ -205,14 +201,9 @@ impl Flat {
 
     /// The flat images of view `v` for every light, linear RGB `[Hf][Wf][3]`.
     pub fn read_view(&self, v: usize) -> Result<Vec<Vec<f32>>, Error> {
-        (0..self.reader.meta().lights.len() as u64)
-            .into_par_iter()
-            .map(|l| {
-                self.reader
-                    .read_image_linear(v as u64, l, 0)
-                    .map_err(|e| self.err(e))
-            })
-            .collect()
+        self.reader
+            .read_view_linear(v as u64, 0)
+            .map_err(|e| self.err(e))
     }
 
     /// The mask of view `v`: `[Hf][Wf]`, 1 = defined.

@@ -17,6 +17,8 @@
 
 use std::sync::OnceLock;
 
+use rayon::prelude::*;
+
 use crate::meta::SampleEncoding;
 use crate::reader::{Reader, to_f32};
 use crate::source::ReadAt;
@@ -172,6 +174,26 @@ impl<S: ReadAt> Reader<S> {
     pub fn read_image_linear(&self, view: u64, light: u64, level: u64) -> Result<Vec<f32>> {
         let raw = self.read_image(view, light, level)?;
         Ok(samples_to_linear(self.meta().samples.encoding, &raw))
+    }
+
+    /// Every light's flat image of one view at a level, as linear values `[L][Hf·Wf·C]`: the
+    /// view's region is read once, so each tile is decoded once (reading image by image decodes
+    /// a tile once per light it holds).
+    pub fn read_view_linear(&self, view: u64, level: u64) -> Result<Vec<Vec<f32>>> {
+        let id = self
+            .array(layers::REFLECTANCE, level)
+            .ok_or_else(|| Error::usage(format!("no reflectance array at level {level}")))?;
+        let s = self.info(id).spec.shape.clone();
+        let raw = self.read_region(id, &[view, 0, 0, 0, 0], &[1, s[1], s[2], s[3], s[4]])?;
+        let per = (s[2] * s[3] * s[4]) as usize * self.info(id).spec.dtype.size();
+        let encoding = self.meta().samples.encoding;
+        if per == 0 {
+            return Ok(vec![Vec::new(); s[1] as usize]);
+        }
+        Ok(raw
+            .par_chunks_exact(per)
+            .map(|img| samples_to_linear(encoding, img))
+            .collect())
     }
 
     /// The lookup that rebuilds view `view`'s classic images at a level from `vdim_ref` and
