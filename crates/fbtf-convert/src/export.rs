@@ -178,6 +178,13 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
         } else {
             Some(r.classic_view(v as u64, 0).map_err(e)?)
         };
+        // With several lights, the view's region is read once (each tile decoded once, not
+        // once per light it holds); a single light reads only its own image.
+        let whole = if lights.len() > 1 {
+            Some(r.read_view_linear(v as u64, 0).map_err(e)?)
+        } else {
+            None
+        };
         let encoded: Vec<(String, Result<Vec<u8>, String>)> = lights
             .par_iter()
             .map(|&l| {
@@ -188,7 +195,10 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
                     format.extension()
                 );
                 let res = (|| {
-                    let vals = r.read_image_linear(v as u64, l as u64, 0).map_err(e)?;
+                    let vals = match &whole {
+                        Some(all) => all[l].clone(),
+                        None => r.read_image_linear(v as u64, l as u64, 0).map_err(e)?,
+                    };
                     let img = match &view {
                         None => Image {
                             width: wf,
