@@ -25,7 +25,7 @@
 
 use rayon::prelude::*;
 
-use crate::lab::lab;
+use crate::lab::lab_image;
 
 /// Texels per chunk of the accumulator's sums.
 const CHUNK: usize = 512;
@@ -176,14 +176,7 @@ pub fn figures(var: &[Option<f64>]) -> Figures {
 
 /// Linear RGB images (`[..][3]` each) as L\*a\*b\* colours, in parallel.
 pub fn lab_images(images: &[Vec<f32>]) -> Vec<Vec<[f32; 3]>> {
-    images
-        .par_iter()
-        .map(|img| {
-            img.chunks_exact(3)
-                .map(|p| lab([p[0], p[1], p[2]]))
-                .collect()
-        })
-        .collect()
+    images.par_iter().map(|img| lab_image(img)).collect()
 }
 
 #[cfg(test)]
@@ -365,21 +358,49 @@ impl Maps {
             .flatten()
             .fold(1e-9f64, |a, &v| a.max(v.sqrt()));
         let mut out = Vec::new();
-        for (name, var, (w, h)) in [
+        for (name, var, size) in [
             ("sigma-classic.png", &self.classic, self.classic_size),
             ("sigma-flat-filled.png", &self.flat_filled, self.flat_size),
             ("sigma-flat-ignored.png", &self.flat_ignored, self.flat_size),
         ] {
             let path = dir.join(name);
-            let top = fbtf_convert::image_io::flip_rows(&sigma_pixels(var, scale), w * 3, h);
-            image::RgbImage::from_raw(w as u32, h as u32, top)
-                .ok_or("sigma image size")?
-                .save(&path)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
+            write_sigma_png(&path, var, size, scale)?;
             out.push(path);
         }
         Ok(out)
     }
+}
+
+/// Writes one `σ` image ([`sigma_pixels`], white = `scale`) of a `w × h` grid as a PNG, top row
+/// = texel row `h − 1`.
+pub fn write_sigma_png(
+    path: &std::path::Path,
+    var: &[Option<f64>],
+    (w, h): (usize, usize),
+    scale: f64,
+) -> Result<(), String> {
+    let top = fbtf_convert::image_io::flip_rows(&sigma_pixels(var, scale), w * 3, h);
+    image::RgbImage::from_raw(w as u32, h as u32, top)
+        .ok_or("sigma image size")?
+        .save(path)
+        .map_err(|e| format!("{}: {e}", path.display()))
+}
+
+/// `σ²` per texel of a classic BTF alone (every view, no masks). `progress(done, total)` per
+/// view.
+pub fn classic_variances(
+    classic: &crate::source::Classic,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Vec<Option<f64>>, crate::source::Error> {
+    let (w, h) = classic.size();
+    let n = classic.views().len();
+    let mut acc = Accumulator::new(w * h, classic.lights().len());
+    for v in 0..n {
+        progress(v, n);
+        acc.add_view(&lab_images(&classic.read_view(v)?), None);
+    }
+    progress(n, n);
+    Ok(acc.variances())
 }
 
 fn ratio(a: f64, b: f64) -> f64 {

@@ -1,12 +1,12 @@
 //! `fbtf analyze coherence`: Table 7.1 and the variance images of Fig. 7.2.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
-use fbtf_analyze::coherence::{Accumulator, Maps, coherence, lab_images};
+use fbtf_analyze::coherence::{classic_variances, coherence, write_sigma_png};
 use fbtf_analyze::source::{Classic, Flat, is_fbtf};
 
-use super::{progress, write_rgb_png};
+use super::progress;
 use crate::CliResult;
 
 #[derive(clap::Args)]
@@ -49,7 +49,7 @@ pub fn run(a: Args) -> CliResult {
     };
     let (c, maps) = coherence(&classic, &flat, &progress("coherence", a.json))?;
     let images = match &a.images {
-        Some(dir) => write_maps(dir, &maps)?,
+        Some(dir) => maps.write_pngs(dir)?,
         None => Vec::new(),
     };
     let secs = t0.elapsed().as_secs_f64();
@@ -103,28 +103,13 @@ pub fn run(a: Args) -> CliResult {
 
 fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
     let classic = Classic::open(&a.file)?;
-    let (w, h) = classic.size();
-    let views = classic.views();
-    let mut acc = Accumulator::new(w * h, classic.lights().len());
-    let p = progress("coherence", a.json);
-    for v in 0..views.len() {
-        p(v, views.len());
-        acc.add_view(&lab_images(&classic.read_view(v)?), None);
-    }
-    p(views.len(), views.len());
-    let var = acc.variances();
+    let var = classic_variances(&classic, &progress("coherence", a.json))?;
     let f = fbtf_analyze::coherence::figures(&var);
     let mut images = Vec::new();
     if let Some(dir) = &a.images {
         std::fs::create_dir_all(dir)?;
-        let scale = f.max.max(1e-9);
         let path = dir.join("sigma-classic.png");
-        write_rgb_png(
-            &path,
-            w,
-            h,
-            &fbtf_analyze::coherence::sigma_pixels(&var, scale),
-        )?;
+        write_sigma_png(&path, &var, classic.size(), f.max.max(1e-9))?;
         images.push(path);
     }
     let secs = t0.elapsed().as_secs_f64();
@@ -135,7 +120,7 @@ fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
             "flat_filled": null,
             "flat_ignored": null,
             "classic_source": classic.describe(),
-            "views": views.len(),
+            "views": classic.views().len(),
             "lights": classic.lights().len(),
             "images": images,
             "seconds": secs,
@@ -154,9 +139,4 @@ fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
         }
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// Writes the three sigma images with one scale (the largest sigma of the three).
-fn write_maps(dir: &Path, m: &Maps) -> Result<Vec<PathBuf>, Box<dyn std::error::Error>> {
-    Ok(m.write_pngs(dir)?)
 }

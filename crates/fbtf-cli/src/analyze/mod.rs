@@ -71,18 +71,3 @@ pub fn progress(stage: &'static str, quiet: bool) -> impl Fn(usize, usize) + Syn
         }
     }
 }
-
-/// Writes an 8-bit RGB image given in texel order (row `j = 0` first) as a PNG with the top
-/// row (`j = H − 1`) first, like every image the tool writes.
-pub fn write_rgb_png(
-    path: &std::path::Path,
-    w: usize,
-    h: usize,
-    texel_order: &[u8],
-) -> Result<(), Box<dyn std::error::Error>> {
-    let top = fbtf_convert::image_io::flip_rows(texel_order, w * 3, h);
-    let img = image::RgbImage::from_raw(w as u32, h as u32, top).ok_or("image size")?;
-    img.save(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok(())
-}
