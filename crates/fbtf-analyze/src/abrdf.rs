@@ -12,7 +12,7 @@
 
 use std::io::Cursor;
 
-use fbtf::rebuild::samples_to_linear;
+use fbtf::rebuild::{BilinearCell, samples_to_linear};
 use fbtf::{Reader, layers};
 use image::ImageEncoder;
 
@@ -200,19 +200,16 @@ fn classic_texel(classic: &Classic, v: usize, i: usize, j: usize) -> Result<Vec<
             let id = reader
                 .array(layers::REFLECTANCE, 0)
                 .ok_or_else(|| format!("{}: no reflectance", path.display()))?;
-            let fx = u * wf as f64 - 0.5;
-            let fy = vv * hf as f64 - 0.5;
-            let (x0, y0) = (fx.floor(), fy.floor());
-            let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
-            let wrap = |t: f64, n: usize| (t as i64).rem_euclid(n as i64) as u64;
+            let cell = BilinearCell::at(wf, hf, u, vv);
+            let (ax, ay) = (cell.ax, cell.ay);
             let mut out = vec![[0f32; 3]; nl];
             for (dx, dy, wgt) in [
-                (0.0, 0.0, (1.0 - ax) * (1.0 - ay)),
-                (1.0, 0.0, ax * (1.0 - ay)),
-                (0.0, 1.0, (1.0 - ax) * ay),
-                (1.0, 1.0, ax * ay),
+                (0, 0, (1.0 - ax) * (1.0 - ay)),
+                (1, 0, ax * (1.0 - ay)),
+                (0, 1, (1.0 - ax) * ay),
+                (1, 1, ax * ay),
             ] {
-                let (a, b) = (wrap(x0 + dx, wf), wrap(y0 + dy, hf));
+                let (a, b) = (cell.x[dx] as u64, cell.y[dy] as u64);
                 let raw = reader
                     .read_region(id, &[v as u64, 0, b, a, 0], &[1, nl as u64, 1, 1, 3])
                     .map_err(e)?;

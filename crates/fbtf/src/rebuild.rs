@@ -52,21 +52,46 @@ pub fn samples_to_linear(encoding: SampleEncoding, raw: &[u8]) -> Vec<f32> {
     }
 }
 
+/// The four texels around flat coordinates `(u, v)` on a periodic `wf × hf` grid (spec §2.5:
+/// continuous texel coordinate `u·wf − ½`) and the fractions towards the second of each pair.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BilinearCell {
+    /// Columns `x0, x0 + 1`, wrapped.
+    pub x: [usize; 2],
+    /// Rows `y0, y0 + 1`, wrapped.
+    pub y: [usize; 2],
+    /// Weight of column `x[1]`.
+    pub ax: f32,
+    /// Weight of row `y[1]`.
+    pub ay: f32,
+}
+
+impl BilinearCell {
+    /// The cell of `(u, v)`.
+    pub fn at(wf: usize, hf: usize, u: f64, v: f64) -> Self {
+        let fx = u * wf as f64 - 0.5;
+        let fy = v * hf as f64 - 0.5;
+        let (x0, y0) = (fx.floor(), fy.floor());
+        let wrap = |i: f64, n: usize| (i as i64).rem_euclid(n as i64) as usize;
+        BilinearCell {
+            x: [wrap(x0, wf), wrap(x0 + 1.0, wf)],
+            y: [wrap(y0, hf), wrap(y0 + 1.0, hf)],
+            ax: (fx - x0) as f32,
+            ay: (fy - y0) as f32,
+        }
+    }
+}
+
 /// Periodic bilinear lookup of a `[hf][wf][c]` image at flat coordinates `(u, v)` into `out`
 /// (`c` values): the continuous texel coordinate is `u·wf − ½` (spec §2.5), indices wrap.
 pub fn bilinear_periodic(img: &[f32], wf: usize, hf: usize, u: f64, v: f64, out: &mut [f32]) {
     let c = out.len();
-    let fx = u * wf as f64 - 0.5;
-    let fy = v * hf as f64 - 0.5;
-    let (x0, y0) = (fx.floor(), fy.floor());
-    let (ax, ay) = ((fx - x0) as f32, (fy - y0) as f32);
-    let wrap = |i: f64, n: usize| (i as i64).rem_euclid(n as i64) as usize;
-    let (xa, xb, ya, yb) = (
-        wrap(x0, wf),
-        wrap(x0 + 1.0, wf),
-        wrap(y0, hf),
-        wrap(y0 + 1.0, hf),
-    );
+    let BilinearCell {
+        x: [xa, xb],
+        y: [ya, yb],
+        ax,
+        ay,
+    } = BilinearCell::at(wf, hf, u, v);
     for (k, o) in out.iter_mut().enumerate() {
         let s = |x: usize, y: usize| img[(y * wf + x) * c + k];
         *o = (1.0 - ay) * ((1.0 - ax) * s(xa, ya) + ax * s(xb, ya))
