@@ -3,28 +3,11 @@
 //! small synthetic materials.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use fbtf_convert::image_io::{self, Format, Image};
 
-fn fbtf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fbtf"))
-        .args(args)
-        .output()
-        .expect("run fbtf")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+mod common;
+use common::{fbtf, s, text};
 
 fn json(args: &[&str]) -> serde_json::Value {
     let o = fbtf(args);

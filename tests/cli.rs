@@ -2,25 +2,12 @@
 //! codes on refused files.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn fbtf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fbtf"))
-        .args(args)
-        .output()
-        .expect("run fbtf")
-}
+mod common;
+use common::{fbtf, text};
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 #[test]

@@ -6,29 +6,12 @@
 //! through the true VDIM of a known heightfield, so the parallax is known.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use fbtf_convert::image_io::{self, Format, Image};
 use fbtf_meso::{Direction as MDir, Heightfield, HeightfieldTracer, Sine, VdimOptions, vdim_map};
 
-fn fbtf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fbtf"))
-        .args(args)
-        .output()
-        .expect("run fbtf")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+mod common;
+use common::{fbtf, s, text};
 
 const VIEWS: [(f64, f64); 5] = [
     (0.0, 0.0),

@@ -1,14 +1,9 @@
 //! End-to-end tests of `fbtf quantize`: PLY round trip, malformed input, the report.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn fbtf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fbtf"))
-        .args(args)
-        .output()
-        .expect("run fbtf")
-}
+mod common;
+use common::fbtf;
 
 /// A binary little-endian PLY of `n` points with float normals and float colours.
 fn ply(n: usize) -> Vec<u8> {

@@ -3,24 +3,11 @@
 //! under `CI=true`, where it fails.
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use fbtf_gpu::synthetic::{SyntheticOptions, synthetic};
 
-fn fbtf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fbtf"))
-        .args(args)
-        .output()
-        .expect("run fbtf")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::{fbtf, text};
 
 /// `(width, height, RGB bytes)`.
 fn read_png(p: &Path) -> (u32, u32, Vec<u8>) {

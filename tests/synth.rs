@@ -3,22 +3,9 @@
 
 use std::collections::HashSet;
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn fbtf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fbtf"))
-        .args(args)
-        .output()
-        .expect("run fbtf")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
+mod common;
+use common::{fbtf, text};
 
 /// `tlTTT plPPP tvTTT pvPPP.EXT` → `[θl, φl, θv, φv]` in whole degrees.
 fn parse_ubo(name: &str, ext: &str) -> Option<[u32; 4]> {

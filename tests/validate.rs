@@ -1,14 +1,9 @@
 //! End-to-end tests of `fbtf validate`: exit codes, text and JSON reports, deep checks.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn fbtf(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_fbtf"))
-        .args(args)
-        .output()
-        .expect("run fbtf")
-}
+mod common;
+use common::fbtf;
 
 fn conformance(name: &str) -> String {
     let p: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR"))
