@@ -524,48 +524,19 @@ pub fn convert(
     }
     if let Meso::Mesh(m, uv) = meso {
         // the mesh and its parameterization (spec §9.5), so the file carries its mesostructure
-        let (nv, nt) = (m.positions.len() as u64, m.triangles.len() as u64);
-        let f32s = |v: &mut dyn Iterator<Item = f64>| -> Vec<u8> {
-            v.flat_map(|x| (x as f32).to_le_bytes()).collect()
-        };
-        let id = wr
-            .add_array(ArraySpec::new(
-                layers::MESO_VERTICES,
-                0,
-                DType::F32,
-                &[nv, 3],
-                &[nv.clamp(1, 65536), 3],
-            ))
-            .map_err(e)?;
-        let pos = f32s(&mut m.positions.iter().flat_map(|p| [p.x, p.y, p.z]));
-        wr.write_array(id, &pos).map_err(e)?;
-        let id = wr
-            .add_array(ArraySpec::new(
-                layers::MESO_UV,
-                0,
-                DType::F32,
-                &[nv, 2],
-                &[nv.clamp(1, 65536), 2],
-            ))
-            .map_err(e)?;
-        wr.write_array(id, &f32s(&mut uv.iter().flat_map(|p| [p.x, p.y])))
-            .map_err(e)?;
-        let id = wr
-            .add_array(ArraySpec::new(
-                layers::MESO_TRIANGLES,
-                0,
-                DType::U32,
-                &[nt, 3],
-                &[nt.clamp(1, 65536), 3],
-            ))
-            .map_err(e)?;
-        let tris: Vec<u8> = m
-            .triangles
-            .iter()
-            .flatten()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        wr.write_array(id, &tris).map_err(e)?;
+        let f32x = |v: f64| v as f32;
+        layers::write_mesh(
+            &mut wr,
+            &m.positions
+                .iter()
+                .map(|p| p.to_array().map(f32x))
+                .collect::<Vec<_>>(),
+            &uv.iter()
+                .map(|p| p.to_array().map(f32x))
+                .collect::<Vec<_>>(),
+            &m.triangles,
+        )
+        .map_err(e)?;
     }
 
     // Zenith maps (R) per level.

@@ -263,7 +263,6 @@ pub fn write_material(
     }
     // mesostructure and geometry images
     let mesh = &material.mesh;
-    let (nvx, ntr) = (mesh.positions.len() as u64, mesh.triangles.len() as u64);
     let mut height_files = Vec::new();
     let mut height_scale = None;
     if let Some(hf) = material.heightfield() {
@@ -283,46 +282,21 @@ pub fn write_material(
     let obj = dir.join(format!("{name}.obj"));
     write_obj(material, &scene.uvs, &obj)?;
     let mesh_obj = Some(obj);
-    let id = w.add_array(ArraySpec::new(
-        layers::MESO_VERTICES,
-        0,
-        DType::F32,
-        &[nvx, 3],
-        &[nvx.min(65536), 3],
-    ))?;
-    w.write_array(
-        id,
-        &f32_bytes(
-            mesh.positions
-                .iter()
-                .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]),
-        ),
+    let f32x = |v: f64| v as f32;
+    layers::write_mesh(
+        &mut w,
+        &mesh
+            .positions
+            .iter()
+            .map(|p| p.to_array().map(f32x))
+            .collect::<Vec<_>>(),
+        &scene
+            .uvs
+            .iter()
+            .map(|p| p.to_array().map(f32x))
+            .collect::<Vec<_>>(),
+        &mesh.triangles,
     )?;
-    let id = w.add_array(ArraySpec::new(
-        layers::MESO_UV,
-        0,
-        DType::F32,
-        &[nvx, 2],
-        &[nvx.min(65536), 2],
-    ))?;
-    w.write_array(
-        id,
-        &f32_bytes(scene.uvs.iter().flat_map(|p| [p.x as f32, p.y as f32])),
-    )?;
-    let id = w.add_array(ArraySpec::new(
-        layers::MESO_TRIANGLES,
-        0,
-        DType::U32,
-        &[ntr, 3],
-        &[ntr.min(65536), 3],
-    ))?;
-    let tris: Vec<u8> = mesh
-        .triangles
-        .iter()
-        .flatten()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
-    w.write_array(id, &tris)?;
     let g = &scene.geometry;
     let (gw, gh) = (g.width as u64, g.height as u64);
     let gc = [gh.min(64), gw.min(64)];

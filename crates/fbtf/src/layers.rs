@@ -3,6 +3,7 @@
 use crate::array::{ArraySpec, DType};
 use crate::error::{Error, FormatKind, Location, Result};
 use crate::meta::Metadata;
+use crate::writer::Writer;
 
 /// Reflectance samples `[V, L, Hf, Wf, C]` (spec §9.1).
 pub const REFLECTANCE: &str = "reflectance";
@@ -230,4 +231,59 @@ pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Vec<Error> {
         }
     }
     out
+}
+
+/// Writes a tile mesh as `meso_vertices` (`f32 [N, 3]`), `meso_uv` (`f32 [N, 2]`, its flat
+/// coordinates, the parameterization) and `meso_triangles` (`u32 [T, 3]`) at level 0 (spec §9.5),
+/// in chunks of at most 65536 rows.
+pub fn write_mesh<W: std::io::Write + std::io::Seek>(
+    w: &mut Writer<W>,
+    positions: &[[f32; 3]],
+    uv: &[[f32; 2]],
+    triangles: &[[u32; 3]],
+) -> Result<()> {
+    if uv.len() != positions.len() {
+        return Err(Error::usage(format!(
+            "{} flat coordinates for {} mesh vertices",
+            uv.len(),
+            positions.len()
+        )));
+    }
+    let (nv, nt) = (positions.len() as u64, triangles.len() as u64);
+    let rows = |n: u64| n.clamp(1, 65536);
+    let id = w.add_array(ArraySpec::new(
+        MESO_VERTICES,
+        0,
+        DType::F32,
+        &[nv, 3],
+        &[rows(nv), 3],
+    ))?;
+    let bytes: Vec<u8> = positions
+        .iter()
+        .flatten()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    w.write_array(id, &bytes)?;
+    let id = w.add_array(ArraySpec::new(
+        MESO_UV,
+        0,
+        DType::F32,
+        &[nv, 2],
+        &[rows(nv), 2],
+    ))?;
+    let bytes: Vec<u8> = uv.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+    w.write_array(id, &bytes)?;
+    let id = w.add_array(ArraySpec::new(
+        MESO_TRIANGLES,
+        0,
+        DType::U32,
+        &[nt, 3],
+        &[rows(nt), 3],
+    ))?;
+    let bytes: Vec<u8> = triangles
+        .iter()
+        .flatten()
+        .flat_map(|x| x.to_le_bytes())
+        .collect();
+    w.write_array(id, &bytes)
 }
