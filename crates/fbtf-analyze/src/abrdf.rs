@@ -151,8 +151,19 @@ pub fn classic_abrdf(
     i: usize,
     j: usize,
 ) -> Result<AbrdfImage, Error> {
+    Ok(classic_abrdfs(classic, views, lights, &[(i, j)])?.remove(0))
+}
+
+/// [`classic_abrdf`] of several reference texels in one pass over the classic BTF (a folder's
+/// images are decoded once for all of them).
+pub fn classic_abrdfs(
+    classic: &Classic,
+    views: &[Dir],
+    lights: &[Dir],
+    texels: &[(usize, usize)],
+) -> Result<Vec<AbrdfImage>, Error> {
     let (w, h) = classic.size();
-    if i >= w || j >= h {
+    if let Some((i, j)) = texels.iter().find(|&&(i, j)| i >= w || j >= h) {
         return Err(format!(
             "texel ({i}, {j}) is outside the {w}x{h} reference grid"
         ));
@@ -160,67 +171,84 @@ pub fn classic_abrdf(
     let vmap = match_dirs(views, &classic.views(), "view")?;
     let lmap = match_dirs(lights, &classic.lights(), "light")?;
     let (vo, lo) = (spiral_order(views), spiral_order(lights));
-    let mut rgb = Vec::with_capacity(views.len() * lights.len() * 3);
+    let mut rgb = vec![Vec::with_capacity(views.len() * lights.len() * 3); texels.len()];
     for &v in &vo {
-        let row = classic_texel(classic, vmap[v], i, j)?;
-        for &l in &lo {
-            rgb.extend_from_slice(&row[lmap[l]]);
+        for (out, row) in rgb
+            .iter_mut()
+            .zip(classic_texels(classic, vmap[v], texels)?)
+        {
+            for &l in &lo {
+                out.extend_from_slice(&row[lmap[l]]);
+            }
         }
     }
-    Ok(AbrdfImage {
-        rows: views.len(),
-        cols: lights.len(),
-        rgb,
-        defined: vec![true; views.len()],
-    })
+    Ok(rgb
+        .into_iter()
+        .map(|rgb| AbrdfImage {
+            rows: views.len(),
+            cols: lights.len(),
+            rgb,
+            defined: vec![true; views.len()],
+        })
+        .collect())
 }
 
-/// Texel `(i, j)` of every light's image of classic view `v` (classic light order). A rebuilt
-/// classic BTF reads only the four flat texels around the view's VDIM target.
-fn classic_texel(classic: &Classic, v: usize, i: usize, j: usize) -> Result<Vec<[f32; 3]>, Error> {
+/// Per texel of `texels`, its colour in every light's image of classic view `v` (classic light
+/// order). A rebuilt classic BTF reads only the four flat texels around each texel's VDIM target.
+fn classic_texels(
+    classic: &Classic,
+    v: usize,
+    texels: &[(usize, usize)],
+) -> Result<Vec<Vec<[f32; 3]>>, Error> {
     match classic {
         Classic::Images { .. } => {
             let w = classic.size().0;
-            Ok(classic
-                .read_view(v)?
+            let imgs = classic.read_view(v)?;
+            Ok(texels
                 .iter()
-                .map(|img| {
+                .map(|&(i, j)| {
                     let k = (j * w + i) * 3;
-                    [img[k], img[k + 1], img[k + 2]]
+                    imgs.iter()
+                        .map(|img| [img[k], img[k + 1], img[k + 2]])
+                        .collect()
                 })
                 .collect())
         }
         Classic::Rebuilt { reader, path } => {
             let e = |err: fbtf::Error| format!("{}: {err}", path.display());
             let view = reader.classic_view(v as u64, 0).map_err(e)?;
-            let (u, vv) = view.target(i, j);
             let m = reader.meta();
             let (wf, hf) = (m.flat.width as usize, m.flat.height as usize);
             let nl = m.lights.len();
             let id = reader
                 .array(layers::REFLECTANCE, 0)
                 .ok_or_else(|| format!("{}: no reflectance", path.display()))?;
-            let cell = BilinearCell::at(wf, hf, u, vv);
-            let (ax, ay) = (cell.ax, cell.ay);
-            let mut out = vec![[0f32; 3]; nl];
-            for (dx, dy, wgt) in [
-                (0, 0, (1.0 - ax) * (1.0 - ay)),
-                (1, 0, ax * (1.0 - ay)),
-                (0, 1, (1.0 - ax) * ay),
-                (1, 1, ax * ay),
-            ] {
-                let (a, b) = (cell.x[dx] as u64, cell.y[dy] as u64);
-                let raw = reader
-                    .read_region(id, &[v as u64, 0, b, a, 0], &[1, nl as u64, 1, 1, 3])
-                    .map_err(e)?;
-                let lin = samples_to_linear(m.samples.encoding, &raw);
-                for (l, o) in out.iter_mut().enumerate() {
-                    for c in 0..3 {
-                        o[c] += wgt * lin[l * 3 + c];
+            let mut all = Vec::with_capacity(texels.len());
+            for &(i, j) in texels {
+                let (u, vv) = view.target(i, j);
+                let cell = BilinearCell::at(wf, hf, u, vv);
+                let (ax, ay) = (cell.ax, cell.ay);
+                let mut out = vec![[0f32; 3]; nl];
+                for (dx, dy, wgt) in [
+                    (0, 0, (1.0 - ax) * (1.0 - ay)),
+                    (1, 0, ax * (1.0 - ay)),
+                    (0, 1, (1.0 - ax) * ay),
+                    (1, 1, ax * ay),
+                ] {
+                    let (a, b) = (cell.x[dx] as u64, cell.y[dy] as u64);
+                    let raw = reader
+                        .read_region(id, &[v as u64, 0, b, a, 0], &[1, nl as u64, 1, 1, 3])
+                        .map_err(e)?;
+                    let lin = samples_to_linear(m.samples.encoding, &raw);
+                    for (l, o) in out.iter_mut().enumerate() {
+                        for c in 0..3 {
+                            o[c] += wgt * lin[l * 3 + c];
+                        }
                     }
                 }
+                all.push(out);
             }
-            Ok(out)
+            Ok(all)
         }
     }
 }

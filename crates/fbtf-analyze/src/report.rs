@@ -11,7 +11,7 @@ use fbtf_convert::{ConvertOptions, ImportOptions, Meso};
 use fbtf_synth::{ImageFormat, Material, MaterialKind, SynthOptions, write_material};
 use serde::Serialize;
 
-use crate::abrdf::{classic_abrdf, flat_abrdf, flat_texel_of, side_by_side};
+use crate::abrdf::{classic_abrdfs, flat_abrdf, flat_texel_of, side_by_side};
 use crate::coherence::{Coherence, coherence};
 use crate::reconstruction::{Reconstruction, reconstruction};
 use crate::source::{Classic, Error, Flat};
@@ -207,15 +207,21 @@ pub fn material_report(
     let rebuilt = Classic::rebuilt(crate::source::open_fbtf(&synth.fbtf)?, &synth.fbtf)?;
     let rec = reconstruction(&classic, &rebuilt, &quiet)?;
     log(&format!("{name}: ABRDF images"));
+    let texels: Vec<(usize, usize)> = opts
+        .abrdf_texels
+        .iter()
+        .map(|&(fx, fy)| {
+            let at = |f: f64| ((f * opts.size as f64) as usize).min(opts.size - 1);
+            (at(fx), at(fy))
+        })
+        .collect();
+    let classic_abrdfs = classic_abrdfs(&classic, &flat.views(), &flat.lights(), &texels)?;
     let mut abrdf = Vec::new();
-    for (k, &(fx, fy)) in opts.abrdf_texels.iter().enumerate() {
-        let i = ((fx * opts.size as f64) as usize).min(opts.size - 1);
-        let j = ((fy * opts.size as f64) as usize).min(opts.size - 1);
+    for (k, (&(i, j), c)) in texels.iter().zip(&classic_abrdfs).enumerate() {
         let (a, b) = flat_texel_of(&flat.reader, i, j)?;
-        let c = classic_abrdf(&classic, &flat.views(), &flat.lights(), i, j)?;
         let f = flat_abrdf(&flat, a, b)?;
         let p = pictures.join(format!("abrdf-texel{}-{i}-{j}.png", k + 1));
-        side_by_side(&c, &f, 4)
+        side_by_side(c, &f, 4)
             .save(&p)
             .map_err(|e| format!("{}: {e}", p.display()))?;
         abrdf.push(AbrdfSizes {
