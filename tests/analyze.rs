@@ -331,11 +331,11 @@ fn report_on_small_materials() {
 
 #[test]
 fn hostile_and_odd_files_give_errors_not_panics() {
-    // Every committed fixture (valid, invalid, one per validation code) through every analysis
+    // Every committed fixture (the conformance suite: valid files and one per validation code) through every analysis
     // that takes a .fbtf: exit 0 or 2 with a message, never a panic (101) or a hang.
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures");
     let mut files = Vec::new();
-    for sub in ["valid", "invalid", "conformance"] {
+    for sub in ["conformance"] {
         for e in std::fs::read_dir(root.join(sub)).unwrap() {
             let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "fbtf") {
@@ -344,7 +344,7 @@ fn hostile_and_odd_files_give_errors_not_panics() {
         }
     }
     files.sort();
-    assert!(files.len() > 100, "{} fixtures", files.len());
+    assert!(files.len() > 70, "{} fixtures", files.len());
     let dir = tempfile::tempdir().unwrap();
     let ao = dir.path().join("ao");
     let ab = dir.path().join("ab.png");

@@ -88,7 +88,7 @@ fn demo_writes_a_readable_material() {
 
 #[test]
 fn info_describes_fixtures_and_reports_notices() {
-    let f = fixtures().join("valid/valid-newer-minor.fbtf");
+    let f = fixtures().join("conformance/valid-newer-minor.fbtf");
     let o = fbtf(&["info", f.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
     let s = text(&o);
@@ -99,8 +99,8 @@ fn info_describes_fixtures_and_reports_notices() {
 
 #[test]
 fn info_refuses_invalid_files_with_exit_1() {
-    let bad = fixtures().join("invalid/future-major.fbtf");
-    let good = fixtures().join("valid/valid-small.fbtf");
+    let bad = fixtures().join("conformance/FB1002-future-major.fbtf");
+    let good = fixtures().join("conformance/valid-small.fbtf");
     let o = fbtf(&["info", good.to_str().unwrap(), bad.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1), "{}", text(&o));
     let s = text(&o);

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use fbtf_gpu::synthetic::{SyntheticOptions, synthetic};
+use fbtf_testkit::synthetic::{SyntheticOptions, synthetic};
 
 mod common;
 use common::{fbtf, text};

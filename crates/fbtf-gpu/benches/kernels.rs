@@ -10,9 +10,9 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use fbtf::Reader;
-use fbtf_gpu::synthetic::{SyntheticOptions, synthetic};
 use fbtf_gpu::{GpuContext, LoadOptions, Material, Mode, RenderParams, Shape, cpu, render_cpu};
 use fbtf_quant::rng::SplitMix64;
+use fbtf_testkit::synthetic::{SyntheticOptions, synthetic};
 use rayon::prelude::*;
 
 fn material() -> Material {

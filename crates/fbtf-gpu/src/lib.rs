@@ -43,7 +43,6 @@ pub mod directions;
 mod gpu;
 mod material;
 mod render;
-pub mod synthetic;
 
 pub use gpu::{GpuContext, GpuMaterial};
 pub use material::{

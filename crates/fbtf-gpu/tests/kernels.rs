@@ -5,13 +5,13 @@
 use std::sync::OnceLock;
 
 use fbtf::{Reader, SampleEncoding};
-use fbtf_gpu::synthetic::{SyntheticOptions, synthetic};
 use fbtf_gpu::{
     AppearanceSource, BACKGROUND, GpuContext, LoadOptions, Material, Mode, RenderParams, Shape,
     cpu, render_cpu,
 };
 use fbtf_quant::AppearanceScheme;
 use fbtf_quant::rng::SplitMix64;
+use fbtf_testkit::synthetic::{SyntheticOptions, synthetic};
 
 fn gpu() -> Option<&'static GpuContext> {
     static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
@@ -243,8 +243,8 @@ fn dequantization_is_bit_exact_for_every_code_of_every_scheme() {
         let m = material(&SyntheticOptions {
             size: 4,
             flat: 4,
-            views: fbtf_gpu::synthetic::small_directions()[..3].to_vec(),
-            lights: fbtf_gpu::synthetic::small_directions()[..3].to_vec(),
+            views: fbtf_testkit::synthetic::small_directions()[..3].to_vec(),
+            lights: fbtf_testkit::synthetic::small_directions()[..3].to_vec(),
             scheme: Some(scheme),
             grid: None,
             ..Default::default()

@@ -5,7 +5,20 @@
 //! `reflectance` without) and checks the values of each layer (FB6xxx).
 //!
 //! ```
-//! let bytes = fbtf::fixtures::valid_small();
+//! use fbtf::*;
+//! let meta = Metadata::new(
+//!     "doc",
+//!     Resolution { width: 2, height: 2 },
+//!     Resolution { width: 2, height: 2 },
+//!     DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]),
+//!     DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]),
+//!     Samples::rgb(SampleEncoding::U8Srgb),
+//!     Provenance::this_tool("doc example", vec![]),
+//! );
+//! let mut w = Writer::in_memory(meta, WriterOptions::default())?;
+//! let id = w.add_array(ArraySpec::new("reflectance", 0, DType::U8, &[1, 1, 2, 2, 3], &[1, 1, 2, 2, 3]))?;
+//! w.write_array(id, &[7; 12])?;
+//! let bytes = w.finish()?;
 //! let report = fbtf_validate::validate_source(bytes, "small.fbtf", &fbtf_validate::Options::default())?;
 //! assert!(report.valid);
 //! # Ok::<(), fbtf::Error>(())
@@ -23,9 +36,6 @@ use fbtf::{
 use serde::Serialize;
 
 mod values;
-
-#[doc(hidden)]
-pub mod conformance;
 
 /// What to check.
 #[derive(Debug, Clone, Copy)]
@@ -184,23 +194,5 @@ pub(crate) fn finding(
         severity,
         location,
         message,
-    }
-}
-
-/// The golden outputs of a conformance case: `validate --deep` as text and as JSON.
-#[doc(hidden)]
-pub fn conformance_outputs(c: &conformance::Case) -> (String, String) {
-    let opts = Options {
-        deep: true,
-        ..Options::default()
-    };
-    match validate_source(c.bytes.clone(), &c.name, &opts) {
-        Ok(r) => {
-            let json = serde_json::to_string_pretty(&to_json(std::slice::from_ref(&r), true))
-                .unwrap_or_default()
-                + "\n";
-            (r.to_text(), json)
-        }
-        Err(e) => (format!("error: {e}\n"), String::new()),
     }
 }

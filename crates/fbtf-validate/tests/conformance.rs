@@ -6,7 +6,8 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::PathBuf;
 
-use fbtf_validate::{Options, conformance, conformance_outputs, validate_source};
+use fbtf_testkit::{conformance, conformance_outputs};
+use fbtf_validate::{Options, validate_source};
 
 fn dir() -> PathBuf {
     PathBuf::from(concat!(
@@ -119,7 +120,7 @@ fn committed_files_and_golden_outputs_match() {
                 fs::write(&path, &bytes).unwrap();
             }
             let committed = fs::read(&path).unwrap_or_else(|e| {
-                panic!("{}: {e}; regenerate with `cargo run -p fbtf-validate --example make_conformance -- fixtures/conformance`", path.display())
+                panic!("{}: {e}; regenerate with `cargo run -p fbtf-testkit --example make_fixtures -- fixtures/conformance`", path.display())
             });
             assert!(
                 committed == bytes,

@@ -4,9 +4,9 @@
 
 use std::time::{Duration, Instant};
 
-use fbtf::fixtures::{Model, valid_small};
 use fbtf::format::TileEntry;
 use fbtf::{Limits, ReadOptions, Reader};
+use fbtf_testkit::fixtures::{Model, valid_small};
 use fbtf_validate::{Options, validate_source};
 use peak_alloc::PeakAlloc;
 
@@ -16,9 +16,12 @@ static PEAK: PeakAlloc = PeakAlloc;
 fn bases() -> Vec<(String, Vec<u8>)> {
     let mut out = vec![
         ("valid-small".to_string(), valid_small()),
-        ("test-vector".to_string(), fbtf::test_vector::build()),
+        (
+            "test-vector".to_string(),
+            fbtf_testkit::test_vector::build(),
+        ),
     ];
-    for c in fbtf_validate::conformance::all() {
+    for c in fbtf_testkit::conformance::all() {
         if c.code.is_none() && c.name.starts_with("valid-") && c.name != "valid-small.fbtf" {
             out.push((c.name.clone(), c.bytes));
         }

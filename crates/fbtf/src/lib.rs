@@ -41,8 +41,6 @@ mod array;
 mod check;
 mod codec;
 mod error;
-#[doc(hidden)]
-pub mod fixtures;
 pub mod format;
 pub mod layers;
 mod limits;
@@ -51,8 +49,6 @@ mod open;
 mod reader;
 pub mod rebuild;
 mod source;
-#[doc(hidden)]
-pub mod test_vector;
 mod writer;
 
 pub use array::{ArraySpec, Codec, DType, Grid, MAX_RANK};

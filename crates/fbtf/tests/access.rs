@@ -4,6 +4,7 @@
 use std::collections::BTreeSet;
 
 use fbtf::*;
+use fbtf_testkit::fixtures;
 
 fn material(v: u64, l: u64, n: u64, chunks: [u64; 5]) -> Vec<u8> {
     let dirs = |k: u64| {

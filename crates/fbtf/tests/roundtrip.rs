@@ -277,7 +277,7 @@ proptest! {
 fn rewrite_keeps_unknown_optional_parts() {
     let bytes = std::fs::read(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../fixtures/valid/valid-newer-minor.fbtf"
+        "/../../fixtures/conformance/valid-newer-minor.fbtf"
     ))
     .unwrap();
     let r = Reader::from_bytes(bytes).unwrap();

@@ -1,6 +1,7 @@
 //! The spec's test vector (Appendix C) is parsed byte for byte, and the writer reproduces it.
 
-use fbtf::{DType, Reader, layers, test_vector};
+use fbtf::{DType, Reader, layers};
+use fbtf_testkit::test_vector;
 
 fn spec_dump() -> String {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../spec/fbtf-1.md");

@@ -1,9 +1,9 @@
 //! The conformance suite of `fixtures/conformance/`: one minimal file per code of spec Appendix A,
 //! plus valid files, each with golden validator outputs.
 //!
-//! `cargo run -p fbtf-validate --example make_conformance -- fixtures/conformance` writes them.
+//! `cargo run -p fbtf-testkit --example make_fixtures -- fixtures/conformance` writes them.
 
-use fbtf::fixtures::{Model, Section, valid_small};
+use crate::fixtures::{Model, Section, valid_small};
 use fbtf::format::TileEntry;
 use fbtf::{
     ArraySpec, DType, Direction, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding,
@@ -76,7 +76,7 @@ fn with_arrays(
         extra(&mut w)?;
         w.finish()
     };
-    build().unwrap_or_default()
+    build().expect("the fixed valid content builds")
 }
 
 /// VDIM arrays for a 4×4, 2-view file: reference at texel centres, offsets `off` (per view).
@@ -131,7 +131,7 @@ pub fn all() -> Vec<Case> {
         })
     };
     // The reader's error classes, renamed by code.
-    for f in fbtf::fixtures::all() {
+    for f in crate::fixtures::all() {
         let name = match f.code {
             Some(c) => format!("{c}-{}", f.name),
             None => f.name.to_string(),
@@ -248,11 +248,7 @@ pub fn all() -> Vec<Case> {
         Some("FB4009"),
         "a TIDX with one entry too many",
         info_model(&|m| {
-            let k = m
-                .sections
-                .iter()
-                .position(|s| &s.kind == b"TIDX")
-                .unwrap_or(0);
+            let k = m.find(b"TIDX");
             m.sections[k]
                 .bytes
                 .extend_from_slice(&TileEntry::EMPTY.to_bytes());
@@ -454,7 +450,7 @@ pub fn all() -> Vec<Case> {
                 w.write_array(r, &f32s(&v))?;
                 w.finish()
             };
-            build().unwrap_or_default()
+            build().expect("the fixed valid content builds")
         },
     );
     let appearance = |scheme: Option<&str>, word: u32| {

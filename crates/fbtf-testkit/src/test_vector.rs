@@ -1,14 +1,14 @@
 //! The test vector of spec Appendix C: a tiny complete file, and its annotated dump.
 
-use crate::format::*;
-use crate::{
+use fbtf::format::*;
+use fbtf::{
     ArraySpec, DType, Direction, DirectionSet, Metadata, Provenance, Resolution, Samples, Writer,
     WriterOptions,
 };
 
 /// Build the test vector file (deterministic).
 pub fn build() -> Vec<u8> {
-    let mut samples = Samples::rgb(crate::SampleEncoding::U8Srgb);
+    let mut samples = Samples::rgb(fbtf::SampleEncoding::U8Srgb);
     samples.channels = vec!["Y".into()];
     let provenance = Provenance {
         tool: "fbtf".into(),
@@ -39,7 +39,7 @@ pub fn build() -> Vec<u8> {
         allow_missing_tiles: false,
         ..WriterOptions::default()
     };
-    let build = || -> crate::Result<Vec<u8>> {
+    let build = || -> fbtf::Result<Vec<u8>> {
         let mut w = Writer::in_memory(meta, opts)?;
         let r = w.add_array(
             ArraySpec::new(
@@ -58,8 +58,7 @@ pub fn build() -> Vec<u8> {
         w.write_array(m, &[1, 1, 1, 0])?;
         w.finish()
     };
-    // Building this fixed, valid content cannot fail; an empty vector would fail the spec test.
-    build().unwrap_or_default()
+    build().expect("the fixed valid content builds")
 }
 
 fn hex(b: &[u8]) -> String {

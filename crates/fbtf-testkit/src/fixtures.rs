@@ -1,13 +1,14 @@
 //! Generators of the committed fixtures: a small valid file and one invalid file per error class,
 //! each breaking exactly one rule (every other rule, checksums included, still holds).
 //!
-//! `cargo run -p fbtf --example make_fixtures -- fixtures` writes them; a test regenerates them and
-//! compares with the committed bytes.
+//! They are committed as part of the conformance suite (`fixtures/conformance/FBnnnn-NAME.fbtf`,
+//! see [`crate::conformance`]); `cargo run -p fbtf-testkit --example make_fixtures --
+//! fixtures/conformance` writes them and a test compares the committed bytes with the generator.
 
 use serde_json::{Value, json};
 
-use crate::format::*;
-use crate::{
+use fbtf::format::*;
+use fbtf::{
     ArraySpec, DType, Direction, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding,
     Samples, Writer, WriterOptions,
 };
@@ -56,7 +57,7 @@ pub fn valid_small() -> Vec<u8> {
         allow_missing_tiles: false,
         ..WriterOptions::default()
     };
-    let build = || -> crate::Result<Vec<u8>> {
+    let build = || -> fbtf::Result<Vec<u8>> {
         let mut w = Writer::in_memory(meta, opts)?;
         let r = w.add_array(ArraySpec::new(
             "reflectance",
@@ -74,7 +75,7 @@ pub fn valid_small() -> Vec<u8> {
         w.write_array(m, &mask)?;
         w.finish()
     };
-    build().unwrap_or_default()
+    build().expect("the fixed valid content builds")
 }
 
 /// A parsed file that can be edited and reassembled with consistent checksums.
@@ -102,8 +103,8 @@ pub struct Section {
 impl Model {
     /// Parse a valid file.
     pub fn parse(file: &[u8]) -> Model {
-        let u = |o: usize| u64::from_le_bytes(file[o..o + 8].try_into().unwrap_or([0; 8]));
-        let count = u32::from_le_bytes(file[16..20].try_into().unwrap_or([0; 4])) as usize;
+        let u = |o: usize| u64::from_le_bytes(file[o..o + 8].try_into().expect("8 bytes"));
+        let count = u32::from_le_bytes(file[16..20].try_into().expect("4 bytes")) as usize;
         let idx = u(24) as usize;
         let sections = (0..count)
             .map(|k| {
@@ -122,23 +123,31 @@ impl Model {
         }
     }
 
-    /// Index of the first section of a type.
+    /// Index of the first section of a type; panics (the test fails) if there is none.
     pub fn find(&self, kind: &[u8; 4]) -> usize {
-        self.sections
-            .iter()
-            .position(|s| &s.kind == kind)
-            .unwrap_or(0)
+        self.try_find(kind).unwrap_or_else(|| {
+            panic!(
+                "the model has no section of type {:?}",
+                String::from_utf8_lossy(kind)
+            )
+        })
+    }
+
+    /// Index of the first section of a type, if any.
+    pub fn try_find(&self, kind: &[u8; 4]) -> Option<usize> {
+        self.sections.iter().position(|s| &s.kind == kind)
     }
 
     /// The metadata as JSON.
     pub fn meta(&self) -> Value {
-        serde_json::from_slice(&self.sections[self.find(b"META")].bytes).unwrap_or(Value::Null)
+        serde_json::from_slice(&self.sections[self.find(b"META")].bytes)
+            .expect("the model's metadata is JSON")
     }
 
     /// Replace the metadata.
     pub fn set_meta(&mut self, v: &Value) {
         let k = self.find(b"META");
-        self.sections[k].bytes = serde_json::to_vec(v).unwrap_or_default();
+        self.sections[k].bytes = serde_json::to_vec(v).expect("a JSON value serializes");
     }
 
     /// Tile entry `t` of TIDX number `n` (in index order).
@@ -195,7 +204,7 @@ impl Model {
             let at = if &s.kind == b"DATA" {
                 s.offset as usize
             } else {
-                align_up(out.len() as u64, 8).unwrap_or(0) as usize
+                align_up(out.len() as u64, 8).expect("a small file") as usize
             };
             if out.len() < at {
                 out.resize(at, 0);
@@ -211,14 +220,14 @@ impl Model {
                 offset: if s.bytes.is_empty() {
                     0
                 } else {
-                    placed[k].unwrap_or(0)
+                    placed[k].expect("every section was placed")
                 },
                 length: s.bytes.len() as u64,
                 checksum: if tile_checked { 0 } else { checksum(&s.bytes) },
             });
         }
         tweak(&mut entries);
-        let at = align_up(out.len() as u64, 8).unwrap_or(0) as usize;
+        let at = align_up(out.len() as u64, 8).expect("a small file") as usize;
         out.resize(at, 0);
         let index: Vec<u8> = entries.iter().flat_map(|e| e.to_bytes()).collect();
         out.extend_from_slice(&index);
@@ -264,8 +273,8 @@ fn with_tile_bytes(base: &Model, t: usize, stored: &[u8], raw_length: u64) -> Ve
     let e = m.tile(0, t);
     let start = (e.offset - m.sections[d].offset) as usize;
     let data = &mut m.sections[d].bytes;
-    let slot_end = (align_up((start + e.stored_length as usize) as u64, TILE_ALIGN).unwrap_or(0)
-        as usize)
+    let slot_end = (align_up((start + e.stored_length as usize) as u64, TILE_ALIGN)
+        .expect("a small file") as usize)
         .min(data.len())
         .max(start + stored.len());
     if data.len() < slot_end {
@@ -378,7 +387,7 @@ pub fn all() -> Vec<Fixture> {
         appended,
     );
     {
-        let idx = u64::from_le_bytes(valid[24..32].try_into().unwrap_or([0; 8]));
+        let idx = u64::from_le_bytes(valid[24..32].try_into().expect("8 bytes"));
         add(
             "index-past-end.fbtf",
             Some("FB2001"),
@@ -713,7 +722,8 @@ pub fn all() -> Vec<Fixture> {
         with_tile_bytes(&base, 2, b"not a zstd frame at all", 48),
     );
     {
-        let bomb = zstd::bulk::compress(&vec![0x41u8; 100_000], 19).unwrap_or_default();
+        let bomb =
+            zstd::bulk::compress(&vec![0x41u8; 100_000], 19).expect("zstd compresses in memory");
         add(
             "zstd-bomb.fbtf",
             Some("FB5009"),
