@@ -109,7 +109,7 @@ pub fn lab_image(rgb: &[f32]) -> Vec<[f32; 3]> {
 
 /// The linear value of an 8-bit sRGB code.
 pub fn srgb8(code: u8) -> f32 {
-    fbtf::rebuild::srgb8_table()[usize::from(code)]
+    fbtf::colour::srgb8_table()[usize::from(code)]
 }
 
 #[cfg(test)]

@@ -112,7 +112,7 @@ pub fn linear_to_srgb8(v: f32) -> u8 {
 
 /// The 256 linear values of the 8-bit sRGB codes.
 pub fn srgb8_table() -> [f32; 256] {
-    *fbtf::rebuild::srgb8_table()
+    *fbtf::colour::srgb8_table()
 }
 
 fn limits() -> image::Limits {

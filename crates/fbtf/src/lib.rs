@@ -40,6 +40,7 @@
 mod array;
 mod check;
 mod codec;
+pub mod colour;
 mod error;
 pub mod format;
 pub mod layers;

@@ -15,8 +15,6 @@
 //! # Ok::<(), fbtf::Error>(())
 //! ```
 
-use std::sync::OnceLock;
-
 use rayon::prelude::*;
 
 use crate::meta::SampleEncoding;
@@ -24,27 +22,12 @@ use crate::reader::{Reader, to_f32};
 use crate::source::ReadAt;
 use crate::{DType, Error, Result, layers};
 
-/// sRGB-encoded value in `[0, 1]` to linear (IEC 61966-2-1).
-pub fn srgb_to_linear(c: f32) -> f32 {
-    if c <= 0.040_45 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
-/// The linear values of the 256 8-bit sRGB codes.
-pub fn srgb8_table() -> &'static [f32; 256] {
-    static TABLE: OnceLock<[f32; 256]> = OnceLock::new();
-    TABLE.get_or_init(|| std::array::from_fn(|k| srgb_to_linear(k as f32 / 255.0)))
-}
-
 /// Stored reflectance samples (little-endian elements of `encoding`) as linear values: `u8_srgb`
 /// through the sRGB curve, `f16_linear`/`f32_linear` as they are (spec §9.1).
 pub fn samples_to_linear(encoding: SampleEncoding, raw: &[u8]) -> Vec<f32> {
     match encoding {
         SampleEncoding::U8Srgb => {
-            let t = srgb8_table();
+            let t = crate::colour::srgb8_table();
             raw.iter().map(|&b| t[usize::from(b)]).collect()
         }
         SampleEncoding::F16Linear => to_f32(DType::F16, raw),
@@ -284,13 +267,5 @@ mod tests {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");
         }
         assert!(ClassicView::new(&vref[2..], &zero, (w, h), (w, h), 3).is_err());
-    }
-
-    #[test]
-    fn srgb_table_matches_the_curve() {
-        let t = srgb8_table();
-        assert_eq!(t[0], 0.0);
-        assert_eq!(t[255], 1.0);
-        assert!((t[128] - 0.215_861).abs() < 1e-5);
     }
 }
