@@ -5,7 +5,7 @@ use fbtf::{Limits, ReadOptions, Reader};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let opts = ReadOptions { limits: Limits::tight(), ..ReadOptions::default() };
+    let opts = ReadOptions::default().with_limits(Limits::tight());
     if let Ok(r) = Reader::from_source(data.to_vec(), opts) {
         let ids: Vec<_> = r.arrays().map(|(id, _)| id).collect();
         for id in ids {

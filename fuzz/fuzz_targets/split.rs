@@ -36,7 +36,7 @@ fn summary<S: ReadAt>(r: Result<Reader<S>, fbtf::Error>) -> Vec<String> {
 }
 
 fuzz_target!(|data: &[u8]| {
-    let opts = ReadOptions { limits: Limits::tight(), ..ReadOptions::default() };
+    let opts = ReadOptions::default().with_limits(Limits::tight());
     let a = summary(Reader::from_source(data.to_vec(), opts));
     let b = summary(Reader::from_source(OneByte(data.to_vec()), opts));
     assert_eq!(a, b);

@@ -7,6 +7,7 @@
 //! into a temporary file that is measured and removed. The Flat-BTF side counts the stored bytes of its
 //! `reflectance`, `vdim_ref`, `vdim_offset` and `mask` arrays.
 
+use fbtf::inspect::Inspect;
 use fbtf::{ArraySpec, Metadata, Reader, Writer, layers};
 use rayon::prelude::*;
 

@@ -4,6 +4,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use fbtf::inspect::Inspect;
 use fbtf::{DirectionSet, Reader};
 use serde_json::json;
 

@@ -525,17 +525,11 @@ pub fn convert(
     if let Meso::Mesh(m, uv) = meso {
         // the mesh and its parameterization (spec §9.5), so the file carries its mesostructure
         let f32x = |v: f64| v as f32;
-        layers::write_mesh(
-            &mut wr,
-            &m.positions
-                .iter()
-                .map(|p| p.to_array().map(f32x))
-                .collect::<Vec<_>>(),
-            &uv.iter()
-                .map(|p| p.to_array().map(f32x))
-                .collect::<Vec<_>>(),
-            &m.triangles,
-        )
+        wr.write_mesh(&layers::Mesh {
+            positions: m.positions.iter().map(|p| p.to_array().map(f32x)).collect(),
+            uv: uv.iter().map(|p| p.to_array().map(f32x)).collect(),
+            triangles: m.triangles.clone(),
+        })
         .map_err(e)?;
     }
 

@@ -283,20 +283,15 @@ pub fn write_material(
     write_obj(material, &scene.uvs, &obj)?;
     let mesh_obj = Some(obj);
     let f32x = |v: f64| v as f32;
-    layers::write_mesh(
-        &mut w,
-        &mesh
+    w.write_mesh(&layers::Mesh {
+        positions: mesh
             .positions
             .iter()
             .map(|p| p.to_array().map(f32x))
-            .collect::<Vec<_>>(),
-        &scene
-            .uvs
-            .iter()
-            .map(|p| p.to_array().map(f32x))
-            .collect::<Vec<_>>(),
-        &mesh.triangles,
-    )?;
+            .collect(),
+        uv: scene.uvs.iter().map(|p| p.to_array().map(f32x)).collect(),
+        triangles: mesh.triangles.clone(),
+    })?;
     let g = &scene.geometry;
     let (gw, gh) = (g.width as u64, g.height as u64);
     let gc = [gh.min(64), gw.min(64)];

@@ -60,10 +60,7 @@ fn with_arrays(
     extra: impl FnOnce(&mut Writer<std::io::Cursor<Vec<u8>>>) -> fbtf::Result<()>,
 ) -> Vec<u8> {
     let build = || -> fbtf::Result<Vec<u8>> {
-        let opts = WriterOptions {
-            batch_tiles: 4,
-            ..WriterOptions::default()
-        };
+        let opts = WriterOptions::default().with_batch_tiles(4);
         let mut w = Writer::in_memory(meta(4, 2), opts)?;
         let r = w.add_array(ArraySpec::new(
             layers::REFLECTANCE,

@@ -51,12 +51,10 @@ pub fn valid_small() -> Vec<u8> {
         Samples::rgb(SampleEncoding::U8Srgb),
         provenance,
     );
-    let opts = WriterOptions {
-        batch_tiles: 4,
-        empty_zero_tiles: true,
-        allow_missing_tiles: false,
-        ..WriterOptions::default()
-    };
+    let opts = WriterOptions::default()
+        .with_batch_tiles(4)
+        .with_empty_zero_tiles(true)
+        .with_allow_missing_tiles(false);
     let build = || -> fbtf::Result<Vec<u8>> {
         let mut w = Writer::in_memory(meta, opts)?;
         let r = w.add_array(ArraySpec::new(

@@ -33,12 +33,10 @@ pub fn build() -> Vec<u8> {
         samples,
         provenance,
     );
-    let opts = WriterOptions {
-        batch_tiles: 1,
-        empty_zero_tiles: true,
-        allow_missing_tiles: false,
-        ..WriterOptions::default()
-    };
+    let opts = WriterOptions::default()
+        .with_batch_tiles(1)
+        .with_empty_zero_tiles(true)
+        .with_allow_missing_tiles(false);
     let build = || -> fbtf::Result<Vec<u8>> {
         let mut w = Writer::in_memory(meta, opts)?;
         let r = w.add_array(

@@ -29,9 +29,9 @@
 
 use std::path::Path;
 
+use fbtf::inspect::Inspect;
 use fbtf::{
-    ArrayId, Checker, Error, Finding, Limits, Location, ReadAt, ReadOptions, Reader, Severity,
-    layers,
+    ArrayId, Checker, Error, Finding, Limits, Location, ReadAt, ReadOptions, Severity, layers,
 };
 use serde::Serialize;
 
@@ -151,11 +151,10 @@ pub fn validate_path(path: &Path, opts: &Options) -> Result<Report, Error> {
 /// Validate any source; `name` is what the report calls it.
 pub fn validate_source<S: ReadAt>(src: S, name: &str, opts: &Options) -> Result<Report, Error> {
     let mut chk = Checker::collecting(opts.max_findings);
-    let ropts = ReadOptions {
-        limits: opts.limits,
-        verify_checksums: true,
-    };
-    let Some(reader) = Reader::open_collecting(src, ropts, &mut chk)? else {
+    let ropts = ReadOptions::default()
+        .with_limits(opts.limits)
+        .with_verify_checksums(true);
+    let Some(reader) = fbtf::inspect::open_collecting(src, ropts, &mut chk)? else {
         return Ok(Report::new(name, chk));
     };
     // Padding between tiles means something only when every tile index was understood.

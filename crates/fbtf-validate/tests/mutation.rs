@@ -158,10 +158,7 @@ fn mutants(file: &[u8], rng: &mut Rng) -> Vec<(String, Vec<u8>)> {
 
 fn exercise(bytes: &[u8]) {
     let tight = Limits::tight();
-    let opts = ReadOptions {
-        limits: tight,
-        ..ReadOptions::default()
-    };
+    let opts = ReadOptions::default().with_limits(tight);
     if let Ok(r) = Reader::from_source(bytes.to_vec(), opts) {
         let ids: Vec<_> = r.arrays().map(|(id, _)| id).collect();
         for id in ids {

@@ -138,8 +138,10 @@ pub struct ArraySpec {
 }
 
 impl ArraySpec {
-    /// A spec with zstd level 3 compression (plus byte shuffle for multi-byte elements),
-    /// criticality as spec §9 says for known layers (true otherwise).
+    /// A spec with zstd level 3 compression (plus byte shuffle for multi-byte elements), critical
+    /// (the safe default for an array a reader may not know). [`crate::Writer::add_array`] gives
+    /// the layers of spec §9 the criticality the table of §9 prescribes; [`ArraySpec::optional`]
+    /// makes an array of another name optional.
     pub fn new(name: &str, level: u64, dtype: DType, shape: &[u64], chunk_shape: &[u64]) -> Self {
         let codecs = if dtype.size() >= 2 {
             vec![Codec::Shuffle, Codec::Zstd { level: 3 }]
@@ -149,7 +151,7 @@ impl ArraySpec {
         ArraySpec {
             name: name.into(),
             level,
-            critical: crate::layers::known_critical(name).unwrap_or(true),
+            critical: true,
             dtype,
             shape: shape.to_vec(),
             chunk_shape: chunk_shape.to_vec(),
@@ -161,6 +163,13 @@ impl ArraySpec {
     /// The same spec with another codec pipeline.
     pub fn with_codecs(mut self, codecs: Vec<Codec>) -> Self {
         self.codecs = codecs;
+        self
+    }
+
+    /// The same spec marked optional (`critical = false`): a reader that does not know the array
+    /// may skip it (spec §10.2). For extension arrays; the layers of §9 have a fixed criticality.
+    pub fn optional(mut self) -> Self {
+        self.critical = false;
         self
     }
 
@@ -199,12 +208,30 @@ pub(crate) enum Interpreted {
     Skipped(String),
 }
 
+impl crate::meta::SampleEncoding {
+    /// The element type of `reflectance` for this encoding (spec §9.1 with §8.2; defined here,
+    /// with the element types, so that the metadata of §7 does not depend on §8).
+    pub fn dtype(self) -> DType {
+        match self {
+            Self::U8Srgb => DType::U8,
+            Self::F16Linear => DType::F16,
+            Self::F32Linear => DType::F32,
+        }
+    }
+}
+
+/// Identifies an array of a [`crate::Reader`] or a [`crate::Writer`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ArrayId(pub(crate) usize);
+
 /// Interpret a stored descriptor: element type and codecs (spec §8.1–8.4). Unknown features of a
 /// critical array are errors; of an optional one, a reason to skip.
-pub(crate) fn interpret(desc: &ArrayDescriptor) -> Result<Interpreted> {
+///
+/// `known_name` says whether §9 defines the array's name (the caller looks it up: §8 comes before
+/// the layers of §9).
+pub(crate) fn interpret(desc: &ArrayDescriptor, known_name: bool) -> Result<Interpreted> {
     let label = format!("{}@{}", desc.name, desc.level);
     let loc = || Location::array(label.clone());
-    let known_name = crate::layers::known_critical(&desc.name).is_some();
     if !known_name {
         if desc.critical {
             return Err(Error::unsupported(

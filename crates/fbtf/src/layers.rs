@@ -3,7 +3,6 @@
 use crate::array::{ArraySpec, DType};
 use crate::error::{Error, FormatKind, Location, Result};
 use crate::meta::Metadata;
-use crate::writer::Writer;
 
 /// Reflectance samples `[V, L, Hf, Wf, C]` (spec §9.1).
 pub const REFLECTANCE: &str = "reflectance";
@@ -233,57 +232,44 @@ pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Vec<Error> {
     out
 }
 
-/// Writes a tile mesh as `meso_vertices` (`f32 [N, 3]`), `meso_uv` (`f32 [N, 2]`, its flat
-/// coordinates, the parameterization) and `meso_triangles` (`u32 [T, 3]`) at level 0 (spec §9.5),
-/// in chunks of at most 65536 rows.
-pub fn write_mesh<W: std::io::Write + std::io::Seek>(
-    w: &mut Writer<W>,
-    positions: &[[f32; 3]],
-    uv: &[[f32; 2]],
-    triangles: &[[u32; 3]],
-) -> Result<()> {
-    if uv.len() != positions.len() {
-        return Err(Error::usage(format!(
-            "{} flat coordinates for {} mesh vertices",
-            uv.len(),
-            positions.len()
-        )));
-    }
-    let (nv, nt) = (positions.len() as u64, triangles.len() as u64);
-    let rows = |n: u64| n.clamp(1, 65536);
-    let id = w.add_array(ArraySpec::new(
-        MESO_VERTICES,
-        0,
-        DType::F32,
-        &[nv, 3],
-        &[rows(nv), 3],
-    ))?;
-    let bytes: Vec<u8> = positions
-        .iter()
-        .flatten()
-        .flat_map(|x| x.to_le_bytes())
-        .collect();
-    w.write_array(id, &bytes)?;
-    let id = w.add_array(ArraySpec::new(
-        MESO_UV,
-        0,
-        DType::F32,
-        &[nv, 2],
-        &[rows(nv), 2],
-    ))?;
-    let bytes: Vec<u8> = uv.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
-    w.write_array(id, &bytes)?;
-    let id = w.add_array(ArraySpec::new(
-        MESO_TRIANGLES,
-        0,
-        DType::U32,
-        &[nt, 3],
-        &[rows(nt), 3],
-    ))?;
-    let bytes: Vec<u8> = triangles
-        .iter()
-        .flatten()
-        .flat_map(|x| x.to_le_bytes())
-        .collect();
-    w.write_array(id, &bytes)
+/// A tile mesh (spec §9.5): `meso_vertices`, `meso_uv` (its flat coordinates, the
+/// parameterization) and `meso_triangles`, as [`crate::Writer::write_mesh`] writes and
+/// [`crate::Reader::read_mesh`] reads them.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Mesh {
+    /// Vertex positions in tile widths, one period.
+    pub positions: Vec<[f32; 3]>,
+    /// Flat coordinates of each vertex (spec §2.5).
+    pub uv: Vec<[f32; 2]>,
+    /// Vertex indices, counter-clockwise seen from outside the material.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// A tileable heightfield (`meso_height`, spec §9.5): `width × height` samples at texel centres,
+/// row `y = 0` first, in tile widths.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Heightfield {
+    /// Samples per row (`Wm`).
+    pub width: usize,
+    /// Rows (`Hm`).
+    pub height: usize,
+    /// `height × width` heights, row-major.
+    pub values: Vec<f32>,
+}
+
+/// The view-grid VDIM (`vdim_grid`, spec §9.4) of one level.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VdimGrid {
+    /// Grid size along θ (`Gθ ≥ 2`).
+    pub g_theta: usize,
+    /// Grid size along φ (`Gφ`).
+    pub g_phi: usize,
+    /// Reference width `W_l`.
+    pub width: usize,
+    /// Reference height `H_l`.
+    pub height: usize,
+    /// The `theta_max_deg` attribute (80 when absent).
+    pub theta_max_deg: f64,
+    /// `[Gθ, Gφ, H, W, 3]` values `(d, δx, δy)`.
+    pub values: Vec<f32>,
 }

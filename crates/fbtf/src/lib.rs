@@ -37,22 +37,24 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-mod array;
-mod check;
-mod codec;
-pub mod colour;
-mod error;
-pub mod format;
-pub mod layers;
-mod limits;
-mod meta;
-mod open;
-mod reader;
+// Modules in the order of the spec; each uses only those above it.
+mod array; // §8: array descriptors, element types, codecs, chunk grids
+mod check; // strict and collecting checkers (Appendix A severities)
+mod codec; // §8.4: the codec pipeline
+pub mod colour; // §9.1: the sRGB transfer
+mod error; // errors, codes of Appendix A
+pub mod format; // §3–§6: identifier, header, section index, sections, tile entries
+pub mod inspect; // what validators and rewriters need beyond an engine's reads
+pub mod layers; // §9: the layers of a Flat-BTF
+mod limits; // §11.2
+mod meta; // §7: metadata
+mod open; // §11: opening a file, every structural rule
+mod reader; // §11: random access
 pub mod rebuild;
-mod source;
-mod writer;
+mod source; // random-access sources
+mod writer; // §12: writers // §9.3: classic images rebuilt through the VDIM (eq. 5.1)
 
-pub use array::{ArraySpec, Codec, DType, Grid, MAX_RANK};
+pub use array::{ArrayId, ArraySpec, Codec, DType, Grid, MAX_RANK};
 pub use check::{Checker, Finding, Severity};
 pub use error::{Error, ErrorKind, FormatKind, Location, Result, UnsupportedKind};
 pub use limits::Limits;
@@ -61,7 +63,8 @@ pub use meta::{
     Mesostructure, Metadata, PRESETS, Provenance, Resolution, SCHEMA_VERSION, SampleEncoding,
     Samples, check_directions, preset_directions,
 };
-pub use reader::{ArrayId, ArrayInfo, ReadOptions, Reader, SkippedArray, to_f32};
+pub use open::{ArrayInfo, SkippedArray};
+pub use reader::{Element, ReadOptions, Reader, to_f32};
 pub use source::{Counting, FileSource, ReadAt};
 pub use writer::{AtomicFile, Writer, WriterOptions};
 

@@ -237,14 +237,6 @@ pub enum SampleEncoding {
 }
 
 impl SampleEncoding {
-    /// The element type of `reflectance` for this encoding.
-    pub fn dtype(self) -> crate::DType {
-        match self {
-            SampleEncoding::U8Srgb => crate::DType::U8,
-            SampleEncoding::F16Linear => crate::DType::F16,
-            SampleEncoding::F32Linear => crate::DType::F32,
-        }
-    }
     /// The name used in the file.
     pub fn name(self) -> &'static str {
         match self {

@@ -11,9 +11,36 @@ use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
 use crate::format::*;
 use crate::layers;
 use crate::limits::Limits;
-use crate::meta::Metadata;
-use crate::reader::{ArrayInfo, SkippedArray};
+use crate::meta::{ArrayDescriptor, Metadata};
 use crate::source::ReadAt;
+
+/// An array the reader understands.
+#[derive(Debug, Clone)]
+pub struct ArrayInfo {
+    /// Its descriptor, interpreted.
+    pub spec: ArraySpec,
+    /// Its chunk grid.
+    pub grid: Grid,
+    /// Ordinal of its TIDX section.
+    pub tile_index_section: u64,
+    /// Stored bytes of its tiles.
+    pub stored_bytes: u64,
+    /// Raw bytes of its tiles.
+    pub raw_bytes: u64,
+    /// Number of empty tiles.
+    pub empty_tiles: u64,
+}
+
+/// An array the reader skipped (unknown optional name, dtype or codec), kept for rewriting.
+#[derive(Debug, Clone)]
+pub struct SkippedArray {
+    /// The descriptor as stored.
+    pub descriptor: ArrayDescriptor,
+    /// Why it was skipped.
+    pub reason: String,
+    /// Its tile index.
+    pub tiles: Vec<TileEntry>,
+}
 
 /// Everything proven on open.
 pub(crate) struct Opened {
@@ -400,7 +427,7 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         if !usable[tk_usize] {
             continue;
         }
-        let spec = match interpret(desc) {
+        let spec = match interpret(desc, layers::known_critical(&desc.name).is_some()) {
             Err(e) => {
                 chk.report(e)?;
                 continue;

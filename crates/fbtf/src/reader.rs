@@ -6,50 +6,20 @@ use std::path::Path;
 
 use rayon::prelude::*;
 
-use crate::array::{ArraySpec, DType, Grid};
+use crate::array::{ArrayId, DType};
 use crate::check::{Checker, Finding};
 use crate::codec::{self, DecodeError};
 use crate::error::{Error, FormatKind, Location, Result};
 use crate::format::*;
 use crate::layers;
 use crate::limits::Limits;
-use crate::meta::{ArrayDescriptor, Metadata};
-use crate::open::{self, read, read_section, section_label};
+use crate::meta::{Metadata, SampleEncoding};
+use crate::open::{self, ArrayInfo, SkippedArray, read};
 use crate::source::{FileSource, ReadAt};
 
-/// Identifies an array of a [`Reader`] or a [`crate::Writer`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct ArrayId(pub(crate) usize);
-
-/// An array the reader understands.
-#[derive(Debug, Clone)]
-pub struct ArrayInfo {
-    /// Its descriptor, interpreted.
-    pub spec: ArraySpec,
-    /// Its chunk grid.
-    pub grid: Grid,
-    /// Ordinal of its TIDX section.
-    pub tile_index_section: u64,
-    /// Stored bytes of its tiles.
-    pub stored_bytes: u64,
-    /// Raw bytes of its tiles.
-    pub raw_bytes: u64,
-    /// Number of empty tiles.
-    pub empty_tiles: u64,
-}
-
-/// An array the reader skipped (unknown optional name, dtype or codec), kept for rewriting.
-#[derive(Debug, Clone)]
-pub struct SkippedArray {
-    /// The descriptor as stored.
-    pub descriptor: ArrayDescriptor,
-    /// Why it was skipped.
-    pub reason: String,
-    /// Its tile index.
-    pub tiles: Vec<TileEntry>,
-}
-
-/// Options of a reader.
+/// Options of a reader. Non-exhaustive: start from `ReadOptions::default()` and use the `with_*`
+/// methods (or set fields), so that new options do not break callers.
+#[non_exhaustive]
 #[derive(Debug, Clone, Copy)]
 pub struct ReadOptions {
     /// Caps on what a file may make the reader allocate.
@@ -67,6 +37,19 @@ impl Default for ReadOptions {
     }
 }
 
+impl ReadOptions {
+    /// With these limits.
+    pub fn with_limits(mut self, limits: Limits) -> Self {
+        self.limits = limits;
+        self
+    }
+    /// Whether tile checksums are verified before decoding.
+    pub fn with_verify_checksums(mut self, on: bool) -> Self {
+        self.verify_checksums = on;
+        self
+    }
+}
+
 /// A `.fbtf` file opened for random access.
 ///
 /// ```no_run
@@ -76,16 +59,16 @@ impl Default for ReadOptions {
 /// # Ok::<(), fbtf::Error>(())
 /// ```
 pub struct Reader<S: ReadAt = FileSource> {
-    src: S,
-    opts: ReadOptions,
-    header: Header,
-    sections: Vec<SectionEntry>,
-    meta: Metadata,
-    arrays: Vec<ArrayInfo>,
-    tiles: Vec<Vec<TileEntry>>,
-    skipped: Vec<SkippedArray>,
-    unknown_sections: Vec<usize>,
-    notices: Vec<Finding>,
+    pub(crate) src: S,
+    pub(crate) opts: ReadOptions,
+    pub(crate) header: Header,
+    pub(crate) sections: Vec<SectionEntry>,
+    pub(crate) meta: Metadata,
+    pub(crate) arrays: Vec<ArrayInfo>,
+    pub(crate) tiles: Vec<Vec<TileEntry>>,
+    pub(crate) skipped: Vec<SkippedArray>,
+    pub(crate) unknown_sections: Vec<usize>,
+    pub(crate) notices: Vec<Finding>,
 }
 
 impl<S: ReadAt> std::fmt::Debug for Reader<S> {
@@ -97,10 +80,30 @@ impl<S: ReadAt> std::fmt::Debug for Reader<S> {
     }
 }
 
+// Per-thread scratch buffers for decoding tiles: reused across reads so that streaming many tiles
+// allocates once, but never kept above `SCRATCH_RETAIN` bytes once a read is done (one huge tile
+// must not pin its size in every worker thread for the life of the process).
 thread_local! {
     static STORED: RefCell<Vec<u8>> = const { RefCell::new(Vec::new()) };
     static RAW: RefCell<Vec<u8>> = const { RefCell::new(Vec::new()) };
     static EXPANDED: RefCell<Vec<u8>> = const { RefCell::new(Vec::new()) };
+}
+
+/// The most bytes one per-thread scratch buffer keeps between reads.
+pub(crate) const SCRATCH_RETAIN: usize = 4 << 20;
+
+fn release(v: &mut Vec<u8>) {
+    if v.capacity() > SCRATCH_RETAIN {
+        *v = Vec::new();
+    }
+}
+
+/// The bytes held by this thread's scratch buffers (for tests of the bound).
+#[cfg(test)]
+pub(crate) fn scratch_capacity() -> usize {
+    STORED.with(|s| s.borrow().capacity())
+        + RAW.with(|s| s.borrow().capacity())
+        + EXPANDED.with(|s| s.borrow().capacity())
 }
 
 impl Reader<FileSource> {
@@ -136,7 +139,12 @@ impl<S: ReadAt> Reader<S> {
         Ok(Self::from_opened(src, opts, o, chk.findings))
     }
 
-    fn from_opened(src: S, opts: ReadOptions, o: open::Opened, notices: Vec<Finding>) -> Self {
+    pub(crate) fn from_opened(
+        src: S,
+        opts: ReadOptions,
+        o: open::Opened,
+        notices: Vec<Finding>,
+    ) -> Self {
         Reader {
             src,
             opts,
@@ -151,16 +159,6 @@ impl<S: ReadAt> Reader<S> {
         }
     }
 
-    /// Open in collecting mode (the validator's structural pass): every finding is recorded in
-    /// `chk`; the reader is returned when the file is usable enough to go on checking its data.
-    pub fn open_collecting(src: S, opts: ReadOptions, chk: &mut Checker) -> Result<Option<Self>> {
-        let Some(o) = open::open(&src, &opts.limits, chk)? else {
-            return Ok(None);
-        };
-        // In collecting mode the notices are in `chk` with everything else.
-        Ok(Some(Self::from_opened(src, opts, o, Vec::new())))
-    }
-
     /// The metadata.
     pub fn meta(&self) -> &Metadata {
         &self.meta
@@ -169,43 +167,10 @@ impl<S: ReadAt> Reader<S> {
     pub fn header(&self) -> &Header {
         &self.header
     }
-    /// The section index.
-    pub fn sections(&self) -> &[SectionEntry] {
-        &self.sections
-    }
-    /// The options in force.
-    pub fn options(&self) -> &ReadOptions {
-        &self.opts
-    }
-    /// The source.
-    pub fn source(&self) -> &S {
-        &self.src
-    }
     /// What was noticed on open (newer minor version, skipped parts).
     pub fn notices(&self) -> &[Finding] {
         &self.notices
     }
-    /// Arrays this reader skipped, kept for rewriting.
-    pub fn skipped_arrays(&self) -> &[SkippedArray] {
-        &self.skipped
-    }
-    /// Ordinals of unknown optional sections.
-    pub fn unknown_sections(&self) -> &[usize] {
-        &self.unknown_sections
-    }
-    /// The bytes of a section (for copying unknown optional sections when rewriting).
-    pub fn section_bytes(&self, k: usize) -> Result<Vec<u8>> {
-        let e = self
-            .sections
-            .get(k)
-            .ok_or_else(|| Error::usage(format!("no section {k}")))?;
-        self.opts
-            .limits
-            .alloc(e.length, || Location::section(section_label(k, e)))?;
-        read_section(&self.src, k, e, &mut Checker::strict())?
-            .ok_or_else(|| Error::usage("section could not be read"))
-    }
-
     /// All understood arrays, with their ids.
     pub fn arrays(&self) -> impl Iterator<Item = (ArrayId, &ArrayInfo)> {
         self.arrays.iter().enumerate().map(|(k, a)| (ArrayId(k), a))
@@ -224,31 +189,12 @@ impl<S: ReadAt> Reader<S> {
         &self.arrays[id.0]
     }
 
-    /// The tile index of an array.
-    pub fn tile_entries(&self, id: ArrayId) -> &[TileEntry] {
-        &self.tiles[id.0]
-    }
-
     fn need(&self, name: &str, level: u64) -> Result<ArrayId> {
         self.array(name, level)
             .ok_or_else(|| Error::usage(format!("the file has no array {name}@{level}")))
     }
 
-    /// The stored bytes of a tile, checksum verified, not decoded (for copying).
-    pub fn read_stored_tile(&self, id: ArrayId, lin: u64) -> Result<Vec<u8>> {
-        let a = &self.arrays[id.0];
-        let t = *self.tiles[id.0]
-            .get(lin as usize)
-            .ok_or_else(|| Error::usage(format!("tile {lin} outside array {}", a.spec.label())))?;
-        if t.is_empty() {
-            return Ok(Vec::new());
-        }
-        let mut buf = vec![0u8; t.stored_length as usize];
-        self.fetch_verified(&a.spec.label(), &a.grid.coords(lin), &t, &mut buf)?;
-        Ok(buf)
-    }
-
-    fn fetch_verified(
+    pub(crate) fn fetch_verified(
         &self,
         label: &str,
         coords: &[u64],
@@ -286,8 +232,11 @@ impl<S: ReadAt> Reader<S> {
             let mut stored = s.borrow_mut();
             stored.clear();
             stored.resize(t.stored_length as usize, 0);
-            self.fetch_verified(&label, &coords, &t, &mut stored)?;
-            codec::decode(&a.spec.codecs, a.spec.dtype, &stored, dst).map_err(|e| {
+            let fetched = self.fetch_verified(&label, &coords, &t, &mut stored);
+            let decoded =
+                fetched.map(|()| codec::decode(&a.spec.codecs, a.spec.dtype, &stored, dst));
+            release(&mut stored);
+            decoded?.map_err(|e| {
                 let loc = Location::array(label.clone()).tile(&coords).at(t.offset);
                 match e {
                     DecodeError::Malformed(m) => Error::format(FormatKind::Decompress, loc, m),
@@ -359,7 +308,7 @@ impl<S: ReadAt> Reader<S> {
         }))
     }
 
-    fn with_tile_elements<R>(
+    pub(crate) fn with_tile_elements<R>(
         &self,
         id: ArrayId,
         lin: u64,
@@ -373,23 +322,80 @@ impl<S: ReadAt> Reader<S> {
             let mut raw = r.borrow_mut();
             raw.clear();
             raw.resize(raw_len, 0);
-            self.decode_into(id, lin, &mut raw)?;
-            if a.spec.dtype == DType::Bit {
-                EXPANDED.with(|x| {
+            let result = match self.decode_into(id, lin, &mut raw) {
+                Err(e) => Err(e),
+                Ok(()) if a.spec.dtype == DType::Bit => EXPANDED.with(|x| {
                     let mut ex = x.borrow_mut();
                     ex.clear();
                     ex.extend((0..n as usize).map(|k| (raw[k / 8] >> (k % 8)) & 1));
-                    Ok(f(&ex))
-                })
-            } else {
-                Ok(f(&raw))
-            }
+                    let r = f(&ex);
+                    release(&mut ex);
+                    Ok(r)
+                }),
+                Ok(()) => Ok(f(&raw)),
+            };
+            release(&mut raw);
+            result
         })
     }
 
     /// Read a box of an array: `extent` elements from `start` on each axis, in C order, in the API
     /// form (`bit` expanded to one byte 0/1 per element). Tiles are decoded in parallel.
     pub fn read_region(&self, id: ArrayId, start: &[u64], extent: &[u64]) -> Result<Vec<u8>> {
+        let n = self.region_bytes(id, start, extent)?;
+        let mut out = vec![0u8; n];
+        self.read_region_into(id, start, extent, &mut out)?;
+        Ok(out)
+    }
+
+    /// The byte length of a region in the API form, checked against the array and the limits.
+    fn region_bytes(&self, id: ArrayId, start: &[u64], extent: &[u64]) -> Result<usize> {
+        let a = self.array_info(id)?;
+        let rank = a.grid.rank();
+        let shape = a.grid.shape();
+        if start.len() != rank
+            || extent.len() != rank
+            || (0..rank).any(|k| {
+                extent[k] == 0 || start[k].checked_add(extent[k]).is_none_or(|e| e > shape[k])
+            })
+        {
+            return Err(Error::usage(format!(
+                "region start {start:?} extent {extent:?} is not inside {} of shape {shape:?}",
+                a.spec.label()
+            )));
+        }
+        let bytes = extent
+            .iter()
+            .try_fold(a.spec.dtype.size() as u64, |acc, &e| acc.checked_mul(e))
+            .unwrap_or(u64::MAX);
+        self.opts
+            .limits
+            .alloc(bytes, || Location::array(a.spec.label()))
+    }
+
+    fn array_info(&self, id: ArrayId) -> Result<&ArrayInfo> {
+        self.arrays
+            .get(id.0)
+            .ok_or_else(|| Error::usage(format!("array id {} is not of this reader", id.0)))
+    }
+
+    /// [`Reader::read_region`] into the caller's buffer, which must hold exactly the region's
+    /// bytes (`product(extent) × element size`; `bit` as one byte per element).
+    pub fn read_region_into(
+        &self,
+        id: ArrayId,
+        start: &[u64],
+        extent: &[u64],
+        out: &mut [u8],
+    ) -> Result<()> {
+        let n = self.region_bytes(id, start, extent)?;
+        if out.len() != n {
+            return Err(Error::usage(format!(
+                "a buffer of {} bytes for a region of {n} bytes of {}",
+                out.len(),
+                self.arrays[id.0].spec.label()
+            )));
+        }
         let a = &self.arrays[id.0];
         let rank = a.grid.rank();
         let shape = a.grid.shape();
@@ -405,15 +411,6 @@ impl<S: ReadAt> Reader<S> {
             )));
         }
         let elem = a.spec.dtype.size();
-        let bytes = extent
-            .iter()
-            .try_fold(elem as u64, |acc, &e| acc.checked_mul(e))
-            .unwrap_or(u64::MAX);
-        let n = self
-            .opts
-            .limits
-            .alloc(bytes, || Location::array(a.spec.label()))?;
-        let mut out = vec![0u8; n];
         let chunk = a.grid.chunk_shape();
         let lo: Vec<u64> = (0..rank).map(|k| start[k] / chunk[k]).collect();
         let hi: Vec<u64> = (0..rank)
@@ -427,7 +424,7 @@ impl<S: ReadAt> Reader<S> {
             Some(k) if contiguous => {
                 let inner: u64 = extent[k + 1..].iter().product::<u64>() * elem as u64;
                 let mut slabs: Vec<(u64, &mut [u8])> = Vec::new();
-                let mut rest: &mut [u8] = &mut out;
+                let mut rest: &mut [u8] = out;
                 for t in lo[k]..=hi[k] {
                     let a0 = (t * chunk[k]).max(start[k]);
                     let a1 = ((t + 1) * chunk[k]).min(start[k] + extent[k]);
@@ -447,9 +444,78 @@ impl<S: ReadAt> Reader<S> {
                     (t, self.fill_box(id, &tlo, &thi, &s_start, &s_ext, slab))
                 }))?;
             }
-            _ => self.fill_box(id, &lo, &hi, start, extent, &mut out)?,
+            _ => self.fill_box(id, &lo, &hi, start, extent, out)?,
         }
-        Ok(out)
+        Ok(())
+    }
+
+    /// A region as elements of their own type `T` (its dtype must be `T::DTYPE`, or `bit` for
+    /// `u8`), into the caller's buffer of `product(extent)` elements; decoded in place, no copy.
+    ///
+    /// ```
+    /// # use fbtf::*;
+    /// # let meta = Metadata::new("d", Resolution { width: 2, height: 1 }, Resolution { width: 2, height: 1 },
+    /// #     DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]), DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]),
+    /// #     Samples::rgb(SampleEncoding::F32Linear), Provenance::this_tool("doc", vec![]));
+    /// # let mut w = Writer::in_memory(meta, WriterOptions::default())?;
+    /// # let id = w.add_array(ArraySpec::new("reflectance", 0, DType::F32, &[1, 1, 1, 2, 3], &[1, 1, 1, 2, 3]))?;
+    /// # let v: Vec<u8> = (0..6).flat_map(|k| (k as f32 * 0.5).to_le_bytes()).collect();
+    /// # w.write_array(id, &v)?;
+    /// # let r = Reader::from_bytes(w.finish()?)?;
+    /// let id = r.array("reflectance", 0).unwrap();
+    /// let mut texel = [0f32; 3];
+    /// r.read_region_as(id, &[0, 0, 0, 1, 0], &[1, 1, 1, 1, 3], &mut texel)?;
+    /// assert_eq!(texel, [1.5, 2.0, 2.5]);
+    /// # Ok::<(), fbtf::Error>(())
+    /// ```
+    pub fn read_region_as<T: Element>(
+        &self,
+        id: ArrayId,
+        start: &[u64],
+        extent: &[u64],
+        out: &mut [T],
+    ) -> Result<()> {
+        let dtype = self.array_info(id)?.spec.dtype;
+        if dtype != T::DTYPE && !(T::DTYPE == DType::U8 && dtype == DType::Bit) {
+            return Err(Error::usage(format!(
+                "{} holds {} elements, asked for {}",
+                self.arrays[id.0].spec.label(),
+                dtype.name(),
+                T::DTYPE.name()
+            )));
+        }
+        self.read_region_into(id, start, extent, bytemuck::cast_slice_mut(out))?;
+        T::from_le_in_place(out);
+        Ok(())
+    }
+
+    /// A region of any numeric array converted to `f32` (integers as plain numbers, no sRGB
+    /// decoding: see [`Reader::read_image_linear_into`] for samples), into the caller's buffer of
+    /// `product(extent)` elements.
+    pub fn read_region_f32_into(
+        &self,
+        id: ArrayId,
+        start: &[u64],
+        extent: &[u64],
+        out: &mut [f32],
+    ) -> Result<()> {
+        let dtype = self.array_info(id)?.spec.dtype;
+        if dtype == DType::F32 {
+            return self.read_region_as(id, start, extent, out);
+        }
+        let n = self.region_bytes(id, start, extent)?;
+        if n / dtype.size() != out.len() {
+            return Err(Error::usage(format!(
+                "a buffer of {} elements for a region of {} elements of {}",
+                out.len(),
+                n / dtype.size(),
+                self.arrays[id.0].spec.label()
+            )));
+        }
+        let mut raw = vec![0u8; n];
+        self.read_region_into(id, start, extent, &mut raw)?;
+        convert_f32(dtype, &raw, out);
+        Ok(())
     }
 
     /// Decode the tiles `lo..=hi` and scatter them into `dst`, the box `start + extent`.
@@ -504,8 +570,10 @@ impl<S: ReadAt> Reader<S> {
     }
 
     fn index_usage(&self, e: Error, view: u64, light: u64) -> Error {
+        let outside =
+            view >= self.meta.views.len() as u64 || light >= self.meta.lights.len() as u64;
         match e {
-            Error::Usage(_) => Error::usage(format!(
+            Error::Usage(_) if outside => Error::usage(format!(
                 "view {view} / light {light} outside the {} views x {} lights of the file",
                 self.meta.views.len(),
                 self.meta.lights.len()
@@ -514,11 +582,96 @@ impl<S: ReadAt> Reader<S> {
         }
     }
 
+    /// [`Reader::read_image`] into the caller's buffer (`Hf·Wf·C` elements' bytes).
+    pub fn read_image_into(&self, view: u64, light: u64, level: u64, out: &mut [u8]) -> Result<()> {
+        let (id, start, extent) = self.image_box(view, light, level)?;
+        self.read_region_into(id, &start, &extent, out)
+            .map_err(|e| self.index_usage(e, view, light))
+    }
+
+    fn image_box(
+        &self,
+        view: u64,
+        light: u64,
+        level: u64,
+    ) -> Result<(ArrayId, [u64; 5], [u64; 5])> {
+        let id = self.need(layers::REFLECTANCE, level)?;
+        let s = self.arrays[id.0].grid.shape();
+        Ok((id, [view, light, 0, 0, 0], [1, 1, s[2], s[3], s[4]]))
+    }
+
+    fn abrdf_box(&self, a: u64, b: u64, level: u64) -> Result<(ArrayId, [u64; 5], [u64; 5])> {
+        let id = self.need(layers::REFLECTANCE, level)?;
+        let s = self.arrays[id.0].grid.shape();
+        Ok((id, [0, 0, b, a, 0], [s[0], s[1], 1, 1, s[4]]))
+    }
+
     /// One flat texel's ABRDF `(a, b)` (column, row) at a level: `[V, L, C]` elements.
     pub fn read_abrdf(&self, a: u64, b: u64, level: u64) -> Result<Vec<u8>> {
-        let id = self.need(layers::REFLECTANCE, level)?;
-        let s = self.arrays[id.0].grid.shape().to_vec();
-        self.read_region(id, &[0, 0, b, a, 0], &[s[0], s[1], 1, 1, s[4]])
+        let (id, start, extent) = self.abrdf_box(a, b, level)?;
+        self.read_region(id, &start, &extent)
+    }
+
+    /// [`Reader::read_abrdf`] into the caller's buffer (`V·L·C` elements' bytes).
+    pub fn read_abrdf_into(&self, a: u64, b: u64, level: u64, out: &mut [u8]) -> Result<()> {
+        let (id, start, extent) = self.abrdf_box(a, b, level)?;
+        self.read_region_into(id, &start, &extent, out)
+    }
+
+    /// One `(view, light)` flat image as linear values (spec §9.1: `u8_srgb` through the sRGB
+    /// curve of [`crate::colour`], `f16`/`f32` as stored) into the caller's `Hf·Wf·C` floats.
+    pub fn read_image_linear_into(
+        &self,
+        view: u64,
+        light: u64,
+        level: u64,
+        out: &mut [f32],
+    ) -> Result<()> {
+        let (id, start, extent) = self.image_box(view, light, level)?;
+        self.read_samples_linear(id, &start, &extent, out)
+            .map_err(|e| self.index_usage(e, view, light))
+    }
+
+    /// One flat texel's ABRDF as linear values (`[V, L, C]`) into the caller's buffer.
+    pub fn read_abrdf_linear_into(
+        &self,
+        a: u64,
+        b: u64,
+        level: u64,
+        out: &mut [f32],
+    ) -> Result<()> {
+        let (id, start, extent) = self.abrdf_box(a, b, level)?;
+        self.read_samples_linear(id, &start, &extent, out)
+    }
+
+    fn read_samples_linear(
+        &self,
+        id: ArrayId,
+        start: &[u64],
+        extent: &[u64],
+        out: &mut [f32],
+    ) -> Result<()> {
+        match self.meta.samples.encoding {
+            SampleEncoding::U8Srgb => {
+                let n = self.region_bytes(id, start, extent)?;
+                if n != out.len() {
+                    return Err(Error::usage(format!(
+                        "a buffer of {} elements for {n} samples",
+                        out.len()
+                    )));
+                }
+                let mut raw = vec![0u8; n];
+                self.read_region_into(id, start, extent, &mut raw)?;
+                let t = crate::colour::srgb8_table();
+                for (o, &b) in out.iter_mut().zip(&raw) {
+                    *o = t[usize::from(b)];
+                }
+                Ok(())
+            }
+            SampleEncoding::F16Linear | SampleEncoding::F32Linear => {
+                self.read_region_f32_into(id, start, extent, out)
+            }
+        }
     }
 
     /// The visibility mask of a view at a level: `[Hf, Wf]` bytes, 1 = defined. Without a `mask`
@@ -552,47 +705,100 @@ impl<S: ReadAt> Reader<S> {
     /// `vdim_offset` of one view at a level as `[H, W, 2]` floats.
     pub fn read_vdim_offset(&self, view: u64, level: u64) -> Result<Vec<f32>> {
         let id = self.need(layers::VDIM_OFFSET, level)?;
+        let s = self.arrays[id.0].grid.shape().to_vec();
+        let mut out = vec![
+            0f32;
+            self.region_bytes(id, &[view, 0, 0, 0], &[1, s[1], s[2], 2])?
+                / self.arrays[id.0].spec.dtype.size()
+        ];
+        self.read_vdim_offset_into(view, level, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Reader::read_vdim_offset`] into the caller's `H·W·2` floats (`f16` offsets widened).
+    pub fn read_vdim_offset_into(&self, view: u64, level: u64, out: &mut [f32]) -> Result<()> {
+        let id = self.need(layers::VDIM_OFFSET, level)?;
+        let s = self.arrays[id.0].grid.shape().to_vec();
+        self.read_region_f32_into(id, &[view, 0, 0, 0], &[1, s[1], s[2], 2], out)
+    }
+
+    /// The tile mesh (`meso_vertices`, `meso_uv`, `meso_triangles`, spec §9.5) as
+    /// [`crate::Writer::write_mesh`] writes it; `None` if the file has none. A file with some but
+    /// not all three arrays, or with vertex counts that differ, is an error.
+    pub fn read_mesh(&self) -> Result<Option<layers::Mesh>> {
+        let ids = [
+            layers::MESO_VERTICES,
+            layers::MESO_UV,
+            layers::MESO_TRIANGLES,
+        ]
+        .map(|n| self.array(n, 0));
+        let [Some(v), Some(uv), Some(t)] = ids else {
+            if ids.iter().any(Option::is_some) {
+                return Err(Error::usage(
+                    "the file has only some of meso_vertices, meso_uv and meso_triangles",
+                ));
+            }
+            return Ok(None);
+        };
+        let rows = |id: ArrayId| self.arrays[id.0].grid.shape()[0] as usize;
+        if rows(v) != rows(uv) {
+            return Err(Error::usage(format!(
+                "meso_vertices has {} rows and meso_uv {} (spec §9.5)",
+                rows(v),
+                rows(uv)
+            )));
+        }
+        let mut p = vec![0f32; rows(v) * 3];
+        self.read_region_as(v, &[0, 0], &[rows(v) as u64, 3], &mut p)?;
+        let mut q = vec![0f32; rows(uv) * 2];
+        self.read_region_as(uv, &[0, 0], &[rows(uv) as u64, 2], &mut q)?;
+        let mut tri = vec![0u32; rows(t) * 3];
+        self.read_region_as(t, &[0, 0], &[rows(t) as u64, 3], &mut tri)?;
+        Ok(Some(layers::Mesh {
+            positions: p.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            uv: q.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
+            triangles: tri.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        }))
+    }
+
+    /// The heightfield `meso_height` at a level (spec §9.5), `None` if the file has none.
+    pub fn read_height(&self, level: u64) -> Result<Option<layers::Heightfield>> {
+        let Some(id) = self.array(layers::MESO_HEIGHT, level) else {
+            return Ok(None);
+        };
+        let s = self.arrays[id.0].grid.shape().to_vec();
+        let mut values = vec![0f32; self.region_bytes(id, &[0, 0], &s)? / 4];
+        self.read_region_as(id, &[0, 0], &s, &mut values)?;
+        Ok(Some(layers::Heightfield {
+            width: s[1] as usize,
+            height: s[0] as usize,
+            values,
+        }))
+    }
+
+    /// The view-grid VDIM `vdim_grid` at a level (spec §9.4), `None` if the file has none.
+    pub fn read_vdim_grid(&self, level: u64) -> Result<Option<layers::VdimGrid>> {
+        let Some(id) = self.array(layers::VDIM_GRID, level) else {
+            return Ok(None);
+        };
         let a = &self.arrays[id.0];
         let s = a.grid.shape().to_vec();
-        let bytes = self.read_region(id, &[view, 0, 0, 0], &[1, s[1], s[2], 2])?;
-        Ok(to_f32(a.spec.dtype, &bytes))
-    }
-
-    /// Decode every tile of an array (in parallel) and return each tile's error (FB5007–FB5011),
-    /// for the validator. I/O errors are returned as `Err`.
-    pub fn tile_errors(&self, id: ArrayId) -> Result<Vec<Error>> {
-        let a = &self.arrays[id.0];
-        let errs: Vec<Error> = (0..a.grid.tile_count())
-            .into_par_iter()
-            .filter_map(|lin| {
-                let coords = a.grid.coords(lin);
-                self.with_tile_elements(id, lin, &coords, |_| ()).err()
-            })
-            .collect();
-        if let Some(pos) = errs.iter().position(|e| matches!(e, Error::Io { .. })) {
-            return Err(errs
-                .into_iter()
-                .nth(pos)
-                .unwrap_or_else(|| Error::usage("I/O")));
-        }
-        Ok(errs)
-    }
-
-    /// Non-zero padding bytes between tiles of DATA sections (FB5010), at most one error per gap.
-    pub fn padding_errors(&self) -> Result<Vec<Error>> {
-        let mut chk = Checker::collecting(usize::MAX);
-        check_data_padding(
-            &self.src,
-            &self.sections,
-            &self.tiles,
-            &self.skipped,
-            &mut chk,
-        )?;
-        Ok(chk
-            .findings
-            .into_iter()
-            .map(|f| Error::format(FormatKind::DataPadding, f.location, f.message))
-            .collect())
+        let theta_max_deg = match a.spec.attrs.get("theta_max_deg") {
+            None => 80.0,
+            Some(v) => v.as_f64().ok_or_else(|| {
+                Error::usage(format!("{}: theta_max_deg is not a number", a.spec.label()))
+            })?,
+        };
+        let mut values = vec![0f32; self.region_bytes(id, &[0; 5], &s)? / 4];
+        self.read_region_as(id, &[0; 5], &s, &mut values)?;
+        Ok(Some(layers::VdimGrid {
+            g_theta: s[0] as usize,
+            g_phi: s[1] as usize,
+            height: s[2] as usize,
+            width: s[3] as usize,
+            theta_max_deg,
+            values,
+        }))
     }
 
     /// Decode every tile of every understood array and check the padding of every DATA section:
@@ -625,26 +831,59 @@ fn first_error(results: impl ParallelIterator<Item = (u64, Result<()>)>) -> Resu
 
 /// Convert elements of a numeric dtype to `f32` (`u8`/`u16`/`u32` as plain numbers).
 pub fn to_f32(dtype: DType, bytes: &[u8]) -> Vec<f32> {
+    let mut out = vec![0f32; bytes.len() / dtype.size()];
+    convert_f32(dtype, bytes, &mut out);
+    out
+}
+
+/// [`to_f32`] into `out` (as many elements as both hold).
+fn convert_f32(dtype: DType, bytes: &[u8], out: &mut [f32]) {
+    let n = dtype.size();
+    let it = out.iter_mut().zip(bytes.chunks_exact(n));
     match dtype {
-        DType::U8 | DType::Bit => bytes.iter().map(|&b| b as f32).collect(),
-        DType::U16 => bytes
-            .chunks_exact(2)
-            .map(|c| u16::from_le_bytes([c[0], c[1]]) as f32)
-            .collect(),
-        DType::U32 => bytes
-            .chunks_exact(4)
-            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32)
-            .collect(),
-        DType::F16 => bytes
-            .chunks_exact(2)
-            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
-            .collect(),
-        DType::F32 => bytes
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect(),
+        DType::U8 | DType::Bit => it.for_each(|(o, c)| *o = f32::from(c[0])),
+        DType::U16 => it.for_each(|(o, c)| *o = f32::from(u16::from_le_bytes([c[0], c[1]]))),
+        DType::U32 => {
+            it.for_each(|(o, c)| *o = u32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f32)
+        }
+        DType::F16 => it.for_each(|(o, c)| *o = half::f16::from_le_bytes([c[0], c[1]]).to_f32()),
+        DType::F32 => it.for_each(|(o, c)| *o = f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
     }
 }
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+/// An element type of a typed read ([`Reader::read_region_as`]): `u8`, `u16`, `u32`, `f32` and
+/// [`half::f16`], the dtypes of spec §8.2 (`bit` reads as `u8`, one element per byte).
+pub trait Element: bytemuck::Pod + sealed::Sealed {
+    /// The dtype whose elements this type holds.
+    const DTYPE: DType;
+    /// Turn little-endian stored elements into native ones (a no-op on little-endian machines).
+    fn from_le_in_place(v: &mut [Self]);
+}
+
+macro_rules! element {
+    ($t:ty, $d:expr) => {
+        impl sealed::Sealed for $t {}
+        impl Element for $t {
+            const DTYPE: DType = $d;
+            fn from_le_in_place(v: &mut [Self]) {
+                if cfg!(target_endian = "big") {
+                    for x in v {
+                        *x = <$t>::from_le_bytes(x.to_ne_bytes());
+                    }
+                }
+            }
+        }
+    };
+}
+element!(u8, DType::U8);
+element!(u16, DType::U16);
+element!(u32, DType::U32);
+element!(f32, DType::F32);
+element!(half::f16, DType::F16);
 
 /// Copy the intersection of a tile (`src`, box `so + se`) into a region (`dst`, box `d_o + de`).
 fn scatter(
@@ -711,7 +950,7 @@ fn scatter(
 }
 
 /// Bytes of DATA sections outside every tile must be zero (spec §6.3, FB5010).
-fn check_data_padding<S: ReadAt>(
+pub(crate) fn check_data_padding<S: ReadAt>(
     src: &S,
     sections: &[SectionEntry],
     tiles: &[Vec<TileEntry>],
@@ -762,7 +1001,54 @@ fn check_data_padding<S: ReadAt>(
 
 #[cfg(test)]
 mod tests {
-    use super::scatter;
+    use super::{SCRATCH_RETAIN, scatter, scratch_capacity};
+    use crate::*;
+
+    #[test]
+    fn scratch_memory_is_bounded_after_a_large_tile() {
+        // One 6 MiB raw tile (an incompressible f32 image), read on this thread: its scratch
+        // buffers are released once the read is done, small ones are kept for reuse.
+        let n = 1024u64;
+        let meta = Metadata::new(
+            "scratch",
+            Resolution {
+                width: n,
+                height: 512,
+            },
+            Resolution {
+                width: n,
+                height: 512,
+            },
+            DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]),
+            DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]),
+            Samples::rgb(SampleEncoding::F32Linear),
+            Provenance::this_tool("test", vec![]),
+        );
+        let mut w = Writer::in_memory(meta, WriterOptions::default()).unwrap();
+        let shape = [1, 1, 512, n, 3];
+        let id = w
+            .add_array(ArraySpec::new("reflectance", 0, DType::F32, &shape, &shape))
+            .unwrap();
+        let mut x = 1u32;
+        let data: Vec<u8> = (0..512 * n * 3)
+            .flat_map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                f32::from_bits(0x3f00_0000 | (x >> 9)).to_le_bytes()
+            })
+            .collect();
+        w.write_array(id, &data).unwrap();
+        let r = Reader::from_bytes(w.finish().unwrap()).unwrap();
+        let id = r.array("reflectance", 0).unwrap();
+        assert_eq!(r.read_tile(id, &[0; 5]).unwrap(), data);
+        r.read_image(0, 0, 0).unwrap();
+        assert!(
+            scratch_capacity() <= 3 * SCRATCH_RETAIN,
+            "{} bytes kept",
+            scratch_capacity()
+        );
+    }
 
     #[test]
     fn scatter_copies_the_intersection() {

@@ -11,16 +11,20 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayon::prelude::*;
 
+use crate::array::ArrayId;
 use crate::array::{ArraySpec, DType, Grid, check_pipeline};
 use crate::codec;
 use crate::error::{Error, FormatKind, Location, Result};
 use crate::format::*;
+use crate::inspect::Inspect;
 use crate::layers;
 use crate::meta::Metadata;
-use crate::reader::{ArrayId, Reader};
+use crate::reader::Reader;
 use crate::source::ReadAt;
 
-/// Options of a writer.
+/// Options of a writer. Non-exhaustive: start from `WriterOptions::default()` and set fields or
+/// use the `with_*` methods, so that new options do not break callers.
+#[non_exhaustive]
 #[derive(Debug, Clone, Copy)]
 pub struct WriterOptions {
     /// Most tiles compressed together in one parallel batch.
@@ -44,6 +48,29 @@ impl Default for WriterOptions {
             empty_zero_tiles: true,
             allow_missing_tiles: false,
         }
+    }
+}
+
+impl WriterOptions {
+    /// With at most `n` tiles (≥ 1) compressed together in one parallel batch.
+    pub fn with_batch_tiles(mut self, n: usize) -> Self {
+        self.batch_tiles = n.max(1);
+        self
+    }
+    /// With at most `bytes` raw bytes held before a batch is compressed.
+    pub fn with_batch_bytes(mut self, bytes: usize) -> Self {
+        self.batch_bytes = bytes;
+        self
+    }
+    /// Whether all-zero tiles are stored as empty tiles.
+    pub fn with_empty_zero_tiles(mut self, on: bool) -> Self {
+        self.empty_zero_tiles = on;
+        self
+    }
+    /// Whether `finish` accepts tiles never written.
+    pub fn with_allow_missing_tiles(mut self, on: bool) -> Self {
+        self.allow_missing_tiles = on;
+        self
     }
 }
 
@@ -163,8 +190,12 @@ impl<W: Write + Seek> Writer<W> {
         &mut self.meta
     }
 
-    /// Declare an array. Known layers are checked against the metadata (spec §9).
-    pub fn add_array(&mut self, spec: ArraySpec) -> Result<ArrayId> {
+    /// Declare an array. Known layers get the criticality the table of spec §9 prescribes and are
+    /// checked against the metadata.
+    pub fn add_array(&mut self, mut spec: ArraySpec) -> Result<ArrayId> {
+        if let Some(critical) = layers::known_critical(&spec.name) {
+            spec.critical = critical;
+        }
         let label = spec.label();
         if self
             .arrays
@@ -177,9 +208,6 @@ impl<W: Write + Seek> Writer<W> {
             .map_err(as_usage)?;
         check_pipeline(&spec.codecs, spec.dtype)
             .map_err(|m| Error::usage(format!("{label}: {m}")))?;
-        if layers::known_critical(&spec.name).is_none() && !spec.critical {
-            // Unknown optional arrays are allowed (extensions).
-        }
         layers::check_layer(&spec, &self.meta).map_err(as_usage)?;
         let n = usize::try_from(grid.tile_count())
             .map_err(|_| Error::usage(format!("{label}: too many tiles")))?;
@@ -290,6 +318,80 @@ impl<W: Write + Seek> Writer<W> {
             first = last;
         }
         Ok(())
+    }
+
+    /// Write a tile mesh as `meso_vertices` (`f32 [N, 3]`), `meso_uv` (`f32 [N, 2]`, its flat
+    /// coordinates, the parameterization) and `meso_triangles` (`u32 [T, 3]`) at level 0 (spec
+    /// §9.5), in chunks of at most 65536 rows. [`Reader::read_mesh`] reads it back.
+    pub fn write_mesh(&mut self, mesh: &layers::Mesh) -> Result<()> {
+        let (positions, uv, triangles) = (&mesh.positions, &mesh.uv, &mesh.triangles);
+        if uv.len() != positions.len() {
+            return Err(Error::usage(format!(
+                "{} flat coordinates for {} mesh vertices",
+                uv.len(),
+                positions.len()
+            )));
+        }
+        let (nv, nt) = (positions.len() as u64, triangles.len() as u64);
+        let rows = |n: u64| n.clamp(1, 65536);
+        let id = self.add_array(ArraySpec::new(
+            layers::MESO_VERTICES,
+            0,
+            DType::F32,
+            &[nv, 3],
+            &[rows(nv), 3],
+        ))?;
+        let bytes: Vec<u8> = positions
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        self.write_array(id, &bytes)?;
+        let id = self.add_array(ArraySpec::new(
+            layers::MESO_UV,
+            0,
+            DType::F32,
+            &[nv, 2],
+            &[rows(nv), 2],
+        ))?;
+        let bytes: Vec<u8> = uv.iter().flatten().flat_map(|x| x.to_le_bytes()).collect();
+        self.write_array(id, &bytes)?;
+        let id = self.add_array(ArraySpec::new(
+            layers::MESO_TRIANGLES,
+            0,
+            DType::U32,
+            &[nt, 3],
+            &[rows(nt), 3],
+        ))?;
+        let bytes: Vec<u8> = triangles
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        self.write_array(id, &bytes)
+    }
+
+    /// Write a heightfield as `meso_height` (`f32 [Hm, Wm]`, spec §9.5) at a level, one tile per
+    /// 256 rows. [`Reader::read_height`] reads it back.
+    pub fn write_height(&mut self, level: u64, h: &layers::Heightfield) -> Result<()> {
+        if h.values.len() != h.width * h.height || h.width == 0 || h.height == 0 {
+            return Err(Error::usage(format!(
+                "{} heights for a {} x {} heightfield",
+                h.values.len(),
+                h.width,
+                h.height
+            )));
+        }
+        let (w, hh) = (h.width as u64, h.height as u64);
+        let id = self.add_array(ArraySpec::new(
+            layers::MESO_HEIGHT,
+            level,
+            DType::F32,
+            &[hh, w],
+            &[hh.min(256), w],
+        ))?;
+        let bytes: Vec<u8> = h.values.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.write_array(id, &bytes)
     }
 
     /// Copy an array from a reader, tile by tile, without decoding (checksums are verified).

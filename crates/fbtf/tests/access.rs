@@ -3,6 +3,7 @@
 
 use std::collections::BTreeSet;
 
+use fbtf::inspect::Inspect;
 use fbtf::*;
 use fbtf_testkit::fixtures;
 

@@ -45,10 +45,7 @@ fn write_half(path: &Path) -> Writer {
     let mut w = Writer::create_with(
         path,
         meta("new"),
-        WriterOptions {
-            batch_tiles: 2,
-            ..Default::default()
-        },
+        WriterOptions::default().with_batch_tiles(2),
     )
     .unwrap();
     let id = w

@@ -5,6 +5,7 @@
 use std::fs;
 use std::path::PathBuf;
 
+use fbtf::inspect::Inspect;
 use fbtf::{ErrorKind, ReadOptions, Reader};
 use fbtf_testkit::fixtures;
 

@@ -1,5 +1,6 @@
 //! Property tests: random shapes, encodings, chunk grids and codecs come back bit-identical.
 
+use fbtf::inspect::Inspect;
 use fbtf::*;
 use proptest::prelude::*;
 
@@ -108,14 +109,7 @@ fn write(case: &Case) -> (Vec<u8>, Vec<(String, Vec<u8>)>) {
         },
         Provenance::this_tool("proptest", vec![]),
     );
-    let mut w = Writer::in_memory(
-        meta,
-        WriterOptions {
-            batch_tiles: 3,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut w = Writer::in_memory(meta, WriterOptions::default().with_batch_tiles(3)).unwrap();
     let dt = case.encoding.dtype();
     let mut arrays = Vec::new();
     let specs = vec![

@@ -1,5 +1,6 @@
 //! The spec's test vector (Appendix C) is parsed byte for byte, and the writer reproduces it.
 
+use fbtf::inspect::Inspect;
 use fbtf::{DType, Reader, layers};
 use fbtf_testkit::test_vector;
 
