@@ -521,9 +521,9 @@ impl Metadata {
     }
 
     /// Serialize as the `META` bytes (deterministic: fixed key order, sorted unknown keys).
-    pub fn to_json_bytes(&self) -> Vec<u8> {
-        // Serializing plain data with string keys cannot fail.
-        serde_json::to_vec(self).unwrap_or_default()
+    pub fn to_json_bytes(&self) -> Result<Vec<u8>> {
+        serde_json::to_vec(self)
+            .map_err(|e| Error::usage(format!("the metadata does not serialize to JSON: {e}")))
     }
 }
 

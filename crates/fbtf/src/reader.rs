@@ -532,7 +532,9 @@ impl<S: ReadAt> Reader<S> {
         let elem = a.spec.dtype.size();
         let mut t = lo.to_vec();
         loop {
-            let lin = a.grid.linear(&t).unwrap_or(0);
+            let lin = a.grid.linear(&t).ok_or_else(|| {
+                Error::usage(format!("tile {t:?} outside the grid of {}", a.spec.label()))
+            })?;
             let origin = a.grid.origin(&t);
             let text = a.grid.extent(&t);
             self.with_tile_elements(id, lin, &t, |src| {

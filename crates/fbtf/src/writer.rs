@@ -598,7 +598,7 @@ impl<W: Write + Seek> Writer<W> {
             sections.push(self.write_section(*kind, *flags, bytes)?);
         }
         self.meta.arrays = descriptors;
-        let json = self.meta.to_json_bytes();
+        let json = self.meta.to_json_bytes()?;
         if json.len() as u64 > MAX_METADATA_BYTES {
             return Err(Error::usage(format!(
                 "metadata serializes to {} bytes, the format allows {MAX_METADATA_BYTES}",
