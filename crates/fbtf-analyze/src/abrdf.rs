@@ -16,7 +16,8 @@ use fbtf::rebuild::{BilinearCell, samples_to_linear};
 use fbtf::{Reader, layers};
 use image::ImageEncoder;
 
-use crate::source::{Classic, Dir, Error, Flat, match_dirs};
+use crate::Error;
+use crate::source::{Classic, Dir, Flat, match_dirs};
 
 /// Indices of `dirs` in spiral order.
 pub fn spiral_order(dirs: &[Dir]) -> Vec<usize> {
@@ -44,11 +45,12 @@ pub struct AbrdfImage {
 }
 
 impl AbrdfImage {
-    /// 8-bit sRGB pixels, first row first (as the image is displayed).
+    /// 8-bit sRGB pixels ([`fbtf::colour::linear_f32_to_srgb8`]), first row first (as the image
+    /// is displayed).
     pub fn srgb8(&self) -> Vec<u8> {
         self.rgb
             .iter()
-            .map(|&x| fbtf_convert::image_io::linear_to_srgb8(x))
+            .map(|&x| fbtf::colour::linear_f32_to_srgb8(x))
             .collect()
     }
 
@@ -62,7 +64,10 @@ impl AbrdfImage {
                 self.rows as u32,
                 image::ExtendedColorType::Rgb8,
             )
-            .map_err(|e| format!("PNG: {e}"))?;
+            .map_err(|source| Error::Image {
+                what: "PNG".into(),
+                source,
+            })?;
         Ok(out)
     }
 
@@ -76,7 +81,10 @@ impl AbrdfImage {
                 self.rows as u32,
                 image::ExtendedColorType::Rgb8,
             )
-            .map_err(|e| format!("JPEG: {e}"))?;
+            .map_err(|source| Error::Image {
+                what: "JPEG".into(),
+                source,
+            })?;
         Ok(out)
     }
 }
@@ -92,17 +100,19 @@ pub fn flat_texel_of<S: fbtf::ReadAt>(
     let (w, h) = (m.reference.width as usize, m.reference.height as usize);
     let (wf, hf) = (m.flat.width as usize, m.flat.height as usize);
     if i >= w || j >= h {
-        return Err(format!(
+        return Err(Error::options(format!(
             "texel ({i}, {j}) is outside the {w}x{h} reference grid"
-        ));
+        )));
     }
     if r.array(layers::VDIM_REF, 0).is_none() {
         if (w, h) == (wf, hf) {
             return Ok((i, j));
         }
-        return Err("the file has no vdim_ref and its grids differ in size".into());
+        return Err(Error::input(
+            "the file has no vdim_ref and its grids differ in size",
+        ));
     }
-    let vref = r.read_vdim_ref(0).map_err(|e| e.to_string())?;
+    let vref = r.read_vdim_ref(0)?;
     let k = (j * w + i) * 2;
     let (u, v) = (f64::from(vref[k]), f64::from(vref[k + 1]));
     let a = ((u.rem_euclid(1.0) * wf as f64) as usize).min(wf - 1);
@@ -113,13 +123,13 @@ pub fn flat_texel_of<S: fbtf::ReadAt>(
 /// The flat ABRDF of flat texel `(a, b)` in spiral order, with its undefined rows.
 pub fn flat_abrdf(flat: &Flat, a: usize, b: usize) -> Result<AbrdfImage, Error> {
     let r = &flat.reader;
-    let e = |err: fbtf::Error| format!("{}: {err}", flat.path.display());
+    let e = |err: fbtf::Error| Error::in_file(&flat.path, err);
     let (views, lights) = (flat.views(), flat.lights());
     let (wf, hf) = flat.size();
     if a >= wf || b >= hf {
-        return Err(format!(
+        return Err(Error::options(format!(
             "flat texel ({a}, {b}) is outside the {wf}x{hf} flat grid"
-        ));
+        )));
     }
     let raw = r.read_abrdf(a as u64, b as u64, 0).map_err(e)?;
     let lin = samples_to_linear(r.meta().samples.encoding, &raw);
@@ -164,9 +174,9 @@ pub fn classic_abrdfs(
 ) -> Result<Vec<AbrdfImage>, Error> {
     let (w, h) = classic.size();
     if let Some((i, j)) = texels.iter().find(|&&(i, j)| i >= w || j >= h) {
-        return Err(format!(
+        return Err(Error::options(format!(
             "texel ({i}, {j}) is outside the {w}x{h} reference grid"
-        ));
+        )));
     }
     let vmap = match_dirs(views, &classic.views(), "view")?;
     let lmap = match_dirs(lights, &classic.lights(), "light")?;
@@ -215,14 +225,14 @@ fn classic_texels(
                 .collect())
         }
         Classic::Rebuilt { reader, path } => {
-            let e = |err: fbtf::Error| format!("{}: {err}", path.display());
+            let e = |err: fbtf::Error| Error::in_file(path, err);
             let view = reader.classic_view(v as u64, 0).map_err(e)?;
             let m = reader.meta();
             let (wf, hf) = (m.flat.width as usize, m.flat.height as usize);
             let nl = m.lights.len();
             let id = reader
                 .array(layers::REFLECTANCE, 0)
-                .ok_or_else(|| format!("{}: no reflectance", path.display()))?;
+                .ok_or_else(|| Error::input(format!("{}: no reflectance", path.display())))?;
             let mut all = Vec::with_capacity(texels.len());
             for &(i, j) in texels {
                 let (u, vv) = view.target(i, j);

@@ -25,6 +25,7 @@
 
 use rayon::prelude::*;
 
+use crate::Error;
 use crate::lab::lab_image;
 
 /// Texels per chunk of the accumulator's sums.
@@ -348,8 +349,8 @@ impl Maps {
     /// Writes `sigma-classic.png`, `sigma-flat-filled.png` and `sigma-flat-ignored.png` into
     /// `dir` with one grey scale (white = the largest `σ` of the three), top row = texel row
     /// `H − 1`; returns the paths.
-    pub fn write_pngs(&self, dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    pub fn write_pngs(&self, dir: &std::path::Path) -> Result<Vec<std::path::PathBuf>, Error> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         let scale = self
             .classic
             .iter()
@@ -378,12 +379,15 @@ pub fn write_sigma_png(
     var: &[Option<f64>],
     (w, h): (usize, usize),
     scale: f64,
-) -> Result<(), String> {
+) -> Result<(), Error> {
     let top = fbtf_convert::image_io::flip_rows(&sigma_pixels(var, scale), w * 3, h);
     image::RgbImage::from_raw(w as u32, h as u32, top)
-        .ok_or("sigma image size")?
+        .ok_or_else(|| Error::options("sigma image size"))?
         .save(path)
-        .map_err(|e| format!("{}: {e}", path.display()))
+        .map_err(|source| Error::Image {
+            what: path.display().to_string(),
+            source,
+        })
 }
 
 /// `σ²` per texel of a classic BTF alone (every view, no masks). `progress(done, total)` per
@@ -391,7 +395,7 @@ pub fn write_sigma_png(
 pub fn classic_variances(
     classic: &crate::source::Classic,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<Vec<Option<f64>>, crate::source::Error> {
+) -> Result<Vec<Option<f64>>, Error> {
     let (w, h) = classic.size();
     let n = classic.views().len();
     let mut acc = Accumulator::new(w * h, classic.lights().len());
@@ -414,7 +418,7 @@ pub fn coherence(
     classic: &crate::source::Classic,
     flat: &crate::source::Flat,
     progress: &(dyn Fn(usize, usize) + Sync),
-) -> Result<(Coherence, Maps), crate::source::Error> {
+) -> Result<(Coherence, Maps), Error> {
     use crate::source::{Classic, match_dirs};
     let (views, lights) = (flat.views(), flat.lights());
     let vmap = match_dirs(&views, &classic.views(), "view")?;
@@ -436,7 +440,7 @@ pub fn coherence(
             let view = flat
                 .reader
                 .classic_view(v as u64, 0)
-                .map_err(|e| format!("{}: {e}", flat.path.display()))?;
+                .map_err(|e| Error::in_file(&flat.path, e))?;
             flat_imgs.par_iter().map(|f| view.rebuild(f)).collect()
         } else {
             let all = classic.read_view(cv)?;

@@ -107,11 +107,6 @@ pub fn lab_image(rgb: &[f32]) -> Vec<[f32; 3]> {
         .collect()
 }
 
-/// The linear value of an 8-bit sRGB code.
-pub fn srgb8(code: u8) -> f32 {
-    fbtf::colour::srgb8_table()[usize::from(code)]
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -145,8 +140,7 @@ mod tests {
                 worst = worst.max((a[k] - b[k]).abs());
             }
         };
-        for v in 0..=255u32 {
-            let x = crate::lab::srgb8(v as u8);
+        for &x in fbtf::colour::srgb8_table() {
             check([x; 3]);
         }
         let mut s = 0x9e37_79b9_7f4a_7c15u64;

@@ -11,6 +11,7 @@
 pub mod abrdf;
 pub mod ao;
 pub mod coherence;
+mod error;
 pub mod lab;
 pub mod plot;
 pub mod reconstruction;
@@ -18,3 +19,5 @@ pub mod report;
 pub mod source;
 pub mod storage;
 pub mod vdim_sampling;
+
+pub use error::{BoxError, Error, Result};

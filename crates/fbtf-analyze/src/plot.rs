@@ -485,11 +485,14 @@ impl LinePlot {
     }
 
     /// The plot as PNG bytes.
-    pub fn to_png(&self) -> Result<Vec<u8>, String> {
+    pub fn to_png(&self) -> Result<Vec<u8>, crate::Error> {
         let mut out = Vec::new();
         self.render()
             .write_to(&mut Cursor::new(&mut out), image::ImageFormat::Png)
-            .map_err(|e| format!("encoding the plot: {e}"))?;
+            .map_err(|source| crate::Error::Image {
+                what: "encoding the plot".into(),
+                source,
+            })?;
         Ok(out)
     }
 }

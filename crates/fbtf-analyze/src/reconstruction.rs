@@ -12,8 +12,9 @@
 
 use rayon::prelude::*;
 
+use crate::Error;
 use crate::lab::{delta_e, lab};
-use crate::source::{Classic, Dir, Error, match_dirs};
+use crate::source::{Classic, Dir, match_dirs};
 
 /// Histogram resolution for percentiles: bins of 0.01 ΔE up to 200.
 const BINS: usize = 20_000;
@@ -174,13 +175,13 @@ pub fn reconstruction(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Reconstruction, Error> {
     if reference.size() != rebuilt.size() {
-        return Err(format!(
+        return Err(Error::input(format!(
             "the reference images are {}x{}, the rebuilt ones {}x{}",
             reference.size().0,
             reference.size().1,
             rebuilt.size().0,
             rebuilt.size().1
-        ));
+        )));
     }
     let (views, lights): (Vec<Dir>, Vec<Dir>) = (rebuilt.views(), rebuilt.lights());
     let vmap = match_dirs(&views, &reference.views(), "view")?;

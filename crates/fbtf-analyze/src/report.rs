@@ -11,10 +11,11 @@ use fbtf_convert::{ConvertOptions, ImportOptions, Meso};
 use fbtf_synth::{ImageFormat, Material, MaterialKind, SynthOptions, write_material};
 use serde::Serialize;
 
+use crate::Error;
 use crate::abrdf::{classic_abrdfs, flat_abrdf, flat_texel_of, side_by_side};
 use crate::coherence::{Coherence, coherence};
 use crate::reconstruction::{Reconstruction, reconstruction};
-use crate::source::{Classic, Error, Flat};
+use crate::source::{Classic, Flat};
 use crate::storage::{Storage, storage};
 
 /// The thesis's figures for one material (digest §6).
@@ -193,7 +194,7 @@ pub fn material_report(
         ),
         &|_: &str, _: usize, _: usize| {},
     )
-    .map_err(|e| format!("synthesizing {name}: {e}"))?;
+    .map_err(|e| Error::context(format!("synthesizing {name}"), Error::Synth(e.into())))?;
     let synth_seconds = t.elapsed().as_secs_f64();
     let t_an = Instant::now();
     let quiet = |_: usize, _: usize| {};
@@ -223,7 +224,10 @@ pub fn material_report(
         let p = pictures.join(format!("abrdf-texel{}-{i}-{j}.png", k + 1));
         side_by_side(c, &f, 4)
             .save(&p)
-            .map_err(|e| format!("{}: {e}", p.display()))?;
+            .map_err(|source| Error::Image {
+                what: p.display().to_string(),
+                source,
+            })?;
         abrdf.push(AbrdfSizes {
             texel: (i, j),
             flat_texel: (a, b),
@@ -254,7 +258,7 @@ pub fn material_report(
     let vs = crate::vdim_sampling::vdim_sampling(&surface.tracer, &sopts)?;
     let plot = pictures.join("vdim-sampling.png");
     std::fs::write(&plot, crate::vdim_sampling::plot(&vs).to_png()?)
-        .map_err(|e| format!("{}: {e}", plot.display()))?;
+        .map_err(|e| Error::io(&plot, e))?;
     let mut analysis_seconds = t_an.elapsed().as_secs_f64();
     let converted = if opts.convert {
         log(&format!(
@@ -263,13 +267,13 @@ pub fn material_report(
         let obj = synth
             .mesh_obj
             .clone()
-            .ok_or_else(|| format!("{name}: synth wrote no mesh"))?;
+            .ok_or_else(|| Error::input(format!("{name}: synth wrote no mesh")))?;
         let t = Instant::now();
         let catalog = fbtf_convert::scan(&synth.classic_dir, &ImportOptions::default())
-            .map_err(|e| format!("{}: {e}", synth.classic_dir.display()))?;
-        let bytes = std::fs::read(&obj).map_err(|e| format!("{}: {e}", obj.display()))?;
-        let (mesh, uv) =
-            fbtf_convert::meso::parse_obj(&bytes).map_err(|e| format!("{}: {e}", obj.display()))?;
+            .map_err(|e| Error::in_file(&synth.classic_dir, Error::classic(e)))?;
+        let bytes = std::fs::read(&obj).map_err(|e| Error::io(&obj, e))?;
+        let (mesh, uv) = fbtf_convert::meso::parse_obj(&bytes)
+            .map_err(|e| Error::in_file(&obj, Error::classic(e)))?;
         let file = dir.join(format!("{name}-converted.fbtf"));
         fbtf_convert::convert(
             &catalog,
@@ -281,7 +285,8 @@ pub fn material_report(
                 meso_note: format!("mesh {name}.obj"),
                 ..ConvertOptions::default()
             },
-        )?;
+        )
+        .map_err(Error::classic)?;
         let seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let cflat = Flat::open(&file)?;

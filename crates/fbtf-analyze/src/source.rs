@@ -8,15 +8,14 @@ use fbtf::{FileSource, Reader, layers};
 use fbtf_convert::{Catalog, ImportOptions};
 use rayon::prelude::*;
 
-/// Errors of the analyses: one message naming the file and what was wrong.
-pub type Error = String;
+use crate::Error;
 
 /// A direction `(θ, φ)` in degrees.
 pub type Dir = (f64, f64);
 
 /// Opens a `.fbtf` file with the default reader limits.
 pub fn open_fbtf(path: &Path) -> Result<Reader<FileSource>, Error> {
-    Reader::open(path).map_err(|e| format!("{}: {e}", path.display()))
+    Reader::open(path).map_err(|e| Error::in_file(path, e))
 }
 
 /// Whether a path names a `.fbtf` file (by its extension).
@@ -32,13 +31,13 @@ fn dirs_of(set: &fbtf::DirectionSet) -> Vec<Dir> {
 fn need_rgb(r: &Reader<FileSource>, path: &Path) -> Result<(), Error> {
     let id = r
         .array(layers::REFLECTANCE, 0)
-        .ok_or_else(|| format!("{}: no reflectance array", path.display()))?;
+        .ok_or_else(|| Error::input(format!("{}: no reflectance array", path.display())))?;
     let c = r.info(id).spec.shape[4];
     if c != 3 {
-        return Err(format!(
+        return Err(Error::input(format!(
             "{}: {c} channels per sample, the analyses need RGB (3)",
             path.display()
-        ));
+        )));
     }
     Ok(())
 }
@@ -70,7 +69,7 @@ impl Classic {
             Self::rebuilt(reader, path)
         } else {
             let catalog = fbtf_convert::scan(path, &ImportOptions::default())
-                .map_err(|e| format!("{}: {e}", path.display()))?;
+                .map_err(|e| Error::in_file(path, Error::classic(e)))?;
             Ok(Classic::Images {
                 catalog: Box::new(catalog),
                 path: path.to_path_buf(),
@@ -84,11 +83,11 @@ impl Classic {
         if reader.array(layers::VDIM_REF, 0).is_none()
             || reader.array(layers::VDIM_OFFSET, 0).is_none()
         {
-            return Err(format!(
+            return Err(Error::input(format!(
                 "{}: no VDIM (vdim_ref, vdim_offset) to rebuild the classic BTF from; name the \
                  classic images with --classic",
                 path.display()
-            ));
+            )));
         }
         Ok(Classic::Rebuilt {
             reader: Box::new(reader),
@@ -141,12 +140,13 @@ impl Classic {
     pub fn read_view(&self, v: usize) -> Result<Vec<Vec<f32>>, Error> {
         match self {
             Classic::Images { catalog, .. } => Ok(catalog
-                .read_view(v)?
+                .read_view(v)
+                .map_err(Error::classic)?
                 .into_iter()
                 .map(|img| img.rgb)
                 .collect()),
             Classic::Rebuilt { reader, path } => {
-                let e = |err: fbtf::Error| format!("{}: {err}", path.display());
+                let e = |err: fbtf::Error| Error::in_file(path, err);
                 let view = reader.classic_view(v as u64, 0).map_err(e)?;
                 let flat = reader.read_view_linear(v as u64, 0).map_err(e)?;
                 Ok(flat.par_iter().map(|f| view.rebuild(f)).collect())
@@ -196,7 +196,7 @@ impl Flat {
     }
 
     fn err(&self, e: fbtf::Error) -> Error {
-        format!("{}: {e}", self.path.display())
+        Error::in_file(&self.path, e)
     }
 
     /// The flat images of view `v` for every light, linear RGB `[Hf][Wf][3]`.
@@ -234,10 +234,10 @@ pub fn match_dirs(want: &[Dir], have: &[Dir], what: &str) -> Result<Vec<usize>, 
     } else {
         let n = missing.len();
         missing.truncate(8);
-        Err(format!(
+        Err(Error::input(format!(
             "{n} {what} directions (θ, φ) of the Flat-BTF are not in the classic BTF: {}{}",
             missing.join(", "),
             if n > 8 { ", ..." } else { "" }
-        ))
+        )))
     }
 }

@@ -10,7 +10,8 @@
 use fbtf::{ArraySpec, Metadata, Reader, Writer, layers};
 use rayon::prelude::*;
 
-use crate::source::{Classic, Error, Flat, match_dirs};
+use crate::Error;
+use crate::source::{Classic, Flat, match_dirs};
 
 /// Stored sizes in bytes.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -53,10 +54,10 @@ pub fn storage(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Storage, Error> {
     let r = &flat.reader;
-    let e = |err: fbtf::Error| format!("{}: {err}", flat.path.display());
+    let e = |err: fbtf::Error| Error::in_file(&flat.path, err);
     let id = r
         .array(layers::REFLECTANCE, 0)
-        .ok_or_else(|| format!("{}: no reflectance", flat.path.display()))?;
+        .ok_or_else(|| Error::input(format!("{}: no reflectance", flat.path.display())))?;
     let spec = r.info(id).spec.clone();
     let (views, lights) = (flat.views(), flat.lights());
     let vmap = match_dirs(&views, &classic.views(), "view")?;
@@ -64,12 +65,12 @@ pub fn storage(
     let (w, h) = classic.size();
     let rref = r.meta().reference;
     if (w as u64, h as u64) != (rref.width, rref.height) {
-        return Err(format!(
+        return Err(Error::input(format!(
             "the classic images are {w}x{h}, the reference grid of {} is {}x{}",
             flat.path.display(),
             rref.width,
             rref.height
-        ));
+        )));
     }
     let (nv, nl) = (views.len(), lights.len());
     let shape = [nv as u64, nl as u64, h as u64, w as u64, 3];
@@ -80,7 +81,10 @@ pub fn storage(
     let mut meta: Metadata = r.meta().clone();
     meta.flat = meta.reference;
     meta.mesostructure = None;
-    let tmp = tempfile::tempdir().map_err(|err| format!("temporary folder: {err}"))?;
+    let tmp = tempfile::tempdir().map_err(|source| Error::Io {
+        what: "temporary folder".into(),
+        source,
+    })?;
     let tmp_file = tmp.path().join("classic.fbtf");
     let mut wr = Writer::create(&tmp_file, meta).map_err(e)?;
     let cid = wr
@@ -92,11 +96,11 @@ pub fn storage(
     let cv = cs[0] as usize;
     let view_bytes = nl * h * w * 3 * esize;
     if cv.saturating_mul(view_bytes) > 4 << 30 {
-        return Err(format!(
+        return Err(Error::input(format!(
             "{}: chunks of {cv} views need {} MiB per group; too much to re-store the classic side",
             flat.path.display(),
             (cv * view_bytes) >> 20
-        ));
+        )));
     }
     let counts = wr.grid(cid).counts().to_vec();
     for g in 0..counts[0] as usize {
@@ -124,11 +128,14 @@ pub fn storage(
     }
     progress(nv, nv);
     wr.finish().map_err(e)?;
-    let te = |err: fbtf::Error| format!("the re-stored classic BTF: {err}");
+    let te = |err: fbtf::Error| Error::context("the re-stored classic BTF", err);
     let written = Reader::open(&tmp_file).map_err(te)?;
     let classic_reflectance = stored(&written, layers::REFLECTANCE);
     let classic_file = std::fs::metadata(&tmp_file)
-        .map_err(|err| format!("the re-stored classic BTF: {err}"))?
+        .map_err(|source| Error::Io {
+            what: "the re-stored classic BTF".into(),
+            source,
+        })?
         .len();
     drop(written);
     drop(tmp);
@@ -137,7 +144,7 @@ pub fn storage(
     let flat_masks = stored(r, layers::MASK);
     let flat_total = flat_reflectance + flat_vdim + flat_masks;
     let flat_file = std::fs::metadata(&flat.path)
-        .map_err(|err| format!("{}: {err}", flat.path.display()))?
+        .map_err(|err| Error::io(&flat.path, err))?
         .len();
     Ok(Storage {
         classic_reflectance,
@@ -160,7 +167,7 @@ fn encode(encoding: fbtf::SampleEncoding, rgb: &[f32]) -> Vec<u8> {
     match encoding {
         U8Srgb => rgb
             .iter()
-            .map(|&x| fbtf_convert::image_io::linear_to_srgb8(x))
+            .map(|&x| fbtf::colour::linear_f32_to_srgb8(x))
             .collect(),
         F16Linear => rgb
             .iter()

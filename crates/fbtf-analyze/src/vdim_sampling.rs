@@ -33,6 +33,8 @@ use fbtf_meso::{
 use fbtf_synth::{Material, MaterialKind, Scene, SynthOptions, Tracer};
 use glam::{DVec2, DVec3};
 
+use crate::Error;
+
 /// The grids of the thesis's figure, `θ × φ`.
 pub const DEFAULT_GRIDS: [(usize, usize); 2] = [(8, 32), (16, 16)];
 
@@ -46,8 +48,12 @@ pub const MAX_VIEWS: usize = 100_000;
 pub const MAX_VDIM_BYTES: u64 = 2 << 30;
 
 /// Parses a grid `GθxGφ` (e.g. `8x32`; `Gθ ≥ 2`, `Gφ ≥ 1`, `Gθ·Gφ ≤` [`MAX_GRID_VIEWS`]).
-pub fn parse_grid(s: &str) -> Result<(usize, usize), String> {
-    let bad = || format!("grid '{s}': want GθxGφ, e.g. 8x32, with Gθ ≥ 2 and Gφ ≥ 1");
+pub fn parse_grid(s: &str) -> Result<(usize, usize), Error> {
+    let bad = || {
+        Error::options(format!(
+            "grid '{s}': want GθxGφ, e.g. 8x32, with Gθ ≥ 2 and Gφ ≥ 1"
+        ))
+    };
     let (a, b) = s.trim().split_once(['x', 'X', '×']).ok_or_else(bad)?;
     let a: usize = a.trim().parse().map_err(|_| bad())?;
     let b: usize = b.trim().parse().map_err(|_| bad())?;
@@ -55,10 +61,10 @@ pub fn parse_grid(s: &str) -> Result<(usize, usize), String> {
         return Err(bad());
     }
     if a.saturating_mul(b) > MAX_GRID_VIEWS {
-        return Err(format!(
+        return Err(Error::options(format!(
             "grid '{s}': {} views, more than {MAX_GRID_VIEWS}",
             a.saturating_mul(b)
-        ));
+        )));
     }
     Ok((a, b))
 }
@@ -204,54 +210,57 @@ impl SamplingOptions {
         }
     }
 
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), Error> {
         if !(self.theta_max_deg > 0.0 && self.theta_max_deg <= 89.0) {
-            return Err(format!(
+            return Err(Error::options(format!(
                 "θ_max {}° is outside (0°, 89°]",
                 self.theta_max_deg
-            ));
+            )));
         }
         if !(self.bin_deg > 0.0 && self.bin_deg.is_finite())
             || bin_count(self.theta_max_deg, self.bin_deg) > 1000
         {
-            return Err(format!("θ bin width {}° is not usable", self.bin_deg));
+            return Err(Error::options(format!(
+                "θ bin width {}° is not usable",
+                self.bin_deg
+            )));
         }
         if self.views == 0 || self.views > MAX_VIEWS {
-            return Err(format!(
+            return Err(Error::options(format!(
                 "{} random views: want 1 to {MAX_VIEWS}",
                 self.views
-            ));
+            )));
         }
         if self.grids.is_empty() {
-            return Err("no grid to measure".into());
+            return Err(Error::options("no grid to measure"));
         }
         let (w, h) = (self.vdim.width, self.vdim.height);
         let (wf, hf) = self.flat_size;
         if w == 0 || h == 0 || wf == 0 || hf == 0 {
-            return Err(format!(
+            return Err(Error::options(format!(
                 "empty reference ({w}x{h}) or flat ({wf}x{hf}) grid"
-            ));
+            )));
         }
         let texels = (w as u64).saturating_mul(h as u64);
         for &(a, b) in &self.grids {
             if a < 2 || b < 1 || a.saturating_mul(b) > MAX_GRID_VIEWS {
-                return Err(format!(
+                return Err(Error::options(format!(
                     "grid {a}x{b}: want Gθ ≥ 2, Gφ ≥ 1, at most {MAX_GRID_VIEWS} views"
-                ));
+                )));
             }
             if texels.saturating_mul((a * b) as u64 * 12) > MAX_VDIM_BYTES {
-                return Err(format!(
+                return Err(Error::options(format!(
                     "grid {a}x{b} on {w}x{h} texels needs more than {} MiB",
                     MAX_VDIM_BYTES >> 20
-                ));
+                )));
             }
         }
         if texels.saturating_mul(self.views as u64 * 12) > MAX_VDIM_BYTES {
-            return Err(format!(
+            return Err(Error::options(format!(
                 "{} views on {w}x{h} texels need more than {} MiB",
                 self.views,
                 MAX_VDIM_BYTES >> 20
-            ));
+            )));
         }
         Ok(())
     }
@@ -333,7 +342,7 @@ pub fn grid_errors(grid: &VdimGrid, direct: &Vdim, flat_size: (usize, usize)) ->
 pub fn vdim_sampling(
     surface: &impl Mesostructure,
     opts: &SamplingOptions,
-) -> Result<SamplingReport, String> {
+) -> Result<SamplingReport, Error> {
     opts.check()?;
     let started = Instant::now();
     let dirs = random_views(opts.views, opts.theta_max_deg, opts.seed);
@@ -474,13 +483,13 @@ pub struct Surface {
 
 /// The mesostructure of a synthetic material as `fbtf synth` builds it (relief resolution
 /// `max(size, 64)` up to 512, mean value parameterization), on a `size × size` grid.
-pub fn material_surface(kind: MaterialKind, size: usize, seed: u64) -> Result<Surface, String> {
+pub fn material_surface(kind: MaterialKind, size: usize, seed: u64) -> Result<Surface, Error> {
     if !(1..=4096).contains(&size) {
-        return Err(format!("size {size} is outside 1..=4096"));
+        return Err(Error::options(format!("size {size} is outside 1..=4096")));
     }
     let opts = SynthOptions::new(size);
     let material = Material::new(kind, opts.relief(), seed);
-    let scene = Scene::new(&material, &opts).map_err(|e| e.to_string())?;
+    let scene = Scene::new(&material, &opts).map_err(|e| Error::Synth(e.into()))?;
     Ok(Surface {
         tracer: scene.tracer,
         note: format!(
@@ -497,24 +506,26 @@ pub fn material_surface(kind: MaterialKind, size: usize, seed: u64) -> Result<Su
 type Shaped = (Vec<u64>, Vec<f32>);
 
 /// A level-0 `f32` array of `dims` axes with finite values, if the file has it.
-fn read_f32(r: &Reader, name: &str, dims: usize) -> Result<Option<Shaped>, String> {
+fn read_f32(r: &Reader, name: &str, dims: usize) -> Result<Option<Shaped>, Error> {
     let Some(id) = r.array(name, 0) else {
         return Ok(None);
     };
     let spec = &r.info(id).spec;
     if spec.dtype != DType::F32 || spec.shape.len() != dims {
-        return Err(format!(
+        return Err(Error::input(format!(
             "{name} is {:?} of shape {:?}, want f32 of {dims} axes",
             spec.dtype, spec.shape
-        ));
+        )));
     }
     let shape = spec.shape.clone();
     let vals = fbtf::to_f32(
         DType::F32,
-        &r.read_array(id).map_err(|e| format!("{name}: {e}"))?,
+        &r.read_array(id).map_err(|e| Error::context(name, e))?,
     );
     if let Some(k) = vals.iter().position(|v| !v.is_finite()) {
-        return Err(format!("{name} holds a non-finite value at element {k}"));
+        return Err(Error::input(format!(
+            "{name} holds a non-finite value at element {k}"
+        )));
     }
     Ok(Some((shape, vals)))
 }
@@ -524,9 +535,10 @@ fn read_f32(r: &Reader, name: &str, dims: usize) -> Result<Option<Shaped>, Strin
 /// heightfield's mesh (as `fbtf synth` writes them); else the mesh `meso_vertices` +
 /// `meso_uv` + `meso_triangles`; else `meso_height` with the identity parameterization. Errors
 /// name the file and say what is missing or wrong.
-pub fn file_surface(path: &Path) -> Result<Surface, String> {
-    let e = |m: String| format!("{}: {m}", path.display());
-    let r = Reader::open(path).map_err(|err| e(err.to_string()))?;
+pub fn file_surface(path: &Path) -> Result<Surface, Error> {
+    let e = |err: Error| Error::in_file(path, err);
+    let bad = |m: String| e(Error::input(m));
+    let r = Reader::open(path).map_err(|err| e(err.into()))?;
     let meta = r.meta();
     let reference = (
         meta.reference.width as usize,
@@ -546,12 +558,12 @@ pub fn file_surface(path: &Path) -> Result<Surface, String> {
         Some(id) => {
             let spec = &r.info(id).spec;
             if spec.dtype != DType::U32 || spec.shape.len() != 2 || spec.shape[1] != 3 {
-                return Err(e(format!(
+                return Err(bad(format!(
                     "meso_triangles is {:?} of shape {:?}, want u32 [T, 3]",
                     spec.dtype, spec.shape
                 )));
             }
-            let bytes = r.read_array(id).map_err(|err| e(err.to_string()))?;
+            let bytes = r.read_array(id).map_err(|err| e(err.into()))?;
             let t: Vec<[u32; 3]> = bytes
                 .chunks_exact(12)
                 .map(|c| {
@@ -566,16 +578,16 @@ pub fn file_surface(path: &Path) -> Result<Surface, String> {
     let mesh = match (&verts, &uvs, &tris) {
         (Some((vs, v)), Some((us, u)), Some(t)) => {
             if vs[1] != 3 || us[1] != 2 || vs[0] != us[0] {
-                return Err(e(format!(
+                return Err(bad(format!(
                     "meso_vertices {vs:?} and meso_uv {us:?} do not match ([N, 3] and [N, 2])"
                 )));
             }
             let nv = vs[0];
             if t.is_empty() {
-                return Err(e("meso_triangles is empty".into()));
+                return Err(bad("meso_triangles is empty".into()));
             }
             if let Some(k) = t.iter().position(|f| f.iter().any(|&i| u64::from(i) >= nv)) {
-                return Err(e(format!(
+                return Err(bad(format!(
                     "meso_triangles {k} refers to a vertex beyond the {nv} of meso_vertices"
                 )));
             }
@@ -594,7 +606,7 @@ pub fn file_surface(path: &Path) -> Result<Surface, String> {
     if let Some((hs, h)) = &height {
         let (hh, hw) = (hs[0] as usize, hs[1] as usize);
         if hh == 0 || hw == 0 {
-            return Err(e("meso_height is empty".into()));
+            return Err(bad("meso_height is empty".into()));
         }
         let hf = Heightfield::new(hw, hh, h.iter().map(|&x| f64::from(x)).collect());
         // the mesh arrays are this heightfield's mesh: use their flat coordinates
@@ -654,7 +666,7 @@ pub fn file_surface(path: &Path) -> Result<Surface, String> {
             reference_z,
         });
     }
-    Err(e(
+    Err(bad(
         "the file carries no mesostructure (meso_height, or meso_vertices + meso_uv + \
          meso_triangles); measure a synthetic material with --material instead"
             .into(),
@@ -668,9 +680,9 @@ mod tests {
 
     #[test]
     fn grids_parse() {
-        assert_eq!(parse_grid("8x32"), Ok((8, 32)));
-        assert_eq!(parse_grid(" 16X16 "), Ok((16, 16)));
-        assert_eq!(parse_grid("4×8"), Ok((4, 8)));
+        assert_eq!(parse_grid("8x32").unwrap(), (8, 32));
+        assert_eq!(parse_grid(" 16X16 ").unwrap(), (16, 16));
+        assert_eq!(parse_grid("4×8").unwrap(), (4, 8));
         for bad in ["8", "1x32", "8x0", "ax3", "8x32x2", "1000x1000", ""] {
             assert!(parse_grid(bad).is_err(), "{bad}");
         }

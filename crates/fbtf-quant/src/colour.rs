@@ -159,17 +159,10 @@ impl ColourDecode {
     }
 }
 
-/// sRGB (8-bit, D65) to CIE L*a*b*, for CIE76 colour differences.
+/// sRGB (8-bit, D65) to CIE L*a*b*, for CIE76 colour differences (the transfer is
+/// [`fbtf::colour::srgb8_to_linear`]).
 pub fn srgb8_to_lab(c: [u8; 3]) -> [f64; 3] {
-    let lin = |v: u8| {
-        let s = v as f64 / 255.0;
-        if s <= 0.04045 {
-            s / 12.92
-        } else {
-            ((s + 0.055) / 1.055).powf(2.4)
-        }
-    };
-    let (r, g, b) = (lin(c[0]), lin(c[1]), lin(c[2]));
+    let [r, g, b] = c.map(fbtf::colour::srgb8_to_linear);
     let x = 0.412_456_4 * r + 0.357_576_1 * g + 0.180_437_5 * b;
     let y = 0.212_672_9 * r + 0.715_152_2 * g + 0.072_175_0 * b;
     let z = 0.019_333_9 * r + 0.119_192_0 * g + 0.950_304_1 * b;
