@@ -157,7 +157,7 @@ fn errors_name_what_is_wrong() {
     let o = fbtf(&["analyze", "abrdf", s(&file), "--texel", "a,b"]);
     assert!(text(&o).contains("not a texel index"), "{}", text(&o));
     let o = fbtf(&["analyze", "coherence", s(&dir.path().join("missing.fbtf"))]);
-    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(o.status.code(), Some(3));
     assert!(text(&o).contains("missing.fbtf"), "{}", text(&o));
 }
 

@@ -131,10 +131,83 @@ fn usage_errors_exit_2_and_help_has_examples() {
         );
     }
     let o = fbtf(&["info", "/nonexistent/x.fbtf"]);
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(3), "I/O: {}", text(&o));
     assert!(
         text(&o).contains("opening /nonexistent/x.fbtf"),
         "{}",
         text(&o)
     );
+}
+
+/// Every command that reads a `.fbtf`, with `FILE` where the file goes and `OUT` for an output
+/// path (a folder that does not exist yet).
+const READERS: &[&[&str]] = &[
+    &["info", "FILE"],
+    &["info", "--json", "FILE"],
+    &["validate", "FILE"],
+    &["render", "FILE", "-o", "OUT", "--cpu"],
+    &["analyze", "coherence", "FILE"],
+    &["analyze", "reconstruction", "FILE", "--classic", "FILE"],
+    &["analyze", "abrdf", "FILE", "--texel", "0,0", "-o", "OUT"],
+    &["analyze", "storage", "FILE"],
+    &["analyze", "ao", "FILE", "-o", "OUT"],
+    &["analyze", "vdim-sampling", "FILE", "--views", "4"],
+];
+
+fn run_with(cmd: &[&str], file: &str, out: &str) -> std::process::Output {
+    let args: Vec<&str> = cmd
+        .iter()
+        .map(|a| match *a {
+            "FILE" => file,
+            "OUT" => out,
+            a => a,
+        })
+        .collect();
+    fbtf(&args)
+}
+
+#[test]
+fn one_exit_code_table_for_every_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out").join("x.png");
+    let out = out.to_str().unwrap();
+    let checksum = fixtures().join("conformance/FB2008-section-checksum.fbtf");
+    // a valid file cut short: its header's file_length no longer matches
+    let valid = std::fs::read(fixtures().join("conformance/valid-small.fbtf")).unwrap();
+    let truncated = dir.path().join("truncated.fbtf");
+    std::fs::write(&truncated, &valid[..valid.len() / 2]).unwrap();
+    let missing = dir.path().join("missing.fbtf");
+    for cmd in READERS {
+        // a file that breaks the spec: 1, with its code
+        for (file, code) in [(&checksum, "FB2008"), (&truncated, "FB1004")] {
+            let o = run_with(cmd, file.to_str().unwrap(), out);
+            assert_eq!(o.status.code(), Some(1), "{cmd:?} {file:?}: {}", text(&o));
+            assert!(text(&o).contains(code), "{cmd:?} {file:?}: {}", text(&o));
+        }
+        // a missing file: 3, naming it
+        let o = run_with(cmd, missing.to_str().unwrap(), out);
+        assert_eq!(o.status.code(), Some(3), "{cmd:?}: {}", text(&o));
+        assert!(text(&o).contains("missing.fbtf"), "{cmd:?}: {}", text(&o));
+        // a bad flag: 2
+        let mut bad = cmd.to_vec();
+        bad.push("--no-such-flag");
+        let o = run_with(&bad, checksum.to_str().unwrap(), out);
+        assert_eq!(o.status.code(), Some(2), "{bad:?}: {}", text(&o));
+    }
+    assert!(!dir.path().join("out").exists(), "nothing written");
+    // the table is in the help
+    let o = fbtf(&["--help"]);
+    let help = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success());
+    for line in [
+        "Exit codes",
+        "0  success",
+        "1  a .fbtf input was refused",
+        "2  usage",
+        "3  I/O",
+    ] {
+        assert!(help.contains(line), "{line}: {help}");
+    }
+    // --version succeeds
+    assert_eq!(fbtf(&["--version"]).status.code(), Some(0));
 }

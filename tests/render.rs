@@ -165,5 +165,5 @@ fn bad_arguments_are_refused_without_writing() {
         assert!(!out.exists(), "{bad:?}");
     }
     let r = fbtf(&["render", "/nonexistent.fbtf", "-o", o, "--cpu"]);
-    assert_eq!(r.status.code(), Some(2));
+    assert_eq!(r.status.code(), Some(3), "I/O error: {}", text(&r));
 }

@@ -39,7 +39,14 @@ fn exit_codes() {
     );
     assert_eq!(
         fbtf(&["validate", "/nonexistent.fbtf"]).status.code(),
-        Some(2)
+        Some(3)
+    );
+    // an unreadable file outranks the findings of the others
+    assert_eq!(
+        fbtf(&["validate", "--deep", &invalid, "/nonexistent.fbtf"])
+            .status
+            .code(),
+        Some(3)
     );
     assert_eq!(fbtf(&["validate"]).status.code(), Some(2));
     assert_eq!(

@@ -8,6 +8,7 @@ use fbtf::{DirectionSet, Reader};
 use serde_json::json;
 
 use crate::CliResult;
+use crate::exit::{Exit, classify};
 
 /// Arguments of `fbtf info`.
 #[derive(clap::Args)]
@@ -25,7 +26,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult {
     let mut docs = Vec::new();
-    let mut failed = false;
+    // the code of the first file that could not be described
+    let mut failed: Option<Exit> = None;
     for path in &args.files {
         match Reader::open(path) {
             Ok(r) => {
@@ -36,7 +38,7 @@ pub fn run(args: Args) -> CliResult {
                 }
             }
             Err(e) => {
-                failed = true;
+                failed.get_or_insert(classify(&e));
                 eprintln!("fbtf info: {}: {e}", path.display());
                 if args.json {
                     docs.push(json!({"file": path.display().to_string(), "error": e.to_string(), "code": e.code()}));
@@ -52,11 +54,7 @@ pub fn run(args: Args) -> CliResult {
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
     }
-    Ok(if failed {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
-    })
+    Ok(failed.unwrap_or(Exit::Success).into())
 }
 
 fn human(bytes: u64) -> String {

@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand};
 mod analyze;
 mod convert;
 mod demo;
+mod exit;
 mod export;
 mod info;
 mod quantize;
@@ -19,9 +20,7 @@ mod validate;
 /// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
 #[derive(Parser)]
 #[command(name = "fbtf", version, about, long_about = None)]
-#[command(
-    after_help = "Examples:\n  fbtf demo demo-out\n  fbtf info demo-out/demo.fbtf\n  fbtf info --json demo-out/demo.fbtf"
-)]
+#[command(after_help = after_help())]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -51,8 +50,28 @@ enum Command {
     Analyze(analyze::Args),
 }
 
+/// The top-level help after the options: examples and the exit-code table.
+fn after_help() -> String {
+    format!(
+        "Examples:\n  fbtf demo demo-out\n  fbtf info demo-out/demo.fbtf\n  fbtf info --json demo-out/demo.fbtf\n\n{}",
+        exit::TABLE
+    )
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // --help and --version print on stdout and succeed; anything else is a usage error
+            let _ = e.print();
+            return if e.use_stderr() {
+                exit::classify(&e)
+            } else {
+                exit::Exit::Success
+            }
+            .into();
+        }
+    };
     let result = match cli.command {
         Command::Info(a) => info::run(a),
         Command::Demo(a) => demo::run(a),
@@ -68,10 +87,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("fbtf: {e}");
-            ExitCode::from(2)
+            exit::classify(e.as_ref()).into()
         }
     }
 }
 
-/// Errors of the tool: a message, printed once.
+/// Errors of the tool: a message, printed once; its exit code is [`exit::classify`]'s.
 pub type CliResult = Result<ExitCode, Box<dyn std::error::Error>>;

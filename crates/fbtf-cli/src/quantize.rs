@@ -11,6 +11,7 @@ use fbtf_quant::{
 };
 
 use crate::CliResult;
+use crate::exit;
 
 /// Arguments of `fbtf quantize`.
 #[derive(clap::Args)]
@@ -75,7 +76,7 @@ pub fn run(args: Args) -> CliResult {
     };
     let reader = BufReader::with_capacity(
         1 << 20,
-        File::open(&input).map_err(|e| format!("opening {}: {e}", input.display()))?,
+        File::open(&input).map_err(|e| exit::context(format!("opening {}", input.display()), e))?,
     );
     let file = fbtf::AtomicFile::create(&output)?;
     let mut writer = BufWriter::with_capacity(1 << 20, file);
@@ -95,7 +96,7 @@ pub fn run(args: Args) -> CliResult {
         };
         quantize_ply(reader, &mut writer, &opts)
     }
-    .map_err(|e| format!("{}: {e}", input.display()))?;
+    .map_err(|e| exit::context(input.display().to_string(), e))?;
     writer.flush()?;
     let file = writer.into_inner().map_err(|e| e.into_error())?;
     file.commit()?;

@@ -1,11 +1,11 @@
 //! `fbtf validate`.
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 
-use fbtf_validate::{Options, Report, to_json, validate_path};
+use fbtf_validate::{Options, Report, to_json, validate_source};
 
 use crate::CliResult;
+use crate::exit::{self, Exit, classify};
 
 /// Output format.
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -19,7 +19,8 @@ pub enum Format {
 /// Arguments of `fbtf validate`.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Exit codes: 0 all files valid, 1 some file invalid, 2 usage or I/O error.\n\n\
+    after_help = "Exit codes: 0 all files valid, 1 some file invalid, 2 usage error, 3 a file could \
+not be read (the table of every command: fbtf --help).\n\n\
 Examples:\n  fbtf validate material.fbtf\n  fbtf validate --deep --format json *.fbtf\n  fbtf validate --warnings-as-errors material.fbtf"
 )]
 pub struct Args {
@@ -47,9 +48,18 @@ pub fn run(args: Args) -> CliResult {
         ..Options::default()
     };
     let mut reports: Vec<Report> = Vec::new();
-    let mut io_failed = false;
+    // the code of the first file that could not be checked
+    let mut failed: Option<Exit> = None;
     for f in &args.files {
-        match validate_path(f, &opts) {
+        // validate_path, with the I/O error kept for the exit code
+        let checked: Result<Report, Box<dyn std::error::Error + Send + Sync>> =
+            match fbtf::FileSource::open(f) {
+                Ok(src) => {
+                    validate_source(src, &f.display().to_string(), &opts).map_err(Into::into)
+                }
+                Err(e) => Err(exit::context(format!("opening {}", f.display()), e).into()),
+            };
+        match checked {
             Ok(r) => {
                 if matches!(args.format, Format::Text) {
                     print!("{}", r.to_text());
@@ -57,7 +67,7 @@ pub fn run(args: Args) -> CliResult {
                 reports.push(r);
             }
             Err(e) => {
-                io_failed = true;
+                failed.get_or_insert(classify(e.as_ref()));
                 eprintln!("fbtf validate: {e}");
             }
         }
@@ -68,11 +78,10 @@ pub fn run(args: Args) -> CliResult {
             serde_json::to_string_pretty(&to_json(&reports, args.deep))?
         );
     }
-    Ok(if io_failed {
-        ExitCode::from(2)
-    } else if reports.iter().all(|r| r.passes(args.warnings_as_errors)) {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
-    })
+    Ok(match failed {
+        Some(code) => code,
+        None if reports.iter().all(|r| r.passes(args.warnings_as_errors)) => Exit::Success,
+        None => Exit::Invalid,
+    }
+    .into())
 }

@@ -78,7 +78,7 @@ pub fn run(a: Args) -> CliResult {
     std::fs::write(&fp, &f_png)?;
     side_by_side(&c, &f, a.zoom)
         .save(&out)
-        .map_err(|e| format!("{}: {e}", out.display()))?;
+        .map_err(|e| crate::exit::context(out.display().to_string(), e))?;
     let undefined = f.defined.iter().filter(|d| !**d).count();
     if a.json {
         let j = serde_json::json!({

@@ -139,7 +139,7 @@ pub fn run(a: Args) -> CliResult {
         stretch: a.stretch,
     };
     let report = write_ao(&input, &views, &a.output, &opts)
-        .map_err(|e| format!("{}: {e}", a.file.display()))?;
+        .map_err(|e| crate::exit::context(a.file.display().to_string(), e))?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(ExitCode::SUCCESS);

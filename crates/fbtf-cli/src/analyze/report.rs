@@ -89,7 +89,7 @@ pub fn run(a: Args) -> CliResult {
         if let Some(d) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(d)?;
         }
-        std::fs::write(p, &md).map_err(|e| format!("{}: {e}", p.display()))?;
+        std::fs::write(p, &md).map_err(|e| crate::exit::context(p.display().to_string(), e))?;
     }
     let secs = t0.elapsed().as_secs_f64();
     if a.json {

@@ -73,7 +73,7 @@ pub fn run(a: Args) -> CliResult {
     } else {
         a.grid
             .iter()
-            .map(|g| parse_grid(g).map_err(|e| format!("--grid: {e}")))
+            .map(|g| parse_grid(g).map_err(|e| crate::exit::context("--grid", e)))
             .collect::<Result<_, _>>()?
     };
     let surface: Surface = match (&a.file, a.material) {
@@ -106,10 +106,11 @@ pub fn run(a: Args) -> CliResult {
     let report = vdim_sampling(&surface.tracer, &opts)?;
     if let Some(out) = &a.output {
         if let Some(d) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+            std::fs::create_dir_all(d)
+                .map_err(|e| crate::exit::context(d.display().to_string(), e))?;
         }
         let png = fbtf_analyze::vdim_sampling::plot(&report).to_png()?;
-        std::fs::write(out, png).map_err(|e| format!("{}: {e}", out.display()))?;
+        std::fs::write(out, png).map_err(|e| crate::exit::context(out.display().to_string(), e))?;
     }
     let total_s = started.elapsed().as_secs_f64();
     if a.json {
