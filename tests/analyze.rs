@@ -332,7 +332,8 @@ fn report_on_small_materials() {
 #[test]
 fn hostile_and_odd_files_give_errors_not_panics() {
     // Every committed fixture (the conformance suite: valid files and one per validation code) through every analysis
-    // that takes a .fbtf: exit 0 or 2 with a message, never a panic (101) or a hang.
+    // that takes a .fbtf: exit 0, 1 with the rule's code (a refused file), or 2 with a message (a
+    // file without what the analysis needs), never a panic (101) or a hang.
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures");
     let mut files = Vec::new();
     for sub in ["conformance"] {
@@ -360,12 +361,15 @@ fn hostile_and_odd_files_give_errors_not_panics() {
             let o = fbtf(&args);
             let code = o.status.code();
             assert!(
-                matches!(code, Some(0) | Some(2)),
+                matches!(code, Some(0..=2)),
                 "{args:?}: exit {code:?}: {}",
                 text(&o)
             );
-            if code == Some(2) {
+            if code != Some(0) {
                 assert!(text(&o).contains("fbtf: "), "{args:?}: {}", text(&o));
+            }
+            if code == Some(1) {
+                assert!(text(&o).contains("[FB"), "{args:?}: {}", text(&o));
             }
         }
     }
