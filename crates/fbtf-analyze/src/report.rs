@@ -194,7 +194,7 @@ pub fn material_report(
         ),
         &|_: &str, _: usize, _: usize| {},
     )
-    .map_err(|e| Error::context(format!("synthesizing {name}"), Error::Synth(e.into())))?;
+    .map_err(|e| Error::context(format!("synthesizing {name}"), Error::Synth(e)))?;
     let synth_seconds = t.elapsed().as_secs_f64();
     let t_an = Instant::now();
     let quiet = |_: usize, _: usize| {};

@@ -9,7 +9,7 @@ use fbtf_convert::meso::texel_lightness;
 
 use crate::Error;
 
-/// Which maximum normalizes the mean luminance (see the [module documentation](self)).
+/// Which maximum normalizes the mean luminance (see the [module documentation](super)).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Normalize {

@@ -10,7 +10,7 @@
 //! on the input size. Elements after `vertex` (faces, ...) are passed through unchanged; the
 //! `vertex` element must come first. Other vertex properties are dropped (listed in [`Stats`]).
 //!
-//! The header parser never panics: malformed input is an [`Error::Ply`] with the byte offset
+//! The header parser never panics: malformed input is an [`Error::Ply`](crate::Error::Ply) with the byte offset
 //! and, in the header, the 1-based line number.
 
 mod body;
