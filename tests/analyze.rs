@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use fbtf_convert::image_io::{self, Format, Image};
+use fbtf_classic::image_io::{self, Format, Image};
 
 mod common;
 use common::{fbtf, s, text};
@@ -34,7 +34,7 @@ fn write_classic(dir: &Path, pixel: impl Fn(usize, usize, usize, usize) -> f32) 
                 height: N,
                 rgb,
             };
-            let name = format!("{}.png", fbtf_convert::ubo_name(ld.0, ld.1, vd.0, vd.1));
+            let name = format!("{}.png", fbtf_classic::ubo_name((*ld).into(), (*vd).into()));
             std::fs::write(dir.join(name), image_io::encode(Format::Png, &img).unwrap()).unwrap();
         }
     }

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use fbtf_convert::image_io::{self, Format, Image};
+use fbtf_classic::image_io::{self, Format, Image};
 use fbtf_meso::{Direction as MDir, Heightfield, HeightfieldTracer, Sine, VdimOptions, vdim_map};
 
 mod common;
@@ -131,7 +131,7 @@ fn utia(v: (f64, f64), l: (f64, f64)) -> String {
 }
 
 fn ubo(v: (f64, f64), l: (f64, f64)) -> String {
-    format!("{}.png", fbtf_convert::ubo_name(l.0, l.1, v.0, v.1))
+    format!("{}.png", fbtf_classic::ubo_name(l.into(), v.into()))
 }
 
 fn decode(path: &Path) -> Image {
@@ -470,7 +470,7 @@ fn hdr_with_atrium_header_through_a_manifest() {
     for (v, l, img) in &imgs {
         let name = format!(
             "{}.hdr",
-            fbtf_convert::ubo_name(LIGHTS[*l].0, LIGHTS[*l].1, VIEWS[*v].0, VIEWS[*v].1)
+            fbtf_classic::ubo_name(LIGHTS[*l].into(), VIEWS[*v].into())
         );
         let got = decode(&back.join(name));
         for (pa, pb) in img.rgb.chunks(3).zip(got.rgb.chunks(3)) {
@@ -855,7 +855,7 @@ fn flat_delta_e(a: &Path, b: &Path) -> FlatDiff {
     assert_eq!(ma.views, mb.views);
     assert_eq!(ma.lights, mb.lights);
     assert_eq!(ma.flat, mb.flat);
-    let t = fbtf_convert::image_io::srgb8_table();
+    let t = fbtf_classic::image_io::srgb8_table();
     let to_lab = |px: &[u8]| lab(&[0, 1, 2].map(|k| t[usize::from(px[k])]));
     let (mut all, mut total) = (Vec::new(), 0usize);
     let mut per_theta = std::collections::BTreeMap::<u32, (f64, usize)>::new();

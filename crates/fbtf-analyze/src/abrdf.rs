@@ -48,7 +48,7 @@ impl AbrdfImage {
     pub fn srgb8(&self) -> Vec<u8> {
         self.rgb
             .iter()
-            .map(|&x| fbtf_convert::image_io::linear_to_srgb8(x))
+            .map(|&x| fbtf_classic::image_io::linear_to_srgb8(x))
             .collect()
     }
 

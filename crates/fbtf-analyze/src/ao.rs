@@ -29,7 +29,7 @@
 //! Inputs ([`AoInput`]): a `.fbtf` file, whose classic images are rebuilt through its VDIM
 //! (thesis eq. 5.1, [`fbtf::rebuild`]); a `.fbtf` without VDIM, whose flat images are used as
 //! they are; or a classic BTF (folder, zip or manifest of images named by their angles, read by
-//! [`fbtf_convert::scan`]).
+//! [`fbtf_classic::scan`]).
 
 use std::path::{Path, PathBuf};
 
@@ -38,9 +38,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use fbtf::{Reader, layers};
-use fbtf_convert::image_io::{self, Image};
+use fbtf_classic::image_io::{self, Image};
+use fbtf_classic::{Catalog, ImportOptions, ubo_view_name};
 use fbtf_convert::meso::texel_lightness;
-use fbtf_convert::{Catalog, ImportOptions, ubo_view_name};
 
 use crate::plot::{draw_text, text_height, text_width};
 
@@ -230,6 +230,7 @@ impl AoMap {
     /// store it.
     pub fn to_png(&self, scale: GreyScale) -> Result<Vec<u8>, String> {
         image_io::encode_gray_png(self.width, self.height, &self.to_gray8(scale))
+            .map_err(|e| e.to_string())
     }
 
     /// `A` at pixel `(x, r)` of the image as a file shows it (row `r = 0` at the top).
@@ -415,7 +416,7 @@ impl AoInput {
                 vdim,
             })
         } else {
-            let cat = fbtf_convert::scan(
+            let cat = fbtf_classic::scan(
                 path,
                 &ImportOptions {
                     allow_missing: false,
@@ -507,7 +508,7 @@ impl AoInput {
                 acc.finish(normalize)
             }
             AoInput::Classic(cat) => {
-                let imgs = cat.read_view(view)?;
+                let imgs = cat.read_view(view).map_err(|e| e.to_string())?;
                 ao_map(&imgs, normalize)
             }
         }
@@ -573,7 +574,7 @@ pub struct AoReport {
 
 /// The PNG file name of a view's estimate: `ao tv030 pv090.png`.
 pub fn ao_file_name(theta: f64, phi: f64) -> String {
-    format!("ao {}.png", ubo_view_name(theta, phi))
+    format!("ao {}.png", ubo_view_name(fbtf::Direction::new(theta, phi)))
 }
 
 /// Options of [`write_ao`].

@@ -379,7 +379,7 @@ pub fn write_sigma_png(
     (w, h): (usize, usize),
     scale: f64,
 ) -> Result<(), String> {
-    let top = fbtf_convert::image_io::flip_rows(&sigma_pixels(var, scale), w * 3, h);
+    let top = fbtf_classic::image_io::flip_rows(&sigma_pixels(var, scale), w * 3, h);
     image::RgbImage::from_raw(w as u32, h as u32, top)
         .ok_or("sigma image size")?
         .save(path)

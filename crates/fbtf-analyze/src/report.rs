@@ -7,7 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use fbtf_convert::{ConvertOptions, ImportOptions, Meso};
+use fbtf_classic::ImportOptions;
+use fbtf_convert::{ConvertOptions, Meso};
 use fbtf_synth::{ImageFormat, Material, MaterialKind, SynthOptions, write_material};
 use serde::Serialize;
 
@@ -265,7 +266,7 @@ pub fn material_report(
             .clone()
             .ok_or_else(|| format!("{name}: synth wrote no mesh"))?;
         let t = Instant::now();
-        let catalog = fbtf_convert::scan(&synth.classic_dir, &ImportOptions::default())
+        let catalog = fbtf_classic::scan(&synth.classic_dir, &ImportOptions::default())
             .map_err(|e| format!("{}: {e}", synth.classic_dir.display()))?;
         let bytes = std::fs::read(&obj).map_err(|e| format!("{}: {e}", obj.display()))?;
         let (mesh, uv) =
@@ -281,7 +282,9 @@ pub fn material_report(
                 meso_note: format!("mesh {name}.obj"),
                 ..ConvertOptions::default()
             },
-        )?;
+            &|_, _, _| {},
+        )
+        .map_err(|e| e.to_string())?;
         let seconds = t.elapsed().as_secs_f64();
         let t = Instant::now();
         let cflat = Flat::open(&file)?;

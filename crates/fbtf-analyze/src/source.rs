@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use fbtf::{FileSource, Reader, layers};
-use fbtf_convert::{Catalog, ImportOptions};
+use fbtf_classic::{Catalog, ImportOptions};
 use rayon::prelude::*;
 
 /// Errors of the analyses: one message naming the file and what was wrong.
@@ -69,7 +69,7 @@ impl Classic {
             let reader = open_fbtf(path)?;
             Self::rebuilt(reader, path)
         } else {
-            let catalog = fbtf_convert::scan(path, &ImportOptions::default())
+            let catalog = fbtf_classic::scan(path, &ImportOptions::default())
                 .map_err(|e| format!("{}: {e}", path.display()))?;
             Ok(Classic::Images {
                 catalog: Box::new(catalog),
@@ -141,7 +141,8 @@ impl Classic {
     pub fn read_view(&self, v: usize) -> Result<Vec<Vec<f32>>, Error> {
         match self {
             Classic::Images { catalog, .. } => Ok(catalog
-                .read_view(v)?
+                .read_view(v)
+                .map_err(|e| e.to_string())?
                 .into_iter()
                 .map(|img| img.rgb)
                 .collect()),

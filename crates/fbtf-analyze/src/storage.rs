@@ -160,7 +160,7 @@ fn encode(encoding: fbtf::SampleEncoding, rgb: &[f32]) -> Vec<u8> {
     match encoding {
         U8Srgb => rgb
             .iter()
-            .map(|&x| fbtf_convert::image_io::linear_to_srgb8(x))
+            .map(|&x| fbtf_classic::image_io::linear_to_srgb8(x))
             .collect(),
         F16Linear => rgb
             .iter()

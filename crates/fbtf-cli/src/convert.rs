@@ -5,7 +5,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use fbtf::SampleEncoding;
-use fbtf_convert::{ConvertOptions, ImportOptions, Meso, image_io, meso};
+use fbtf_classic::ImportOptions;
+use fbtf_convert::{ChosenMeso, ConvertOptions, Relief};
 
 use crate::CliResult;
 
@@ -84,7 +85,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let catalog = fbtf_convert::scan(
+    let catalog = fbtf_classic::scan(
         &args.input,
         &ImportOptions {
             allow_missing: args.allow_missing,
@@ -109,59 +110,25 @@ pub fn run(args: Args) -> CliResult {
         );
     }
     let t = Instant::now();
-    let (w, h) = (catalog.width, catalog.height);
-    let (meso, note) = if let Some(p) = &args.height {
-        let bytes = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
-        let (mw, mh, vals, full) =
-            image_io::decode_gray(&bytes).map_err(|e| format!("{}: {e}", p.display()))?;
-        let s = match args.height_scale {
-            Some(s) => s,
-            None if full == 1.0 => 1.0,
-            None => return Err("an 8/16-bit --height map needs --height-scale".into()),
-        };
-        let name = p
-            .file_name()
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_default();
-        (
-            Meso::Height(meso::height_from_map(mw, mh, &vals, full, s)?),
-            format!("height map {name}, scale {s}"),
-        )
+    let relief = if let Some(p) = &args.height {
+        Relief::HeightMap {
+            path: p.clone(),
+            scale: args.height_scale,
+        }
     } else if let Some(p) = &args.mesh {
-        let bytes = std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()))?;
-        let (m, uv) = meso::parse_obj(&bytes).map_err(|e| format!("{}: {e}", p.display()))?;
-        let name = p
-            .file_name()
-            .map(|n| n.to_string_lossy().to_string())
-            .unwrap_or_default();
-        (Meso::Mesh(m, uv), format!("mesh {name}"))
+        Relief::Mesh(p.clone())
     } else if let Some(est) = args.estimate_height {
-        let zenith = catalog
-            .views
-            .iter()
-            .position(|d| d.theta == 0.0)
-            .ok_or("--estimate-height needs a zenith view (θv = 0)")?;
-        let imgs = catalog.read_view(zenith)?;
-        match est {
-            Estimate::Ao => {
-                let s = args.height_scale.unwrap_or(0.05);
-                (
-                    Meso::Height(meso::estimate_height_ao(&imgs, s)?),
-                    format!("ambient-occlusion estimate, scale {s}"),
-                )
-            }
-            Estimate::Photometric => (
-                Meso::Height(meso::estimate_height_photometric(
-                    &imgs,
-                    &catalog.lights,
-                    args.height_scale,
-                )?),
-                "photometric estimate (Frankot–Chellappa)".to_string(),
-            ),
+        Relief::Estimate {
+            method: match est {
+                Estimate::Ao => fbtf_convert::Estimate::Ao,
+                Estimate::Photometric => fbtf_convert::Estimate::Photometric,
+            },
+            scale: args.height_scale,
         }
     } else {
-        (Meso::flat(w, h), "flat (none given)".to_string())
+        Relief::Flat
     };
+    let ChosenMeso { meso, note } = relief.build(&catalog)?;
     let meso_s = t.elapsed().as_secs_f64();
     let encoding = match args.encoding {
         Some(Encoding::U8) => SampleEncoding::U8Srgb,
@@ -191,11 +158,14 @@ pub fn run(args: Args) -> CliResult {
         }),
         command: format!("fbtf {}", command.join(" ")),
         meso_note: note,
-        progress: !args.json,
         reference_plane: args.reference_plane,
         ..ConvertOptions::default()
     };
-    let summary = fbtf_convert::convert(&catalog, &meso, &args.output, &opts)?;
+    let bar = ViewBar::new(!args.json);
+    let summary = fbtf_convert::convert(&catalog, &meso, &args.output, &opts, &|_, done, all| {
+        bar.update(done, all)
+    })?;
+    bar.finish();
     if args.json {
         let v = serde_json::json!({
             "output": args.output.display().to_string(),
@@ -227,4 +197,34 @@ pub fn run(args: Args) -> CliResult {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The conversion's progress bar on standard error: views done of all, elapsed time and an
+/// estimate of what is left; hidden with `--json` (and by indicatif when stderr is no terminal).
+struct ViewBar(indicatif::ProgressBar);
+
+impl ViewBar {
+    fn new(shown: bool) -> Self {
+        if !shown {
+            return ViewBar(indicatif::ProgressBar::hidden());
+        }
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:30}] {pos}/{len} views, {elapsed} (eta {eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b.set_prefix("converting");
+        ViewBar(b)
+    }
+
+    fn update(&self, done: usize, all: usize) {
+        self.0.set_length(all as u64);
+        self.0.set_position(done as u64);
+    }
+
+    fn finish(&self) {
+        self.0.finish_and_clear();
+    }
 }

@@ -195,18 +195,19 @@ fn rebuild(
         .collect())
 }
 
-/// A classic PNG as `[H, W, 3]` 8-bit sRGB with row `j = 0` first (files store the top row,
-/// `j = H−1`, first).
-fn read_classic(dir: &Path, light: Direction, view: Direction) -> Result<Vec<u8>, String> {
-    let path = dir.join(ubo_name(light, view, "png"));
-    let img = image::open(&path)
-        .map_err(|e| format!("reading {}: {e}", path.display()))?
-        .to_rgb8();
-    let (w, h) = (img.width() as usize, img.height() as usize);
-    let raw = img.into_raw();
-    Ok((0..h)
-        .rev()
-        .flat_map(|r| raw[r * w * 3..(r + 1) * w * 3].iter().copied())
+/// A classic image as `[H, W, 3]` 8-bit sRGB with row `j = 0` first, read by
+/// [`fbtf_classic::read_image`] (linear, texel order) and encoded back to the file's 8-bit codes
+/// (exact: every code's linear value encodes to that code).
+fn read_classic(
+    dir: &Path,
+    light: Direction,
+    view: Direction,
+) -> Result<Vec<u8>, fbtf_classic::Error> {
+    let img = fbtf_classic::read_image(&dir.join(ubo_name(light, view, "png")))?;
+    Ok(img
+        .rgb
+        .iter()
+        .map(|&x| fbtf_classic::image_io::linear_to_srgb8(x))
         .collect())
 }
 
@@ -225,7 +226,8 @@ fn rebuild_and_compare(
             let mut sum = 0u64;
             for (l, light) in opts.lights.iter().enumerate() {
                 let rebuilt = rebuild(r, &view_map, v, l).map_err(|e| e.to_string())?;
-                let rendered = read_classic(classic, *light, *view)?;
+                let rendered =
+                    read_classic(classic, *light, *view).map_err(|e| e.to_string())?;
                 sum += rendered
                     .iter()
                     .zip(&rebuilt)

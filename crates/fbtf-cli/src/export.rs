@@ -3,7 +3,8 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use fbtf_convert::{ExportOptions, Select, image_io::Format};
+use fbtf_classic::Format;
+use fbtf_convert::{ExportOptions, Select};
 
 use crate::CliResult;
 

@@ -16,8 +16,10 @@ use fbtf_meso::{
     SubTexel, TileMesh, VdimOptions, vdim_map,
 };
 
-use crate::image_io::{Image, linear_to_srgb8};
-use crate::input::Catalog;
+use fbtf_classic::Catalog;
+use fbtf_classic::image_io::{Image, linear_to_srgb8};
+
+use crate::Error;
 use crate::pushpull::push_pull;
 
 /// The mesostructure used to build the VDIM.
@@ -53,8 +55,6 @@ pub struct ConvertOptions {
     pub command: String,
     /// How the mesostructure was obtained, for the provenance (e.g. `height map h.png, scale 0.08`).
     pub meso_note: String,
-    /// Show a progress bar on standard error.
-    pub progress: bool,
     /// Height (tile widths) of the plane the input images are registered to (spec §2.2); VDIM
     /// rays start from it. 0: the sample's base.
     pub reference_plane: f64,
@@ -70,7 +70,6 @@ impl Default for ConvertOptions {
             material: "material".into(),
             command: String::new(),
             meso_note: String::new(),
-            progress: false,
             reference_plane: 0.0,
         }
     }
@@ -391,6 +390,21 @@ fn wrap01(x: f64) -> f32 {
     if y >= 1.0 { 0.0 } else { y }
 }
 
+/// Progress of a conversion: a stage name, steps done and steps in all. [`convert`] reports
+/// stage `"views"` with `(0, V)` before the first view and `(v, V)` after each; a caller draws
+/// it (the `fbtf` tool as a progress bar) or ignores it (`&|_, _, _| {}`).
+pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
+
+/// The view-independent parts of a conversion, made before the first view.
+struct Setup {
+    tracer: Tracer,
+    levels: Vec<LevelIds>,
+    /// VDIM options per level.
+    vopts: Vec<VdimOptions>,
+    /// The zenith map (the VDIM's `R`, spec §9.3) per level.
+    zenith: Vec<Vec<DVec2>>,
+}
+
 /// Converts the images of `catalog` to a Flat-BTF at `out`, with the VDIM of `meso`.
 ///
 /// For each view: decode its images; cast the VDIM (unwrapped flat coordinates per reference
@@ -399,29 +413,47 @@ fn wrap01(x: f64) -> f32 {
 /// normalize by the accumulated weights; flat texels with weight below
 /// [`ConvertOptions::defined_weight`] are undefined (mask 0) and filled by push-pull; write the
 /// view's tiles. Only one view's images are held at a time. The flat grid equals the reference
-/// grid. The file is committed atomically at the end.
+/// grid. The file is committed atomically at the end. Progress goes to `progress`.
 pub fn convert(
     catalog: &Catalog,
     meso: &Meso,
     out: &Path,
     opts: &ConvertOptions,
-) -> Result<ConvertSummary, String> {
+    progress: Progress<'_>,
+) -> Result<ConvertSummary, Error> {
     let started = Instant::now();
     let (w, h) = (catalog.width, catalog.height);
-    let (wf, hf) = (w, h);
-    let (nv, nl) = (catalog.view_count(), catalog.light_count());
-    let e = |err: fbtf::Error| err.to_string();
-    let tracer = match meso {
-        Meso::Height(hfld) => Tracer::H(HeightfieldTracer::with_flat_map(
-            hfld.clone(),
-            FlatMap::Identity,
-        )),
-        Meso::Mesh(m, uv) => Tracer::M(MeshTracer::new(m.clone(), Some(uv.clone()))),
-    };
-    let dirs = |d: &[crate::input::Dir]| {
-        DirectionSet::from_list(d.iter().map(|d| Direction::new(d.theta, d.phi)).collect())
-    };
-    let dir_json = |d: crate::input::Dir| serde_json::json!([d.theta, d.phi]);
+    let nv = catalog.view_count();
+    let mut times = StageTimes::default();
+    let (mut wr, setup) = create(catalog, meso, out, opts, &mut times)?;
+    let mut per_view = Vec::with_capacity(nv);
+    progress("views", 0, nv);
+    for v in 0..nv {
+        per_view.push(convert_view(
+            catalog, &mut wr, &setup, v, opts, &mut times,
+        )?);
+        progress("views", v + 1, nv);
+    }
+    let t = Instant::now();
+    wr.finish()?;
+    times.write_s += t.elapsed().as_secs_f64();
+    Ok(ConvertSummary {
+        views: nv,
+        lights: catalog.light_count(),
+        size: [w, h],
+        encoding: opts.encoding.name().into(),
+        times,
+        total_s: started.elapsed().as_secs_f64(),
+        per_view,
+        filled_pairs: catalog.filled.len(),
+    })
+}
+
+/// The file's metadata: directions from the catalogue, the provenance of the conversion, and
+/// the mesostructure's units and height (spec §9.5).
+fn metadata(catalog: &Catalog, opts: &ConvertOptions, max_height: f64) -> Metadata {
+    let (w, h) = (catalog.width, catalog.height);
+    let dir_json = |d: Direction| serde_json::json!([d.theta, d.phi]);
     let mut prov = Provenance::this_tool(opts.command.clone(), vec![catalog.source_name.clone()]);
     prov.extra.insert(
         "convert".into(),
@@ -443,62 +475,64 @@ pub fn convert(
     let mut meta = Metadata::new(
         &opts.material,
         res(w, h),
-        res(wf, hf),
-        dirs(&catalog.views),
-        dirs(&catalog.lights),
+        res(w, h),
+        DirectionSet::from_list(catalog.views.clone()),
+        DirectionSet::from_list(catalog.lights.clone()),
         Samples::rgb(opts.encoding),
         prov,
     );
     meta.mesostructure = Some(fbtf::Mesostructure {
         units: "tile_width".into(),
-        max_height: Some(tracer.max_height().max(0.0)),
+        max_height: Some(max_height.max(0.0)),
         tile_size_mm: None,
         reference_plane: (opts.reference_plane != 0.0).then_some(opts.reference_plane),
         extra: Default::default(),
     });
-    let mut wr = Writer::create(out, meta).map_err(e)?;
+    meta
+}
+
+/// Declares the reflectance, mask and VDIM arrays of every level (spec §9.8).
+fn add_levels(
+    wr: &mut Writer,
+    opts: &ConvertOptions,
+    (nv, nl): (usize, usize),
+    (w, h): (usize, usize),
+) -> fbtf::Result<Vec<LevelIds>> {
+    let (wf, hf) = (w, h);
     let (v64, l64) = (nv as u64, nl as u64);
     let mut lv = Vec::new();
     for level in 0..=opts.levels {
         let sz = |n: usize| layers::level_size(n as u64, u64::from(level)) as usize;
         let (rw, rh, fw, fh) = (sz(w), sz(h), sz(wf), sz(hf));
         let shape = [v64, l64, fh as u64, fw as u64, 3];
-        let refl = wr
-            .add_array(ArraySpec::new(
-                layers::REFLECTANCE,
-                u64::from(level),
-                opts.encoding.dtype(),
-                &shape,
-                &[1, l64.min(9), c16(fh), c16(fw), 3],
-            ))
-            .map_err(e)?;
-        let mask = wr
-            .add_array(ArraySpec::new(
-                layers::MASK,
-                u64::from(level),
-                DType::Bit,
-                &[v64, fh as u64, fw as u64],
-                &[1, c64(fh), c64(fw)],
-            ))
-            .map_err(e)?;
-        let vref = wr
-            .add_array(ArraySpec::new(
-                layers::VDIM_REF,
-                u64::from(level),
-                DType::F32,
-                &[rh as u64, rw as u64, 2],
-                &[c64(rh), c64(rw), 2],
-            ))
-            .map_err(e)?;
-        let voff = wr
-            .add_array(ArraySpec::new(
-                layers::VDIM_OFFSET,
-                u64::from(level),
-                DType::F32,
-                &[v64, rh as u64, rw as u64, 2],
-                &[1, c64(rh), c64(rw), 2],
-            ))
-            .map_err(e)?;
+        let refl = wr.add_array(ArraySpec::new(
+            layers::REFLECTANCE,
+            u64::from(level),
+            opts.encoding.dtype(),
+            &shape,
+            &[1, l64.min(9), c16(fh), c16(fw), 3],
+        ))?;
+        let mask = wr.add_array(ArraySpec::new(
+            layers::MASK,
+            u64::from(level),
+            DType::Bit,
+            &[v64, fh as u64, fw as u64],
+            &[1, c64(fh), c64(fw)],
+        ))?;
+        let vref = wr.add_array(ArraySpec::new(
+            layers::VDIM_REF,
+            u64::from(level),
+            DType::F32,
+            &[rh as u64, rw as u64, 2],
+            &[c64(rh), c64(rw), 2],
+        ))?;
+        let voff = wr.add_array(ArraySpec::new(
+            layers::VDIM_OFFSET,
+            u64::from(level),
+            DType::F32,
+            &[v64, rh as u64, rw as u64, 2],
+            &[1, c64(rh), c64(rw), 2],
+        ))?;
         lv.push(LevelIds {
             refl,
             mask,
@@ -508,40 +542,72 @@ pub fn convert(
             flat_size: (fw, fh),
         });
     }
-    if let Meso::Height(hfld) = meso {
-        let (mw, mh) = (hfld.width(), hfld.height());
-        let id = wr
-            .add_array(ArraySpec::new(
+    Ok(lv)
+}
+
+/// Writes the mesostructure itself: the height map, or the mesh and its parameterization
+/// (spec §9.5), so the file carries it.
+fn write_meso(wr: &mut Writer, meso: &Meso) -> fbtf::Result<()> {
+    match meso {
+        Meso::Height(hfld) => {
+            let (mw, mh) = (hfld.width(), hfld.height());
+            let id = wr.add_array(ArraySpec::new(
                 layers::MESO_HEIGHT,
                 0,
                 DType::F32,
                 &[mh as u64, mw as u64],
                 &[c64(mh), c64(mw)],
-            ))
-            .map_err(e)?;
-        let data: Vec<f32> = hfld.heights().iter().map(|&x| x as f32).collect();
-        write_spatial_f32(&mut wr, id, None, &data, (mw, mh), 1).map_err(e)?;
+            ))?;
+            let data: Vec<f32> = hfld.heights().iter().map(|&x| x as f32).collect();
+            write_spatial_f32(wr, id, None, &data, (mw, mh), 1)
+        }
+        Meso::Mesh(m, uv) => {
+            let f32x = |v: f64| v as f32;
+            layers::write_mesh(
+                wr,
+                &m.positions
+                    .iter()
+                    .map(|p| p.to_array().map(f32x))
+                    .collect::<Vec<_>>(),
+                &uv.iter()
+                    .map(|p| p.to_array().map(f32x))
+                    .collect::<Vec<_>>(),
+                &m.triangles,
+            )
+        }
     }
-    if let Meso::Mesh(m, uv) = meso {
-        // the mesh and its parameterization (spec §9.5), so the file carries its mesostructure
-        let f32x = |v: f64| v as f32;
-        layers::write_mesh(
-            &mut wr,
-            &m.positions
-                .iter()
-                .map(|p| p.to_array().map(f32x))
-                .collect::<Vec<_>>(),
-            &uv.iter()
-                .map(|p| p.to_array().map(f32x))
-                .collect::<Vec<_>>(),
-            &m.triangles,
-        )
-        .map_err(e)?;
-    }
+}
+
+/// Creates the file: metadata, arrays of every level, the mesostructure, and the zenith maps
+/// (`vdim_ref`) of every level.
+fn create(
+    catalog: &Catalog,
+    meso: &Meso,
+    out: &Path,
+    opts: &ConvertOptions,
+    times: &mut StageTimes,
+) -> Result<(Writer, Setup), Error> {
+    let (w, h) = (catalog.width, catalog.height);
+    let tracer = match meso {
+        Meso::Height(hfld) => Tracer::H(HeightfieldTracer::with_flat_map(
+            hfld.clone(),
+            FlatMap::Identity,
+        )),
+        Meso::Mesh(m, uv) => Tracer::M(MeshTracer::new(m.clone(), Some(uv.clone()))),
+    };
+    let meta = metadata(catalog, opts, tracer.max_height());
+    let mut wr = Writer::create(out, meta)?;
+    let levels = add_levels(
+        &mut wr,
+        opts,
+        (catalog.view_count(), catalog.light_count()),
+        (w, h),
+    )?;
+    write_meso(&mut wr, meso)?;
 
     // Zenith maps (R) per level.
     // Coarser levels cast more rays per texel so that each covers the same area.
-    let vopts: Vec<VdimOptions> = lv
+    let vopts: Vec<VdimOptions> = levels
         .iter()
         .enumerate()
         .map(|(k, l)| VdimOptions {
@@ -551,158 +617,203 @@ pub fn convert(
             reference_z: opts.reference_plane,
         })
         .collect();
-    let mut times = StageTimes::default();
     let t0 = Instant::now();
     let zenith: Vec<Vec<DVec2>> = vopts.iter().map(|o| tracer.map(MDir::ZENITH, o)).collect();
-    for (l, z) in lv.iter().zip(&zenith) {
+    for (l, z) in levels.iter().zip(&zenith) {
         let r: Vec<f32> = z.iter().flat_map(|p| [wrap01(p.x), wrap01(p.y)]).collect();
-        write_spatial_f32(&mut wr, l.vref, None, &r, l.ref_size, 2).map_err(e)?;
+        write_spatial_f32(&mut wr, l.vref, None, &r, l.ref_size, 2)?;
     }
     times.vdim_s += t0.elapsed().as_secs_f64();
+    Ok((
+        wr,
+        Setup {
+            tracer,
+            levels,
+            vopts,
+            zenith,
+        },
+    ))
+}
 
-    let bar = if opts.progress {
-        let b = indicatif::ProgressBar::new(v64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{prefix} [{bar:30}] {pos}/{len} views, {elapsed} (eta {eta})",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        b.set_prefix("converting");
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    let mut per_view = Vec::with_capacity(nv);
-    for v in 0..nv {
-        let vd = catalog.views[v];
-        let t = Instant::now();
-        let images: Vec<Image> = catalog.read_view(v)?;
-        times.decode_s += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let mdir = MDir::new(vd.theta, vd.phi);
-        let maps: Vec<Vec<DVec2>> = vopts
-            .iter()
-            .zip(&zenith)
-            .map(|(o, z)| {
-                if vd.theta == 0.0 {
-                    z.clone()
-                } else {
-                    tracer.map(mdir, o)
-                }
-            })
-            .collect();
-        times.vdim_s += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let r_max = (1.0 / vd.theta.to_radians().cos()).clamp(1.0, 4.0);
-        let sp = splats(&maps[0], w, h, wf, hf, r_max);
-        let mut weight = vec![0f32; wf * hf];
-        for list in &sp {
-            for &(k, x) in list {
-                weight[k as usize] += x;
+/// The unwrapped flat coordinates of view `vd` per reference texel, per level (the zenith
+/// maps themselves for the zenith view).
+fn view_maps(setup: &Setup, vd: Direction) -> Vec<Vec<DVec2>> {
+    let mdir = MDir::new(vd.theta, vd.phi);
+    setup
+        .vopts
+        .iter()
+        .zip(&setup.zenith)
+        .map(|(o, z)| {
+            if vd.theta == 0.0 {
+                z.clone()
+            } else {
+                setup.tracer.map(mdir, o)
             }
+        })
+        .collect()
+}
+
+/// Scatters one view's images into flat space along `map` (level 0): per light the normalized
+/// flat image, and which flat texels are defined (accumulated weight ≥ `defined_weight`).
+fn scatter(
+    images: &[Image],
+    map: &[DVec2],
+    (w, h): (usize, usize),
+    theta: f64,
+    defined_weight: f32,
+) -> (Vec<Vec<f32>>, Vec<bool>) {
+    let (wf, hf) = (w, h);
+    let r_max = (1.0 / theta.to_radians().cos()).clamp(1.0, 4.0);
+    let sp = splats(map, w, h, wf, hf, r_max);
+    let mut weight = vec![0f32; wf * hf];
+    for list in &sp {
+        for &(k, x) in list {
+            weight[k as usize] += x;
         }
-        let flat: Vec<Vec<f32>> = images
-            .par_iter()
-            .map(|img| {
-                let mut acc = vec![0f32; wf * hf * 3];
-                for (r, list) in sp.iter().enumerate() {
-                    let px = &img.rgb[r * 3..r * 3 + 3];
-                    for &(k, x) in list {
-                        let o = k as usize * 3;
-                        acc[o] += x * px[0];
-                        acc[o + 1] += x * px[1];
-                        acc[o + 2] += x * px[2];
+    }
+    let flat: Vec<Vec<f32>> = images
+        .par_iter()
+        .map(|img| {
+            let mut acc = vec![0f32; wf * hf * 3];
+            for (r, list) in sp.iter().enumerate() {
+                let px = &img.rgb[r * 3..r * 3 + 3];
+                for &(k, x) in list {
+                    let o = k as usize * 3;
+                    acc[o] += x * px[0];
+                    acc[o + 1] += x * px[1];
+                    acc[o + 2] += x * px[2];
+                }
+            }
+            for (t, wt) in weight.iter().enumerate() {
+                if *wt > 0.0 {
+                    for c in 0..3 {
+                        acc[t * 3 + c] /= wt;
                     }
                 }
-                for (t, wt) in weight.iter().enumerate() {
-                    if *wt > 0.0 {
-                        for c in 0..3 {
-                            acc[t * 3 + c] /= wt;
-                        }
-                    }
-                }
-                acc
+            }
+            acc
+        })
+        .collect();
+    let defined: Vec<bool> = weight.iter().map(|&x| x >= defined_weight).collect();
+    (flat, defined)
+}
+
+/// Writes view `v` at level 0 (reflectance, mask) and its VDIM offsets at every level; returns
+/// the largest level-0 offset in flat texels.
+fn write_view(
+    wr: &mut Writer,
+    setup: &Setup,
+    v: usize,
+    (flat, defined): (&[Vec<f32>], &[bool]),
+    maps: &[Vec<DVec2>],
+    (wf, hf): (usize, usize),
+    enc: SampleEncoding,
+) -> fbtf::Result<f64> {
+    let lv = &setup.levels;
+    write_reflectance_view(wr, lv[0].refl, v, flat, (wf, hf), enc)?;
+    write_mask_view(wr, lv[0].mask, v, defined, (wf, hf))?;
+    let mut max_off = 0f64;
+    for (k, (l, (map, z))) in lv.iter().zip(maps.iter().zip(&setup.zenith)).enumerate() {
+        let off: Vec<f32> = map
+            .iter()
+            .zip(z)
+            .flat_map(|(p, r)| {
+                let d = (*p - *r).clamp(DVec2::splat(-4.0), DVec2::splat(4.0));
+                [d.x as f32, d.y as f32]
             })
             .collect();
-        drop(images);
-        let defined: Vec<bool> = weight.iter().map(|&x| x >= opts.defined_weight).collect();
-        times.scatter_s += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let flat: Vec<Vec<f32>> = flat
-            .into_par_iter()
-            .map(|img| push_pull(&img, &defined, wf, hf, 3))
-            .collect();
-        times.pushpull_s += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        write_reflectance_view(&mut wr, lv[0].refl, v, &flat, (wf, hf), opts.encoding)
-            .map_err(e)?;
-        write_mask_view(&mut wr, lv[0].mask, v, &defined, (wf, hf)).map_err(e)?;
-        let mut max_off = 0f64;
-        for (l, (map, z)) in lv.iter().zip(maps.iter().zip(&zenith)) {
-            let off: Vec<f32> = map
+        if k == 0 {
+            max_off = map
                 .iter()
                 .zip(z)
-                .flat_map(|(p, r)| {
-                    let d = (*p - *r).clamp(DVec2::splat(-4.0), DVec2::splat(4.0));
-                    [d.x as f32, d.y as f32]
-                })
-                .collect();
-            if std::ptr::eq(l, &lv[0]) {
-                max_off = map
-                    .iter()
-                    .zip(z)
-                    .map(|(p, r)| ((p.x - r.x) * wf as f64).hypot((p.y - r.y) * hf as f64))
-                    .fold(0.0, f64::max);
-            }
-            write_spatial_f32(&mut wr, l.voff, Some(v), &off, l.ref_size, 2).map_err(e)?;
+                .map(|(p, r)| ((p.x - r.x) * wf as f64).hypot((p.y - r.y) * hf as f64))
+                .fold(0.0, f64::max);
         }
-        times.write_s += t.elapsed().as_secs_f64();
-
-        let t = Instant::now();
-        let mut cur: Vec<Vec<f32>> = flat;
-        let mut cur_mask: Vec<f32> = defined.iter().map(|&d| if d { 1.0 } else { 0.0 }).collect();
-        let (mut cw, mut chh) = (wf, hf);
-        for l in lv.iter().skip(1) {
-            let next: Vec<(Vec<f32>, usize, usize)> =
-                cur.par_iter().map(|img| reduce(img, cw, chh, 3)).collect();
-            let (m, nw, nh) = reduce(&cur_mask, cw, chh, 1);
-            debug_assert_eq!((nw, nh), l.flat_size);
-            cur = next.into_iter().map(|x| x.0).collect();
-            // A coarse texel is defined when any of its children is.
-            cur_mask = m.iter().map(|&x| if x > 0.0 { 1.0 } else { 0.0 }).collect();
-            (cw, chh) = (nw, nh);
-            write_reflectance_view(&mut wr, l.refl, v, &cur, (cw, chh), opts.encoding)
-                .map_err(e)?;
-            let bits: Vec<bool> = cur_mask.iter().map(|&x| x > 0.0).collect();
-            write_mask_view(&mut wr, l.mask, v, &bits, (cw, chh)).map_err(e)?;
-        }
-        times.levels_s += t.elapsed().as_secs_f64();
-
-        per_view.push(ViewSummary {
-            view: [vd.theta, vd.phi],
-            masked_fraction: defined.iter().filter(|d| !**d).count() as f64 / defined.len() as f64,
-            max_offset_texels: max_off,
-        });
-        bar.inc(1);
+        write_spatial_f32(wr, l.voff, Some(v), &off, l.ref_size, 2)?;
     }
-    bar.finish_and_clear();
+    Ok(max_off)
+}
+
+/// Writes the coarser levels of view `v` (spec §9.8): 2×2 box reductions of the level above; a
+/// coarse texel is defined when any of its children is.
+fn write_levels(
+    wr: &mut Writer,
+    setup: &Setup,
+    v: usize,
+    flat: Vec<Vec<f32>>,
+    defined: &[bool],
+    (wf, hf): (usize, usize),
+    enc: SampleEncoding,
+) -> fbtf::Result<()> {
+    let mut cur: Vec<Vec<f32>> = flat;
+    let mut cur_mask: Vec<f32> = defined.iter().map(|&d| if d { 1.0 } else { 0.0 }).collect();
+    let (mut cw, mut chh) = (wf, hf);
+    for l in setup.levels.iter().skip(1) {
+        let next: Vec<(Vec<f32>, usize, usize)> =
+            cur.par_iter().map(|img| reduce(img, cw, chh, 3)).collect();
+        let (m, nw, nh) = reduce(&cur_mask, cw, chh, 1);
+        debug_assert_eq!((nw, nh), l.flat_size);
+        cur = next.into_iter().map(|x| x.0).collect();
+        cur_mask = m.iter().map(|&x| if x > 0.0 { 1.0 } else { 0.0 }).collect();
+        (cw, chh) = (nw, nh);
+        write_reflectance_view(wr, l.refl, v, &cur, (cw, chh), enc)?;
+        let bits: Vec<bool> = cur_mask.iter().map(|&x| x > 0.0).collect();
+        write_mask_view(wr, l.mask, v, &bits, (cw, chh))?;
+    }
+    Ok(())
+}
+
+/// One view, phase by phase: decode, VDIM, scatter, push-pull, write, coarser levels.
+fn convert_view(
+    catalog: &Catalog,
+    wr: &mut Writer,
+    setup: &Setup,
+    v: usize,
+    opts: &ConvertOptions,
+    times: &mut StageTimes,
+) -> Result<ViewSummary, Error> {
+    let size = (catalog.width, catalog.height);
+    let vd = catalog.views[v];
     let t = Instant::now();
-    wr.finish().map_err(e)?;
+    let images: Vec<Image> = catalog.read_view(v)?;
+    times.decode_s += t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let maps = view_maps(setup, vd);
+    times.vdim_s += t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let (flat, defined) = scatter(&images, &maps[0], size, vd.theta, opts.defined_weight);
+    drop(images);
+    times.scatter_s += t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let flat: Vec<Vec<f32>> = flat
+        .into_par_iter()
+        .map(|img| push_pull(&img, &defined, size.0, size.1, 3))
+        .collect();
+    times.pushpull_s += t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let max_off = write_view(
+        wr,
+        setup,
+        v,
+        (&flat, &defined),
+        &maps,
+        size,
+        opts.encoding,
+    )?;
     times.write_s += t.elapsed().as_secs_f64();
-    Ok(ConvertSummary {
-        views: nv,
-        lights: nl,
-        size: [w, h],
-        encoding: opts.encoding.name().into(),
-        times,
-        total_s: started.elapsed().as_secs_f64(),
-        per_view,
-        filled_pairs: catalog.filled.len(),
+
+    let t = Instant::now();
+    write_levels(wr, setup, v, flat, &defined, size, opts.encoding)?;
+    times.levels_s += t.elapsed().as_secs_f64();
+
+    Ok(ViewSummary {
+        view: [vd.theta, vd.phi],
+        masked_fraction: defined.iter().filter(|d| !**d).count() as f64 / defined.len() as f64,
+        max_offset_texels: max_off,
     })
 }
 

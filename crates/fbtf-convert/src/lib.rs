@@ -1,35 +1,95 @@
-//! Import of classic (Bonn-style) BTF image sets, conversion to Flat-BTF, and export back.
+//! Classic BTF → Flat-BTF conversion, and export back.
 //!
-//! * [`scan`] finds the images of a BTF in a folder, a zip or a manifest, reads the four angles
-//!   from each name ([`parse_name`]) or the manifest ([`parse_manifest`]), builds the view and
-//!   light sets from them and reports every problem — missing pairs, duplicates, mixed sizes,
-//!   unreadable files — by file name, together, before any work.
-//! * [`convert`] turns a [`Catalog`] and a mesostructure ([`Meso`]: a height map, an OBJ mesh, or
-//!   a height estimated from the BTF itself, see [`meso`]) into a `.fbtf` file: per view the
-//!   VDIM by ray casting, a scatter of every reference texel into flat space with a footprint
-//!   that grows at grazing views, per-view masks and push-pull filling (thesis §5.4, §6.5.3).
-//! * [`export`] rebuilds classic BTF images from a `.fbtf` (thesis eq. 5.1) with UBO2003 names, or
-//!   dumps the Flat-BTF slices and masks.
+//! * [`convert`] turns a [`Catalog`](fbtf_classic::Catalog) (the images of a classic BTF source,
+//!   read by [`fbtf_classic::scan`]) and a mesostructure ([`Meso`]: a height map, an OBJ mesh, or
+//!   a height estimated from the BTF itself, see [`meso`]; [`Relief::build`] makes one from
+//!   what the user gave) into a `.fbtf` file: per view the VDIM by ray casting, a scatter of
+//!   every reference texel into flat space with a footprint that grows at grazing views,
+//!   per-view masks and push-pull filling (thesis §5.4, §6.5.3). Progress is reported to a
+//!   [`Progress`] observer.
+//! * [`export`] rebuilds classic BTF images from a `.fbtf` (thesis eq. 5.1) with UBO2003 names
+//!   ([`fbtf_classic::ubo_name`]), or dumps the Flat-BTF slices and masks.
 //!
-//! Images are decoded to linear RGB in texel order (row `j = 0` at the bottom of the image file,
-//! spec §2.3); 8- and 16-bit JPEG/PNG are sRGB encoded, EXR and Radiance HDR are linear.
+//! Errors are [`Error`]: a container error keeps its [`fbtf::Error`] (code and location) as
+//! the error's [`source`](std::error::Error::source), an image or file error names the file.
 
 #![forbid(unsafe_code)]
 
+use std::path::PathBuf;
+
 mod convert;
 mod export;
-pub mod hdr;
-pub mod image_io;
-mod input;
 pub mod meso;
-mod names;
 mod pushpull;
+mod relief;
 
-pub use convert::{ConvertOptions, ConvertSummary, Meso, StageTimes, ViewSummary, convert};
-pub use export::{ExportOptions, ExportSummary, Select, export};
-pub use input::{Catalog, Dir, Filled, ImportError, ImportOptions, Problem, scan};
-pub use names::{
-    ImageAngles, MAX_MANIFEST_BYTES, MAX_MANIFEST_ROWS, ManifestEntry, parse_manifest, parse_name,
-    ubo_name, ubo_view_name,
+pub use convert::{
+    ConvertOptions, ConvertSummary, Meso, Progress, StageTimes, ViewSummary, convert,
 };
+pub use export::{ExportOptions, ExportSummary, Select, export};
+pub use meso::MesoError;
 pub use pushpull::push_pull;
+pub use relief::{ChosenMeso, Estimate, Relief};
+
+/// An error of a conversion or an export.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The `.fbtf` container refused (its code and location are in the source).
+    #[error("{0}")]
+    Fbtf(#[from] fbtf::Error),
+    /// A `.fbtf` file could not be opened.
+    #[error("{}: {source}", path.display())]
+    Open {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: fbtf::Error,
+    },
+    /// Reading the classic BTF source failed.
+    #[error("{0}")]
+    Classic(#[from] fbtf_classic::Error),
+    /// A file could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An image could not be decoded or encoded.
+    #[error("{file}: {source}")]
+    Image {
+        /// The image's file name.
+        file: String,
+        /// Why.
+        #[source]
+        source: fbtf_classic::ImageError,
+    },
+    /// Writing a zip failed.
+    #[error("{}: {source}", path.display())]
+    Zip {
+        /// The zip file.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: zip::result::ZipError,
+    },
+    /// The mesostructure cannot be made from what was given.
+    #[error("{0}")]
+    Mesostructure(#[from] MesoError),
+    /// A mesostructure file is malformed.
+    #[error("{}: {source}", path.display())]
+    MesoFile {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        #[source]
+        source: MesoError,
+    },
+    /// What was asked does not fit the file or the input (a direction it lacks, an array it
+    /// does not have).
+    #[error("{0}")]
+    Request(String),
+}

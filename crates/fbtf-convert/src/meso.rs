@@ -24,8 +24,26 @@ use rustfft::num_complex::Complex64;
 
 use fbtf_meso::{Heightfield, TileMesh};
 
-use crate::image_io::Image;
-use crate::input::Dir;
+use fbtf::Direction;
+use fbtf_classic::Image;
+
+/// Why a mesostructure cannot be made: the input is out of range or malformed (OBJ errors name
+/// the line).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct MesoError(pub String);
+
+impl From<String> for MesoError {
+    fn from(s: String) -> Self {
+        MesoError(s)
+    }
+}
+
+impl From<&str> for MesoError {
+    fn from(s: &str) -> Self {
+        MesoError(s.to_string())
+    }
+}
 
 /// Most vertices or faces accepted from an OBJ file.
 pub const MAX_OBJ_ELEMENTS: usize = 4_000_000;
@@ -39,9 +57,9 @@ pub fn height_from_map(
     values: &[f64],
     full: f64,
     scale: f64,
-) -> Result<Heightfield, String> {
+) -> Result<Heightfield, MesoError> {
     if !(scale.is_finite() && scale > 0.0 && scale <= 10.0) {
-        return Err(format!("height scale {scale} is outside (0, 10]"));
+        return Err(format!("height scale {scale} is outside (0, 10]").into());
     }
     if values.iter().any(|v| *v < 0.0) {
         return Err("height map holds negative values".into());
@@ -56,7 +74,11 @@ pub fn height_from_map(
 /// Reads a Wavefront OBJ mesh of one tile (`v x y z` in tile widths, `vt u v` flat coordinates,
 /// `f` faces whose vertices all carry a `vt`; polygons are split into fans; negative indices are
 /// relative). Returns the mesh (one vertex per distinct position/UV pair) and its per-vertex UVs.
-pub fn parse_obj(bytes: &[u8]) -> Result<(TileMesh, Vec<DVec2>), String> {
+pub fn parse_obj(bytes: &[u8]) -> Result<(TileMesh, Vec<DVec2>), MesoError> {
+    obj(bytes).map_err(MesoError)
+}
+
+fn obj(bytes: &[u8]) -> Result<(TileMesh, Vec<DVec2>), String> {
     let text = std::str::from_utf8(bytes).map_err(|_| "OBJ file is not UTF-8".to_string())?;
     let mut pos: Vec<DVec3> = Vec::new();
     let mut tex: Vec<DVec2> = Vec::new();
@@ -176,7 +198,7 @@ pub fn texel_lightness(rgb: &[f32]) -> f64 {
 /// light, texel order, linear RGB): `A = Σ L* / (K · max L*)`, the maximum over the `K` lights
 /// of that texel, 0 where every light gives L\* = 0. Values lie in `[1/K, 1]` elsewhere. Errors if
 /// there are no images or their sizes differ.
-pub fn ao_per_texel(images: &[Image]) -> Result<Vec<f64>, String> {
+pub fn ao_per_texel(images: &[Image]) -> Result<Vec<f64>, MesoError> {
     let first = images.first().ok_or("no images")?;
     let (w, h) = (first.width, first.height);
     if let Some(k) = images
@@ -186,7 +208,8 @@ pub fn ao_per_texel(images: &[Image]) -> Result<Vec<f64>, String> {
         return Err(format!(
             "image {k} is {}x{}, the first {w}x{h}",
             images[k].width, images[k].height
-        ));
+        )
+        .into());
     }
     let k = images.len() as f64;
     let mut a = vec![0f64; w * h];
@@ -205,7 +228,7 @@ pub fn ao_per_texel(images: &[Image]) -> Result<Vec<f64>, String> {
 /// The thesis's ambient-occlusion estimate (eq. 4.3) from the zenith view's images (one per
 /// light, texel order, linear RGB): [`ao_per_texel`], rescaled so that the lowest texel is at 0
 /// and the highest at `scale` tile widths.
-pub fn estimate_height_ao(images: &[Image], scale: f64) -> Result<Heightfield, String> {
+pub fn estimate_height_ao(images: &[Image], scale: f64) -> Result<Heightfield, MesoError> {
     let first = images.first().ok_or("no zenith images")?;
     let (w, h) = (first.width, first.height);
     let a = ao_per_texel(images)?;
@@ -233,9 +256,9 @@ fn rescale(w: usize, h: usize, mut v: Vec<f64>, scale: Option<f64>) -> Heightfie
 /// Heights come out in tile widths; `scale`, if given, rescales the highest to that value.
 pub fn estimate_height_photometric(
     images: &[Image],
-    lights: &[Dir],
+    lights: &[Direction],
     scale: Option<f64>,
-) -> Result<Heightfield, String> {
+) -> Result<Heightfield, MesoError> {
     let first = images.first().ok_or("no zenith images")?;
     let (w, h) = (first.width, first.height);
     let use_l: Vec<(usize, [f64; 3])> = lights

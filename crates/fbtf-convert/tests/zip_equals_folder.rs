@@ -5,8 +5,9 @@
 use std::io::Write;
 use std::path::Path;
 
-use fbtf_convert::image_io::{self, Format, Image};
-use fbtf_convert::{Catalog, ConvertOptions, ImportOptions, Meso, convert, scan};
+use fbtf_classic::image_io::{self, Format, Image};
+use fbtf_classic::{Catalog, ImportOptions, scan};
+use fbtf_convert::{ConvertOptions, Meso, convert};
 
 /// The 81 directions of the UBO2003 set: θ 0°, 15°, …, 75° with 1, 6, 12, 18, 20, 24 azimuths.
 fn ubo2003() -> Vec<(u32, u32)> {
@@ -110,8 +111,8 @@ fn zip_of_6561_per_view_entries_imports_like_the_folder() {
     let (out_folder, out_zip) = (dir.path().join("folder.fbtf"), dir.path().join("zip.fbtf"));
     let meso = Meso::flat(4, 4);
     let opts = ConvertOptions::default();
-    let s1 = convert(&from_folder, &meso, &out_folder, &opts).unwrap();
-    let s2 = convert(&from_zip, &meso, &out_zip, &opts).unwrap();
+    let s1 = convert(&from_folder, &meso, &out_folder, &opts, &|_, _, _| {}).unwrap();
+    let s2 = convert(&from_zip, &meso, &out_zip, &opts, &|_, _, _| {}).unwrap();
     assert_eq!((s1.views, s1.lights), (s2.views, s2.lights));
     assert_eq!(reflectance(&out_folder), reflectance(&out_zip));
 }

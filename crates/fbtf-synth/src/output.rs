@@ -51,16 +51,10 @@ impl std::str::FromStr for ImageFormat {
 }
 
 /// The UBO2003 file name of the image for a light and a view: `tl015 pl060 tv030 pv090.EXT`
-/// (light θ, light φ, view θ, view φ in whole degrees, rounded, 3 digits, single spaces).
+/// ([`fbtf_classic::ubo_name`]: whole degrees in 3 digits, decimals kept, single spaces).
 pub fn ubo_name(light: Direction, view: Direction, ext: &str) -> String {
-    let d = |a: f64| (a.round() as i64).rem_euclid(360);
-    format!(
-        "tl{:03} pl{:03} tv{:03} pv{:03}.{ext}",
-        d(light.theta_deg),
-        d(light.phi_deg),
-        d(view.theta_deg),
-        d(view.phi_deg)
-    )
+    let d = |d: Direction| fbtf::Direction::new(d.theta_deg, d.phi_deg);
+    format!("{}.{ext}", fbtf_classic::ubo_name(d(light), d(view)))
 }
 
 /// Where things went and what it cost.

@@ -1,4 +1,4 @@
-//! Finding and checking the images of a classic BTF: folders, zips and manifests.
+//! Finding and checking the images of a classic BTF source: a folder, a zip or a manifest.
 
 use std::fmt;
 use std::fs::File;
@@ -6,36 +6,28 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
+use fbtf::Direction;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use crate::image_io::{self, Format, Image};
-use crate::names::{ImageAngles, parse_manifest, parse_name};
+use crate::Error;
+use crate::image_io::{self, Format, Image, ImageError};
+use crate::names::{ImageAngles, parse_manifest, parse_name, ubo_name, ubo_view_name};
 
 /// Largest accepted image file, in bytes.
 pub const MAX_FILE_BYTES: u64 = 1 << 30;
 /// Most files looked at in one input.
 pub const MAX_ENTRIES: usize = 1 << 20;
 
-/// A direction in degrees (spec §2.4).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Dir {
-    /// Polar angle θ from +z.
-    pub theta: f64,
-    /// Azimuth φ from +x towards +y.
-    pub phi: f64,
+/// Projection of a direction onto the unit disc `(sinθ cosφ, sinθ sinφ)`.
+fn disc(d: Direction) -> [f64; 2] {
+    let [x, y, _] = d.to_vector();
+    [x, y]
 }
 
-impl Dir {
-    /// Projection onto the unit disc `(sinθ cosφ, sinθ sinφ)`.
-    pub fn disc(self) -> [f64; 2] {
-        let (t, p) = (self.theta.to_radians(), self.phi.to_radians());
-        [t.sin() * p.cos(), t.sin() * p.sin()]
-    }
-
-    fn same(self, o: Dir) -> bool {
-        (self.theta - o.theta).abs() < 1e-6 && (self.phi - o.phi).abs() < 1e-6
-    }
+/// Two directions named alike (within 1e-6° per angle).
+fn same(a: Direction, b: Direction) -> bool {
+    (a.theta - b.theta).abs() < 1e-6 && (a.phi - b.phi).abs() < 1e-6
 }
 
 /// One problem with one input file.
@@ -77,6 +69,29 @@ impl ImportError {
     }
 }
 
+/// Why one file of a source could not be read (the caller names the file, see
+/// [`Error::Read`]).
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file system refused.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// The zip archive refused.
+    #[error("{0}")]
+    Zip(#[from] zip::result::ZipError),
+    /// The file is larger than [`MAX_FILE_BYTES`].
+    #[error("{what} of {bytes} bytes is larger than the limit")]
+    TooLarge {
+        /// `file` or `entry`.
+        what: &'static str,
+        /// Its size.
+        bytes: u64,
+    },
+    /// Another thread panicked while reading the zip.
+    #[error("zip reader poisoned")]
+    Poisoned,
+}
+
 /// Where the images are.
 #[derive(Debug)]
 enum Container {
@@ -85,30 +100,30 @@ enum Container {
 }
 
 impl Container {
-    fn read(&self, name: &str) -> Result<Vec<u8>, String> {
+    fn read(&self, name: &str) -> Result<Vec<u8>, ReadError> {
         match self {
             Container::Folder(root) => {
                 let p = root.join(name);
-                let len = std::fs::metadata(&p).map_err(|e| e.to_string())?.len();
+                let len = std::fs::metadata(&p)?.len();
                 if len > MAX_FILE_BYTES {
-                    return Err(format!("file of {len} bytes is larger than the limit"));
+                    return Err(ReadError::TooLarge {
+                        what: "file",
+                        bytes: len,
+                    });
                 }
-                std::fs::read(&p).map_err(|e| e.to_string())
+                Ok(std::fs::read(&p)?)
             }
             Container::Zip(z) => {
-                let mut z = z.lock().map_err(|_| "zip reader poisoned".to_string())?;
-                let mut f = z.by_name(name).map_err(|e| e.to_string())?;
+                let mut z = z.lock().map_err(|_| ReadError::Poisoned)?;
+                let mut f = z.by_name(name)?;
                 if f.size() > MAX_FILE_BYTES {
-                    return Err(format!(
-                        "entry of {} bytes is larger than the limit",
-                        f.size()
-                    ));
+                    return Err(ReadError::TooLarge {
+                        what: "entry",
+                        bytes: f.size(),
+                    });
                 }
                 let mut out = Vec::with_capacity(f.size() as usize);
-                f.by_ref()
-                    .take(MAX_FILE_BYTES)
-                    .read_to_end(&mut out)
-                    .map_err(|e| e.to_string())?;
+                f.by_ref().take(MAX_FILE_BYTES).read_to_end(&mut out)?;
                 Ok(out)
             }
         }
@@ -133,7 +148,7 @@ pub struct Filled {
     pub from_light: usize,
 }
 
-/// The images of a classic BTF, checked and indexed by (view, light).
+/// The images of a classic BTF source, checked and indexed by (view, light).
 #[derive(Debug)]
 pub struct Catalog {
     container: Container,
@@ -142,9 +157,9 @@ pub struct Catalog {
     /// Relative names of the images, by entry index.
     pub names: Vec<String>,
     /// View directions, θ then φ increasing.
-    pub views: Vec<Dir>,
+    pub views: Vec<Direction>,
     /// Light directions, θ then φ increasing.
-    pub lights: Vec<Dir>,
+    pub lights: Vec<Direction>,
     /// Entry index of `(v, l)` at `v·L + l` (filled pairs point to the image used).
     pub table: Vec<usize>,
     /// Pairs filled by `allow_missing`.
@@ -227,7 +242,8 @@ pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> 
         }
         let bytes =
             std::fs::read(input).map_err(|e| ImportError::one(&source_name, e.to_string()))?;
-        let rows = parse_manifest(&bytes).map_err(|e| ImportError::one(&source_name, e))?;
+        let rows =
+            parse_manifest(&bytes).map_err(|e| ImportError::one(&source_name, e.to_string()))?;
         let root = input.parent().unwrap_or(Path::new(".")).to_path_buf();
         (
             Container::Folder(root),
@@ -283,7 +299,10 @@ pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> 
     // Read every header, in parallel.
     let probes: Vec<Result<(Format, usize, usize), String>> = candidates
         .par_iter()
-        .map(|(name, _)| container.read(name).and_then(|b| image_io::probe(&b)))
+        .map(|(name, _)| {
+            let bytes = container.read(name).map_err(|e| e.to_string())?;
+            image_io::probe(&bytes).map_err(|e| e.to_string())
+        })
         .collect();
     let mut ok: Vec<(String, ImageAngles, Format, usize, usize)> = Vec::new();
     for ((name, a), p) in candidates.into_iter().zip(probes) {
@@ -337,31 +356,25 @@ pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> 
     }
 
     // Direction sets from the names.
-    let mut views: Vec<Dir> = Vec::new();
-    let mut lights: Vec<Dir> = Vec::new();
+    let mut views: Vec<Direction> = Vec::new();
+    let mut lights: Vec<Direction> = Vec::new();
     for (_, a, ..) in &ok {
-        let v = Dir {
-            theta: a.theta_v,
-            phi: a.phi_v,
-        };
-        let l = Dir {
-            theta: a.theta_l,
-            phi: a.phi_l,
-        };
-        if !views.iter().any(|d| d.same(v)) {
+        let (v, l) = (a.view(), a.light());
+        if !views.iter().any(|d| same(*d, v)) {
             views.push(v);
         }
-        if !lights.iter().any(|d| d.same(l)) {
+        if !lights.iter().any(|d| same(*d, l)) {
             lights.push(l);
         }
     }
-    let order = |a: &Dir, b: &Dir| a.theta.total_cmp(&b.theta).then(a.phi.total_cmp(&b.phi));
+    let order =
+        |a: &Direction, b: &Direction| a.theta.total_cmp(&b.theta).then(a.phi.total_cmp(&b.phi));
     views.sort_by(order);
     lights.sort_by(order);
     for v in &views {
         if v.theta >= 89.0 {
             problems.push(Problem {
-                file: crate::names::ubo_view_name(v.theta, v.phi),
+                file: ubo_view_name(*v),
                 message: "view at θ ≥ 89° cannot be converted".into(),
             });
         }
@@ -371,18 +384,8 @@ pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> 
     let mut names = Vec::with_capacity(ok.len());
     for (k, (name, a, ..)) in ok.iter().enumerate() {
         names.push(name.clone());
-        let v = views.iter().position(|d| {
-            d.same(Dir {
-                theta: a.theta_v,
-                phi: a.phi_v,
-            })
-        });
-        let l = lights.iter().position(|d| {
-            d.same(Dir {
-                theta: a.theta_l,
-                phi: a.phi_l,
-            })
-        });
+        let v = views.iter().position(|d| same(*d, a.view()));
+        let l = lights.iter().position(|d| same(*d, a.light()));
         let (Some(v), Some(l)) = (v, l) else { continue };
         let slot = &mut table[v * nl + l];
         if let Some(prev) = *slot {
@@ -410,22 +413,14 @@ pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> 
             if table[v * nl + l].is_some() {
                 continue;
             }
-            let expected = format!(
-                "{}.{ext}",
-                crate::names::ubo_name(
-                    lights[l].theta,
-                    lights[l].phi,
-                    views[v].theta,
-                    views[v].phi
-                )
-            );
+            let expected = format!("{}.{ext}", ubo_name(lights[l], views[v]));
             if opts.allow_missing && !have.is_empty() {
-                let p = lights[l].disc();
+                let p = disc(lights[l]);
                 let from = *have
                     .iter()
                     .min_by(|&&a, &&b| {
                         let d = |k: usize| {
-                            let q = lights[k].disc();
+                            let q = disc(lights[k]);
                             (q[0] - p[0]).hypot(q[1] - p[1])
                         };
                         d(a).total_cmp(&d(b))
@@ -493,29 +488,40 @@ impl Catalog {
 
     /// Reads and decodes the images of view `v` for every light, in light order, in parallel
     /// (texel order, linear RGB). Errors name the file.
-    pub fn read_view(&self, v: usize) -> Result<Vec<Image>, String> {
+    pub fn read_view(&self, v: usize) -> Result<Vec<Image>, Error> {
         let nl = self.lights.len();
         let idx: Vec<usize> = (0..nl).map(|l| self.table[v * nl + l]).collect();
         // Each file once, even when filled pairs share it.
         let mut unique = idx.clone();
         unique.sort_unstable();
         unique.dedup();
-        let decoded: Vec<(usize, Result<Image, String>)> = unique
+        let decoded: Vec<(usize, Result<Image, Error>)> = unique
             .par_iter()
             .map(|&k| {
                 let name = &self.names[k];
                 let r = self
                     .container
                     .read(name)
-                    .and_then(|b| image_io::decode(&b))
-                    .and_then(|(_, img)| {
+                    .map_err(|source| Error::Read {
+                        file: name.clone(),
+                        source,
+                    })
+                    .and_then(|b| {
+                        let (_, img) = image_io::decode(&b).map_err(|source| Error::Image {
+                            file: name.clone(),
+                            source,
+                        })?;
                         if (img.width, img.height) == (self.width, self.height) {
                             Ok(img)
                         } else {
-                            Err("image size changed since the scan".into())
+                            Err(Error::Image {
+                                file: name.clone(),
+                                source: ImageError::Content(
+                                    "image size changed since the scan".into(),
+                                ),
+                            })
                         }
-                    })
-                    .map_err(|e| format!("{name}: {e}"));
+                    });
                 (k, r)
             })
             .collect();

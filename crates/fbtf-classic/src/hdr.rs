@@ -8,6 +8,23 @@
 //! stored). Pixel values are `m · 2^(e − 136)` for mantissa `m` and exponent byte `e` (0 for
 //! `e = 0`), as the common readers compute them.
 
+/// A problem with a Radiance HDR file: what is wrong, in words.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct HdrError(pub String);
+
+impl From<String> for HdrError {
+    fn from(s: String) -> Self {
+        HdrError(s)
+    }
+}
+
+impl From<&str> for HdrError {
+    fn from(s: &str) -> Self {
+        HdrError(s.to_string())
+    }
+}
+
 /// A decoded HDR image: `width × height` RGB linear values, **top row first** (as in the file
 /// after orientation is resolved).
 #[derive(Clone, Debug, PartialEq)]
@@ -26,7 +43,7 @@ pub struct HdrImage {
 pub fn read_header(
     bytes: &[u8],
     max_pixels: u64,
-) -> Result<(usize, usize, Orientation, usize), String> {
+) -> Result<(usize, usize, Orientation, usize), HdrError> {
     let mut pos = 0;
     let mut line_no = 0;
     let next_line = |pos: &mut usize| -> Option<&[u8]> {
@@ -59,10 +76,10 @@ pub fn read_header(
         if let Some(f) = line.strip_prefix(b"FORMAT=") {
             let f = trim(f);
             if f != b"32-bit_rle_rgbe" {
-                return Err(format!(
+                return Err(HdrError(format!(
                     "HDR pixel format {:?} is not supported (only 32-bit_rle_rgbe)",
                     String::from_utf8_lossy(f)
-                ));
+                )));
             }
         }
     }
@@ -70,13 +87,13 @@ pub fn read_header(
     let res = String::from_utf8_lossy(trim(res)).to_string();
     let parts: Vec<&str> = res.split_ascii_whitespace().collect();
     if parts.len() != 4 {
-        return Err(format!("HDR resolution line {res:?} is not understood"));
+        return Err(HdrError(format!("HDR resolution line {res:?} is not understood")));
     }
-    let num = |s: &str| -> Result<usize, String> {
+    let num = |s: &str| -> Result<usize, HdrError> {
         s.parse::<usize>()
             .ok()
             .filter(|n| (1..=1 << 20).contains(n))
-            .ok_or_else(|| format!("HDR resolution line {res:?}: bad size {s:?}"))
+            .ok_or_else(|| HdrError(format!("HDR resolution line {res:?}: bad size {s:?}")))
     };
     let (a, na, b, nb) = (parts[0], num(parts[1])?, parts[2], num(parts[3])?);
     let (w, h, orient) = match (a, b) {
@@ -86,15 +103,15 @@ pub fn read_header(
         ("+Y", "-X") => (nb, na, Orientation::BottomFirstMirrored),
         ("+X", "-Y") => (na, nb, Orientation::BottomFirst),
         _ => {
-            return Err(format!(
+            return Err(HdrError(format!(
                 "HDR resolution line {res:?}: orientation not supported"
-            ));
+            )));
         }
     };
     if (w as u64) * (h as u64) > max_pixels {
-        return Err(format!(
+        return Err(HdrError(format!(
             "HDR image of {w}×{h} is larger than the limit of {max_pixels} pixels"
-        ));
+        )));
     }
     Ok((w, h, orient, pos))
 }
@@ -139,7 +156,7 @@ fn rgbe_to_f32(p: [u8; 4]) -> [f32; 3] {
 
 /// Decodes an HDR file. `max_pixels` caps the image size. Never panics; truncated or corrupt
 /// data is an error.
-pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<HdrImage, String> {
+pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<HdrImage, HdrError> {
     let (w, h, orient, start) = read_header(bytes, max_pixels)?;
     let mut data = &bytes[start..];
     // Run-length coding expands at most ~64×, so a short file cannot make us allocate much.
@@ -147,7 +164,7 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<HdrImage, String> {
     let mut px: Vec<[u8; 4]> = Vec::with_capacity(cap);
     let mut line: Vec<[u8; 4]> = vec![[0; 4]; w];
     for row in 0..h {
-        read_scanline(&mut data, &mut line).map_err(|e| format!("HDR scanline {row}: {e}"))?;
+        read_scanline(&mut data, &mut line).map_err(|e| HdrError(format!("HDR scanline {row}: {e}")))?;
         px.extend_from_slice(&line);
     }
     let mut rgb = vec![0f32; w * h * 3];
@@ -170,7 +187,7 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<HdrImage, String> {
     })
 }
 
-fn take<'a>(data: &mut &'a [u8], n: usize) -> Result<&'a [u8], String> {
+fn take<'a>(data: &mut &'a [u8], n: usize) -> Result<&'a [u8], HdrError> {
     if data.len() < n {
         return Err("data ends early".into());
     }
@@ -179,7 +196,7 @@ fn take<'a>(data: &mut &'a [u8], n: usize) -> Result<&'a [u8], String> {
     Ok(a)
 }
 
-fn read_scanline(data: &mut &[u8], line: &mut [[u8; 4]]) -> Result<(), String> {
+fn read_scanline(data: &mut &[u8], line: &mut [[u8; 4]]) -> Result<(), HdrError> {
     let w = line.len();
     if data.len() >= 4
         && data[0] == 2
@@ -189,7 +206,7 @@ fn read_scanline(data: &mut &[u8], line: &mut [[u8; 4]]) -> Result<(), String> {
     {
         let n = (usize::from(data[2]) << 8) | usize::from(data[3]);
         if n != w {
-            return Err(format!("run-length scanline of width {n}, expected {w}"));
+            return Err(HdrError(format!("run-length scanline of width {n}, expected {w}")));
         }
         take(data, 4)?;
         for ch in 0..4 {

@@ -4,12 +4,64 @@ use std::io::Cursor;
 
 use image::{ImageFormat, ImageReader};
 
-use crate::hdr;
+use crate::hdr::{self, HdrError};
 
 /// Largest accepted image side, in pixels.
 pub const MAX_SIDE: u32 = 8192;
 /// Largest accepted image, in pixels.
 pub const MAX_PIXELS: u64 = 1 << 25;
+
+/// What is wrong with one image's bytes (the caller names the file, see
+/// [`Error::Image`](crate::Error::Image)).
+#[derive(Debug, thiserror::Error)]
+pub enum ImageError {
+    /// The bytes are none of the four formats.
+    #[error("not a JPEG, PNG, EXR or Radiance HDR image")]
+    UnknownFormat,
+    /// The image's size is outside [`MAX_SIDE`] and [`MAX_PIXELS`].
+    #[error("image size {width}×{height} is outside the limits (1 to {MAX_SIDE} per side)")]
+    Size {
+        /// Width in pixels.
+        width: usize,
+        /// Height in pixels.
+        height: usize,
+    },
+    /// JPEG, PNG or EXR decoding or encoding failed (`what`: what was being done).
+    #[error("{what}: {source}")]
+    Codec {
+        /// What was being done, e.g. `unreadable Png`.
+        what: String,
+        /// The codec's error.
+        #[source]
+        source: image::ImageError,
+    },
+    /// An EXR's header or channels could not be read.
+    #[error("{what}: {source}")]
+    Exr {
+        /// What was being read.
+        what: &'static str,
+        /// The EXR reader's error.
+        #[source]
+        source: exr::error::Error,
+    },
+    /// A Radiance HDR problem.
+    #[error("{0}")]
+    Hdr(#[from] HdrError),
+    /// The decoded content does not fit what is asked of it (channels, values, buffer sizes).
+    #[error("{0}")]
+    Content(String),
+}
+
+impl ImageError {
+    fn content(s: impl Into<String>) -> Self {
+        ImageError::Content(s.into())
+    }
+}
+
+fn codec(what: impl Into<String>) -> impl FnOnce(image::ImageError) -> ImageError {
+    let what = what.into();
+    move |source| ImageError::Codec { what, source }
+}
 
 /// The file formats of BTF images.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -137,8 +189,8 @@ fn reader(bytes: &[u8], f: Format) -> ImageReader<Cursor<&[u8]>> {
 
 /// The format and size of an image, from its header only. The format comes from the content;
 /// `name` is used in messages.
-pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), String> {
-    let f = Format::sniff(bytes).ok_or("not a JPEG, PNG, EXR or Radiance HDR image")?;
+pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), ImageError> {
+    let f = Format::sniff(bytes).ok_or(ImageError::UnknownFormat)?;
     let (w, h) = match f {
         Format::Hdr => {
             let (w, h, _, _) = hdr::read_header(bytes, MAX_PIXELS)?;
@@ -151,7 +203,7 @@ pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), String> {
         _ => {
             let (w, h) = reader(bytes, f)
                 .into_dimensions()
-                .map_err(|e| format!("unreadable {f:?} header: {e}"))?;
+                .map_err(codec(format!("unreadable {f:?} header")))?;
             (w as usize, h as usize)
         }
     };
@@ -161,9 +213,10 @@ pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), String> {
         || h > MAX_SIDE as usize
         || (w * h) as u64 > MAX_PIXELS
     {
-        return Err(format!(
-            "image size {w}×{h} is outside the limits (1 to {MAX_SIDE} per side)"
-        ));
+        return Err(ImageError::Size {
+            width: w,
+            height: h,
+        });
     }
     Ok((f, w, h))
 }
@@ -172,7 +225,7 @@ pub fn probe(bytes: &[u8]) -> Result<(Format, usize, usize), String> {
 /// encoded; EXR and HDR values are linear. An EXR with X, Y and Z channels but no R, G, B (the
 /// UTIA database's float images) is CIE XYZ and converted to linear sRGB. Grey images are
 /// expanded to RGB; alpha is dropped.
-pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
+pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
     let (f, w, h) = probe(bytes)?;
     let top_first: Vec<f32> = match f {
         Format::Hdr => hdr::decode(bytes, MAX_PIXELS)?.rgb,
@@ -191,13 +244,13 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
         Format::Exr => {
             let img = reader(bytes, f)
                 .decode()
-                .map_err(|e| format!("unreadable EXR: {e}"))?;
+                .map_err(codec("unreadable EXR"))?;
             img.into_rgb32f().into_raw()
         }
         Format::Jpeg | Format::Png => {
             let img = reader(bytes, f)
                 .decode()
-                .map_err(|e| format!("unreadable {f:?}: {e}"))?;
+                .map_err(codec(format!("unreadable {f:?}")))?;
             let sixteen = matches!(
                 img.color(),
                 image::ColorType::L16
@@ -222,11 +275,11 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
         }
     };
     if top_first.len() != w * h * 3 {
-        return Err(format!(
+        return Err(ImageError::Content(format!(
             "decoded {} values, expected {}",
             top_first.len(),
             w * h * 3
-        ));
+        )));
     }
     Ok((
         f,
@@ -239,10 +292,17 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), String> {
 }
 
 /// The size and channel names of an EXR's first layer, from its header, within the size limits.
-fn exr_header(bytes: &[u8]) -> Result<(usize, usize, Vec<String>), String> {
-    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false)
-        .map_err(|e| format!("unreadable EXR header: {e}"))?;
-    let header = meta.headers.first().ok_or("EXR without layers")?;
+fn exr_header(bytes: &[u8]) -> Result<(usize, usize, Vec<String>), ImageError> {
+    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(
+        |source| ImageError::Exr {
+            what: "unreadable EXR header",
+            source,
+        },
+    )?;
+    let header = meta
+        .headers
+        .first()
+        .ok_or_else(|| ImageError::content("EXR without layers"))?;
     let size = header.layer_size;
     let names = header
         .channels
@@ -283,7 +343,7 @@ fn xyz_to_linear_srgb(planes: &[Vec<f32>]) -> Vec<f32> {
 
 /// One channel of an EXR's first flat layer, top row first: the only channel if there is one,
 /// else `Y`, else `R` (any case).
-fn exr_single_channel(bytes: &[u8]) -> Result<Vec<f32>, String> {
+fn exr_single_channel(bytes: &[u8]) -> Result<Vec<f32>, ImageError> {
     let (_, _, names) = exr_header(bytes)?;
     let chosen = if names.len() == 1 {
         names[0].clone()
@@ -293,23 +353,24 @@ fn exr_single_channel(bytes: &[u8]) -> Result<Vec<f32>, String> {
             .find(|want| names.iter().any(|n| n.eq_ignore_ascii_case(want)))
             .map(|s| (*s).to_string())
             .ok_or_else(|| {
-                format!(
+                ImageError::Content(format!(
                     "EXR has no Y or R channel and more than one channel ({})",
                     names.join(", ")
-                )
+                ))
             })?
     };
     Ok(exr_channels(bytes, &[chosen.as_str()])?.remove(0))
 }
 
 /// The named channels (any case) of an EXR's first flat layer, each top row first.
-fn exr_channels(bytes: &[u8], want: &[&str]) -> Result<Vec<Vec<f32>>, String> {
+fn exr_channels(bytes: &[u8], want: &[&str]) -> Result<Vec<Vec<f32>>, ImageError> {
     use exr::prelude::*;
     let (w, h, _) = exr_header(bytes)?;
     if w == 0 || h == 0 || w > MAX_SIDE as usize || h > MAX_SIDE as usize {
-        return Err(format!(
-            "image size {w}×{h} is outside the limits (1 to {MAX_SIDE} per side)"
-        ));
+        return Err(ImageError::Size {
+            width: w,
+            height: h,
+        });
     }
     let image = exr::prelude::read()
         .no_deep_data()
@@ -318,7 +379,10 @@ fn exr_channels(bytes: &[u8], want: &[&str]) -> Result<Vec<Vec<f32>>, String> {
         .first_valid_layer()
         .all_attributes()
         .from_buffered(Cursor::new(bytes))
-        .map_err(|e| format!("unreadable EXR: {e}"))?;
+        .map_err(|source| ImageError::Exr {
+            what: "unreadable EXR",
+            source,
+        })?;
     let layer = &image.layer_data;
     let channels = &layer.channel_data.list;
     let (lw, lh) = (layer.size.x(), layer.size.y());
@@ -327,14 +391,14 @@ fn exr_channels(bytes: &[u8], want: &[&str]) -> Result<Vec<Vec<f32>>, String> {
             let channel = channels
                 .iter()
                 .find(|c| c.name.to_string().eq_ignore_ascii_case(name))
-                .ok_or_else(|| format!("EXR has no {name} channel"))?;
+                .ok_or_else(|| ImageError::Content(format!("EXR has no {name} channel")))?;
             let values: Vec<f32> = channel.sample_data.values_as_f32().collect();
             if values.len() != lw * lh || (lw, lh) != (w, h) {
-                return Err(format!(
+                return Err(ImageError::Content(format!(
                     "EXR channel {} holds {} samples, expected {w}×{h}",
                     channel.name,
                     values.len()
-                ));
+                )));
             }
             Ok(values)
         })
@@ -352,7 +416,7 @@ pub fn flip_rows<T: Copy>(data: &[T], stride: usize, rows: usize) -> Vec<T> {
 
 /// A single-channel height map: width, height, values in texel order, and the largest value the
 /// format can hold (255, 65535, or 1 for float formats).
-pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>, f64), String> {
+pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>, f64), ImageError> {
     let (f, w, h) = probe(bytes)?;
     let mut full = 1.0;
     let top_first: Vec<f64> = match f {
@@ -368,7 +432,7 @@ pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>, f64), String
         _ => {
             let img = reader(bytes, f)
                 .decode()
-                .map_err(|e| format!("unreadable height map: {e}"))?;
+                .map_err(codec("unreadable height map"))?;
             match img.color() {
                 image::ColorType::L8
                 | image::ColorType::La8
@@ -402,14 +466,14 @@ pub fn decode_gray(bytes: &[u8]) -> Result<(usize, usize, Vec<f64>, f64), String
         }
     };
     if top_first.iter().any(|v| !v.is_finite()) {
-        return Err("height map holds non-finite values".into());
+        return Err(ImageError::content("height map holds non-finite values"));
     }
     Ok((w, h, flip_rows(&top_first, w, h), full))
 }
 
 /// Encodes an image given in texel order (linear RGB) to `format`: JPEG (quality 95) and PNG as
 /// 8-bit sRGB, EXR as 32-bit float, HDR as RGBE.
-pub fn encode(format: Format, img: &Image) -> Result<Vec<u8>, String> {
+pub fn encode(format: Format, img: &Image) -> Result<Vec<u8>, ImageError> {
     let (w, h) = (img.width, img.height);
     let top = flip_rows(&img.rgb, w * 3, h);
     let mut out = Vec::new();
@@ -417,33 +481,35 @@ pub fn encode(format: Format, img: &Image) -> Result<Vec<u8>, String> {
         Format::Hdr => return Ok(hdr::encode(w, h, &top)),
         Format::Png | Format::Jpeg => {
             let bytes: Vec<u8> = top.iter().map(|&v| linear_to_srgb8(v)).collect();
-            let buf =
-                image::RgbImage::from_raw(w as u32, h as u32, bytes).ok_or("bad image size")?;
+            let buf = image::RgbImage::from_raw(w as u32, h as u32, bytes)
+                .ok_or_else(|| ImageError::content("bad image size"))?;
             if format == Format::Png {
                 buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(codec("encoding PNG"))?;
             } else {
                 let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, 95);
-                buf.write_with_encoder(enc).map_err(|e| e.to_string())?;
+                buf.write_with_encoder(enc)
+                    .map_err(codec("encoding JPEG"))?;
             }
         }
         Format::Exr => {
-            let buf =
-                image::Rgb32FImage::from_raw(w as u32, h as u32, top).ok_or("bad image size")?;
+            let buf = image::Rgb32FImage::from_raw(w as u32, h as u32, top)
+                .ok_or_else(|| ImageError::content("bad image size"))?;
             buf.write_to(&mut Cursor::new(&mut out), ImageFormat::OpenExr)
-                .map_err(|e| e.to_string())?;
+                .map_err(codec("encoding EXR"))?;
         }
     }
     Ok(out)
 }
 
 /// Encodes an 8-bit grey image given in texel order as PNG.
-pub fn encode_gray_png(w: usize, h: usize, texel_order: &[u8]) -> Result<Vec<u8>, String> {
+pub fn encode_gray_png(w: usize, h: usize, texel_order: &[u8]) -> Result<Vec<u8>, ImageError> {
     let top = flip_rows(texel_order, w, h);
-    let buf = image::GrayImage::from_raw(w as u32, h as u32, top).ok_or("bad image size")?;
+    let buf = image::GrayImage::from_raw(w as u32, h as u32, top)
+        .ok_or_else(|| ImageError::content("bad image size"))?;
     let mut out = Vec::new();
     buf.write_to(&mut Cursor::new(&mut out), ImageFormat::Png)
-        .map_err(|e| e.to_string())?;
+        .map_err(codec("encoding PNG"))?;
     Ok(out)
 }
 

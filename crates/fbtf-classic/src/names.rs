@@ -1,5 +1,6 @@
-//! Angles from Bonn-style file names, and the manifest alternative.
+//! Angles from Bonn-style file names and back, and the manifest alternative.
 
+use fbtf::Direction;
 use serde::Serialize;
 
 /// The four angles of one BTF image, in degrees (spec §2.4): light `(θl, φl)`, view `(θv, φv)`.
@@ -14,6 +15,23 @@ pub struct ImageAngles {
     /// View azimuth φv.
     pub phi_v: f64,
 }
+
+impl ImageAngles {
+    /// The light direction `(θl, φl)`.
+    pub fn light(&self) -> Direction {
+        Direction::new(self.theta_l, self.phi_l)
+    }
+
+    /// The view direction `(θv, φv)`.
+    pub fn view(&self) -> Direction {
+        Direction::new(self.theta_v, self.phi_v)
+    }
+}
+
+/// What is wrong with a manifest, naming the line (CSV) or the entry (JSON).
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ManifestError(pub String);
 
 /// Longest number accepted after a key (`tl`, `pl`, `tv`, `pv`), in characters.
 const MAX_NUMBER_CHARS: usize = 12;
@@ -134,7 +152,11 @@ pub const MAX_MANIFEST_ROWS: usize = 1 << 20;
 /// Angles must be finite with θ in `[0, 90]` and φ in `[0, 360]` (360 is read as 0). Errors name
 /// the line (CSV) or the entry index (JSON). Never panics; input above
 /// [`MAX_MANIFEST_BYTES`] or [`MAX_MANIFEST_ROWS`] is refused.
-pub fn parse_manifest(bytes: &[u8]) -> Result<Vec<ManifestEntry>, String> {
+pub fn parse_manifest(bytes: &[u8]) -> Result<Vec<ManifestEntry>, ManifestError> {
+    manifest(bytes).map_err(ManifestError)
+}
+
+fn manifest(bytes: &[u8]) -> Result<Vec<ManifestEntry>, String> {
     if bytes.len() > MAX_MANIFEST_BYTES {
         return Err(format!(
             "manifest of {} bytes is larger than the limit of {MAX_MANIFEST_BYTES}",
@@ -302,30 +324,50 @@ fn parse_json(text: &str) -> Result<Vec<ManifestEntry>, String> {
     Ok(out)
 }
 
-/// The UBO2003 file name stem of a (view, light) pair: `tl015 pl060 tv030 pv090` (whole degrees,
-/// three digits; a fractional angle keeps its decimals, e.g. `tv022.5`).
-pub fn ubo_name(theta_l: f64, phi_l: f64, theta_v: f64, phi_v: f64) -> String {
+/// The UBO2003 file name stem of a (light, view) pair: `tl015 pl060 tv030 pv090`, the one
+/// formatter of Bonn-style names. Each angle is written with at least three integer digits;
+/// whole degrees have no decimals (the UBO2003 names exactly), other angles keep theirs, up to
+/// six (UBO2014's rings: `tl023.5 pl007.5 tv011 pv345`), so [`parse_name`] reads back the same
+/// angles to 1e-6°. φ is reduced to `[0, 360)`.
+pub fn ubo_name(light: Direction, view: Direction) -> String {
     format!(
         "tl{} pl{} tv{} pv{}",
-        angle_str(theta_l),
-        angle_str(phi_l),
-        angle_str(theta_v),
-        angle_str(phi_v)
+        angle_label(light.theta, false),
+        angle_label(light.phi, true),
+        angle_label(view.theta, false),
+        angle_label(view.phi, true)
     )
 }
 
-/// The view part of a UBO2003 name: `tv030 pv090`.
-pub fn ubo_view_name(theta_v: f64, phi_v: f64) -> String {
-    format!("tv{} pv{}", angle_str(theta_v), angle_str(phi_v))
+/// The view part of a UBO2003 name: `tv030 pv090` (angles written as by [`ubo_name`]).
+pub fn ubo_view_name(view: Direction) -> String {
+    format!(
+        "tv{} pv{}",
+        angle_label(view.theta, false),
+        angle_label(view.phi, true)
+    )
 }
 
-fn angle_str(a: f64) -> String {
-    let r = a.round();
-    if (a - r).abs() < 1e-9 {
-        format!("{:03}", r as i64)
+/// One angle of a Bonn-style name in millionths of a degree: three integer digits at least,
+/// then the decimals without trailing zeros. An azimuth (`wrap`) is reduced to `[0, 360)`.
+/// Non-finite values (never an angle of a catalogue) are written as 0.
+fn angle_label(a: f64, wrap: bool) -> String {
+    const MICRO: i64 = 1_000_000;
+    let mut m = if a.is_finite() {
+        (a * MICRO as f64).round() as i64
     } else {
-        let s = format!("{a:07.3}");
-        s.trim_end_matches('0').to_string()
+        0
+    };
+    if wrap {
+        m = m.rem_euclid(360 * MICRO);
+    }
+    let sign = if m < 0 { "-" } else { "" };
+    let (whole, frac) = (m.unsigned_abs() / MICRO as u64, m.unsigned_abs() % MICRO as u64);
+    if frac == 0 {
+        format!("{sign}{whole:03}")
+    } else {
+        let decimals = format!("{frac:06}");
+        format!("{sign}{whole:03}.{}", decimals.trim_end_matches('0'))
     }
 }
 
@@ -438,19 +480,56 @@ mod tests {
         let json = br#"{"images": [{"path": "x.exr", "theta_l": 15, "phi_l": 60, "theta_v": 30, "phi_v": 90}]}"#;
         let m = parse_manifest(json).unwrap();
         assert_eq!(m[0].path, "x.exr");
-        let e = parse_manifest(b"a.png,1,2,3\n").unwrap_err();
+        let e = parse_manifest(b"a.png,1,2,3\n").unwrap_err().0;
         assert!(e.contains("line 1"), "{e}");
-        let e = parse_manifest(b"a.png,1,2,3,4\nb.png,1,2,95,4\n").unwrap_err();
+        let e = parse_manifest(b"a.png,1,2,3,4\nb.png,1,2,95,4\n").unwrap_err().0;
         assert!(e.contains("line 2") && e.contains("theta_v"), "{e}");
-        let e = parse_manifest(br#"[{"path": "x", "theta_l": 1}]"#).unwrap_err();
+        let e = parse_manifest(br#"[{"path": "x", "theta_l": 1}]"#).unwrap_err().0;
         assert!(e.contains("entry 0"), "{e}");
     }
 
+    fn d(t: f64, p: f64) -> Direction {
+        Direction::new(t, p)
+    }
+
     #[test]
-    fn ubo_names_round_trip() {
-        assert_eq!(ubo_name(15.0, 60.0, 30.0, 90.0), "tl015 pl060 tv030 pv090");
-        assert_eq!(ubo_view_name(22.5, 7.5), "tv022.5 pv007.5");
-        let n = format!("{}.png", ubo_name(11.0, 7.5, 23.5, 345.0));
-        assert_eq!(parse_name(&n), a(11.0, 7.5, 23.5, 345.0));
+    fn ubo_names_keep_integer_names_and_decimals() {
+        assert_eq!(ubo_name(d(15., 60.), d(30., 90.)), "tl015 pl060 tv030 pv090");
+        assert_eq!(ubo_name(d(0., 0.), d(75., 345.)), "tl000 pl000 tv075 pv345");
+        assert_eq!(ubo_view_name(d(22.5, 7.5)), "tv022.5 pv007.5");
+        assert_eq!(
+            ubo_name(d(23.5, 352.5), d(11., 15.)),
+            "tl023.5 pl352.5 tv011 pv015"
+        );
+        assert_eq!(ubo_view_name(d(37.5, 0.125)), "tv037.5 pv000.125");
+        // φ = 360 (and rounding up to it) is 0, as synth's names always wrote it
+        assert_eq!(ubo_view_name(d(60., 360.)), "tv060 pv000");
+        assert_eq!(ubo_view_name(d(60., 359.999_999_9)), "tv060 pv000");
+        assert_eq!(ubo_view_name(d(f64::NAN, -7.5)), "tv000 pv352.5");
+    }
+
+    #[test]
+    fn format_then_parse_round_trips_integer_and_decimal_angles() {
+        // UBO2003's rings, UBO2014's rings and offsets, and finer decimals
+        let thetas = [0., 11., 15., 23.5, 30., 37.5, 45., 52.5, 67.5, 75., 89.25, 90.];
+        let phis = [0., 7.5, 15., 22.5, 60., 97.5, 180., 352.5, 359.75, 0.000_001, 123.456_789];
+        // at the pole φ means nothing and is named 0
+        let pole = |t: f64, p: f64| if t == 0.0 { 0.0 } else { p };
+        for &tl in &thetas {
+            for &pl in &phis {
+                for (&tv, &pv) in thetas.iter().zip(phis.iter().rev()) {
+                    let (l, v) = (d(tl, pole(tl, pl)), d(tv, pole(tv, pv)));
+                    let stem = ubo_name(l, v);
+                    let got = parse_name(&format!("{stem}.png")).expect(&stem);
+                    assert_eq!((got.light(), got.view()), (l, v), "{stem}");
+                    assert_eq!(ubo_name(got.light(), got.view()), stem);
+                }
+            }
+        }
+        // angles known to 1e-6° come back to within that
+        let stem = ubo_name(d(1.0 / 3.0, 200.0 / 3.0), d(45., 0.));
+        assert_eq!(stem, "tl000.333333 pl066.666667 tv045 pv000");
+        let got = parse_name(&format!("{stem}.exr")).unwrap();
+        assert!((got.theta_l - 1.0 / 3.0).abs() < 1e-6 && (got.phi_l - 200.0 / 3.0).abs() < 1e-6);
     }
 }

@@ -1,0 +1,142 @@
+//! Choosing the mesostructure of a conversion: a height map, a mesh, an estimate from the BTF
+//! itself, or none (flat). See [`crate::meso`] for each method's strengths and failures.
+
+use std::path::{Path, PathBuf};
+
+use fbtf_classic::{Catalog, image_io};
+
+use crate::meso::{self, MesoError};
+use crate::{Error, Meso};
+
+/// How to estimate the relief from the BTF itself, from its zenith view's images.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Estimate {
+    /// The ambient-occlusion estimate ([`meso::estimate_height_ao`]): relative heights,
+    /// scaled to the given height (default 0.05 tile widths).
+    Ao,
+    /// Lambertian normals integrated by Frankot–Chellappa
+    /// ([`meso::estimate_height_photometric`]): absolute heights, optionally rescaled.
+    Photometric,
+}
+
+/// Where the mesostructure of a conversion comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Relief {
+    /// None given: a flat relief, no parallax (the VDIM is the identity).
+    Flat,
+    /// A grey height map file (8/16-bit PNG, or EXR; see [`image_io::decode_gray`]). `scale`
+    /// is the height in tile widths of the map's full-scale value; it is required for 8/16-bit
+    /// maps and defaults to 1 for float maps (heights given in tile widths).
+    HeightMap {
+        /// The file.
+        path: PathBuf,
+        /// Tile widths of the full-scale value.
+        scale: Option<f64>,
+    },
+    /// A tile mesh as Wavefront OBJ (see [`meso::parse_obj`]); its UVs are the
+    /// parameterization.
+    Mesh(PathBuf),
+    /// Estimated from the catalogue's zenith view (θv = 0).
+    Estimate {
+        /// The method.
+        method: Estimate,
+        /// The height of the highest point, in tile widths (the AO estimate defaults to 0.05).
+        scale: Option<f64>,
+    },
+}
+
+/// A mesostructure and how it was obtained, in words (for the provenance).
+#[derive(Clone, Debug)]
+pub struct ChosenMeso {
+    /// The mesostructure.
+    pub meso: Meso,
+    /// How it was obtained, e.g. `height map h.png, scale 0.08`.
+    pub note: String,
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default()
+}
+
+fn read(path: &Path) -> Result<Vec<u8>, Error> {
+    std::fs::read(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+impl Relief {
+    /// Builds the mesostructure for `catalog`: reads the height map or mesh, or estimates the
+    /// relief from the zenith view's images (read here), or makes a flat one of the catalogue's
+    /// size. Errors name the file.
+    pub fn build(&self, catalog: &Catalog) -> Result<ChosenMeso, Error> {
+        let in_file = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source: MesoError| Error::MesoFile { path, source }
+        };
+        Ok(match self {
+            Relief::Flat => ChosenMeso {
+                meso: Meso::flat(catalog.width, catalog.height),
+                note: "flat (none given)".into(),
+            },
+            Relief::HeightMap { path, scale } => {
+                let (mw, mh, vals, full) =
+                    image_io::decode_gray(&read(path)?).map_err(|source| Error::Image {
+                        file: path.display().to_string(),
+                        source,
+                    })?;
+                let s = match scale {
+                    Some(s) => *s,
+                    None if full == 1.0 => 1.0,
+                    None => {
+                        return Err(Error::Mesostructure(MesoError(
+                            "an 8/16-bit --height map needs --height-scale".into(),
+                        )));
+                    }
+                };
+                ChosenMeso {
+                    meso: Meso::Height(meso::height_from_map(mw, mh, &vals, full, s)?),
+                    note: format!("height map {}, scale {s}", file_name(path)),
+                }
+            }
+            Relief::Mesh(path) => {
+                let (m, uv) = meso::parse_obj(&read(path)?).map_err(in_file(path))?;
+                ChosenMeso {
+                    meso: Meso::Mesh(m, uv),
+                    note: format!("mesh {}", file_name(path)),
+                }
+            }
+            Relief::Estimate { method, scale } => {
+                let zenith = catalog
+                    .views
+                    .iter()
+                    .position(|d| d.theta == 0.0)
+                    .ok_or_else(|| {
+                        Error::Mesostructure(MesoError(
+                            "--estimate-height needs a zenith view (θv = 0)".into(),
+                        ))
+                    })?;
+                let imgs = catalog.read_view(zenith)?;
+                match method {
+                    Estimate::Ao => {
+                        let s = scale.unwrap_or(0.05);
+                        ChosenMeso {
+                            meso: Meso::Height(meso::estimate_height_ao(&imgs, s)?),
+                            note: format!("ambient-occlusion estimate, scale {s}"),
+                        }
+                    }
+                    Estimate::Photometric => ChosenMeso {
+                        meso: Meso::Height(meso::estimate_height_photometric(
+                            &imgs,
+                            &catalog.lights,
+                            *scale,
+                        )?),
+                        note: "photometric estimate (Frankot–Chellappa)".into(),
+                    },
+                }
+            }
+        })
+    }
+}
