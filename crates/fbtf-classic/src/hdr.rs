@@ -87,7 +87,9 @@ pub fn read_header(
     let res = String::from_utf8_lossy(trim(res)).to_string();
     let parts: Vec<&str> = res.split_ascii_whitespace().collect();
     if parts.len() != 4 {
-        return Err(HdrError(format!("HDR resolution line {res:?} is not understood")));
+        return Err(HdrError(format!(
+            "HDR resolution line {res:?} is not understood"
+        )));
     }
     let num = |s: &str| -> Result<usize, HdrError> {
         s.parse::<usize>()
@@ -164,7 +166,8 @@ pub fn decode(bytes: &[u8], max_pixels: u64) -> Result<HdrImage, HdrError> {
     let mut px: Vec<[u8; 4]> = Vec::with_capacity(cap);
     let mut line: Vec<[u8; 4]> = vec![[0; 4]; w];
     for row in 0..h {
-        read_scanline(&mut data, &mut line).map_err(|e| HdrError(format!("HDR scanline {row}: {e}")))?;
+        read_scanline(&mut data, &mut line)
+            .map_err(|e| HdrError(format!("HDR scanline {row}: {e}")))?;
         px.extend_from_slice(&line);
     }
     let mut rgb = vec![0f32; w * h * 3];
@@ -206,7 +209,9 @@ fn read_scanline(data: &mut &[u8], line: &mut [[u8; 4]]) -> Result<(), HdrError>
     {
         let n = (usize::from(data[2]) << 8) | usize::from(data[3]);
         if n != w {
-            return Err(HdrError(format!("run-length scanline of width {n}, expected {w}")));
+            return Err(HdrError(format!(
+                "run-length scanline of width {n}, expected {w}"
+            )));
         }
         take(data, 4)?;
         for ch in 0..4 {

@@ -242,9 +242,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
                 .collect()
         }
         Format::Exr => {
-            let img = reader(bytes, f)
-                .decode()
-                .map_err(codec("unreadable EXR"))?;
+            let img = reader(bytes, f).decode().map_err(codec("unreadable EXR"))?;
             img.into_rgb32f().into_raw()
         }
         Format::Jpeg | Format::Png => {
@@ -293,12 +291,13 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
 
 /// The size and channel names of an EXR's first layer, from its header, within the size limits.
 fn exr_header(bytes: &[u8]) -> Result<(usize, usize, Vec<String>), ImageError> {
-    let meta = exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(
-        |source| ImageError::Exr {
-            what: "unreadable EXR header",
-            source,
-        },
-    )?;
+    let meta =
+        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(|source| {
+            ImageError::Exr {
+                what: "unreadable EXR header",
+                source,
+            }
+        })?;
     let header = meta
         .headers
         .first()

@@ -362,7 +362,10 @@ fn angle_label(a: f64, wrap: bool) -> String {
         m = m.rem_euclid(360 * MICRO);
     }
     let sign = if m < 0 { "-" } else { "" };
-    let (whole, frac) = (m.unsigned_abs() / MICRO as u64, m.unsigned_abs() % MICRO as u64);
+    let (whole, frac) = (
+        m.unsigned_abs() / MICRO as u64,
+        m.unsigned_abs() % MICRO as u64,
+    );
     if frac == 0 {
         format!("{sign}{whole:03}")
     } else {
@@ -482,9 +485,13 @@ mod tests {
         assert_eq!(m[0].path, "x.exr");
         let e = parse_manifest(b"a.png,1,2,3\n").unwrap_err().0;
         assert!(e.contains("line 1"), "{e}");
-        let e = parse_manifest(b"a.png,1,2,3,4\nb.png,1,2,95,4\n").unwrap_err().0;
+        let e = parse_manifest(b"a.png,1,2,3,4\nb.png,1,2,95,4\n")
+            .unwrap_err()
+            .0;
         assert!(e.contains("line 2") && e.contains("theta_v"), "{e}");
-        let e = parse_manifest(br#"[{"path": "x", "theta_l": 1}]"#).unwrap_err().0;
+        let e = parse_manifest(br#"[{"path": "x", "theta_l": 1}]"#)
+            .unwrap_err()
+            .0;
         assert!(e.contains("entry 0"), "{e}");
     }
 
@@ -494,7 +501,10 @@ mod tests {
 
     #[test]
     fn ubo_names_keep_integer_names_and_decimals() {
-        assert_eq!(ubo_name(d(15., 60.), d(30., 90.)), "tl015 pl060 tv030 pv090");
+        assert_eq!(
+            ubo_name(d(15., 60.), d(30., 90.)),
+            "tl015 pl060 tv030 pv090"
+        );
         assert_eq!(ubo_name(d(0., 0.), d(75., 345.)), "tl000 pl000 tv075 pv345");
         assert_eq!(ubo_view_name(d(22.5, 7.5)), "tv022.5 pv007.5");
         assert_eq!(
@@ -511,8 +521,22 @@ mod tests {
     #[test]
     fn format_then_parse_round_trips_integer_and_decimal_angles() {
         // UBO2003's rings, UBO2014's rings and offsets, and finer decimals
-        let thetas = [0., 11., 15., 23.5, 30., 37.5, 45., 52.5, 67.5, 75., 89.25, 90.];
-        let phis = [0., 7.5, 15., 22.5, 60., 97.5, 180., 352.5, 359.75, 0.000_001, 123.456_789];
+        let thetas = [
+            0., 11., 15., 23.5, 30., 37.5, 45., 52.5, 67.5, 75., 89.25, 90.,
+        ];
+        let phis = [
+            0.,
+            7.5,
+            15.,
+            22.5,
+            60.,
+            97.5,
+            180.,
+            352.5,
+            359.75,
+            0.000_001,
+            123.456_789,
+        ];
         // at the pole φ means nothing and is named 0
         let pole = |t: f64, p: f64| if t == 0.0 { 0.0 } else { p };
         for &tl in &thetas {

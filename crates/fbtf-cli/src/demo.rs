@@ -226,8 +226,7 @@ fn rebuild_and_compare(
             let mut sum = 0u64;
             for (l, light) in opts.lights.iter().enumerate() {
                 let rebuilt = rebuild(r, &view_map, v, l).map_err(|e| e.to_string())?;
-                let rendered =
-                    read_classic(classic, *light, *view).map_err(|e| e.to_string())?;
+                let rendered = read_classic(classic, *light, *view).map_err(|e| e.to_string())?;
                 sum += rendered
                     .iter()
                     .zip(&rebuilt)

@@ -429,9 +429,7 @@ pub fn convert(
     let mut per_view = Vec::with_capacity(nv);
     progress("views", 0, nv);
     for v in 0..nv {
-        per_view.push(convert_view(
-            catalog, &mut wr, &setup, v, opts, &mut times,
-        )?);
+        per_view.push(convert_view(catalog, &mut wr, &setup, v, opts, &mut times)?);
         progress("views", v + 1, nv);
     }
     let t = Instant::now();
@@ -795,15 +793,7 @@ fn convert_view(
     times.pushpull_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let max_off = write_view(
-        wr,
-        setup,
-        v,
-        (&flat, &defined),
-        &maps,
-        size,
-        opts.encoding,
-    )?;
+    let max_off = write_view(wr, setup, v, (&flat, &defined), &maps, size, opts.encoding)?;
     times.write_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
