@@ -3,7 +3,8 @@
 //! from an unchecked header.
 #![no_main]
 
-use fbtf_convert::{hdr, image_io, meso};
+use fbtf_classic::{hdr, image_io};
+use fbtf_convert::meso;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

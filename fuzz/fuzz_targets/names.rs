@@ -2,7 +2,7 @@
 //! parsed name has angles in range.
 #![no_main]
 
-use fbtf_convert::{parse_manifest, parse_name};
+use fbtf_classic::{parse_manifest, parse_name};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
