@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use fbtf_convert::image_io::{self, Format, Image};
+use fbtf_classic::image_io::{self, Format, Image};
 use fbtf_meso::{Direction as MDir, Heightfield, HeightfieldTracer, Sine, VdimOptions, vdim_map};
 
 mod common;
@@ -131,7 +131,7 @@ fn utia(v: (f64, f64), l: (f64, f64)) -> String {
 }
 
 fn ubo(v: (f64, f64), l: (f64, f64)) -> String {
-    format!("{}.png", fbtf_convert::ubo_name(l.0, l.1, v.0, v.1))
+    format!("{}.png", fbtf_classic::ubo_name(l.into(), v.into()))
 }
 
 fn decode(path: &Path) -> Image {
@@ -144,8 +144,8 @@ fn diff8(a: &Image, b: &Image) -> (f64, f64) {
     let mut sum = 0.0;
     let mut max = 0f64;
     for (x, y) in a.rgb.iter().zip(&b.rgb) {
-        let d = (f64::from(image_io::linear_to_srgb8(*x))
-            - f64::from(image_io::linear_to_srgb8(*y)))
+        let d = (f64::from(fbtf::colour::linear_f32_to_srgb8(*x))
+            - f64::from(fbtf::colour::linear_f32_to_srgb8(*y)))
         .abs();
         sum += d;
         max = max.max(d);
@@ -305,7 +305,7 @@ fn bumpy_relief_round_trips_approximately_and_recovers_the_texture() {
                     let t = texture((a as f64 + 0.5) / n as f64, (b as f64 + 0.5) / n as f64, l);
                     for c in 0..3 {
                         let d = (f64::from(img[(b * n + a) * 3 + c])
-                            - f64::from(image_io::linear_to_srgb8(t[c])))
+                            - f64::from(fbtf::colour::linear_f32_to_srgb8(t[c])))
                         .abs();
                         worst = worst.max(d);
                     }
@@ -470,7 +470,7 @@ fn hdr_with_atrium_header_through_a_manifest() {
     for (v, l, img) in &imgs {
         let name = format!(
             "{}.hdr",
-            fbtf_convert::ubo_name(LIGHTS[*l].0, LIGHTS[*l].1, VIEWS[*v].0, VIEWS[*v].1)
+            fbtf_classic::ubo_name(LIGHTS[*l].into(), VIEWS[*v].into())
         );
         let got = decode(&back.join(name));
         for (pa, pb) in img.rgb.chunks(3).zip(got.rgb.chunks(3)) {
@@ -855,7 +855,7 @@ fn flat_delta_e(a: &Path, b: &Path) -> FlatDiff {
     assert_eq!(ma.views, mb.views);
     assert_eq!(ma.lights, mb.lights);
     assert_eq!(ma.flat, mb.flat);
-    let t = fbtf_convert::image_io::srgb8_table();
+    let t = *fbtf::colour::srgb8_table();
     let to_lab = |px: &[u8]| lab(&[0, 1, 2].map(|k| t[usize::from(px[k])]));
     let (mut all, mut total) = (Vec::new(), 0usize);
     let mut per_theta = std::collections::BTreeMap::<u32, (f64, usize)>::new();

@@ -7,7 +7,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use fbtf_convert::{ConvertOptions, ImportOptions, Meso};
+use fbtf_classic::ImportOptions;
+use fbtf_convert::{ConvertOptions, Meso};
 use fbtf_synth::{ImageFormat, Material, MaterialKind, SynthOptions, write_material};
 use serde::Serialize;
 
@@ -269,7 +270,7 @@ pub fn material_report(
             .clone()
             .ok_or_else(|| Error::input(format!("{name}: synth wrote no mesh")))?;
         let t = Instant::now();
-        let catalog = fbtf_convert::scan(&synth.classic_dir, &ImportOptions::default())
+        let catalog = fbtf_classic::scan(&synth.classic_dir, &ImportOptions::default())
             .map_err(|e| Error::in_file(&synth.classic_dir, Error::classic(e)))?;
         let bytes = std::fs::read(&obj).map_err(|e| Error::io(&obj, e))?;
         let (mesh, uv) = fbtf_convert::meso::parse_obj(&bytes)
@@ -285,6 +286,7 @@ pub fn material_report(
                 meso_note: format!("mesh {name}.obj"),
                 ..ConvertOptions::default()
             },
+            &|_, _, _| {},
         )
         .map_err(Error::classic)?;
         let seconds = t.elapsed().as_secs_f64();

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use fbtf::{FileSource, Reader, layers};
-use fbtf_convert::{Catalog, ImportOptions};
+use fbtf_classic::{Catalog, ImportOptions};
 use rayon::prelude::*;
 
 use crate::Error;
@@ -68,7 +68,7 @@ impl Classic {
             let reader = open_fbtf(path)?;
             Self::rebuilt(reader, path)
         } else {
-            let catalog = fbtf_convert::scan(path, &ImportOptions::default())
+            let catalog = fbtf_classic::scan(path, &ImportOptions::default())
                 .map_err(|e| Error::in_file(path, Error::classic(e)))?;
             Ok(Classic::Images {
                 catalog: Box::new(catalog),

@@ -4,7 +4,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use fbtf_convert::image_io::Image;
+use fbtf_classic::image_io::Image;
 use fbtf_convert::meso::texel_lightness;
 
 use crate::Error;

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use fbtf_convert::ubo_view_name;
+use fbtf_classic::ubo_view_name;
 
 use super::{AoInput, AoMap, GreyScale, Normalize, SheetTile, contact_sheet};
 use crate::Error;
@@ -69,7 +69,7 @@ pub struct AoReport {
 
 /// The PNG file name of a view's estimate: `ao tv030 pv090.png`.
 pub fn ao_file_name(theta: f64, phi: f64) -> String {
-    format!("ao {}.png", ubo_view_name(theta, phi))
+    format!("ao {}.png", ubo_view_name(fbtf::Direction::new(theta, phi)))
 }
 
 /// Options of [`write_ao`].

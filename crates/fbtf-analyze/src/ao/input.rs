@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use fbtf::{Reader, layers};
-use fbtf_convert::{Catalog, ImportOptions};
+use fbtf_classic::{Catalog, ImportOptions};
 
 use super::{AoAccumulator, AoMap, Normalize, ao_map};
 use crate::Error;
@@ -45,7 +45,7 @@ impl AoInput {
                 vdim,
             })
         } else {
-            let cat = fbtf_convert::scan(
+            let cat = fbtf_classic::scan(
                 path,
                 &ImportOptions {
                     allow_missing: false,

@@ -29,7 +29,7 @@
 //! Inputs ([`AoInput`]): a `.fbtf` file, whose classic images are rebuilt through its VDIM
 //! (thesis eq. 5.1, [`fbtf::rebuild`]); a `.fbtf` without VDIM, whose flat images are used as
 //! they are; or a classic BTF (folder, zip or manifest of images named by their angles, read by
-//! [`fbtf_convert::scan`]).
+//! [`fbtf_classic::scan`]).
 //!
 //! The module's parts: the estimate ([`AoAccumulator`], [`ao_map`], [`AoMap`]), its pictures
 //! ([`GreyScale`], [`contact_sheet`]), its inputs ([`AoInput`]) and the experiment that writes

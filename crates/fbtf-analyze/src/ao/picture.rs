@@ -17,7 +17,7 @@ impl AoMap {
     /// The image as an 8-bit grey PNG through `scale`, top row (`j = H−1`) first as image files
     /// store it.
     pub fn to_png(&self, scale: GreyScale) -> Result<Vec<u8>, Error> {
-        fbtf_convert::image_io::encode_gray_png(self.width, self.height, &self.to_gray8(scale))
+        fbtf_classic::image_io::encode_gray_png(self.width, self.height, &self.to_gray8(scale))
             .map_err(Error::classic)
     }
 
