@@ -152,6 +152,7 @@ const READERS: &[&[&str]] = &[
     &["analyze", "storage", "FILE"],
     &["analyze", "ao", "FILE", "-o", "OUT"],
     &["analyze", "vdim-sampling", "FILE", "--views", "4"],
+    &["export", "FILE", "-o", "OUT"],
 ];
 
 fn run_with(cmd: &[&str], file: &str, out: &str) -> std::process::Output {
