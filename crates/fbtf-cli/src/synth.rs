@@ -53,11 +53,9 @@ pub struct Args {
 
 /// Reads a direction list: `bonn81`, an fbtf preset name, or a file of `theta phi` lines.
 pub fn directions(spec: &str) -> Result<Vec<Direction>, Box<dyn std::error::Error>> {
-    if spec == "bonn81" {
-        return Ok(Direction::bonn81());
-    }
-    if let Some(d) = fbtf::preset_directions(spec) {
-        return Ok(d.iter().map(|d| Direction::new(d.theta, d.phi)).collect());
+    let preset = if spec == "bonn81" { "ubo2003-81" } else { spec };
+    if let Some(d) = fbtf::preset_directions(preset) {
+        return Ok(d);
     }
     let text =
         std::fs::read_to_string(spec).map_err(|e| format!("reading directions '{spec}': {e}"))?;

@@ -5,8 +5,8 @@ use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use fbtf_meso::{
-    Direction, Heightfield, HeightfieldTracer, MeshTracer, Mesostructure, Ray, SplitMix64,
-    TileMesh, VdimOptions, build_vdim, wrap01,
+    Direction, DirectionVec, Heightfield, HeightfieldTracer, MeshTracer, Mesostructure, Ray,
+    SplitMix64, TileMesh, VdimOptions, build_vdim, wrap01,
 };
 use glam::DVec3;
 
@@ -16,7 +16,7 @@ fn primary_rays(seed: u64) -> Vec<Ray> {
     let mut rng = SplitMix64(seed);
     (0..N_RAYS)
         .map(|_| {
-            let v = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_vec();
+            let v = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_dvec3();
             Ray::from_viewer(rng.next_f64(), rng.next_f64(), v, 0.101)
         })
         .collect()
@@ -29,7 +29,7 @@ fn shadow_rays(surface: &impl Mesostructure, seed: u64) -> Vec<Ray> {
         .iter()
         .filter_map(|r| surface.intersect(r, 0.0, f64::INFINITY))
         .map(|h| {
-            let l = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_vec();
+            let l = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_dvec3();
             Ray::new(h.position + h.normal * 1e-7, l)
         })
         .collect()
@@ -104,7 +104,7 @@ fn casting(c: &mut Criterion) {
 fn vdim(c: &mut Criterion) {
     let hf = Heightfield::random_sines(256, 256, 12, 8, 0.1, 1);
     let ht = HeightfieldTracer::new(hf);
-    let views = Direction::bonn81();
+    let views = fbtf::preset_directions("ubo2003-81").expect("the Bonn preset");
     let opts = VdimOptions::new(256, 256);
     let mut g = c.benchmark_group("vdim");
     g.sample_size(10).measurement_time(Duration::from_secs(20));

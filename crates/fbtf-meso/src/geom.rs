@@ -2,67 +2,20 @@
 
 use glam::{DVec2, DVec3};
 
-/// A direction on the upper hemisphere, in degrees.
-///
-/// `theta` is the angle from +z, `phi` the azimuth from +x towards +y (counter-clockwise seen from
-/// +z). The unit vector is `(sinθ cosφ, sinθ sinφ, cosθ)` and points from the surface towards the
-/// viewer or the light.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Direction {
-    /// Polar angle from +z, degrees.
-    pub theta_deg: f64,
-    /// Azimuth from +x towards +y, degrees.
-    pub phi_deg: f64,
+/// The direction type of the whole toolchain: `(θ, φ)` in degrees with the unit vector of spec
+/// §2.4, `(sinθ cosφ, sinθ sinφ, cosθ)`, pointing from the surface towards the viewer or the light.
+pub use fbtf::Direction;
+
+/// The unit vector of a [`Direction`] as a `glam` vector: [`Direction::to_vector`], and
+/// [`Direction::from_vector`] back.
+pub trait DirectionVec {
+    /// [`Direction::to_vector`] as a [`DVec3`].
+    fn to_dvec3(self) -> DVec3;
 }
 
-impl Direction {
-    /// A direction from its angles in degrees.
-    pub const fn new(theta_deg: f64, phi_deg: f64) -> Self {
-        Self { theta_deg, phi_deg }
-    }
-
-    /// The zenith direction (θ = 0, φ = 0).
-    pub const ZENITH: Direction = Direction::new(0.0, 0.0);
-
-    /// Unit vector `(sinθ cosφ, sinθ sinφ, cosθ)`.
-    pub fn to_vec(self) -> DVec3 {
-        let (st, ct) = self.theta_deg.to_radians().sin_cos();
-        let (sp, cp) = self.phi_deg.to_radians().sin_cos();
-        DVec3::new(st * cp, st * sp, ct)
-    }
-
-    /// The direction of a vector with `z ≥ 0` (it need not be normalized; zero gives the zenith).
-    pub fn from_vec(v: DVec3) -> Self {
-        let len = v.length();
-        if len == 0.0 {
-            return Self::ZENITH;
-        }
-        let theta = (v.z / len).clamp(-1.0, 1.0).acos().to_degrees();
-        let mut phi = v.y.atan2(v.x).to_degrees();
-        if phi < 0.0 {
-            phi += 360.0;
-        }
-        Self::new(theta, phi)
-    }
-
-    /// The 81 directions of the Bonn UBO2003 sampling: θ ∈ {0, 15, 30, 45, 60, 75}° with
-    /// {1, 6, 12, 18, 20, 24} azimuths `φ = k·360°/n`, in that order.
-    pub fn bonn81() -> Vec<Direction> {
-        let rings: [(f64, u32); 6] = [
-            (0.0, 1),
-            (15.0, 6),
-            (30.0, 12),
-            (45.0, 18),
-            (60.0, 20),
-            (75.0, 24),
-        ];
-        let mut out = Vec::with_capacity(81);
-        for (theta, n) in rings {
-            for k in 0..n {
-                out.push(Direction::new(theta, f64::from(k) * 360.0 / f64::from(n)));
-            }
-        }
-        out
+impl DirectionVec for Direction {
+    fn to_dvec3(self) -> DVec3 {
+        DVec3::from_array(self.to_vector())
     }
 }
 
@@ -206,14 +159,19 @@ mod tests {
 
     #[test]
     fn direction_convention() {
-        let v = Direction::new(90.0, 90.0).to_vec();
+        let v = Direction::new(90.0, 90.0).to_dvec3();
         assert!((v - DVec3::Y).length() < 1e-12, "φ = 90° must point to +y");
-        let v = Direction::new(90.0, 0.0).to_vec();
+        let v = Direction::new(90.0, 0.0).to_dvec3();
         assert!((v - DVec3::X).length() < 1e-12);
-        assert!((Direction::ZENITH.to_vec() - DVec3::Z).length() < 1e-12);
-        let d = Direction::from_vec(Direction::new(37.0, 250.0).to_vec());
-        assert!((d.theta_deg - 37.0).abs() < 1e-9 && (d.phi_deg - 250.0).abs() < 1e-9);
-        assert_eq!(Direction::bonn81().len(), 81);
+        assert!((Direction::new(0.0, 0.0).to_dvec3() - DVec3::Z).length() < 1e-12);
+        let d = Direction::from_vector(Direction::new(37.0, 250.0).to_vector());
+        assert!((d.theta - 37.0).abs() < 1e-9 && (d.phi - 250.0).abs() < 1e-9);
+        assert_eq!(
+            fbtf::preset_directions("ubo2003-81")
+                .expect("the Bonn preset")
+                .len(),
+            81
+        );
     }
 
     #[test]
@@ -231,7 +189,7 @@ mod tests {
 
     #[test]
     fn viewer_ray_passes_through_reference_point() {
-        let v = Direction::new(70.0, 200.0).to_vec();
+        let v = Direction::new(70.0, 200.0).to_dvec3();
         let r = Ray::from_viewer(0.3, 0.6, v, 0.2);
         let t = r.origin.z / -r.dir.z;
         let p = r.at(t);

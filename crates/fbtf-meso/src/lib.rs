@@ -26,7 +26,7 @@
 //! let mvc = hf.mvc_uvs(&MvcOptions::default()).unwrap();
 //! let tracer = HeightfieldTracer::with_flat_map(hf, FlatMap::PerVertex(mvc.uvs));
 //! let opts = VdimOptions::new(16, 16); // 16×16 texels, 2×2 rays each
-//! let vdim = build_vdim(&tracer, &Direction::bonn81(), &opts);
+//! let vdim = build_vdim(&tracer, &fbtf::preset_directions("ubo2003-81").expect("the Bonn preset"), &opts);
 //! assert_eq!(vdim.offsets.len(), 81 * 16 * 16);
 //! let grid = build_vdim_grid(&tracer, VdimGridSpec::new(4, 8), &opts);
 //! let delta = grid.offset(3, 7, 52.0, 100.0); // Δ for view (52°, 100°) at texel (3, 7)
@@ -80,8 +80,8 @@ mod param;
 mod vdim;
 
 pub use geom::{
-    Direction, Hit, Mesostructure, Ray, SplitMix64, periodic_mean, wrap_half, wrap_half_2, wrap01,
-    wrap01_2,
+    Direction, DirectionVec, Hit, Mesostructure, Ray, SplitMix64, periodic_mean, wrap_half,
+    wrap_half_2, wrap01, wrap01_2,
 };
 pub use geomimage::{GeometryImages, NO_FACE, geometry_images};
 pub use heightfield::{Bump, Heightfield, Sine};

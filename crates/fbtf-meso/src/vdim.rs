@@ -3,7 +3,7 @@
 use glam::DVec2;
 use rayon::prelude::*;
 
-use crate::geom::{Direction, Mesostructure, Ray, SplitMix64, wrap01_2};
+use crate::geom::{Direction, DirectionVec, Mesostructure, Ray, SplitMix64, wrap01_2};
 
 /// Where the rays of one reference texel start, as sub-texel positions in `[0,1)²`.
 ///
@@ -106,7 +106,7 @@ pub fn vdim_map(
     opts: &VdimOptions,
 ) -> (Vec<DVec2>, u64) {
     let (w, h) = (opts.width, opts.height);
-    let v = view.to_vec();
+    let v = view.to_dvec3();
     let z_ref = opts.reference_z;
     let z_start = surface.z_range().1.max(z_ref) + 1e-3;
     let rows: Vec<(Vec<DVec2>, u64)> = (0..h)
@@ -185,11 +185,11 @@ fn to_f32(p: DVec2) -> [f32; 2] {
 /// from the zenith's unwrapped flat coordinates to view `v`'s, per texel) for every view of
 /// `views` (θ < 90°), in parallel.
 pub fn build_vdim(surface: &impl Mesostructure, views: &[Direction], opts: &VdimOptions) -> Vdim {
-    let (zenith, mut misses) = vdim_map(surface, Direction::ZENITH, opts);
+    let (zenith, mut misses) = vdim_map(surface, Direction::new(0.0, 0.0), opts);
     let reference: Vec<DVec2> = zenith.iter().map(|p| wrap01_2(*p)).collect();
     let mut offsets = Vec::with_capacity(views.len() * reference.len());
     for &view in views {
-        if view.theta_deg == 0.0 {
+        if view.theta == 0.0 {
             offsets.extend(std::iter::repeat_n([0.0f32; 2], reference.len()));
             continue;
         }
@@ -282,12 +282,11 @@ impl VdimGrid {
         let mut data = Vec::with_capacity(views.len() * n);
         for (k, view) in views.iter().enumerate() {
             assert!(
-                (vdim.views[k].theta_deg - view.theta_deg).abs() < 1e-9
-                    && (view.theta_deg == 0.0
-                        || (vdim.views[k].phi_deg - view.phi_deg).abs() < 1e-9),
+                (vdim.views[k].theta - view.theta).abs() < 1e-9
+                    && (view.theta == 0.0 || (vdim.views[k].phi - view.phi).abs() < 1e-9),
                 "view {k} is not on the grid"
             );
-            let (s, c) = view.phi_deg.to_radians().sin_cos();
+            let (s, c) = view.phi.to_radians().sin_cos();
             for off in &vdim.offsets[k * n..(k + 1) * n] {
                 let (dx, dy) = (f64::from(off[0]), f64::from(off[1]));
                 let d = dx.hypot(dy);

@@ -182,7 +182,7 @@ fn mvc_geometry_images_invert_the_parameterization() {
         samples: SubTexel::Stratified(1),
         ..VdimOptions::new(12, 12)
     };
-    let vdim = build_vdim(&tracer, &[Direction::ZENITH], &opts);
+    let vdim = build_vdim(&tracer, &[Direction::new(0.0, 0.0)], &opts);
     for j in 0..12 {
         for i in 0..12 {
             let r = vdim.reference[j * 12 + i];

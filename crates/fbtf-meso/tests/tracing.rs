@@ -2,8 +2,8 @@
 //! periods.
 
 use fbtf_meso::{
-    Direction, Heightfield, HeightfieldTracer, MeshTracer, Mesostructure, Ray, SplitMix64,
-    TileMesh, wrap01,
+    Direction, DirectionVec, Heightfield, HeightfieldTracer, MeshTracer, Mesostructure, Ray,
+    SplitMix64, TileMesh, wrap01,
 };
 use glam::DVec3;
 
@@ -124,7 +124,7 @@ fn random_ray(rng: &mut SplitMix64, kind: usize) -> (Ray, f64, f64) {
     match kind {
         // viewer rays from above, any θ up to 89°
         0 => {
-            let dir = Direction::new(rng.range(0.0, 89.0), rng.range(0.0, 360.0)).to_vec();
+            let dir = Direction::new(rng.range(0.0, 89.0), rng.range(0.0, 360.0)).to_dvec3();
             (
                 Ray::from_viewer(rng.range(-2.0, 3.0), rng.range(-2.0, 3.0), dir, 0.12),
                 0.0,
@@ -133,7 +133,7 @@ fn random_ray(rng: &mut SplitMix64, kind: usize) -> (Ray, f64, f64) {
         }
         // grazing rays crossing many periods
         1 => {
-            let dir = Direction::new(rng.range(86.0, 89.8), rng.range(0.0, 360.0)).to_vec();
+            let dir = Direction::new(rng.range(86.0, 89.8), rng.range(0.0, 360.0)).to_dvec3();
             (
                 Ray::from_viewer(rng.range(0.0, 1.0), rng.range(0.0, 1.0), dir, 0.11),
                 0.0,
@@ -211,7 +211,7 @@ fn viewer_rays_always_hit_and_grazing_rays_travel_far() {
     let mut rng = SplitMix64(5);
     let mut far = 0;
     for _ in 0..2000 {
-        let dir = Direction::new(rng.range(0.0, 89.9), rng.range(0.0, 360.0)).to_vec();
+        let dir = Direction::new(rng.range(0.0, 89.9), rng.range(0.0, 360.0)).to_dvec3();
         let ray = Ray::from_viewer(rng.next_f64(), rng.next_f64(), dir, 0.2);
         let h = tracer
             .intersect(&ray, 0.0, f64::INFINITY)
@@ -373,8 +373,8 @@ fn any_hit_occlusion_agrees_with_nearest_hit() {
     let mut rng = SplitMix64(11);
     let (mut blocked, mut total) = (0, 0);
     for _ in 0..2000 {
-        let v = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_vec();
-        let l = Direction::new(rng.range(0.0, 89.0), rng.range(0.0, 360.0)).to_vec();
+        let v = Direction::new(rng.range(0.0, 80.0), rng.range(0.0, 360.0)).to_dvec3();
+        let l = Direction::new(rng.range(0.0, 89.0), rng.range(0.0, 360.0)).to_dvec3();
         let prim = Ray::from_viewer(rng.next_f64(), rng.next_f64(), v, 0.2);
         type Query<'a> = &'a dyn Fn(&Ray) -> (bool, bool);
         let tracers: [Query; 2] = [
@@ -425,8 +425,8 @@ fn rays_from_the_viewer_hit_a_flat_base_at_the_lowest_height() {
     let mt = MeshTracer::new(hf.to_mesh(), None);
     let z = ht.z_range().1 + 1e-3;
     let mut rng = SplitMix64(5);
-    for view in Direction::bonn81() {
-        let v = view.to_vec();
+    for view in fbtf::preset_directions("ubo2003-81").expect("the Bonn preset") {
+        let v = view.to_dvec3();
         for _ in 0..200 {
             let ray = Ray::from_viewer(rng.next_f64(), rng.next_f64(), v, z);
             let a = ht.intersect(&ray, 0.0, f64::INFINITY);

@@ -8,7 +8,7 @@ use glam::DVec2;
 
 #[test]
 fn flat_heightfield_offsets_are_exact() {
-    let views = Direction::bonn81();
+    let views = fbtf::preset_directions("ubo2003-81").expect("the Bonn preset");
     for (h, samples) in [
         (0.05, SubTexel::Stratified(2)),
         (0.05, SubTexel::Jittered { k: 2, seed: 3 }),
@@ -31,8 +31,8 @@ fn flat_heightfield_offsets_are_exact() {
                     assert!((f64::from(r[1]) - (j as f64 + 0.5) / 10.0).abs() < 1e-6);
                 }
                 for (v, dir) in views.iter().enumerate() {
-                    let t = dir.theta_deg.to_radians().tan() * h;
-                    let (s, c) = dir.phi_deg.to_radians().sin_cos();
+                    let t = dir.theta.to_radians().tan() * h;
+                    let (s, c) = dir.phi.to_radians().sin_cos();
                     let want = DVec2::new(t * c, t * s);
                     let got = vdim.offset(v, i, j);
                     assert!(
@@ -58,8 +58,8 @@ fn reference_plane_height_shifts_the_parallax() {
         };
         let vdim = build_vdim(&tracer, &views, &opts);
         for (v, dir) in views.iter().enumerate() {
-            let t = dir.theta_deg.to_radians().tan() * (h - r);
-            let (s, c) = dir.phi_deg.to_radians().sin_cos();
+            let t = dir.theta.to_radians().tan() * (h - r);
+            let (s, c) = dir.phi.to_radians().sin_cos();
             let got = vdim.offset(v, 2, 3);
             assert!(
                 (f64::from(got[0]) - t * c).abs() < 1e-6
@@ -95,15 +95,15 @@ fn zenith_offsets_vanish_and_offsets_follow_the_view() {
         "zenith view gives Δ = 0"
     );
     // the zenith VDIM equals R
-    let (zen, _) = vdim_map(&tracer, Direction::ZENITH, &opts);
+    let (zen, _) = vdim_map(&tracer, Direction::new(0.0, 0.0), &opts);
     for (a, b) in zen.iter().zip(&vdim.reference) {
         assert!((a.x as f32 - b[0]).abs() < 1e-7 && (a.y as f32 - b[1]).abs() < 1e-7);
     }
     // identity parameterization: every hit moves by z·tanθ along the projected view direction, so
     // Δ is parallel to it with |Δ| / tanθ a height of the surface
     for (v, dir) in views.iter().enumerate().skip(1) {
-        let (s, c) = dir.phi_deg.to_radians().sin_cos();
-        let tan = dir.theta_deg.to_radians().tan();
+        let (s, c) = dir.phi.to_radians().sin_cos();
+        let tan = dir.theta.to_radians().tan();
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for k in 0..n {
             let o = vdim.offsets[v * n + k];
@@ -245,7 +245,7 @@ fn grid_matches_ray_casting_at_nodes_and_approximates_between() {
         for j in 0..16 {
             for i in 0..16 {
                 let want = direct.offset(0, i, j);
-                let got = grid.offset(i, j, dir.theta_deg as f32, dir.phi_deg as f32);
+                let got = grid.offset(i, j, dir.theta as f32, dir.phi as f32);
                 let e = f64::from(want[0] - got[0]).hypot(f64::from(want[1] - got[1]));
                 worst = worst.max(e);
             }
@@ -280,8 +280,8 @@ fn offsets_are_unwrapped_displacements_beyond_half_a_tile() {
         build_vdim(&mesh, &views, &opts),
     ] {
         for (v, dir) in views.iter().enumerate() {
-            let t = dir.theta_deg.to_radians().tan() * h;
-            let (s, c) = dir.phi_deg.to_radians().sin_cos();
+            let t = dir.theta.to_radians().tan() * h;
+            let (s, c) = dir.phi.to_radians().sin_cos();
             for j in 0..6 {
                 for i in 0..6 {
                     let got = vdim.offset(v, i, j);

@@ -11,7 +11,7 @@
 //! - the Flat-BTF (§6.5): geometry images of the mean value parameterization at `s×` resolution;
 //!   per fine flat sample and view, a ray towards the viewer — blocked or facing away: undefined
 //!   (mask 0) — else shading per light, filtered down ([`Scene::render_flat`]); undefined samples
-//!   optionally filled by [`push_pull`];
+//!   optionally filled by push-pull ([`fbtf::fill::push_pull`]);
 //! - the VDIM per view (and on a θ×φ grid), the mesostructure and the geometry images,
 //!
 //! all in one `.fbtf`, next to the classic images (UBO2003 names, [`ubo_name`]) and a height map.
@@ -43,10 +43,8 @@ pub use material::{Geometry, Material, MaterialKind};
 pub use output::{
     ImageFormat, Progress, Report, SynthError, ubo_name, vdim_options, write_material,
 };
-pub use render::{
-    ClassicStats, FlatPrep, Scene, SceneError, SurfacePoint, SynthOptions, Tracer, push_pull,
-};
-pub use shade::{Phong, srgb_to_linear, srgb_u8};
+pub use render::{ClassicStats, FlatPrep, Scene, SceneError, SurfacePoint, SynthOptions, Tracer};
+pub use shade::Phong;
 
 /// Re-exported for callers building direction lists and view grids.
 pub use fbtf_meso::{Direction, VdimGridSpec};

@@ -13,8 +13,9 @@ use fbtf_meso::{Direction, SubTexel, Vdim, VdimGrid, VdimOptions, build_vdim, bu
 use rayon::prelude::*;
 
 use crate::material::Material;
-use crate::render::{Scene, SynthOptions, push_pull};
-use crate::shade::srgb_u8;
+use fbtf::colour::linear_to_srgb8;
+
+use crate::render::{Scene, SynthOptions};
 
 /// Image file format of the classic BTF.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -56,10 +57,10 @@ pub fn ubo_name(light: Direction, view: Direction, ext: &str) -> String {
     let d = |a: f64| (a.round() as i64).rem_euclid(360);
     format!(
         "tl{:03} pl{:03} tv{:03} pv{:03}.{ext}",
-        d(light.theta_deg),
-        d(light.phi_deg),
-        d(view.theta_deg),
-        d(view.phi_deg)
+        d(light.theta),
+        d(light.phi),
+        d(view.theta),
+        d(view.phi)
     )
 }
 
@@ -102,11 +103,7 @@ pub type SynthError = Box<dyn std::error::Error + Send + Sync>;
 
 /// Directions as stored in `.fbtf` metadata (the Bonn preset named when they are it).
 fn direction_set(dirs: &[Direction]) -> DirectionSet {
-    DirectionSet::from_list(
-        dirs.iter()
-            .map(|d| fbtf::Direction::new(d.theta_deg, d.phi_deg))
-            .collect(),
-    )
+    DirectionSet::from_list(dirs.to_vec())
 }
 
 fn f32_bytes(v: impl IntoIterator<Item = f32>) -> Vec<u8> {
@@ -138,12 +135,8 @@ pub fn write_material(
     if n == 0 || opts.views.is_empty() || opts.lights.is_empty() {
         return Err("size, views and lights must not be empty".into());
     }
-    if let Some(v) = opts
-        .views
-        .iter()
-        .find(|v| !(0.0..90.0).contains(&v.theta_deg))
-    {
-        return Err(format!("view θ = {}° is not below 90°", v.theta_deg).into());
+    if let Some(v) = opts.views.iter().find(|v| !(0.0..90.0).contains(&v.theta)) {
+        return Err(format!("view θ = {}° is not below 90°", v.theta).into());
     }
     let mut names = std::collections::HashSet::new();
     for v in &opts.views {
@@ -338,9 +331,9 @@ pub fn write_material(
         for view in &opts.views[v0..v1] {
             let (mut flat, mask) = scene.render_flat(*view, &points, &prep, n);
             if opts.push_pull {
-                push_pull(&mut flat, &mask, n, n, 3);
+                fbtf::fill::push_pull(&mut flat, &mask, n, n, 3);
             }
-            batch.par_extend(flat.par_iter().map(|&x| srgb_u8(f64::from(x))));
+            batch.par_extend(flat.par_iter().map(|&x| linear_to_srgb8(f64::from(x))));
             masks.extend_from_slice(&mask);
             let (classic, st) = scene.render_classic_prepared(*view, &prep, n);
             misses += st.misses;
@@ -442,7 +435,7 @@ fn write_image(
             let mut img = image::RgbImage::new(w as u32, h as u32);
             for (x, r, p) in img.enumerate_pixels_mut() {
                 let o = ((h - 1 - r as usize) * w + x as usize) * 3;
-                *p = image::Rgb([0, 1, 2].map(|c| srgb_u8(f64::from(lin[o + c]))));
+                *p = image::Rgb([0, 1, 2].map(|c| linear_to_srgb8(f64::from(lin[o + c]))));
             }
             if format == ImageFormat::Png {
                 // fast deflate and one adaptive filter: thousands of images are written

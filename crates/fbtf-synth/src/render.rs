@@ -2,8 +2,8 @@
 //! images (§6.5), with hard shadows and optional one-bounce Monte-Carlo indirect light.
 
 use fbtf_meso::{
-    Direction, FlatMap, GeometryImages, HeightfieldTracer, Hit, MeshTracer, Mesostructure,
-    MvcOptions, NO_FACE, Ray, SplitMix64, VdimGridSpec, geometry_images,
+    Direction, DirectionVec, FlatMap, GeometryImages, HeightfieldTracer, Hit, MeshTracer,
+    Mesostructure, MvcOptions, NO_FACE, Ray, SplitMix64, VdimGridSpec, geometry_images,
 };
 use glam::{DVec2, DVec3};
 use rayon::prelude::*;
@@ -31,8 +31,8 @@ pub struct SynthOptions {
     /// Cosine-weighted rays per shading point for one bounce of indirect light (0: direct light
     /// only, as the thesis's data set).
     pub indirect_samples: u32,
-    /// Fill undefined Flat-BTF samples by push-pull (otherwise they are black). Masks are written
-    /// either way.
+    /// Fill undefined Flat-BTF samples by push-pull ([`fbtf::fill::push_pull`]; otherwise they
+    /// are black). Masks are written either way.
     pub push_pull: bool,
     /// The VDIM view grid to write besides the per-view VDIM (`None`: none).
     pub vdim_grid: Option<VdimGridSpec>,
@@ -48,8 +48,8 @@ impl SynthOptions {
     pub fn new(size: usize) -> Self {
         Self {
             size,
-            views: Direction::bonn81(),
-            lights: Direction::bonn81(),
+            views: fbtf::preset_directions("ubo2003-81").expect("the Bonn preset"),
+            lights: fbtf::preset_directions("ubo2003-81").expect("the Bonn preset"),
             supersample: 1,
             seed: 1,
             indirect_samples: 0,
@@ -309,8 +309,8 @@ impl<'a> Scene<'a> {
         lights: &[Direction],
         size: usize,
     ) -> (Vec<f32>, u64) {
-        let v = view.to_vec();
-        let lv: Vec<DVec3> = lights.iter().map(|d| d.to_vec()).collect();
+        let v = view.to_dvec3();
+        let lv: Vec<DVec3> = lights.iter().map(|d| d.to_dvec3()).collect();
         let nl = lv.len();
         let s = self.supersample as usize;
         let z_start = self.tracer.z_range().1 + 1e-3;
@@ -372,7 +372,7 @@ impl<'a> Scene<'a> {
     /// Per fine flat sample, its shadow bits (one per light: [`Scene::unshadowed`]) and indirect
     /// factors: all that does not depend on the view.
     pub fn prepare_flat(&self, points: &[Option<SurfacePoint>], lights: &[Direction]) -> FlatPrep {
-        let lv: Vec<DVec3> = lights.iter().map(|d| d.to_vec()).collect();
+        let lv: Vec<DVec3> = lights.iter().map(|d| d.to_dvec3()).collect();
         let words = lv.len().div_ceil(64);
         let per: Vec<(Vec<u64>, Vec<[f64; 3]>)> = points
             .par_iter()
@@ -429,7 +429,7 @@ impl<'a> Scene<'a> {
         prep: &FlatPrep,
         size: usize,
     ) -> (Vec<f32>, ClassicStats) {
-        let v = view.to_vec();
+        let v = view.to_dvec3();
         let lv = &prep.lights;
         let nl = lv.len();
         let words = prep.words;
@@ -540,7 +540,7 @@ impl<'a> Scene<'a> {
         prep: &FlatPrep,
         size: usize,
     ) -> (Vec<f32>, Vec<u8>) {
-        let v = view.to_vec();
+        let v = view.to_dvec3();
         let nl = prep.lights.len();
         let s = self.supersample as usize;
         let gw = self.geometry.width;
@@ -673,69 +673,4 @@ pub struct ClassicStats {
     pub shadow_tests: u64,
     /// Of those, the ones decided by casting a shadow ray (the samples around disagreed).
     pub shadow_rays: u64,
-}
-
-/// Fills the undefined texels (mask 0) of `images` (`n` images `[H, W, C]` sharing one mask
-/// `[H, W]`) by push-pull (thesis §6.5.3): defined texels are averaged down a periodic pyramid of
-/// 2×2 blocks, and each undefined texel takes the value of the finest level that has data there.
-pub fn push_pull(images: &mut [f32], mask: &[u8], w: usize, h: usize, c: usize) {
-    let per = w * h * c;
-    if per == 0 || mask.iter().all(|&m| m == 1) || mask.iter().all(|&m| m == 0) {
-        return;
-    }
-    for img in images.chunks_mut(per) {
-        // level 0: values weighted by the mask
-        let mut levels: Vec<(usize, usize, Vec<f64>, Vec<f64>)> = Vec::new();
-        let mut val: Vec<f64> = img.iter().map(|&v| f64::from(v)).collect();
-        let mut wt: Vec<f64> = mask.iter().map(|&m| f64::from(m)).collect();
-        for (k, m) in mask.iter().enumerate() {
-            if *m == 0 {
-                val[k * c..(k + 1) * c].fill(0.0);
-            }
-        }
-        let (mut lw, mut lh) = (w, h);
-        levels.push((lw, lh, val, wt.clone()));
-        while lw > 1 || lh > 1 {
-            let (nw, nh) = (lw.div_ceil(2), lh.div_ceil(2));
-            let (pv, pw) = (
-                &levels.last().expect("level").2,
-                &levels.last().expect("level").3,
-            );
-            let mut v2 = vec![0.0; nw * nh * c];
-            let mut w2 = vec![0.0; nw * nh];
-            for y in 0..lh {
-                for x in 0..lw {
-                    let o = (y / 2) * nw + x / 2;
-                    let wk = pw[y * lw + x];
-                    w2[o] += wk;
-                    for ch in 0..c {
-                        v2[o * c + ch] += pv[(y * lw + x) * c + ch];
-                    }
-                }
-            }
-            (lw, lh) = (nw, nh);
-            wt = w2;
-            levels.push((lw, lh, v2, wt.clone()));
-        }
-        // pull: the mean of the finest level with weight
-        for y in 0..h {
-            for x in 0..w {
-                if mask[y * w + x] == 1 {
-                    continue;
-                }
-                let (mut xx, mut yy) = (x, y);
-                for (lw, _, v, wgt) in &levels[1..] {
-                    xx /= 2;
-                    yy /= 2;
-                    let o = yy * lw + xx;
-                    if wgt[o] > 0.0 {
-                        for ch in 0..c {
-                            img[(y * w + x) * c + ch] = (v[o * c + ch] / wgt[o]) as f32;
-                        }
-                        break;
-                    }
-                }
-            }
-        }
-    }
 }

@@ -1,6 +1,6 @@
 //! The ground truth is consistent: VDIM, masks, shadows and the two renderings agree.
 
-use fbtf_meso::{Mesostructure, Ray, build_vdim, wrap_half};
+use fbtf_meso::{DirectionVec, Mesostructure, Ray, build_vdim, wrap_half};
 use fbtf_synth::{Direction, Material, MaterialKind, Scene, SynthOptions, ubo_name, vdim_options};
 use glam::DVec2;
 
@@ -14,7 +14,7 @@ fn small_opts(size: usize, views: Vec<Direction>, lights: Vec<Direction>) -> Syn
 #[test]
 fn flat_heightfield_vdim_is_identity_and_nothing_is_masked() {
     let m = Material::flat(16, 0.0);
-    let views = Direction::bonn81();
+    let views = fbtf::preset_directions("ubo2003-81").expect("the Bonn preset");
     let opts = small_opts(16, views.clone(), vec![Direction::new(30.0, 60.0)]);
     let scene = Scene::new(&m, &opts).unwrap();
     let vdim = build_vdim(&scene.tracer, &views, &vdim_options(&opts));
@@ -49,9 +49,17 @@ fn zenith_vdim_inverts_the_parameterization() {
     for kind in [MaterialKind::Tricot, MaterialKind::Isba] {
         let m = Material::new(kind, 48, 1);
         let n = 32;
-        let opts = small_opts(n, vec![Direction::ZENITH], vec![Direction::ZENITH]);
+        let opts = small_opts(
+            n,
+            vec![Direction::new(0.0, 0.0)],
+            vec![Direction::new(0.0, 0.0)],
+        );
         let scene = Scene::new(&m, &opts).unwrap();
-        let vdim = build_vdim(&scene.tracer, &[Direction::ZENITH], &vdim_options(&opts));
+        let vdim = build_vdim(
+            &scene.tracer,
+            &[Direction::new(0.0, 0.0)],
+            &vdim_options(&opts),
+        );
         let g = &scene.geometry;
         let mut worst: f64 = 0.0;
         for j in 0..n {
@@ -188,7 +196,7 @@ fn texels_facing_away_from_the_light_are_black_and_hidden_texels_masked() {
     let points = scene.flat_points();
     let prep = scene.prepare_flat(&points, &opts.lights);
     let (flat, mask) = scene.render_flat(view, &points, &prep, n);
-    let (l, v) = (light.to_vec(), view.to_vec());
+    let (l, v) = (light.to_dvec3(), view.to_dvec3());
     let (mut away, mut hidden) = (0, 0);
     for (k, sp) in points.iter().enumerate() {
         let sp = sp
@@ -241,7 +249,7 @@ fn parse_ubo(name: &str) -> Option<(u32, u32, u32, u32, String)> {
 
 #[test]
 fn names_follow_the_ubo2003_convention() {
-    let dirs = Direction::bonn81();
+    let dirs = fbtf::preset_directions("ubo2003-81").expect("the Bonn preset");
     let mut seen = std::collections::HashSet::new();
     for l in &dirs {
         for v in &dirs {
@@ -251,10 +259,10 @@ fn names_follow_the_ubo2003_convention() {
             assert_eq!(
                 (f64::from(tl), f64::from(pl), f64::from(tv), f64::from(pv)),
                 (
-                    l.theta_deg.round(),
-                    l.phi_deg.round(),
-                    v.theta_deg.round(),
-                    v.phi_deg.round()
+                    l.theta.round(),
+                    l.phi.round(),
+                    v.theta.round(),
+                    v.phi.round()
                 )
             );
             assert!(seen.insert(name));
@@ -281,7 +289,11 @@ fn reused_shadows_match_shadow_rays() {
         Direction::new(45.0, 100.0),
         Direction::new(75.0, 300.0),
     ];
-    let lights: Vec<Direction> = Direction::bonn81().into_iter().step_by(7).collect();
+    let lights: Vec<Direction> = fbtf::preset_directions("ubo2003-81")
+        .expect("the Bonn preset")
+        .into_iter()
+        .step_by(7)
+        .collect();
     for kind in MaterialKind::ALL {
         let m = Material::new(kind, 64, 1);
         let opts = small_opts(n, views.clone(), lights.clone());

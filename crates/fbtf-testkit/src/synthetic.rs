@@ -4,6 +4,7 @@
 
 use std::f64::consts::TAU;
 
+use fbtf::colour::linear_to_srgb8;
 use fbtf::{
     ArraySpec, DType, Direction, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding,
     Samples, Writer, WriterOptions, layers,
@@ -100,16 +101,6 @@ fn wrap(v: f64) -> f64 {
     if w >= 1.0 { 0.0 } else { w }
 }
 
-fn srgb8(v: f64) -> u8 {
-    let v = v.clamp(0.0, 1.0);
-    let s = if v <= 0.003_130_8 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0).round() as u8
-}
-
 /// Builds the file in memory.
 pub fn synthetic(o: &SyntheticOptions) -> Result<Vec<u8>, Error> {
     let (n, nf) = (o.size, o.flat);
@@ -175,7 +166,7 @@ fn write_level(
                     for al_k in al {
                         let val = 0.02 + al_k * c * 0.9 + 0.3 * s * c;
                         match o.encoding {
-                            SampleEncoding::U8Srgb => bytes.push(srgb8(val)),
+                            SampleEncoding::U8Srgb => bytes.push(linear_to_srgb8(val)),
                             SampleEncoding::F16Linear => {
                                 bytes.extend(f16::from_f64(val).to_le_bytes())
                             }
@@ -266,7 +257,7 @@ fn write_level(
                 let (u, v) = ((a as f64 + 0.5) / nf as f64, (b as f64 + 0.5) / nf as f64);
                 let x = u - 0.05 * (TAU * v).sin();
                 let nn = normal(x, v).map(|c| c as f32);
-                let word = s.encode_rgb8(nn, albedo(u, v).map(srgb8))?;
+                let word = s.encode_rgb8(nn, albedo(u, v).map(linear_to_srgb8))?;
                 ab.extend(word.to_le_bytes());
             }
         }

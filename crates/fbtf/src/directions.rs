@@ -1,11 +1,35 @@
-//! Neighbour directions with barycentric weights (thesis §8.1): a Delaunay triangulation of a
-//! direction set in projected-disc coordinates `(sin θ cos φ, sin θ sin φ)`, and a uniform grid of
-//! candidate triangles per cell so that a lookup tests only a few triangles.
+//! Directions of a set and interpolation between them (thesis §8.1).
+//!
+//! [`Direction::from_vector`] is the inverse of [`Direction::to_vector`] (spec §2.4). A
+//! [`DirectionMesh`] blends measured directions: a Delaunay triangulation of a direction set in
+//! projected-disc coordinates `(sin θ cos φ, sin θ sin φ)` ([`project`]: the first two components
+//! of the unit vector), and a uniform grid of candidate triangles per cell so that a lookup tests
+//! only a few triangles.
 //!
 //! A lookup of a point `p` tests the candidate triangles of its cell and keeps the one whose
 //! smallest barycentric coordinate is largest (the first one on ties): inside the convex hull that
 //! is the triangle containing `p`; outside, the nearest one, with its negative coordinates clamped
-//! to 0 and the rest renormalized. The GPU kernels run the same lookup over the same data.
+//! to 0 and the rest renormalized. Renderers that run the lookup elsewhere (the GPU kernels of
+//! `fbtf-gpu`) use the same data and the same `f32` formulas ([`barycentric`], [`cell_of`]).
+
+use crate::Direction;
+
+impl Direction {
+    /// The direction of a vector (spec §2.4; it need not be normalized, and a zero vector gives
+    /// the zenith): `θ = acos(z/|v|)`, `φ = atan2(y, x)` in `[0, 360)`.
+    pub fn from_vector(v: [f64; 3]) -> Self {
+        let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        if len == 0.0 {
+            return Direction::new(0.0, 0.0);
+        }
+        let theta = (v[2] / len).clamp(-1.0, 1.0).acos().to_degrees();
+        let mut phi = v[1].atan2(v[0]).to_degrees();
+        if phi < 0.0 {
+            phi += 360.0;
+        }
+        Direction::new(theta, phi)
+    }
+}
 
 /// Cells per side of the lookup grid over `[-1, 1]²`.
 pub const GRID: usize = 16;
@@ -24,10 +48,11 @@ pub struct DirectionMesh {
     pub cell_list: Vec<u32>,
 }
 
-/// Projected-disc coordinates of a direction `(θ, φ)` in degrees.
-pub fn project(theta_deg: f64, phi_deg: f64) -> [f64; 2] {
-    let (t, p) = (theta_deg.to_radians(), phi_deg.to_radians());
-    [t.sin() * p.cos(), t.sin() * p.sin()]
+/// Projected-disc coordinates `(sin θ cos φ, sin θ sin φ)` of a direction: the first two
+/// components of its unit vector.
+pub fn project(d: Direction) -> [f64; 2] {
+    let [x, y, _] = d.to_vector();
+    [x, y]
 }
 
 fn orient(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
@@ -112,12 +137,12 @@ pub fn cell_of(x: f32) -> usize {
 }
 
 impl DirectionMesh {
-    /// Triangulates directions given as `(θ, φ)` in degrees. Directions that project within
+    /// Triangulates a direction set. Directions that project within
     /// `1e-9` of an earlier one are left out of the triangulation (the earlier one stands for
     /// them); fewer than three distinct or only collinear directions give no triangle, and
     /// lookups then return the nearest direction.
-    pub fn new(dirs: &[(f64, f64)]) -> Self {
-        let proj: Vec<[f64; 2]> = dirs.iter().map(|&(t, p)| project(t, p)).collect();
+    pub fn new(dirs: &[Direction]) -> Self {
+        let proj: Vec<[f64; 2]> = dirs.iter().map(|&d| project(d)).collect();
         let mut distinct: Vec<usize> = Vec::new();
         for (k, p) in proj.iter().enumerate() {
             if !distinct
@@ -187,22 +212,6 @@ impl DirectionMesh {
             [w[0] / sum, w[1] / sum, w[2] / sum],
         )
     }
-
-    /// The mesh packed as 32-bit words for the GPU: `[n_points, n_triangles, points (2 f32
-    /// each), triangles (3 u32 each), cell_start, cell_list]`, floats as their bits.
-    pub fn pack(&self) -> Vec<u32> {
-        let mut v = vec![self.points.len() as u32, self.triangles.len() as u32];
-        for p in &self.points {
-            v.push(p[0].to_bits());
-            v.push(p[1].to_bits());
-        }
-        for t in &self.triangles {
-            v.extend_from_slice(t);
-        }
-        v.extend_from_slice(&self.cell_start);
-        v.extend_from_slice(&self.cell_list);
-        v
-    }
 }
 
 /// Candidate triangles per cell: every triangle whose bounding box meets the cell, or, for a
@@ -254,13 +263,17 @@ fn build_cells(pts: &[[f64; 2]], tris: &[[u32; 3]]) -> (Vec<u32>, Vec<u32>) {
 mod tests {
     use super::*;
 
-    fn preset(name: &str) -> Vec<(f64, f64)> {
-        fbtf::DirectionSet::preset(name)
-            .unwrap()
-            .directions
-            .into_iter()
-            .map(|d| (d.theta, d.phi))
-            .collect()
+    fn preset(name: &str) -> Vec<Direction> {
+        crate::preset_directions(name).unwrap()
+    }
+
+    /// SplitMix64 in `[0, 1)`.
+    fn rng(state: &mut u64) -> f64 {
+        *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = *state;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
     }
 
     #[test]
@@ -268,12 +281,12 @@ mod tests {
         for name in ["ubo2003-81", "ubo2014-151"] {
             let dirs = preset(name);
             let m = DirectionMesh::new(&dirs);
-            let pts: Vec<[f64; 2]> = dirs.iter().map(|&(t, p)| project(t, p)).collect();
+            let pts: Vec<[f64; 2]> = dirs.iter().map(|&d| project(d)).collect();
             // Euler: a triangulation of n points with h on the hull has 2n - 2 - h triangles.
             // The outer ring is the hull (all of its points are extreme).
             let h = dirs
                 .iter()
-                .filter(|d| d.0 == dirs.last().unwrap().0)
+                .filter(|d| d.theta == dirs.last().unwrap().theta)
                 .count();
             assert_eq!(m.triangles.len(), 2 * dirs.len() - 2 - h, "{name}");
             // Empty circumcircles (up to co-circular ties).
@@ -301,8 +314,8 @@ mod tests {
         let dirs = preset("ubo2003-81");
         let m = DirectionMesh::new(&dirs);
         // At a sample direction the weight is all on it.
-        for (k, &(t, p)) in dirs.iter().enumerate() {
-            let q = project(t, p);
+        for (k, &d) in dirs.iter().enumerate() {
+            let q = project(d);
             let (idx, w) = m.locate([q[0] as f32, q[1] as f32]);
             let wk: f32 = idx
                 .iter()
@@ -313,10 +326,10 @@ mod tests {
             assert!(wk > 0.999, "direction {k}: weight {wk}");
         }
         // Inside the hull, weights reproduce the point (linear precision) and are >= 0.
-        let mut rng = fbtf_quant::rng::SplitMix64::new(7);
+        let mut s = 7;
         for _ in 0..2000 {
-            let r = 0.95 * (rng.next_f64()).sqrt() * 75f64.to_radians().sin();
-            let a = rng.next_f64() * std::f64::consts::TAU;
+            let r = 0.95 * rng(&mut s).sqrt() * 75f64.to_radians().sin();
+            let a = rng(&mut s) * std::f64::consts::TAU;
             let p = [(r * a.cos()) as f32, (r * a.sin()) as f32];
             let (idx, w) = m.locate(p);
             assert!(w.iter().all(|&x| x >= 0.0));
@@ -333,11 +346,30 @@ mod tests {
     }
 
     #[test]
+    fn from_vector_inverts_to_vector() {
+        for d in preset("ubo2014-151") {
+            let back = Direction::from_vector(d.to_vector());
+            assert!((back.theta - d.theta).abs() < 1e-9, "{d:?} -> {back:?}");
+            if d.theta > 0.0 {
+                let dp = (back.phi - d.phi).rem_euclid(360.0);
+                assert!(dp < 1e-9 || dp > 360.0 - 1e-9, "{d:?} -> {back:?}");
+            }
+        }
+        let v = Direction::from_vector([0.0, -2.0, 0.0]);
+        assert_eq!((v.theta, v.phi), (90.0, 270.0));
+        assert_eq!(Direction::from_vector([0.0; 3]), Direction::new(0.0, 0.0));
+    }
+
+    #[test]
     fn degenerate_sets_fall_back_to_the_nearest_direction() {
-        let m = DirectionMesh::new(&[(0.0, 0.0), (0.0, 0.0)]);
+        let m = DirectionMesh::new(&[Direction::new(0.0, 0.0); 2]);
         assert!(m.triangles.is_empty());
         assert_eq!(m.locate([0.3, 0.1]), ([0; 3], [1.0, 0.0, 0.0]));
-        let m = DirectionMesh::new(&[(0.0, 0.0), (30.0, 0.0), (60.0, 0.0)]);
+        let m = DirectionMesh::new(&[
+            Direction::new(0.0, 0.0),
+            Direction::new(30.0, 0.0),
+            Direction::new(60.0, 0.0),
+        ]);
         assert_eq!(m.locate([0.45, 0.0]).0, [1; 3]);
     }
 }
