@@ -1,6 +1,7 @@
 //! End-to-end tests of `fbtf render`: PNGs through the CPU reference and the GPU, the two agreeing,
-//! and refused arguments. Without a GPU adapter the GPU half is skipped with a message, except
-//! under `CI=true`, where it fails.
+//! and refused arguments. The GPU test is `#[ignore]`d (listed as skipped without
+//! `--run-ignored`); the full suite and CI (Mesa's lavapipe) run it, and there a missing adapter
+//! fails.
 
 use std::path::Path;
 
@@ -67,6 +68,7 @@ fn cpu_renders_planes_and_spheres_in_both_modes() {
 }
 
 #[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
 fn gpu_render_matches_the_cpu_reference() {
     let dir = tempfile::tempdir().unwrap();
     let file = material(dir.path(), &SyntheticOptions::default());
@@ -91,16 +93,11 @@ fn gpu_render_matches_the_cpu_reference() {
     let gpu_out = dir.path().join("gpu.png");
     let a = args(&gpu_out);
     let o = fbtf(&a.iter().map(String::as_str).collect::<Vec<_>>());
-    if !o.status.success() {
-        let t = text(&o);
-        assert!(t.contains("no usable GPU adapter"), "{t}");
-        assert!(
-            std::env::var("CI").map_or(true, |v| v != "true"),
-            "CI=true and no GPU adapter: {t}"
-        );
-        eprintln!("skipping the GPU render: {t}");
-        return;
-    }
+    assert!(
+        o.status.success(),
+        "this test needs a GPU adapter (CI: Mesa's lavapipe): {}",
+        text(&o)
+    );
     let cpu_out = dir.path().join("cpu.png");
     let mut c = args(&cpu_out);
     c.push("--cpu".into());

@@ -27,10 +27,10 @@ pub struct Args {
     output: PathBuf,
     /// View direction θ,φ in degrees (towards the viewer).
     #[arg(long, default_value = "30,0", value_parser = parse_dir, allow_hyphen_values = true)]
-    view: (f32, f32),
+    view: fbtf::Direction,
     /// Light direction θ,φ in degrees (towards the light).
     #[arg(long, default_value = "30,120", value_parser = parse_dir, allow_hyphen_values = true)]
-    light: (f32, f32),
+    light: fbtf::Direction,
     /// Shape: the rectified plane or a sphere.
     #[arg(long, value_enum, default_value_t = ShapeArg::Plane)]
     shape: ShapeArg,
@@ -63,16 +63,16 @@ enum ModeArg {
     Btf,
 }
 
-fn parse_dir(s: &str) -> Result<(f32, f32), String> {
+fn parse_dir(s: &str) -> Result<fbtf::Direction, String> {
     let (t, p) = s
         .split_once(',')
         .ok_or_else(|| format!("expected θ,φ in degrees, got {s:?}"))?;
-    let t: f32 = t.trim().parse().map_err(|_| format!("bad θ in {s:?}"))?;
-    let p: f32 = p.trim().parse().map_err(|_| format!("bad φ in {s:?}"))?;
+    let t: f64 = t.trim().parse().map_err(|_| format!("bad θ in {s:?}"))?;
+    let p: f64 = p.trim().parse().map_err(|_| format!("bad φ in {s:?}"))?;
     if !(0.0..=90.0).contains(&t) || !p.is_finite() {
         return Err(format!("θ must be in [0, 90] and φ finite, got {s:?}"));
     }
-    Ok((t, p))
+    Ok(fbtf::Direction::new(t, p))
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {

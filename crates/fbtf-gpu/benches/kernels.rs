@@ -168,8 +168,8 @@ fn benches(c: &mut Criterion) {
             height: 800,
             shape: Shape::Sphere,
             mode,
-            view: (30.0, 20.0),
-            light: (40.0, 200.0),
+            view: fbtf::Direction::new(30.0, 20.0),
+            light: fbtf::Direction::new(40.0, 200.0),
             tiles: 4.0,
         };
         let mut gr = c.benchmark_group(format!("render-800x800-{name}"));

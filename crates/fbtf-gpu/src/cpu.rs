@@ -3,7 +3,10 @@
 
 use fbtf_quant::AppearanceScheme;
 
-use crate::material::{Material, VdimGridData, srgb_lut};
+use fbtf::Direction;
+use fbtf::colour::srgb8_table;
+
+use crate::material::{Material, VdimGridData};
 
 #[inline]
 fn wrapi(i: i32, n: usize) -> usize {
@@ -293,14 +296,10 @@ pub fn btf_sample(m: &Material, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [
     c
 }
 
-/// `(θ, φ)` in degrees of a unit vector.
+/// `(θ, φ)` in degrees of a unit vector ([`Direction::from_vector`]).
 pub fn dir_angles(d: [f32; 3]) -> [f32; 2] {
-    let th = d[2].clamp(-1.0, 1.0).acos().to_degrees();
-    let mut ph = d[1].atan2(d[0]).to_degrees();
-    if ph < 0.0 {
-        ph += 360.0;
-    }
-    [th, ph]
+    let a = Direction::from_vector(d.map(f64::from));
+    [a.theta as f32, a.phi as f32]
 }
 
 /// Flat coordinates for any local view: through the VDIM grid if the material has one, else
@@ -329,7 +328,7 @@ fn texel_appearance(m: &Material, a: usize, b: usize) -> ([f32; 3], [f32; 3]) {
     let w = m.appearance[b * m.flat_width + a];
     match m.scheme.decode(w) {
         Ok((n, rgb)) => {
-            let lut = srgb_lut();
+            let lut = srgb8_table();
             (n, rgb.map(|c| lut[c as usize]))
         }
         Err(_) => ([0.0, 0.0, 1.0], [0.0; 3]),

@@ -10,9 +10,25 @@ use wgpu::util::DeviceExt;
 
 use crate::Error;
 use crate::cpu;
-use crate::material::{Material, srgb_lut};
+use crate::material::Material;
 
 const SHADER: &str = include_str!("shaders/kernels.wgsl");
+
+/// A direction mesh packed as 32-bit words for the kernels: `[n_points, n_triangles, points (2
+/// f32 each), triangles (3 u32 each), cell_start, cell_list]`, floats as their bits.
+fn pack_mesh(m: &fbtf::directions::DirectionMesh) -> Vec<u32> {
+    let mut v = vec![m.points.len() as u32, m.triangles.len() as u32];
+    for p in &m.points {
+        v.push(p[0].to_bits());
+        v.push(p[1].to_bits());
+    }
+    for t in &m.triangles {
+        v.extend_from_slice(t);
+    }
+    v.extend_from_slice(&m.cell_start);
+    v.extend_from_slice(&m.cell_list);
+    v
+}
 
 /// The uniform block of every dispatch (mirrors `Params` in the shader).
 #[repr(C)]
@@ -292,11 +308,11 @@ impl GpuContext {
             NormalScheme::Oct17 => (1, fbtf_quant::normal::oct::table()),
             NormalScheme::Sf17 => (2, fbtf_quant::normal::sf::table()),
         };
-        let mut tables: Vec<f32> = srgb_lut().to_vec();
+        let mut tables: Vec<f32> = fbtf::colour::srgb8_table().to_vec();
         tables.extend(table.iter().flatten());
-        let mut dirs = m.view_mesh.pack();
+        let mut dirs = pack_mesh(&m.view_mesh);
         let light_mesh = dirs.len() as u32;
-        dirs.extend(m.light_mesh.pack());
+        dirs.extend(pack_mesh(&m.light_mesh));
 
         let refl = self.storage("reflectance", bytemuck::cast_slice(&m.reflectance))?;
         let vdim_b = self.storage("vdim", bytemuck::cast_slice(&vdim))?;

@@ -15,7 +15,7 @@
 //!    bit-exact against `fbtf-quant` (the shader reads the same `f32` tables);
 //! 4. [`GpuContext::btf_sample`] / [`cpu::btf_sample`]: the BTF for any view and light, the three
 //!    neighbour views × three neighbour lights of a Delaunay triangulation in projected-disc
-//!    coordinates ([`directions`]) with barycentric weights, each view through its own VDIM.
+//!    coordinates ([`fbtf::directions`]) with barycentric weights, each view through its own VDIM.
 //!
 //! [`GpuContext::render`] and [`render_cpu`] draw a plane or a sphere with Phong on the
 //! quantized appearance or with full BTF sampling.
@@ -29,7 +29,7 @@
 //! let on_device = gpu.upload(&material)?;
 //! let p = RenderParams {
 //!     width: 800, height: 800, shape: Shape::Sphere, mode: Mode::Btf,
-//!     view: (30.0, 0.0), light: (45.0, 90.0), tiles: 4.0,
+//!     view: fbtf::Direction::new(30.0, 0.0), light: fbtf::Direction::new(45.0, 90.0), tiles: 4.0,
 //! };
 //! let pixels = gpu.render(&on_device, &p)?;
 //! fbtf_gpu::write_png("out.png".as_ref(), 800, 800, &pixels)?;
@@ -39,15 +39,13 @@
 #![forbid(unsafe_code)]
 
 pub mod cpu;
-pub mod directions;
 mod gpu;
 mod material;
 mod render;
 
 pub use gpu::{GpuContext, GpuMaterial};
 pub use material::{
-    AppearanceSource, LoadOptions, Material, TexelFormat, VdimGridData, linear_to_srgb,
-    spread_views, srgb_lut,
+    AppearanceSource, LoadOptions, Material, TexelFormat, VdimGridData, spread_views,
 };
 pub use render::{BACKGROUND, Mode, RenderParams, Shape, read_png, render_cpu, write_png};
 

@@ -1,12 +1,13 @@
 //! A material loaded from a reader into the flat arrays both the GPU kernels and the CPU
 //! references read: one resolution level, optionally a subset of its views.
 
-use fbtf::{DType, ReadAt, Reader, SampleEncoding, layers};
+use fbtf::colour::{linear_to_srgb8, srgb8_table};
+use fbtf::directions::{DirectionMesh, project};
+use fbtf::{DType, Direction, ReadAt, Reader, SampleEncoding, layers};
 use fbtf_quant::AppearanceScheme;
 use half::f16;
 
 use crate::Error;
-use crate::directions::DirectionMesh;
 
 /// How reflectance samples are stored in [`Material::reflectance`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -66,10 +67,10 @@ pub struct Material {
     pub flat_height: usize,
     /// Indices (into the file's views) of the views loaded, in order.
     pub view_indices: Vec<usize>,
-    /// Loaded view directions `(θ, φ)` in degrees.
-    pub views: Vec<(f64, f64)>,
-    /// Light directions `(θ, φ)` in degrees.
-    pub lights: Vec<(f64, f64)>,
+    /// Loaded view directions.
+    pub views: Vec<Direction>,
+    /// Light directions.
+    pub lights: Vec<Direction>,
     /// Channels in the file (1 is shown as grey; only the first three are used).
     pub channels: usize,
     /// Sample storage.
@@ -126,14 +127,11 @@ fn levels<S: ReadAt>(r: &Reader<S>) -> Vec<u64> {
 
 /// An even subset of `k` views: farthest-point sampling in the projected disc from the view
 /// nearest the zenith, returned in file order.
-pub fn spread_views(dirs: &[(f64, f64)], k: usize) -> Vec<usize> {
+pub fn spread_views(dirs: &[Direction], k: usize) -> Vec<usize> {
     let k = k.clamp(1, dirs.len());
-    let p: Vec<[f64; 2]> = dirs
-        .iter()
-        .map(|&(t, f)| crate::directions::project(t, f))
-        .collect();
+    let p: Vec<[f64; 2]> = dirs.iter().map(|&d| project(d)).collect();
     let first = (0..dirs.len())
-        .min_by(|&a, &b| dirs[a].0.total_cmp(&dirs[b].0))
+        .min_by(|&a, &b| dirs[a].theta.total_cmp(&dirs[b].theta))
         .unwrap_or(0);
     let mut chosen = vec![first];
     let mut dist: Vec<f64> = p
@@ -177,12 +175,7 @@ impl Material {
             Ok((w, h, s[3] as usize, s[2] as usize))
         };
         let nl = meta.lights.len();
-        let all_views: Vec<(f64, f64)> = meta
-            .views
-            .directions
-            .iter()
-            .map(|d| (d.theta, d.phi))
-            .collect();
+        let all_views = &meta.views.directions;
         let max = opts.max_bytes.unwrap_or(u64::MAX);
         let level = match opts.level {
             Some(l) => l,
@@ -221,7 +214,7 @@ impl Material {
                 if fit >= all_views.len() {
                     (0..all_views.len()).collect()
                 } else {
-                    spread_views(&all_views, fit)
+                    spread_views(all_views, fit)
                 }
             }
         };
@@ -335,19 +328,11 @@ impl Material {
             }
             None => None,
         };
-        let views: Vec<(f64, f64)> = view_indices
+        let views: Vec<Direction> = view_indices
             .iter()
-            .map(|&v| {
-                let d = meta.views.directions[v];
-                (d.theta, d.phi)
-            })
+            .map(|&v| meta.views.directions[v])
             .collect();
-        let lights: Vec<(f64, f64)> = meta
-            .lights
-            .directions
-            .iter()
-            .map(|d| (d.theta, d.phi))
-            .collect();
+        let lights = meta.lights.directions.clone();
         let mut m = Material {
             level,
             width: w,
@@ -406,7 +391,7 @@ impl Material {
         match self.format {
             TexelFormat::Srgb8 => {
                 let w = self.reflectance[t];
-                let lut = srgb_lut();
+                let lut = srgb8_table();
                 [
                     lut[(w & 255) as usize],
                     lut[(w >> 8 & 255) as usize],
@@ -426,14 +411,14 @@ impl Material {
     fn derive_appearance(&self) -> Result<Vec<u32>, Error> {
         use rayon::prelude::*;
         let v0 = (0..self.views.len())
-            .min_by(|&a, &b| self.views[a].0.total_cmp(&self.views[b].0))
+            .min_by(|&a, &b| self.views[a].theta.total_cmp(&self.views[b].theta))
             .unwrap_or(0);
         let ls: Vec<(usize, [f64; 3])> = self
             .lights
             .iter()
             .enumerate()
-            .filter(|(_, d)| d.0 <= 60.0)
-            .map(|(k, d)| (k, fbtf::Direction::new(d.0, d.1).to_vector()))
+            .filter(|(_, d)| d.theta <= 60.0)
+            .map(|(k, d)| (k, d.to_vector()))
             .collect();
         let scheme = AppearanceScheme::default();
         let fw = self.flat_width;
@@ -457,7 +442,7 @@ impl Material {
                 }
                 let rgb = albedo.map(|x| {
                     let lin = if den > 0.0 { x / den } else { 0.0 };
-                    (linear_to_srgb(lin.clamp(0.0, 1.0) as f32) * 255.0).round() as u8
+                    linear_to_srgb8(lin)
                 });
                 let n = [normal[0] as f32, normal[1] as f32, normal[2] as f32];
                 scheme.encode_rgb8(n, rgb).map_err(Error::from)
@@ -501,33 +486,5 @@ fn solve_normal(samples: &[([f32; 3], [f64; 3])]) -> [f64; 3] {
         [0.0, 0.0, 1.0]
     } else {
         g.map(|x| x / len)
-    }
-}
-
-/// The sRGB decoding table of 8-bit values to linear `f32` (the kernels use the same table).
-pub fn srgb_lut() -> &'static [f32; 256] {
-    static LUT: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
-    LUT.get_or_init(|| {
-        let mut t = [0.0f32; 256];
-        for (k, v) in t.iter_mut().enumerate() {
-            let c = k as f64 / 255.0;
-            *v = if c <= 0.04045 {
-                c / 12.92
-            } else {
-                ((c + 0.055) / 1.055).powf(2.4)
-            } as f32;
-        }
-        t
-    })
-}
-
-/// Linear to sRGB-encoded, both in `[0, 1]`.
-#[inline]
-pub fn linear_to_srgb(x: f32) -> f32 {
-    let x = x.clamp(0.0, 1.0);
-    if x <= 0.003_130_8 {
-        12.92 * x
-    } else {
-        1.055 * x.powf(1.0 / 2.4) - 0.055
     }
 }

@@ -8,7 +8,9 @@ use std::path::Path;
 use rayon::prelude::*;
 
 use crate::gpu::{GpuContext, GpuMaterial, Kernel};
-use crate::material::{Material, linear_to_srgb};
+use fbtf::Direction;
+
+use crate::material::Material;
 use crate::{Error, cpu};
 
 /// What is rendered.
@@ -42,17 +44,16 @@ pub struct RenderParams {
     pub shape: Shape,
     /// Shading.
     pub mode: Mode,
-    /// View direction `(θ, φ)` in degrees (towards the viewer).
-    pub view: (f32, f32),
-    /// Light direction `(θ, φ)` in degrees (towards the light).
-    pub light: (f32, f32),
+    /// View direction (towards the viewer).
+    pub view: Direction,
+    /// Light direction (towards the light).
+    pub light: Direction,
     /// Tile repetitions across the image (plane) or around the equator (sphere).
     pub tiles: f32,
 }
 
-fn dir(theta: f32, phi: f32) -> [f32; 3] {
-    let (t, p) = (theta.to_radians(), phi.to_radians());
-    [t.sin() * p.cos(), t.sin() * p.sin(), t.cos()]
+fn dir(d: Direction) -> [f32; 3] {
+    d.to_vector().map(|x| x as f32)
 }
 
 fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
@@ -76,8 +77,8 @@ struct Camera {
 }
 
 fn camera(p: &RenderParams) -> Camera {
-    let cam = dir(p.view.0, p.view.1);
-    let light = dir(p.light.0, p.light.1);
+    let cam = dir(p.view);
+    let light = dir(p.light);
     let r = cross([0.0, 0.0, 1.0], cam);
     let len = dot(r, r).sqrt();
     let right = if len < 1e-6 {
@@ -95,7 +96,7 @@ fn camera(p: &RenderParams) -> Camera {
 }
 
 fn to_srgb8(x: f32) -> u32 {
-    (linear_to_srgb(x) * 255.0 + 0.5).floor() as u32
+    u32::from(fbtf::colour::linear_f32_to_srgb8(x))
 }
 
 /// Background colour of the sphere renders (RGBA8, as a little-endian word).

@@ -1,6 +1,7 @@
 //! Each kernel on the device against its CPU reference, and the references against independent
-//! expectations. Without an adapter the device halves are skipped with a message, except under
-//! `CI=true`, where a missing adapter fails.
+//! expectations. The tests that need a GPU adapter are `#[ignore]`d, so that a run without one
+//! lists them as skipped; `cargo nextest run --run-ignored all` (the full suite, and CI with Mesa's
+//! lavapipe) runs them, and there a missing adapter is a failure.
 
 use std::sync::OnceLock;
 
@@ -13,22 +14,16 @@ use fbtf_quant::AppearanceScheme;
 use fbtf_quant::rng::SplitMix64;
 use fbtf_testkit::synthetic::{SyntheticOptions, synthetic};
 
-fn gpu() -> Option<&'static GpuContext> {
-    static CTX: OnceLock<Option<GpuContext>> = OnceLock::new();
+/// The adapter, for the `#[ignore]`d tests: without one they fail (they run only when asked for).
+fn gpu() -> &'static GpuContext {
+    static CTX: OnceLock<GpuContext> = OnceLock::new();
     CTX.get_or_init(|| match GpuContext::new() {
         Ok(g) => {
             eprintln!("GPU adapter: {}", g.describe());
-            Some(g)
+            g
         }
-        Err(e) => {
-            if std::env::var("CI").is_ok_and(|v| v == "true") {
-                panic!("CI=true and no GPU adapter: {e}");
-            }
-            eprintln!("skipping the GPU half of this test: {e}");
-            None
-        }
+        Err(e) => panic!("this test needs a GPU adapter (CI: Mesa's lavapipe): {e}"),
     })
-    .as_ref()
 }
 
 fn material(o: &SyntheticOptions) -> Material {
@@ -61,10 +56,9 @@ fn rand_dir(rng: &mut SplitMix64, max_theta: f64) -> [f32; 3] {
 
 // ---- Kernel 1 ----
 
-#[test]
-fn reconstruction_reference_reads_the_flat_texels_the_vdim_names() {
-    // Flat size = reference size, R at the flat texel centres: a zero offset reads texel (i, j)
-    // exactly, an offset of one flat texel reads the neighbour, half a texel the mean of two.
+/// An 8×8 material whose VDIM reference lies at the flat texel centres (flat size = reference
+/// size), and a setter of view `v`'s offsets to `(dx, 0)`.
+fn identity_vdim_material() -> Material {
     let mut m = material(&SyntheticOptions {
         size: 8,
         flat: 8,
@@ -77,13 +71,23 @@ fn reconstruction_reference_reads_the_flat_texels_the_vdim_names() {
             m.vdim_ref[k + 1] = (j as f32 + 0.5) / 8.0;
         }
     }
-    let (v, l) = (3, 5);
+    m
+}
+
+fn set_offsets(m: &mut Material, v: usize, dx: f32) {
     let per_view = 8 * 8 * 2;
-    let set = |m: &mut Material, dx: f32| {
-        for k in 0..per_view {
-            m.vdim_offset[v * per_view + k] = if k % 2 == 0 { dx } else { 0.0 };
-        }
-    };
+    for k in 0..per_view {
+        m.vdim_offset[v * per_view + k] = if k % 2 == 0 { dx } else { 0.0 };
+    }
+}
+
+#[test]
+fn reconstruction_reference_reads_the_flat_texels_the_vdim_names() {
+    // A zero offset reads texel (i, j) exactly, an offset of one flat texel reads the neighbour,
+    // half a texel the mean of two.
+    let mut m = identity_vdim_material();
+    let (v, l) = (3, 5);
+    let set = |m: &mut Material, dx: f32| set_offsets(m, v, dx);
     set(&mut m, 0.0);
     let img = cpu::reconstruct(&m, v, l);
     for j in 0..8 {
@@ -104,16 +108,29 @@ fn reconstruction_reference_reads_the_flat_texels_the_vdim_names() {
     let (a, b) = (m.sample(v, l, 7, 2), m.sample(v, l, 0, 2));
     let mean = [0, 1, 2].map(|k| 0.5 * (a[k] + b[k]));
     assert!(max_diff3(&[img[2 * 8]], &[mean]) < 1e-6, "wrap at x = 0");
-    if let Some(g) = gpu() {
+}
+
+#[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
+fn reconstruction_on_the_device_reads_the_texels_the_reference_reads() {
+    let mut m = identity_vdim_material();
+    let (v, l) = (3, 5);
+    let g = gpu();
+    for dx in [0.0, 1.0 / 8.0, -0.5 / 8.0] {
+        set_offsets(&mut m, v, dx);
         let gm = g.upload(&m).unwrap();
         let d = g.reconstruct(&gm, v, l).unwrap();
-        assert!(max_diff3(&d, &img) < 1e-6);
+        assert!(
+            max_diff3(&d, &cpu::reconstruct(&m, v, l)) < 1e-6,
+            "offset {dx}"
+        );
     }
 }
 
 #[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
 fn reconstruction_on_the_device_matches_the_reference() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     for enc in [SampleEncoding::U8Srgb, SampleEncoding::F16Linear] {
         let m = material(&SyntheticOptions {
             encoding: enc,
@@ -191,8 +208,9 @@ fn grid_reference_follows_the_normative_rule() {
 }
 
 #[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
 fn grid_on_the_device_matches_the_rule_through_buffer_and_texture() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let m = default_material();
     let gm = g.upload(m).unwrap();
     let mg = meso_grid(m);
@@ -236,7 +254,35 @@ fn grid_on_the_device_matches_the_rule_through_buffer_and_texture() {
 
 // ---- Kernel 3 ----
 
+/// Every 17-bit normal code with a random colour, plus all-ones and all-zeros words.
+fn all_codes(rng: &mut SplitMix64) -> Vec<u32> {
+    let mut words: Vec<u32> = (0..1u32 << 17)
+        .map(|n| fbtf_quant::pack(n, (rng.next_u64() & 0x7FFF) as u16))
+        .collect();
+    words.extend([0, u32::MAX, 0x7FFF_FFFF]);
+    words
+}
+
 #[test]
+fn dequantization_reference_decodes_every_valid_code() {
+    let mut rng = SplitMix64::new(3);
+    for scheme in AppearanceScheme::all() {
+        let words = all_codes(&mut rng);
+        let want = cpu::dequantize(scheme, &words);
+        let valid = want.iter().filter(|d| d.valid).count() as u32;
+        assert_eq!(
+            valid,
+            scheme.normal.valid_codes()
+                + 1
+                + u32::from(scheme.normal == fbtf_quant::NormalScheme::Sf17) * 2,
+            "{}",
+            scheme.id()
+        );
+    }
+}
+
+#[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
 fn dequantization_is_bit_exact_for_every_code_of_every_scheme() {
     let mut rng = SplitMix64::new(3);
     for scheme in AppearanceScheme::all() {
@@ -250,22 +296,9 @@ fn dequantization_is_bit_exact_for_every_code_of_every_scheme() {
             ..Default::default()
         });
         assert_eq!(m.scheme, scheme);
-        // Every 17-bit normal code with a random colour, plus all-ones and all-zeros words.
-        let mut words: Vec<u32> = (0..1u32 << 17)
-            .map(|n| fbtf_quant::pack(n, (rng.next_u64() & 0x7FFF) as u16))
-            .collect();
-        words.extend([0, u32::MAX, 0x7FFF_FFFF]);
+        let words = all_codes(&mut rng);
         let want = cpu::dequantize(scheme, &words);
-        let valid = want.iter().filter(|d| d.valid).count() as u32;
-        assert_eq!(
-            valid,
-            scheme.normal.valid_codes()
-                + 1
-                + u32::from(scheme.normal == fbtf_quant::NormalScheme::Sf17) * 2,
-            "{}",
-            scheme.id()
-        );
-        let Some(g) = gpu() else { continue };
+        let g = gpu();
         let gm = g.upload(&m).unwrap();
         let got = g.dequantize(&gm, &words).unwrap();
         for (k, (a, b)) in got.iter().zip(&want).enumerate() {
@@ -283,28 +316,31 @@ fn dequantization_is_bit_exact_for_every_code_of_every_scheme() {
 
 // ---- Kernel 4 ----
 
+/// Queries at the reference texel centres from view `v` under light `l`.
+fn texel_queries(m: &Material, v: usize, l: usize) -> Vec<([f32; 2], [f32; 3], [f32; 3])> {
+    let vd = m.views[v].to_vector().map(|x| x as f32);
+    let ld = m.lights[l].to_vector().map(|x| x as f32);
+    let mut q = Vec::new();
+    for j in 0..m.height {
+        for i in 0..m.width {
+            let (x, y) = (
+                (i as f32 + 0.5) / m.width as f32,
+                (j as f32 + 0.5) / m.height as f32,
+            );
+            q.push(([x, y], vd, ld));
+        }
+    }
+    q
+}
+
+const SAMPLE_PAIRS: [(usize, usize); 4] = [(0, 0), (4, 9), (13, 2), (18, 18)];
+
 #[test]
 fn btf_sampling_at_sample_directions_is_the_classic_image() {
     let m = default_material();
-    let g = gpu().map(|g| (g, g.upload(m).unwrap()));
-    for (v, l) in [(0usize, 0usize), (4, 9), (13, 2), (18, 18)] {
+    for (v, l) in SAMPLE_PAIRS {
         let img = cpu::reconstruct(m, v, l);
-        let vd = fbtf::Direction::new(m.views[v].0, m.views[v].1)
-            .to_vector()
-            .map(|x| x as f32);
-        let ld = fbtf::Direction::new(m.lights[l].0, m.lights[l].1)
-            .to_vector()
-            .map(|x| x as f32);
-        let mut q = Vec::new();
-        for j in 0..m.height {
-            for i in 0..m.width {
-                let (x, y) = (
-                    (i as f32 + 0.5) / m.width as f32,
-                    (j as f32 + 0.5) / m.height as f32,
-                );
-                q.push(([x, y], vd, ld));
-            }
-        }
+        let q = texel_queries(m, v, l);
         let s: Vec<[f32; 3]> = q
             .iter()
             .map(|(p, a, b)| cpu::btf_sample(m, p[0], p[1], *a, *b))
@@ -314,16 +350,26 @@ fn btf_sampling_at_sample_directions_is_the_classic_image() {
             "({v}, {l}): {}",
             max_diff3(&s, &img)
         );
-        if let Some((g, gm)) = &g {
-            let d = g.btf_sample(gm, &q).unwrap();
-            assert!(max_diff3(&d, &img) < 1e-4);
-        }
     }
 }
 
 #[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
+fn btf_sampling_on_the_device_at_sample_directions_is_the_classic_image() {
+    let m = default_material();
+    let g = gpu();
+    let gm = g.upload(m).unwrap();
+    for (v, l) in SAMPLE_PAIRS {
+        let d = g.btf_sample(&gm, &texel_queries(m, v, l)).unwrap();
+        let img = cpu::reconstruct(m, v, l);
+        assert!(max_diff3(&d, &img) < 1e-4, "({v}, {l})");
+    }
+}
+
+#[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
 fn btf_sampling_on_the_device_matches_the_reference_anywhere() {
-    let Some(g) = gpu() else { return };
+    let g = gpu();
     let m = default_material();
     let gm = g.upload(m).unwrap();
     let mut rng = SplitMix64::new(5);
@@ -370,22 +416,24 @@ fn compare_renders(a: &[u32], b: &[u32]) -> (usize, u32) {
     (bad, worst)
 }
 
+fn render_params(shape: Shape, mode: Mode) -> RenderParams {
+    RenderParams {
+        width: 96,
+        height: 80,
+        shape,
+        mode,
+        view: fbtf::Direction::new(35.0, 20.0),
+        light: fbtf::Direction::new(40.0, 200.0),
+        tiles: 2.0,
+    }
+}
+
 #[test]
-fn renders_on_the_device_match_the_reference() {
+fn reference_renders_show_the_material_and_the_background() {
     let m = default_material();
-    let g = gpu().map(|g| (g, g.upload(m).unwrap()));
     for shape in [Shape::Plane, Shape::Sphere] {
         for mode in [Mode::Phong, Mode::Btf] {
-            let p = RenderParams {
-                width: 96,
-                height: 80,
-                shape,
-                mode,
-                view: (35.0, 20.0),
-                light: (40.0, 200.0),
-                tiles: 2.0,
-            };
-            let c = render_cpu(m, &p).unwrap();
+            let c = render_cpu(m, &render_params(shape, mode)).unwrap();
             let distinct: std::collections::HashSet<u32> = c.iter().copied().collect();
             assert!(
                 distinct.len() > 50,
@@ -396,14 +444,26 @@ fn renders_on_the_device_match_the_reference() {
                 assert_eq!(c[0], BACKGROUND);
                 assert_ne!(c[40 * 96 + 48], BACKGROUND);
             }
-            if let Some((g, gm)) = &g {
-                let d = g.render(gm, &p).unwrap();
-                let (bad, worst) = compare_renders(&d, &c);
-                assert!(
-                    bad * 200 <= c.len(),
-                    "{shape:?} {mode:?}: {bad} pixels differ, up to {worst}"
-                );
-            }
+        }
+    }
+}
+
+#[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
+fn renders_on_the_device_match_the_reference() {
+    let m = default_material();
+    let g = gpu();
+    let gm = g.upload(m).unwrap();
+    for shape in [Shape::Plane, Shape::Sphere] {
+        for mode in [Mode::Phong, Mode::Btf] {
+            let p = render_params(shape, mode);
+            let c = render_cpu(m, &p).unwrap();
+            let d = g.render(&gm, &p).unwrap();
+            let (bad, worst) = compare_renders(&d, &c);
+            assert!(
+                bad * 200 <= c.len(),
+                "{shape:?} {mode:?}: {bad} pixels differ, up to {worst}"
+            );
         }
     }
 }
@@ -411,13 +471,13 @@ fn renders_on_the_device_match_the_reference() {
 #[test]
 fn parallax_moves_the_plane_render_with_the_view() {
     let m = default_material();
-    let p = |t: f32| RenderParams {
+    let p = |t: f64| RenderParams {
         width: 64,
         height: 64,
         shape: Shape::Plane,
         mode: Mode::Phong,
-        view: (t, 0.0),
-        light: (0.0, 0.0),
+        view: fbtf::Direction::new(t, 0.0),
+        light: fbtf::Direction::new(0.0, 0.0),
         tiles: 1.0,
     };
     let a = render_cpu(m, &p(0.0)).unwrap();

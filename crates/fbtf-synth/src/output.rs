@@ -15,7 +15,7 @@ use rayon::prelude::*;
 use crate::material::Material;
 use fbtf::colour::linear_to_srgb8;
 
-use crate::render::{Scene, SynthOptions};
+use crate::render::{Scene, SceneError, SynthOptions};
 
 /// Image file format of the classic BTF.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -98,8 +98,36 @@ pub struct Report {
 /// Progress of a synthesis: a stage name, steps done and steps in all.
 pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
 
-/// An error of a synthesis.
-pub type SynthError = Box<dyn std::error::Error + Send + Sync>;
+/// An error of a synthesis. The variants keep their sources, so that a caller can walk
+/// [`std::error::Error::source`] down to, e.g., the [`fbtf::Error`] of a failed write.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// The options cannot be synthesized (empty sets, a view at or below the horizon, names that
+    /// collide, a bad file stem).
+    #[error("{0}")]
+    Options(String),
+    /// The scene cannot be built.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// Writing the `.fbtf`.
+    #[error(transparent)]
+    File(#[from] fbtf::Error),
+    /// File system.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// Encoding a PNG or JPEG.
+    #[error(transparent)]
+    Image(#[from] image::ImageError),
+    /// Encoding an OpenEXR file.
+    #[error(transparent)]
+    Exr(#[from] exr::error::Error),
+    /// Writing `height.json`.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// Formatting the OBJ text.
+    #[error(transparent)]
+    Fmt(#[from] std::fmt::Error),
+}
 
 /// Directions as stored in `.fbtf` metadata (the Bonn preset named when they are it).
 fn direction_set(dirs: &[Direction]) -> DirectionSet {
@@ -133,20 +161,24 @@ pub fn write_material(
     let t0 = Instant::now();
     let n = opts.size;
     if n == 0 || opts.views.is_empty() || opts.lights.is_empty() {
-        return Err("size, views and lights must not be empty".into());
+        return Err(SynthError::Options(
+            "size, views and lights must not be empty".into(),
+        ));
     }
     if let Some(v) = opts.views.iter().find(|v| !(0.0..90.0).contains(&v.theta)) {
-        return Err(format!("view θ = {}° is not below 90°", v.theta).into());
+        return Err(SynthError::Options(format!(
+            "view θ = {}° is not below 90°",
+            v.theta
+        )));
     }
     let mut names = std::collections::HashSet::new();
     for v in &opts.views {
         for l in &opts.lights {
             if !names.insert(ubo_name(*l, *v, "")) {
-                return Err(format!(
+                return Err(SynthError::Options(format!(
                     "two directions share the whole-degree image name '{}'",
                     ubo_name(*l, *v, format.extension())
-                )
-                .into());
+                )));
             }
         }
     }
@@ -155,7 +187,9 @@ pub fn write_material(
     let name = material.kind.name();
     let stem = opts.file_stem.as_deref().unwrap_or(name);
     if stem.is_empty() || stem.contains(['/', '\\']) {
-        return Err(format!("file stem '{stem}' is not a plain file name").into());
+        return Err(SynthError::Options(format!(
+            "file stem '{stem}' is not a plain file name"
+        )));
     }
     let fbtf_path = dir.join(format!("{stem}.fbtf"));
     progress("parameterizing", 0, 1);

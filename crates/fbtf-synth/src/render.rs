@@ -130,16 +130,9 @@ pub struct Scene<'a> {
 }
 
 /// Why a scene cannot be built.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
 pub struct SceneError(pub String);
-
-impl std::fmt::Display for SceneError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for SceneError {}
 
 impl<'a> Scene<'a> {
     /// Parameterizes the material (mean value coordinates, thesis §6.2), builds its tracer and

@@ -352,7 +352,7 @@ mod tests {
             assert!((back.theta - d.theta).abs() < 1e-9, "{d:?} -> {back:?}");
             if d.theta > 0.0 {
                 let dp = (back.phi - d.phi).rem_euclid(360.0);
-                assert!(dp < 1e-9 || dp > 360.0 - 1e-9, "{d:?} -> {back:?}");
+                assert!(!(1e-9..=360.0 - 1e-9).contains(&dp), "{d:?} -> {back:?}");
             }
         }
         let v = Direction::from_vector([0.0, -2.0, 0.0]);
