@@ -8,7 +8,9 @@
 use std::path::Path;
 
 use fbtf_convert::image_io::{self, Format, Image};
-use fbtf_meso::{Direction as MDir, Heightfield, HeightfieldTracer, Sine, VdimOptions, vdim_map};
+use fbtf_meso::{
+    Direction as MDir, DirectionVec, Heightfield, HeightfieldTracer, Sine, VdimOptions, vdim_map,
+};
 
 mod common;
 use common::{fbtf, s, text};
@@ -87,7 +89,7 @@ fn render_lambert(n: usize, hf: &Heightfield) -> Vec<(usize, usize, Image)> {
     for (v, &(t, p)) in VIEWS.iter().enumerate() {
         let map = vdim_map(&tracer, MDir::new(t, p), &opts).0;
         for (l, &(lt, lp)) in LIGHTS.iter().enumerate() {
-            let ld = MDir::new(lt, lp).to_vec();
+            let ld = MDir::new(lt, lp).to_dvec3();
             let rgb = map
                 .iter()
                 .flat_map(|q| {

@@ -315,7 +315,7 @@ pub fn grid_errors(grid: &VdimGrid, direct: &Vdim, flat_size: (usize, usize)) ->
         .par_iter()
         .enumerate()
         .flat_map_iter(|(v, dir)| {
-            let (t, p) = (dir.theta_deg as f32, dir.phi_deg as f32);
+            let (t, p) = (dir.theta as f32, dir.phi as f32);
             (0..h).flat_map(move |j| {
                 (0..w).map(move |i| {
                     let a = grid.offset(i, j, t, p);
@@ -344,7 +344,7 @@ pub fn vdim_sampling(
     let nbins = bin_count(opts.theta_max_deg, opts.bin_deg);
     let bin_of: Vec<usize> = dirs
         .iter()
-        .map(|d| theta_bin(d.theta_deg, opts.theta_max_deg, opts.bin_deg))
+        .map(|d| theta_bin(d.theta, opts.theta_max_deg, opts.bin_deg))
         .collect();
     let mut grids = Vec::with_capacity(opts.grids.len());
     for &(a, b) in &opts.grids {
@@ -403,8 +403,8 @@ pub fn vdim_sampling(
         views: dirs
             .iter()
             .map(|d| ViewDir {
-                theta: d.theta_deg,
-                phi: d.phi_deg,
+                theta: d.theta,
+                phi: d.phi,
             })
             .collect(),
         direct_s,
@@ -683,19 +683,19 @@ mod tests {
         assert_ne!(a, random_views(4000, 80.0, 8));
         assert!(
             a.iter()
-                .all(|d| (0.0..=80.0).contains(&d.theta_deg) && (0.0..360.0).contains(&d.phi_deg))
+                .all(|d| (0.0..=80.0).contains(&d.theta) && (0.0..360.0).contains(&d.phi))
         );
         // cos θ uniform on [cos 80°, 1]: the fraction below θ is (1 − cos θ)/(1 − cos 80°)
         let c80 = 80f64.to_radians().cos();
         for t in [20.0, 45.0, 60.0, 75.0] {
             let want = (1.0 - f64::cos(f64::to_radians(t))) / (1.0 - c80);
-            let got = a.iter().filter(|d| d.theta_deg < t).count() as f64 / a.len() as f64;
+            let got = a.iter().filter(|d| d.theta < t).count() as f64 / a.len() as f64;
             assert!((got - want).abs() < 0.03, "θ < {t}: {got} vs {want}");
         }
-        let east = a.iter().filter(|d| d.phi_deg < 180.0).count() as f64 / a.len() as f64;
+        let east = a.iter().filter(|d| d.phi < 180.0).count() as f64 / a.len() as f64;
         assert!((east - 0.5).abs() < 0.03, "{east}");
         // a narrow cap stays within it
-        assert!(random_views(100, 5.0, 1).iter().all(|d| d.theta_deg <= 5.0));
+        assert!(random_views(100, 5.0, 1).iter().all(|d| d.theta <= 5.0));
     }
 
     #[test]

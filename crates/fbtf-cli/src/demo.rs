@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use fbtf::Reader;
 use fbtf_synth::{
-    Direction, ImageFormat, Material, MaterialKind, SynthOptions, srgb_u8, ubo_name, write_material,
+    Direction, ImageFormat, Material, MaterialKind, SynthOptions, ubo_name, write_material,
 };
 use rayon::prelude::*;
 
@@ -30,8 +30,14 @@ pub struct Args {
 }
 
 /// The view and light of the preview: an oblique view, where parallax and masking show.
-const PREVIEW_VIEW: Direction = Direction::new(60.0, 0.0);
-const PREVIEW_LIGHT: Direction = Direction::new(45.0, 120.0);
+const PREVIEW_VIEW: Direction = Direction {
+    theta: 60.0,
+    phi: 0.0,
+};
+const PREVIEW_LIGHT: Direction = Direction {
+    theta: 45.0,
+    phi: 120.0,
+};
 
 pub fn run(args: Args) -> CliResult {
     let n = args.size;
@@ -139,10 +145,10 @@ pub fn run(args: Args) -> CliResult {
          the rendered classic image, the one rebuilt from the Flat-BTF, |difference| x4, the \
          Flat-BTF image (magenta: hidden from this view)",
         preview.display(),
-        PREVIEW_VIEW.theta_deg,
-        PREVIEW_VIEW.phi_deg,
-        PREVIEW_LIGHT.theta_deg,
-        PREVIEW_LIGHT.phi_deg
+        PREVIEW_VIEW.theta,
+        PREVIEW_VIEW.phi,
+        PREVIEW_LIGHT.theta,
+        PREVIEW_LIGHT.phi
     );
     println!("outputs in {}:", args.out.display());
     println!(
@@ -191,7 +197,7 @@ fn rebuild(
     Ok(view
         .rebuild(&flat)
         .into_iter()
-        .map(|x| srgb_u8(f64::from(x)))
+        .map(|x| fbtf::colour::linear_to_srgb8(f64::from(x)))
         .collect())
 }
 
@@ -234,7 +240,7 @@ fn rebuild_and_compare(
             }
             let mask = r.read_mask(v as u64, 0).map_err(|e| e.to_string())?;
             let hidden = mask.iter().filter(|&&m| m == 0).count();
-            Ok((sum as f64 / 255.0, hidden, view.theta_deg))
+            Ok((sum as f64 / 255.0, hidden, view.theta))
         })
         .collect::<Result<_, _>>()?;
     let per_image = (n * n * 3 * opts.lights.len()) as f64;
@@ -275,7 +281,7 @@ fn write_preview(
     let n = opts.size;
     let find = |dirs: &[Direction], d: Direction| {
         dirs.iter()
-            .position(|x| x.theta_deg == d.theta_deg && x.phi_deg == d.phi_deg)
+            .position(|x| x.theta == d.theta && x.phi == d.phi)
             .ok_or("the preview direction is not in the direction set")
     };
     let (v, l) = (

@@ -553,7 +553,10 @@ pub fn convert(
         .collect();
     let mut times = StageTimes::default();
     let t0 = Instant::now();
-    let zenith: Vec<Vec<DVec2>> = vopts.iter().map(|o| tracer.map(MDir::ZENITH, o)).collect();
+    let zenith: Vec<Vec<DVec2>> = vopts
+        .iter()
+        .map(|o| tracer.map(MDir::new(0.0, 0.0), o))
+        .collect();
     for (l, z) in lv.iter().zip(&zenith) {
         let r: Vec<f32> = z.iter().flat_map(|p| [wrap01(p.x), wrap01(p.y)]).collect();
         write_spatial_f32(&mut wr, l.vref, None, &r, l.ref_size, 2).map_err(e)?;
