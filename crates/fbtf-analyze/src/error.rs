@@ -43,12 +43,13 @@ pub enum Error {
         #[source]
         source: image::ImageError,
     },
-    /// An error of the classic-BTF reader and image codecs (`fbtf-convert`).
+    /// An error of the classic-BTF reader, the image codecs or the converter (`fbtf-classic`,
+    /// `fbtf-convert`: several error types, kept with their sources).
     #[error("{0}")]
     Classic(#[source] BoxError),
     /// An error of the material synthesizer (`fbtf-synth`).
     #[error("{0}")]
-    Synth(#[source] BoxError),
+    Synth(#[source] fbtf_synth::SynthError),
     /// The input cannot be analysed as asked (a missing array, other channels, directions of one
     /// input missing from the other, ...).
     #[error("{0}")]

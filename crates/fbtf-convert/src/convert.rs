@@ -21,7 +21,6 @@ use fbtf_classic::Catalog;
 use fbtf_classic::image_io::Image;
 
 use crate::Error;
-use crate::pushpull::push_pull;
 
 /// The mesostructure used to build the VDIM.
 #[derive(Clone, Debug)]
@@ -611,7 +610,10 @@ fn create(
         })
         .collect();
     let t0 = Instant::now();
-    let zenith: Vec<Vec<DVec2>> = vopts.iter().map(|o| tracer.map(MDir::ZENITH, o)).collect();
+    let zenith: Vec<Vec<DVec2>> = vopts
+        .iter()
+        .map(|o| tracer.map(MDir::new(0.0, 0.0), o))
+        .collect();
     for (l, z) in levels.iter().zip(&zenith) {
         let r: Vec<f32> = z.iter().flat_map(|p| [wrap01(p.x), wrap01(p.y)]).collect();
         write_spatial_f32(&mut wr, l.vref, None, &r, l.ref_size, 2)?;
@@ -781,9 +783,13 @@ fn convert_view(
     times.scatter_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
+    let mask: Vec<u8> = defined.iter().map(|&d| u8::from(d)).collect();
     let flat: Vec<Vec<f32>> = flat
         .into_par_iter()
-        .map(|img| push_pull(&img, &defined, size.0, size.1, 3))
+        .map(|mut img| {
+            fbtf::fill::push_pull(&mut img, &mask, size.0, size.1, 3);
+            img
+        })
         .collect();
     times.pushpull_s += t.elapsed().as_secs_f64();
 

@@ -20,7 +20,6 @@ use std::path::PathBuf;
 mod convert;
 mod export;
 pub mod meso;
-mod pushpull;
 mod relief;
 
 pub use convert::{
@@ -28,7 +27,6 @@ pub use convert::{
 };
 pub use export::{ExportOptions, ExportSummary, Select, export};
 pub use meso::MesoError;
-pub use pushpull::push_pull;
 pub use relief::{ChosenMeso, Estimate, Relief};
 
 /// An error of a conversion or an export.

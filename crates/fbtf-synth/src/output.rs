@@ -13,8 +13,9 @@ use fbtf_meso::{Direction, SubTexel, Vdim, VdimGrid, VdimOptions, build_vdim, bu
 use rayon::prelude::*;
 
 use crate::material::Material;
-use crate::render::{Scene, SynthOptions, push_pull};
-use crate::shade::srgb_u8;
+use fbtf::colour::linear_to_srgb8;
+
+use crate::render::{Scene, SceneError, SynthOptions};
 
 /// Image file format of the classic BTF.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -53,8 +54,7 @@ impl std::str::FromStr for ImageFormat {
 /// The UBO2003 file name of the image for a light and a view: `tl015 pl060 tv030 pv090.EXT`
 /// ([`fbtf_classic::ubo_name`]: whole degrees in 3 digits, decimals kept, single spaces).
 pub fn ubo_name(light: Direction, view: Direction, ext: &str) -> String {
-    let d = |d: Direction| fbtf::Direction::new(d.theta_deg, d.phi_deg);
-    format!("{}.{ext}", fbtf_classic::ubo_name(d(light), d(view)))
+    format!("{}.{ext}", fbtf_classic::ubo_name(light, view))
 }
 
 /// Where things went and what it cost.
@@ -91,16 +91,40 @@ pub struct Report {
 /// Progress of a synthesis: a stage name, steps done and steps in all.
 pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
 
-/// An error of a synthesis.
-pub type SynthError = Box<dyn std::error::Error + Send + Sync>;
+/// An error of a synthesis. The variants keep their sources, so that a caller can walk
+/// [`std::error::Error::source`] down to, e.g., the [`fbtf::Error`] of a failed write.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// The options cannot be synthesized (empty sets, a view at or below the horizon, names that
+    /// collide, a bad file stem).
+    #[error("{0}")]
+    Options(String),
+    /// The scene cannot be built.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// Writing the `.fbtf`.
+    #[error(transparent)]
+    File(#[from] fbtf::Error),
+    /// File system.
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+    /// Encoding a PNG or JPEG.
+    #[error(transparent)]
+    Image(#[from] image::ImageError),
+    /// Encoding an OpenEXR file.
+    #[error(transparent)]
+    Exr(#[from] exr::error::Error),
+    /// Writing `height.json`.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    /// Formatting the OBJ text.
+    #[error(transparent)]
+    Fmt(#[from] std::fmt::Error),
+}
 
 /// Directions as stored in `.fbtf` metadata (the Bonn preset named when they are it).
 fn direction_set(dirs: &[Direction]) -> DirectionSet {
-    DirectionSet::from_list(
-        dirs.iter()
-            .map(|d| fbtf::Direction::new(d.theta_deg, d.phi_deg))
-            .collect(),
-    )
+    DirectionSet::from_list(dirs.to_vec())
 }
 
 fn f32_bytes(v: impl IntoIterator<Item = f32>) -> Vec<u8> {
@@ -130,24 +154,24 @@ pub fn write_material(
     let t0 = Instant::now();
     let n = opts.size;
     if n == 0 || opts.views.is_empty() || opts.lights.is_empty() {
-        return Err("size, views and lights must not be empty".into());
+        return Err(SynthError::Options(
+            "size, views and lights must not be empty".into(),
+        ));
     }
-    if let Some(v) = opts
-        .views
-        .iter()
-        .find(|v| !(0.0..90.0).contains(&v.theta_deg))
-    {
-        return Err(format!("view θ = {}° is not below 90°", v.theta_deg).into());
+    if let Some(v) = opts.views.iter().find(|v| !(0.0..90.0).contains(&v.theta)) {
+        return Err(SynthError::Options(format!(
+            "view θ = {}° is not below 90°",
+            v.theta
+        )));
     }
     let mut names = std::collections::HashSet::new();
     for v in &opts.views {
         for l in &opts.lights {
             if !names.insert(ubo_name(*l, *v, "")) {
-                return Err(format!(
+                return Err(SynthError::Options(format!(
                     "two directions share the whole-degree image name '{}'",
                     ubo_name(*l, *v, format.extension())
-                )
-                .into());
+                )));
             }
         }
     }
@@ -156,7 +180,9 @@ pub fn write_material(
     let name = material.kind.name();
     let stem = opts.file_stem.as_deref().unwrap_or(name);
     if stem.is_empty() || stem.contains(['/', '\\']) {
-        return Err(format!("file stem '{stem}' is not a plain file name").into());
+        return Err(SynthError::Options(format!(
+            "file stem '{stem}' is not a plain file name"
+        )));
     }
     let fbtf_path = dir.join(format!("{stem}.fbtf"));
     progress("parameterizing", 0, 1);
@@ -327,9 +353,9 @@ pub fn write_material(
         for view in &opts.views[v0..v1] {
             let (mut flat, mask) = scene.render_flat(*view, &points, &prep, n);
             if opts.push_pull {
-                push_pull(&mut flat, &mask, n, n, 3);
+                fbtf::fill::push_pull(&mut flat, &mask, n, n, 3);
             }
-            batch.par_extend(flat.par_iter().map(|&x| srgb_u8(f64::from(x))));
+            batch.par_extend(flat.par_iter().map(|&x| linear_to_srgb8(f64::from(x))));
             masks.extend_from_slice(&mask);
             let (classic, st) = scene.render_classic_prepared(*view, &prep, n);
             misses += st.misses;
@@ -431,7 +457,7 @@ fn write_image(
             let mut img = image::RgbImage::new(w as u32, h as u32);
             for (x, r, p) in img.enumerate_pixels_mut() {
                 let o = ((h - 1 - r as usize) * w + x as usize) * 3;
-                *p = image::Rgb([0, 1, 2].map(|c| srgb_u8(f64::from(lin[o + c]))));
+                *p = image::Rgb([0, 1, 2].map(|c| linear_to_srgb8(f64::from(lin[o + c]))));
             }
             if format == ImageFormat::Png {
                 // fast deflate and one adaptive filter: thousands of images are written

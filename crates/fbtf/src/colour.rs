@@ -8,7 +8,8 @@
 //!
 //! ```
 //! use fbtf::colour;
-//! assert_eq!(colour::linear_to_srgb8(0.214_041_14), 128);
+//! assert_eq!(colour::linear_to_srgb8(0.5), 188);
+//! assert_eq!(colour::linear_to_srgb8(colour::srgb8_to_linear(128)), 128);
 //! assert!((colour::srgb8_to_linear(128) - 0.215_860_5).abs() < 1e-6);
 //! assert_eq!(colour::srgb8_table()[255], 1.0);
 //! ```

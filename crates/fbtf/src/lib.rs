@@ -37,22 +37,42 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
-// Modules in the order of the spec; each uses only those above it.
-mod array; // §8: array descriptors, element types, codecs, chunk grids
-mod check; // strict and collecting checkers (Appendix A severities)
-mod codec; // §8.4: the codec pipeline
-pub mod colour; // §9.1: the sRGB transfer
+// Modules in the order of the spec; each uses only those above it (blank lines keep rustfmt from
+// sorting them).
 mod error; // errors, codes of Appendix A
-pub mod format; // §3–§6: identifier, header, section index, sections, tile entries
-pub mod inspect; // what validators and rewriters need beyond an engine's reads
-pub mod layers; // §9: the layers of a Flat-BTF
-mod limits; // §11.2
-mod meta; // §7: metadata
-mod open; // §11: opening a file, every structural rule
-mod reader; // §11: random access
-pub mod rebuild;
+
 mod source; // random-access sources
-mod writer; // §12: writers // §9.3: classic images rebuilt through the VDIM (eq. 5.1)
+
+mod limits; // §11.2
+
+mod check; // strict and collecting checkers (Appendix A severities)
+
+pub mod format; // §3–§6: identifier, header, section index, sections, tile entries
+
+mod meta; // §7: metadata
+
+mod array; // §8: array descriptors, element types, codecs, chunk grids
+
+mod codec; // §8.4: the codec pipeline
+
+pub mod layers; // §9: the layers of a Flat-BTF
+
+mod open; // §11: opening a file, every structural rule
+
+mod reader; // §11: random access
+
+pub mod inspect; // what validators and rewriters need beyond an engine's reads
+
+mod writer; // §12: writers
+
+// The conventions every crate shares, one home each.
+pub mod colour; // §9.1: the sRGB transfer
+
+pub mod directions; // §2.4: directions as vectors, Delaunay interpolation of measured directions
+
+pub mod fill; // §9.1–9.2: push-pull fill of undefined samples
+
+pub mod rebuild; // §9.3: classic images rebuilt through the VDIM (eq. 5.1)
 
 pub use array::{ArrayId, ArraySpec, Codec, DType, Grid, MAX_RANK};
 pub use check::{Checker, Finding, Severity};
