@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use fbtf::{
-    ArraySpec, DType, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding, Samples,
-    Writer, layers,
+    ArrayId, ArraySpec, DType, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding,
+    Samples, Writer, layers,
 };
 use fbtf_meso::{Direction, SubTexel, Vdim, VdimGrid, VdimOptions, build_vdim, build_vdim_grid};
 use rayon::prelude::*;
@@ -152,6 +152,62 @@ pub fn write_material(
     progress: Progress<'_>,
 ) -> Result<Report, SynthError> {
     let t0 = Instant::now();
+    check_options(opts, format)?;
+    let classic_dir = dir.join("classic");
+    fs::create_dir_all(&classic_dir)?;
+    let name = material.kind.name();
+    let stem = opts.file_stem.as_deref().unwrap_or(name);
+    if stem.is_empty() || stem.contains(['/', '\\']) {
+        return Err(SynthError::Options(format!(
+            "file stem '{stem}' is not a plain file name"
+        )));
+    }
+    let fbtf_path = dir.join(format!("{stem}.fbtf"));
+    progress("parameterizing", 0, 1);
+    let scene = Scene::new(material, opts)?;
+    let mut w = Writer::create(&fbtf_path, metadata(material, opts, command))?;
+    let ids = add_core_arrays(&mut w, opts)?;
+
+    // VDIM, per view and on the grid
+    let t1 = Instant::now();
+    progress("VDIM", 0, 1);
+    write_vdim(&mut w, &scene, opts, &ids)?;
+    // mesostructure and geometry images
+    let meso = write_mesostructure(&mut w, material, &scene, opts, dir)?;
+
+    // rendering, a batch of views (one chunk of the reflectance's view axis) at a time
+    let t2 = Instant::now();
+    progress("shadows", 0, 1);
+    let r = render_views(&mut w, &scene, opts, &ids, format, &classic_dir, progress)?;
+    let masked = r.masks.iter().filter(|&&m| m == 0).count();
+    w.write_array(ids.mask, &r.masks)?;
+    progress("finishing", 0, 1);
+    w.finish()?;
+    let readme = dir.join("README.txt");
+    let report = Report {
+        fbtf: fbtf_path,
+        classic_dir,
+        height_files: meso.height_files,
+        mesh_obj: Some(meso.mesh_obj),
+        readme: readme.clone(),
+        height_scale: meso.height_scale,
+        images: opts.views.len() * opts.lights.len(),
+        misses: r.misses,
+        shadow_tests: r.shadow_tests,
+        shadow_rays: r.shadow_rays,
+        masked_fraction: masked as f64 / r.masks.len().max(1) as f64,
+        seconds: [
+            (t1 - t0).as_secs_f64(),
+            (t2 - t1).as_secs_f64(),
+            t2.elapsed().as_secs_f64(),
+        ],
+    };
+    fs::write(&readme, readme_text(material, opts, format, &report))?;
+    Ok(report)
+}
+
+/// Sizes, view angles and image names the options must allow.
+fn check_options(opts: &SynthOptions, format: ImageFormat) -> Result<(), SynthError> {
     let n = opts.size;
     if n == 0 || opts.views.is_empty() || opts.lights.is_empty() {
         return Err(SynthError::Options(
@@ -175,21 +231,14 @@ pub fn write_material(
             }
         }
     }
-    let classic_dir = dir.join("classic");
-    fs::create_dir_all(&classic_dir)?;
-    let name = material.kind.name();
-    let stem = opts.file_stem.as_deref().unwrap_or(name);
-    if stem.is_empty() || stem.contains(['/', '\\']) {
-        return Err(SynthError::Options(format!(
-            "file stem '{stem}' is not a plain file name"
-        )));
-    }
-    let fbtf_path = dir.join(format!("{stem}.fbtf"));
-    progress("parameterizing", 0, 1);
-    let scene = Scene::new(material, opts)?;
-    let (nv, nl) = (opts.views.len(), opts.lights.len());
-    let s = opts.supersample.max(1) as u64;
+    Ok(())
+}
 
+/// The file's metadata: sizes, directions, sample encoding, description and mesostructure.
+fn metadata(material: &Material, opts: &SynthOptions, command: &str) -> Metadata {
+    let n = opts.size;
+    let name = material.kind.name();
+    let s = opts.supersample.max(1) as u64;
     let mut meta = Metadata::new(
         name,
         Resolution {
@@ -225,7 +274,20 @@ pub fn write_material(
         reference_plane: None,
         extra: Default::default(),
     });
-    let mut w = Writer::create(&fbtf_path, meta)?;
+    meta
+}
+
+/// The arrays every synthesized file has, declared before anything is written.
+struct CoreArrays {
+    refl: ArrayId,
+    mask: ArrayId,
+    vref: ArrayId,
+    voff: ArrayId,
+    chunks: [u64; 5],
+}
+
+fn add_core_arrays(w: &mut Writer, opts: &SynthOptions) -> Result<CoreArrays, SynthError> {
+    let (nv, nl, n) = (opts.views.len(), opts.lights.len(), opts.size);
     let (vn, ln, nn) = (nv as u64, nl as u64, n as u64);
     let c64 = nn.min(64);
     let shape = [vn, ln, nn, nn, 3];
@@ -237,7 +299,7 @@ pub fn write_material(
         &shape,
         &chunks,
     ))?;
-    let mask_id = w.add_array(ArraySpec::new(
+    let mask = w.add_array(ArraySpec::new(
         layers::MASK,
         0,
         DType::Bit,
@@ -259,13 +321,31 @@ pub fn write_material(
         &[1, c64, c64, 2],
     ))?;
 
-    // VDIM, per view and on the grid
-    let t1 = Instant::now();
-    progress("VDIM", 0, 1);
+    Ok(CoreArrays {
+        refl,
+        mask,
+        vref,
+        voff,
+        chunks,
+    })
+}
+
+/// `vdim_ref`, `vdim_offset` and, if asked, `vdim_grid` (spec §9.3, §9.4).
+fn write_vdim(
+    w: &mut Writer,
+    scene: &Scene,
+    opts: &SynthOptions,
+    ids: &CoreArrays,
+) -> Result<(), SynthError> {
+    let nn = opts.size as u64;
+    let c64 = nn.min(64);
     let vopts = vdim_options(opts);
     let vdim: Vdim = build_vdim(&scene.tracer, &opts.views, &vopts);
-    w.write_array(vref, &f32_bytes(vdim.reference.iter().flatten().copied()))?;
-    w.write_array(voff, &f32_bytes(vdim.offsets.iter().flatten().copied()))?;
+    w.write_array(
+        ids.vref,
+        &f32_bytes(vdim.reference.iter().flatten().copied()),
+    )?;
+    w.write_array(ids.voff, &f32_bytes(vdim.offsets.iter().flatten().copied()))?;
     if let Some(spec) = opts.vdim_grid {
         let grid: VdimGrid = build_vdim_grid(&scene.tracer, spec, &vopts);
         let (gt, gp) = (spec.n_theta as u64, spec.n_phi as u64);
@@ -281,7 +361,27 @@ pub fn write_material(
         )?;
         w.write_array(id, &f32_bytes(grid.data.iter().flatten().copied()))?;
     }
-    // mesostructure and geometry images
+    Ok(())
+}
+
+/// What [`write_mesostructure`] wrote beside the file.
+struct MesoFiles {
+    height_files: Vec<PathBuf>,
+    height_scale: Option<f64>,
+    mesh_obj: PathBuf,
+}
+
+/// The height map (heightfields), the mesh and its flat coordinates, and the geometry images
+/// (spec §9.5, §9.6), in the file and as files beside it.
+fn write_mesostructure(
+    w: &mut Writer,
+    material: &Material,
+    scene: &Scene,
+    opts: &SynthOptions,
+    dir: &Path,
+) -> Result<MesoFiles, SynthError> {
+    let name = material.kind.name();
+    let s = opts.supersample.max(1) as u64;
     let mesh = &material.mesh;
     let mut height_files = Vec::new();
     let mut height_scale = None;
@@ -301,7 +401,6 @@ pub fn write_material(
     }
     let obj = dir.join(format!("{name}.obj"));
     write_obj(material, &scene.uvs, &obj)?;
-    let mesh_obj = Some(obj);
     let f32x = |v: f64| v as f32;
     w.write_mesh(&layers::Mesh {
         positions: mesh
@@ -337,9 +436,34 @@ pub fn write_material(
             .collect::<Vec<u8>>(),
     )?;
 
-    // rendering, a batch of views (one chunk of the reflectance's view axis) at a time
-    let t2 = Instant::now();
-    progress("shadows", 0, 1);
+    Ok(MesoFiles {
+        height_files,
+        height_scale,
+        mesh_obj: obj,
+    })
+}
+
+/// What rendering found.
+struct Rendered {
+    masks: Vec<u8>,
+    misses: u64,
+    shadow_tests: u64,
+    shadow_rays: u64,
+}
+
+/// Renders every view: the flat images (filled where undefined if asked) into `reflectance`, a
+/// batch of views at a time, and the classic images into `classic_dir`.
+fn render_views(
+    w: &mut Writer,
+    scene: &Scene,
+    opts: &SynthOptions,
+    ids: &CoreArrays,
+    format: ImageFormat,
+    classic_dir: &Path,
+    progress: Progress<'_>,
+) -> Result<Rendered, SynthError> {
+    let (nv, nl, n) = (opts.views.len(), opts.lights.len(), opts.size);
+    let chunks = ids.chunks;
     let points = scene.flat_points();
     let prep = scene.prepare_flat(&points, &opts.lights);
     let mut masks = Vec::with_capacity(nv * n * n);
@@ -372,33 +496,14 @@ pub fn write_material(
             done += 1;
             progress("rendering views", done, nv);
         }
-        write_view_batch(&mut w, refl, &chunks, v0, v1 - v0, nl, n, &batch)?;
+        write_view_batch(w, ids.refl, &chunks, v0, v1 - v0, nl, n, &batch)?;
     }
-    let masked = masks.iter().filter(|&&m| m == 0).count();
-    w.write_array(mask_id, &masks)?;
-    progress("finishing", 0, 1);
-    w.finish()?;
-    let readme = dir.join("README.txt");
-    let report = Report {
-        fbtf: fbtf_path,
-        classic_dir,
-        height_files,
-        mesh_obj,
-        readme: readme.clone(),
-        height_scale,
-        images: nv * nl,
+    Ok(Rendered {
+        masks,
         misses,
         shadow_tests,
         shadow_rays,
-        masked_fraction: masked as f64 / masks.len().max(1) as f64,
-        seconds: [
-            (t1 - t0).as_secs_f64(),
-            (t2 - t1).as_secs_f64(),
-            t2.elapsed().as_secs_f64(),
-        ],
-    };
-    fs::write(&readme, readme_text(material, opts, format, &report))?;
-    Ok(report)
+    })
 }
 
 /// Writes views `v0..v0+count` of the reflectance (`batch` = `[count, L, H, W, 3]`) tile by tile.
