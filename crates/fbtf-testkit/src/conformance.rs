@@ -3,8 +3,8 @@
 //!
 //! `cargo run -p fbtf-testkit --example make_fixtures -- fixtures/conformance` writes them.
 
-use crate::fixtures::{Model, Section, valid_small};
-use fbtf::format::TileEntry;
+use crate::fixtures::{Model, Section, valid_small, with_tile_bytes};
+use fbtf::format::{FLAG_CRITICAL, FLAG_TILE_CHECKED, TILE_ALIGN, TileEntry, checksum};
 use fbtf::{
     ArraySpec, DType, Direction, DirectionSet, Metadata, Provenance, Resolution, SampleEncoding,
     Samples, Writer, WriterOptions, layers,
@@ -74,6 +74,25 @@ fn with_arrays(
         w.finish()
     };
     build().expect("the fixed valid content builds")
+}
+
+/// `vdim_ref` of a 4×4 file at the texel centres.
+fn vdim_ref(w: &mut Writer<std::io::Cursor<Vec<u8>>>) -> fbtf::Result<()> {
+    let mut r = Vec::new();
+    for j in 0..4 {
+        for i in 0..4 {
+            r.push((i as f32 + 0.5) / 4.0);
+            r.push((j as f32 + 0.5) / 4.0);
+        }
+    }
+    let id = w.add_array(ArraySpec::new(
+        layers::VDIM_REF,
+        0,
+        DType::F32,
+        &[4, 4, 2],
+        &[4, 4, 2],
+    ))?;
+    w.write_array(id, &f32s(&r))
 }
 
 /// VDIM arrays for a 4×4, 2-view file: reference at texel centres, offsets `off` (per view).
@@ -260,7 +279,7 @@ pub fn all() -> Vec<Case> {
                 ArraySpec::new(layers::GEOM_FACE, 1, DType::U32, &[2, 2], &[2, 2])
                     .with_attr("supersampling", 1),
             )?;
-            w.write_array(id, &[0u8; 16])
+            w.write_array(id, &[0xFFu8; 16])
         }),
     );
     {
@@ -295,6 +314,7 @@ pub fn all() -> Vec<Case> {
     );
     let grid = |d: f32, dx: f32, attrs: Option<serde_json::Value>| {
         with_arrays(move |w| {
+            vdim_ref(w)?; // spec §9.10: vdim_grid requires vdim_ref
             let mut spec = ArraySpec::new(
                 layers::VDIM_GRID,
                 0,
@@ -487,6 +507,7 @@ pub fn all() -> Vec<Case> {
         "a cube17 word with header value 24",
         appearance(Some("cube17-rgb555-rep"), 0x0000_C000),
     );
+    out.extend(spec_1_0_1());
     // Over the format's metadata cap: 16 MiB, so generated at test time only.
     let mut big = base.clone();
     let k = big.find(b"META");
@@ -498,5 +519,510 @@ pub fn all() -> Vec<Case> {
         bytes: big.assemble(),
         generated_only: true,
     });
+    out
+}
+
+/// An `n`×`n`, 2-view file with reflectance at level 0 and whatever `extra` adds.
+fn with_arrays_n(
+    n: u64,
+    extra: impl FnOnce(&mut Writer<std::io::Cursor<Vec<u8>>>) -> fbtf::Result<()>,
+) -> Vec<u8> {
+    let build = || -> fbtf::Result<Vec<u8>> {
+        let mut w = Writer::in_memory(meta(n, 2), WriterOptions::default())?;
+        let r = w.add_array(ArraySpec::new(
+            layers::REFLECTANCE,
+            0,
+            DType::U8,
+            &[2, 1, n, n, 3],
+            &[1, 1, n, n, 3],
+        ))?;
+        let count = (2 * n * n * 3) as usize;
+        w.write_array(
+            r,
+            &(0..count).map(|k| (k % 250) as u8 + 1).collect::<Vec<u8>>(),
+        )?;
+        extra(&mut w)?;
+        w.finish()
+    };
+    build().expect("the fixed valid content builds")
+}
+
+/// The same file with another minor version (checksums recomputed).
+fn with_minor(file: &[u8], minor: u16) -> Vec<u8> {
+    let mut m = Model::parse(file);
+    m.minor = minor;
+    m.assemble()
+}
+
+/// A zstd frame of one raw block: frame header descriptor `fhd`, then `fields` (window
+/// descriptor, dictionary id, content size, RFC 8878 §3.1.1.1), then `payload` (at most 2^21 bytes).
+fn raw_frame(fhd: u8, fields: &[u8], payload: &[u8]) -> Vec<u8> {
+    let mut f = vec![0x28, 0xB5, 0x2F, 0xFD, fhd];
+    f.extend_from_slice(fields);
+    f.extend_from_slice(&(((payload.len() as u32) << 3) | 1).to_le_bytes()[..3]);
+    f.extend_from_slice(payload);
+    f
+}
+
+/// A known optional layer (`meso_height`, one empty tile) with the given codecs.
+fn meso_height_with_codecs(base: &Model, codecs: serde_json::Value) -> Model {
+    let mut m = base.clone();
+    m.add_optional_array(layers::MESO_HEIGHT, "f32");
+    let mut v = m.meta();
+    let last = v["arrays"].as_array().map_or(0, |a| a.len()) - 1;
+    v["arrays"][last]["shape"] = json!([4, 4]);
+    v["arrays"][last]["chunk_shape"] = json!([4, 4]);
+    v["arrays"][last]["codecs"] = codecs;
+    m.set_meta(&v);
+    m
+}
+
+/// The files that pin the clarifications of spec revision 1.0.1 (its revision history lists
+/// them by item).
+fn spec_1_0_1() -> Vec<Case> {
+    let mut out = Vec::new();
+    let mut add = |name: &str, code: Option<&'static str>, what: &str, bytes: Vec<u8>| {
+        out.push(Case {
+            name: format!("{name}.fbtf"),
+            code,
+            what: what.to_string(),
+            bytes,
+            generated_only: false,
+        })
+    };
+    let small = valid_small();
+    let base = Model::parse(&small);
+    let meta_edit = |edit: &dyn Fn(&mut serde_json::Value)| {
+        let mut m = base.clone();
+        let mut v = m.meta();
+        edit(&mut v);
+        m.set_meta(&v);
+        m.assemble()
+    };
+    // The META text edited as text (for what serde_json would not write).
+    let meta_text = |from: &str, to: &str| {
+        let mut m = base.clone();
+        let k = m.find(b"META");
+        let text = String::from_utf8(m.sections[k].bytes.clone()).expect("UTF-8 metadata");
+        assert!(text.contains(from), "{from} not in the metadata");
+        m.sections[k].bytes = text.replacen(from, to, 1).into_bytes();
+        m.assemble()
+    };
+
+    // 1. Unknown codec on an optional array (spec §8.4).
+    add(
+        "FB4006-unknown-codec-optional",
+        Some("FB4006"),
+        "codec lz5 on the optional meso_height of a version 1.0 file",
+        meso_height_with_codecs(&base, json!([{"id": "lz5"}])).assemble(),
+    );
+    add(
+        "FB4005-unknown-codec-newer",
+        Some("FB4005"),
+        "codec lz5 on the optional meso_height of a version 1.1 file: skipped",
+        {
+            let mut m = meso_height_with_codecs(&base, json!([{"id": "lz5"}]));
+            m.minor = 1;
+            m.assemble()
+        },
+    );
+    // 2. What is checked on a skipped array (spec §8.1).
+    add(
+        "FB4001-skipped-array-chunk",
+        Some("FB4001"),
+        "an unknown optional array (dtype q4) with a chunk of 2 on an axis of 1",
+        {
+            let mut m = base.clone();
+            m.add_optional_array("future_layer", "q4");
+            let mut v = m.meta();
+            v["arrays"][2]["chunk_shape"] = json!([2]);
+            m.set_meta(&v);
+            m.assemble()
+        },
+    );
+    // 3. Geometry images at levels (spec §9.6): flat 5x5, s = 2.
+    let geom_levels = |level1: u64| {
+        with_arrays_n(5, move |w| {
+            for (level, g) in [(0, 10), (1, level1)] {
+                let id = w.add_array(
+                    ArraySpec::new(
+                        layers::GEOM_NORMAL,
+                        level,
+                        DType::F32,
+                        &[g, g, 3],
+                        &[g, g, 3],
+                    )
+                    .with_attr("supersampling", 2),
+                )?;
+                w.write_array(id, &f32s(&[0.0, 0.6, 0.8].repeat((g * g) as usize)))?;
+            }
+            Ok(())
+        })
+    };
+    add(
+        "valid-geometry-image-levels",
+        None,
+        "flat 5x5, geom_normal at 2x: 10x10 at level 0, 4x4 (2 x 2) at level 1",
+        geom_levels(4),
+    );
+    add(
+        "FB6007-geometry-image-level-halved",
+        Some("FB6007"),
+        "flat 5x5, geom_normal at 2x: level 1 at 5x5 (half of level 0), not 4x4",
+        geom_levels(5),
+    );
+    // 4. Spatial layers and level 0 (spec §9.8).
+    add(
+        "FB4011-meso-height-level-1",
+        Some("FB4011"),
+        "meso_height at levels 0 and 1: the mesostructure has no levels",
+        {
+            // The writer refuses the layout: written under another name, renamed.
+            let f = with_arrays(|w| {
+                for (name, n) in [(layers::MESO_HEIGHT, 4), ("meso_height_1", 2)] {
+                    let mut spec = ArraySpec::new(name, 0, DType::F32, &[n, n], &[n, n]);
+                    spec.critical = false;
+                    let id = w.add_array(spec)?;
+                    w.write_array(id, &f32s(&vec![0.01; (n * n) as usize]))?;
+                }
+                Ok(())
+            });
+            let mut m = Model::parse(&f);
+            let mut v = m.meta();
+            for a in v["arrays"].as_array_mut().into_iter().flatten() {
+                if a["name"] == "meso_height_1" {
+                    a["name"] = json!(layers::MESO_HEIGHT);
+                    a["level"] = json!(1);
+                }
+            }
+            m.set_meta(&v);
+            m.assemble()
+        },
+    );
+    add(
+        "FB4011-mask-without-level-0",
+        Some("FB4011"),
+        "reflectance at levels 0 and 1, mask at level 1 only",
+        with_arrays(|w| {
+            let r = w.add_array(ArraySpec::new(
+                layers::REFLECTANCE,
+                1,
+                DType::U8,
+                &[2, 1, 2, 2, 3],
+                &[1, 1, 2, 2, 3],
+            ))?;
+            w.write_array(r, &[9u8; 24])?;
+            let m = w.add_array(
+                ArraySpec::new(layers::MASK, 1, DType::Bit, &[2, 2, 2], &[1, 2, 2])
+                    .with_codecs(vec![]),
+            )?;
+            w.write_array(m, &[1u8; 8])
+        }),
+    );
+    // 5. Duplicate names (spec §6.1).
+    add(
+        "FB3009-duplicate-key",
+        Some("FB3009"),
+        "material.name written twice",
+        meta_text(r#""name":"fixture""#, r#""name":"fixture","name":"other""#),
+    );
+    // 6. Integers by token (spec §7.1).
+    add(
+        "FB3004-fbtf-meta-1.0",
+        Some("FB3004"),
+        "fbtf_meta written 1.0",
+        meta_text(r#""fbtf_meta":1,"#, r#""fbtf_meta":1.0,"#),
+    );
+    add(
+        "FB4001-shape-4.0",
+        Some("FB4001"),
+        "a mask shape entry written 4.0 (its TIDX is then referenced by no array)",
+        meta_edit(&|v| v["arrays"][1]["shape"][1] = json!(4.0)),
+    );
+    // 7. Zstandard frames (spec §8.4), on tile 0 of reflectance (48 raw bytes).
+    let raw0 = {
+        let r = fbtf::Reader::from_bytes(small.clone()).expect("the valid file opens");
+        let id = r.array(layers::REFLECTANCE, 0).expect("reflectance");
+        r.read_tile(id, &[0, 0, 0, 0, 0]).expect("tile 0 decodes")
+    };
+    add(
+        "FB5008-zstd-window",
+        Some("FB5008"),
+        "a frame that declares a 2^28-byte window for 48 raw bytes",
+        with_tile_bytes(&base, 0, &raw_frame(0x00, &[18 << 3], &raw0), 48),
+    );
+    add(
+        "FB5008-zstd-trailing-bytes",
+        Some("FB5008"),
+        "a frame followed by four zero bytes",
+        with_tile_bytes(
+            &base,
+            0,
+            &[raw_frame(0x20, &[48], &raw0), vec![0; 4]].concat(),
+            48,
+        ),
+    );
+    add(
+        "FB5008-zstd-two-frames",
+        Some("FB5008"),
+        "two frames of 24 bytes each",
+        with_tile_bytes(
+            &base,
+            0,
+            &[
+                raw_frame(0x20, &[24], &raw0[..24]),
+                raw_frame(0x20, &[24], &raw0[24..]),
+            ]
+            .concat(),
+            48,
+        ),
+    );
+    add(
+        "FB5008-zstd-dictionary",
+        Some("FB5008"),
+        "a frame that names dictionary 7 (its raw block needs none)",
+        with_tile_bytes(&base, 0, &raw_frame(0x21, &[7, 48], &raw0), 48),
+    );
+    // 8. TILE_CHECKED on an unknown type (spec §5.3).
+    add(
+        "FB2012-tile-checked-unknown",
+        Some("FB2012"),
+        "an optional section NOTE flagged TILE_CHECKED",
+        {
+            let mut m = base.clone();
+            m.sections.push(Section {
+                kind: *b"NOTE",
+                flags: FLAG_TILE_CHECKED,
+                offset: 0,
+                bytes: b"tiles?".to_vec(),
+            });
+            m.assemble()
+        },
+    );
+    // 9. Empty tiles (spec §8.5).
+    add(
+        "FB5006-empty-tile-raw-length",
+        Some("FB5006"),
+        "an empty reflectance tile whose raw_length is its extent's 48",
+        {
+            let mut m = base.clone();
+            m.set_tile(
+                0,
+                3,
+                TileEntry {
+                    raw_length: 48,
+                    ..TileEntry::EMPTY
+                },
+            );
+            m.assemble()
+        },
+    );
+    // 10. Required descriptor keys (spec §8.1).
+    add(
+        "FB4001-descriptor-without-codecs",
+        Some("FB4001"),
+        "the mask descriptor without codecs (its TIDX is then referenced by no array)",
+        meta_edit(&|v| {
+            if let Some(o) = v["arrays"][1].as_object_mut() {
+                o.remove("codecs");
+            }
+        }),
+    );
+    // 11. Keys and ranges of §7.2.
+    add(
+        "FB3004-material-name-empty",
+        Some("FB3004"),
+        "material.name is the empty string",
+        meta_edit(&|v| v["material"]["name"] = json!("")),
+    );
+    add(
+        "FB3004-units",
+        Some("FB3004"),
+        "mesostructure.units is mm",
+        meta_edit(&|v| v["mesostructure"] = json!({"units": "mm", "max_height": 0.1})),
+    );
+    add(
+        "FB3004-flat-array",
+        Some("FB3004"),
+        "flat written [4, 4]",
+        meta_edit(&|v| v["flat"] = json!([4, 4])),
+    );
+    // 12. Layer dependencies (spec §9.10).
+    add(
+        "FB4013-vdim-offset-without-ref",
+        Some("FB4013"),
+        "vdim_offset without vdim_ref",
+        with_arrays(|w| {
+            let id = w.add_array(ArraySpec::new(
+                layers::VDIM_OFFSET,
+                0,
+                DType::F32,
+                &[2, 4, 4, 2],
+                &[1, 4, 4, 2],
+            ))?;
+            w.write_array(id, &f32s(&[0.0; 64]))
+        }),
+    );
+    add(
+        "FB6013-geom-face-index",
+        Some("FB6013"),
+        "a geom_face value 5 in a file without a mesh",
+        with_arrays(|w| {
+            let id = w.add_array(
+                ArraySpec::new(layers::GEOM_FACE, 0, DType::U32, &[4, 4], &[4, 4])
+                    .with_attr("supersampling", 1),
+            )?;
+            let mut faces = [u32::MAX; 16];
+            faces[6] = 5;
+            w.write_array(
+                id,
+                &faces
+                    .iter()
+                    .flat_map(|f| f.to_le_bytes())
+                    .collect::<Vec<u8>>(),
+            )
+        }),
+    );
+    // 13. The order of checks (spec §13): five faults, reported in that order.
+    add(
+        "FB1006-several-faults",
+        Some("FB1006"),
+        "five faults (a reserved field, a gap byte, an empty name, a preset, a tile checksum), reported in the order of spec §13",
+        {
+            let mut m = base.clone();
+            let mut v = m.meta();
+            v["material"]["name"] = json!("");
+            v["lights"]["preset"] = json!("ubo2003-81");
+            m.set_meta(&v);
+            let mut f = m.assemble();
+            let data = Model::parse(&f).tile(0, 1).offset as usize;
+            f[data] ^= 1;
+            f[100] = 0x55;
+            f[20] = 1;
+            let c = checksum(&f[..56]);
+            f[56..64].copy_from_slice(&c.to_le_bytes());
+            f
+        },
+    );
+    // 14. Empty sections (spec §5.5).
+    let empty_sections = |note_checksum: Option<u64>| {
+        let mut m = base.clone();
+        m.sections.push(Section {
+            kind: *b"DATA",
+            flags: FLAG_CRITICAL | FLAG_TILE_CHECKED,
+            offset: 0,
+            bytes: vec![],
+        });
+        m.sections.push(Section {
+            kind: *b"NOTE",
+            flags: 0,
+            offset: 0,
+            bytes: vec![],
+        });
+        let k = m.sections.len() - 1;
+        m.assemble_with(move |e| {
+            if let Some(c) = note_checksum {
+                e[k].checksum = c;
+            }
+        })
+    };
+    add(
+        "valid-empty-sections",
+        None,
+        "an empty DATA section and an empty optional section (checksum of the empty string)",
+        empty_sections(None),
+    );
+    add(
+        "FB2008-empty-section-checksum",
+        Some("FB2008"),
+        "an empty optional section whose checksum is 0",
+        empty_sections(Some(0)),
+    );
+    // 15. Lists that do not grow, and those that do (spec §10.5).
+    add(
+        "FB3004-encoding-newer-minor",
+        Some("FB3004"),
+        "samples.encoding u10_packed in a version 1.7 file",
+        {
+            let mut m = Model::parse(&meta_edit(&|v| {
+                v["samples"]["encoding"] = json!("u10_packed")
+            }));
+            m.minor = 7;
+            m.assemble()
+        },
+    );
+    add(
+        "FB4005-appearance-scheme-newer",
+        Some("FB4005"),
+        "appearance_q with scheme hex18-rgb555-rep in a version 1.1 file: skipped",
+        with_minor(
+            &with_arrays(|w| {
+                let id = w.add_array(
+                    ArraySpec::new(layers::APPEARANCE_Q, 0, DType::U32, &[4, 4], &[4, 4])
+                        .with_attr("scheme", "hex18-rgb555-rep"),
+                )?;
+                w.write_array(id, &[0x10u8, 0x42, 0, 0].repeat(16))
+            }),
+            1,
+        ),
+    );
+    // 16. Codec parameters (spec §8.4).
+    add(
+        "FB3008-codec-parameter",
+        Some("FB3008"),
+        "a zstd codec with an unknown parameter window_log",
+        meta_edit(&|v| v["arrays"][0]["codecs"][0]["window_log"] = json!(20)),
+    );
+    // Item 6 of issue #12: checksums of what a reader skips (spec §5.2, §11.4).
+    add(
+        "FB2008-unknown-section-bit-flip",
+        Some("FB2008"),
+        "valid-newer-minor with one bit flipped in its unknown section (hello to heLlo)",
+        {
+            let mut f = crate::fixtures::all()
+                .into_iter()
+                .find(|f| f.name == "valid-newer-minor.fbtf")
+                .expect("the newer-minor fixture")
+                .bytes;
+            let at = f
+                .windows(5)
+                .position(|w| w == b"hello")
+                .expect("the XTRA section")
+                + 2;
+            f[at] ^= 0x20;
+            f
+        },
+    );
+    add(
+        "FB5007-skipped-array-tile",
+        Some("FB5007"),
+        "an unknown optional array whose one tile has a bit flipped",
+        {
+            let mut m = base.clone();
+            m.add_optional_array("brdf_fit", "f32");
+            let d = m.find(b"DATA");
+            let start = m.sections[d]
+                .bytes
+                .len()
+                .next_multiple_of(TILE_ALIGN as usize);
+            let tile = f32s(&[0.25, 0.5, 0.75, 1.0]);
+            m.sections[d].bytes.resize(start, 0);
+            m.sections[d].bytes.extend_from_slice(&tile);
+            let mut v = m.meta();
+            v["arrays"][2]["shape"] = json!([4]);
+            v["arrays"][2]["chunk_shape"] = json!([4]);
+            m.set_meta(&v);
+            let entry = TileEntry {
+                offset: m.sections[d].offset + start as u64,
+                stored_length: tile.len() as u64,
+                raw_length: tile.len() as u64,
+                checksum: checksum(&tile),
+            };
+            m.set_tile(2, 0, entry);
+            let last = m.sections[d].bytes.len() - 1;
+            m.sections[d].bytes[last] ^= 0x01;
+            m.assemble()
+        },
+    );
     out
 }

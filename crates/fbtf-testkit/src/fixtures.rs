@@ -265,7 +265,7 @@ fn meta_edit(base: &Model, edit: impl Fn(&mut Value)) -> Vec<u8> {
 
 /// Replace the bytes of tile `t` of the reflectance array (TIDX 0) and fix its entry. The new
 /// bytes must fit in the tile's 256-byte slot.
-fn with_tile_bytes(base: &Model, t: usize, stored: &[u8], raw_length: u64) -> Vec<u8> {
+pub fn with_tile_bytes(base: &Model, t: usize, stored: &[u8], raw_length: u64) -> Vec<u8> {
     let mut m = base.clone();
     let d = m.find(b"DATA");
     let e = m.tile(0, t);

@@ -159,7 +159,12 @@ pub fn validate_source<S: ReadAt>(src: S, name: &str, opts: &Options) -> Result<
     };
     // Padding between tiles means something only when every tile index was understood.
     let structure_ok = chk.errors() == 0;
-    // Data pass: decode tiles; value checks only on arrays whose tiles all decode.
+    // Spec §5.2, §11.4: skipping a section's meaning is not skipping its checksum.
+    for e in reader.unknown_section_errors()? {
+        chk.report(e)?;
+    }
+    // Data pass (spec §13.1 step 8): decode tiles; value checks only on arrays whose tiles all
+    // decode.
     let mut clean: Vec<ArrayId> = Vec::new();
     for (id, info) in reader.arrays() {
         if info.spec.name == layers::REFLECTANCE && !opts.deep {
@@ -172,6 +177,10 @@ pub fn validate_source<S: ReadAt>(src: S, name: &str, opts: &Options) -> Result<
         for e in errs {
             chk.report(e)?;
         }
+    }
+    // The tiles of skipped arrays are read for their checksums only (spec §8.1).
+    for e in reader.skipped_tile_errors()? {
+        chk.report(e)?;
     }
     if opts.deep && structure_ok {
         for e in reader.padding_errors()? {

@@ -157,7 +157,21 @@ pub(crate) fn check<S: ReadAt>(
             }
             layers::APPEARANCE_Q => {
                 let scheme = a.spec.attrs.get("scheme").and_then(|v| v.as_str());
-                if scheme.is_none_or(|s| AppearanceScheme::from_id(s).is_err()) {
+                let newer = r.header().minor_version > fbtf::format::MINOR_VERSION;
+                if let Some(s) = scheme
+                    && newer
+                    && AppearanceScheme::from_id(s).is_err()
+                {
+                    // Annex AQ.1.2: a newer minor version may define the id; the layer is skipped.
+                    chk.note(finding(
+                        "FB4005",
+                        Severity::Info,
+                        loc(),
+                        format!(
+                            "attrs.scheme {s:?} is not defined by this version; the layer is not decoded"
+                        ),
+                    ));
+                } else if scheme.is_none_or(|s| AppearanceScheme::from_id(s).is_err()) {
                     let ids: Vec<&str> = AppearanceScheme::all().map(|s| s.id()).collect();
                     chk.note(finding(
                         "FB6011",
@@ -266,6 +280,33 @@ pub(crate) fn check<S: ReadAt>(
                     &label,
                     &format!("a word whose normal code {} uses", scheme.id()),
                 )?;
+            }
+            layers::GEOM_FACE => {
+                // Spec §9.6, §9.10: a triangle of meso_triangles (present even if skipped), or none.
+                let t = meta
+                    .arrays
+                    .iter()
+                    .find(|d| d.name == layers::MESO_TRIANGLES && d.level == 0)
+                    .and_then(|d| d.shape.first().copied())
+                    .unwrap_or(0);
+                let shape = a.grid.shape().to_vec();
+                let per_row = shape[1];
+                let mut bad = Bad::new();
+                slabs(r, id, |start, bytes| {
+                    for (k, c) in bytes.chunks_exact(4).enumerate() {
+                        let f = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                        if f != u32::MAX && u64::from(f) >= t {
+                            let g = start * per_row + k as u64;
+                            bad.hit(|| unravel(g, &shape), || format!("triangle {f}"));
+                        }
+                    }
+                })?;
+                let expected = if t == 0 {
+                    "0xFFFFFFFF (the file has no meso_triangles)".to_string()
+                } else {
+                    format!("0xFFFFFFFF or a triangle index below {t}")
+                };
+                bad.report(chk, "FB6013", &label, &expected)?;
             }
             layers::REFLECTANCE if deep && matches!(a.spec.dtype, DType::F16 | DType::F32) => {
                 scan_floats(r, id, 1, |v| {

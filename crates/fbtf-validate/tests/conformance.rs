@@ -138,3 +138,32 @@ fn committed_files_and_golden_outputs_match() {
         );
     }
 }
+
+/// Spec §13: the strict reader (open, then the full check of §11.4) stops at the first error the
+/// validator reports, for every file of the suite; value rules (FB6xxx) are the validator's only.
+#[test]
+fn the_strict_reader_stops_at_the_validators_first_error() {
+    let opts = Options {
+        deep: true,
+        ..Options::default()
+    };
+    for c in conformance::all() {
+        let r = validate_source(c.bytes.clone(), &c.name, &opts).unwrap();
+        let first = r
+            .findings
+            .iter()
+            .find(|f| f.severity.name() == "error")
+            .map(|f| f.code)
+            .filter(|code| !code.starts_with("FB6"));
+        let strict = fbtf::Reader::from_source(c.bytes.clone(), fbtf::ReadOptions::default())
+            .and_then(|reader| reader.verify_data());
+        let got = strict.as_ref().err().map(|e| e.code().unwrap_or("none"));
+        assert_eq!(
+            got,
+            first,
+            "{}: the reader says {strict:?}, the validator {}",
+            c.name,
+            r.to_text()
+        );
+    }
+}

@@ -125,6 +125,8 @@ pub enum FormatKind {
     DuplicateDirection,
     /// FB3007: preset and list disagree.
     Preset,
+    /// FB3009: two members of one metadata object with the same name (spec §6.1).
+    DuplicateKey,
     /// FB4001: malformed array descriptor.
     ArrayDescriptor,
     /// FB4002: size arithmetic overflows.
@@ -143,6 +145,8 @@ pub enum FormatKind {
     LevelSize,
     /// FB4012: no level-0 reflectance.
     MissingReflectance,
+    /// FB4013: a layer without a layer it requires (spec §9.10).
+    LayerDependency,
     /// FB5001: tile outside every DATA section.
     TileOutOfBounds,
     /// FB5002: tile misaligned.
@@ -195,6 +199,7 @@ impl FormatKind {
             Direction => "FB3005",
             DuplicateDirection => "FB3006",
             Preset => "FB3007",
+            DuplicateKey => "FB3009",
             ArrayDescriptor => "FB4001",
             SizeOverflow => "FB4002",
             DuplicateArray => "FB4003",
@@ -204,6 +209,7 @@ impl FormatKind {
             LayerShape => "FB4010",
             LevelSize => "FB4011",
             MissingReflectance => "FB4012",
+            LayerDependency => "FB4013",
             TileOutOfBounds => "FB5001",
             TileMisaligned => "FB5002",
             TileOverlap => "FB5003",
@@ -231,7 +237,8 @@ pub enum UnsupportedKind {
     MetadataSchema,
     /// FB4004: an unknown critical array.
     CriticalArray,
-    /// FB4006: an unknown codec in a critical array.
+    /// FB4006: an unknown codec in a critical array, or in an optional one of a file not newer
+    /// than this reader (spec §8.4).
     Codec,
 }
 

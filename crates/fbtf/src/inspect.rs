@@ -69,6 +69,12 @@ pub trait Inspect {
     fn tile_errors(&self, id: ArrayId) -> Result<Vec<Error>>;
     /// Non-zero padding bytes between tiles of DATA sections (FB5010), at most one error per gap.
     fn padding_errors(&self) -> Result<Vec<Error>>;
+    /// Checksums of the sections of types this reader does not know (spec §5.2, FB2008), which
+    /// open does not read. I/O errors are returned as `Err`.
+    fn unknown_section_errors(&self) -> Result<Vec<Error>>;
+    /// Tile checksums of the arrays this reader skipped (spec §8.1, FB5007). I/O errors are
+    /// returned as `Err`.
+    fn skipped_tile_errors(&self) -> Result<Vec<Error>>;
 }
 
 impl<S: ReadAt> Inspect for Reader<S> {
@@ -155,5 +161,13 @@ impl<S: ReadAt> Inspect for Reader<S> {
             .into_iter()
             .map(|f| Error::format(FormatKind::DataPadding, f.location, f.message))
             .collect())
+    }
+
+    fn unknown_section_errors(&self) -> Result<Vec<Error>> {
+        open::unknown_section_errors(&self.src, &self.sections)
+    }
+
+    fn skipped_tile_errors(&self) -> Result<Vec<Error>> {
+        open::skipped_tile_errors(&self.src, &self.skipped)
     }
 }

@@ -187,51 +187,6 @@ pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
     Ok(())
 }
 
-/// Check the levels of layers that are sized by their own level 0 (geometry images,
-/// `vdim_grid`'s grid axes; spec §9.8, FB4011). `arrays` are all understood arrays.
-pub(crate) fn check_self_sized_levels(arrays: &[&ArraySpec]) -> Vec<Error> {
-    let mut out = Vec::new();
-    for a in arrays {
-        if a.level == 0
-            || !matches!(
-                a.name.as_str(),
-                GEOM_POSITION | GEOM_NORMAL | GEOM_FACE | VDIM_GRID
-            )
-        {
-            continue;
-        }
-        let Some(base) = arrays.iter().find(|b| b.name == a.name && b.level == 0) else {
-            out.push(Error::format(
-                FormatKind::LevelSize,
-                Location::array(a.label()),
-                format!("level {} exists without level 0", a.level),
-            ));
-            continue;
-        };
-        let want: Vec<u64> = match a.name.as_str() {
-            VDIM_GRID => a.shape.clone(), // spatial axes were checked against `reference`
-            _ => base
-                .shape
-                .iter()
-                .enumerate()
-                .map(|(k, &s)| if k < 2 { level_size(s, a.level) } else { s })
-                .collect(),
-        };
-        let grid_ok = a.name != VDIM_GRID || a.shape[..2] == base.shape[..2];
-        if a.shape != want || !grid_ok {
-            out.push(Error::format(
-                FormatKind::LevelSize,
-                Location::array(a.label()),
-                format!(
-                    "shape {:?} at level {}, but level 0 has {:?}",
-                    a.shape, a.level, base.shape
-                ),
-            ));
-        }
-    }
-    out
-}
-
 /// A tile mesh (spec §9.5): `meso_vertices`, `meso_uv` (its flat coordinates, the
 /// parameterization) and `meso_triangles`, as [`crate::Writer::write_mesh`] writes and
 /// [`crate::Reader::read_mesh`] reads them.

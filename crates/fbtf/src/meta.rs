@@ -1,9 +1,11 @@
 //! The JSON metadata document (spec §6.1, §7).
 
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 
+use serde::de::{DeserializeSeed, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
+use serde_json::{Map, Value};
 
 use crate::check::Checker;
 use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
@@ -36,7 +38,8 @@ pub struct Metadata {
     /// Mesostructure scale and units.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mesostructure: Option<Mesostructure>,
-    /// Array descriptors. Written by [`crate::Writer`]; ignored when given to it.
+    /// Array descriptors. Written by [`crate::Writer`]; ignored when given to it. Required in a
+    /// file (spec §7.2); [`Metadata::parse`] checks each descriptor on its own (FB4001, §8.1).
     #[serde(default)]
     pub arrays: Vec<ArrayDescriptor>,
     /// Unknown keys, kept.
@@ -66,8 +69,7 @@ pub struct Provenance {
     pub tool_version: String,
     /// The command line that produced the file.
     pub command: String,
-    /// Source files or data sets.
-    #[serde(default)]
+    /// Source files or data sets (required in a file, possibly empty: spec §7.2).
     pub sources: Vec<String>,
     /// Creation time, RFC 3339.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -384,12 +386,14 @@ impl Metadata {
     }
 
     /// [`Metadata::parse`] reporting to a checker; `None` when the document cannot be used.
+    /// The checks run in the order of spec §13.1, step 5.
     pub fn parse_checked(
         bytes: &[u8],
         offset: u64,
         chk: &mut Checker,
     ) -> Result<Option<(Metadata, Vec<String>)>> {
         let loc = || Location::section("META").at(offset);
+        let field = |m: String| Error::format(FormatKind::MetadataField, loc(), m);
         let text = match std::str::from_utf8(bytes) {
             Ok(t) => t,
             Err(e) => {
@@ -400,7 +404,7 @@ impl Metadata {
                 ));
             }
         };
-        let value: Value = match serde_json::from_str(text) {
+        let (value, duplicate) = match parse_unique(text) {
             Ok(v) => v,
             Err(e) => {
                 return chk.fatal(Error::format(
@@ -410,16 +414,26 @@ impl Metadata {
                 ));
             }
         };
-        let Value::Object(obj) = &value else {
+        let Value::Object(mut obj) = value else {
             return chk.fatal(Error::format(
                 FormatKind::MetadataSyntax,
                 loc(),
                 "metadata is JSON but not an object",
             ));
         };
+        // Spec §6.1: repeated names are refused, whatever a JSON library would make of them.
+        if let Some(name) = duplicate {
+            return chk.fatal(Error::format(
+                FormatKind::DuplicateKey,
+                loc(),
+                format!("{name} appears twice in one object, expected unique names"),
+            ));
+        }
+        // Spec §7.1, §7.2: an integer is a token without fraction, exponent or sign, so `1.0`
+        // is of the wrong type (FB3004), another integer an unknown schema (FB3003).
         match obj.get("fbtf_meta") {
             Some(Value::Number(n)) if n.as_u64() == Some(SCHEMA_VERSION) => {}
-            Some(Value::Number(n)) => {
+            Some(Value::Number(n)) if n.as_u64().is_some() => {
                 return chk.fatal(Error::unsupported(
                     UnsupportedKind::MetadataSchema,
                     loc(),
@@ -427,35 +441,52 @@ impl Metadata {
                 ));
             }
             other => {
-                return chk.fatal(Error::format(
-                    FormatKind::MetadataField,
-                    loc(),
-                    format!(
-                        "/fbtf_meta is {}, expected the integer 1",
-                        other.map_or("missing".to_string(), |v| v.to_string())
-                    ),
-                ));
+                return chk.fatal(field(format!(
+                    "/fbtf_meta is {}, expected the integer 1",
+                    other.map_or("missing".to_string(), |v| v.to_string())
+                )));
             }
         }
-        let mut meta: Metadata = match serde_json::from_value(value) {
-            Ok(m) => m,
-            Err(e) => {
-                return chk.fatal(Error::format(
-                    FormatKind::MetadataField,
-                    loc(),
-                    format!("metadata: {e}"),
-                ));
+        // `arrays` is required (spec §7.2); its descriptors are checked one by one (§8.1).
+        let arrays = match obj.remove("arrays") {
+            Some(Value::Array(a)) => a,
+            other => {
+                return chk.fatal(field(format!(
+                    "/arrays is {}, expected an array of descriptors",
+                    other.map_or("missing".to_string(), |v| v.to_string())
+                )));
             }
         };
+        if let Some(e) = wrong_shapes(&obj) {
+            return chk.fatal(field(e));
+        }
+        let resolution_keys = resolution_unknown_keys(&obj);
+        let mut meta: Metadata = match serde_json::from_value(Value::Object(obj)) {
+            Ok(m) => m,
+            Err(e) => return chk.fatal(field(format!("metadata: {e}"))),
+        };
+        let mut usable = meta.check_ranges(offset, chk)?;
         for (which, set) in [("views", &mut meta.views), ("lights", &mut meta.lights)] {
             if let Err(e) = resolve_set(which, set, offset) {
                 chk.report(e)?;
             }
         }
-        if !meta.check_into(offset, chk)? {
+        usable &= meta.check_direction_sets(offset, chk)?;
+        if !usable {
             return Ok(None);
         }
-        let unknown = meta.unknown_keys();
+        let mut array_keys = Vec::new();
+        for (k, v) in arrays.into_iter().enumerate() {
+            match parse_descriptor(k, v, offset) {
+                Ok((d, keys)) => {
+                    meta.arrays.push(d);
+                    array_keys.extend(keys);
+                }
+                Err(e) => chk.report(e)?,
+            }
+        }
+        let mut unknown = meta.unknown_keys(&resolution_keys);
+        unknown.extend(array_keys);
         Ok(Some((meta, unknown)))
     }
 
@@ -467,6 +498,13 @@ impl Metadata {
     /// [`Metadata::check`] reporting to a checker. `Ok(false)` if the metadata is not usable for
     /// checking arrays (a resolution or a direction set is broken).
     pub fn check_into(&self, offset: u64, chk: &mut Checker) -> Result<bool> {
+        let ranges = self.check_ranges(offset, chk)?;
+        Ok(self.check_direction_sets(offset, chk)? && ranges)
+    }
+
+    /// Ranges of spec §7.2 and §7.4 (FB3004), in the order of §13.1 step 5. `Ok(false)` if a
+    /// resolution or the channel list is broken.
+    fn check_ranges(&self, offset: u64, chk: &mut Checker) -> Result<bool> {
         let loc = || Location::section("META").at(offset);
         let field = |m: String| Error::format(FormatKind::MetadataField, loc(), m);
         let mut usable = true;
@@ -489,6 +527,36 @@ impl Metadata {
         if self.material.name.is_empty() {
             chk.report(field("/material/name is empty".to_string()))?;
         }
+        if let Some(m) = &self.mesostructure {
+            // Spec §7.2: one unit only; ranges inclusive as written (`!(x >= 0)` is also NaN).
+            if m.units != "tile_width" {
+                chk.report(field(format!(
+                    "/mesostructure/units is {:?}, expected \"tile_width\"",
+                    m.units
+                )))?;
+            }
+            for (key, v, positive) in [
+                ("max_height", m.max_height, false),
+                ("tile_size_mm", m.tile_size_mm, true),
+                ("reference_plane", m.reference_plane, false),
+            ] {
+                if let Some(x) = v
+                    && !(if positive { x > 0.0 } else { x >= 0.0 })
+                {
+                    chk.report(field(format!(
+                        "/mesostructure/{key} is {x}, expected a number {}",
+                        if positive { "> 0" } else { ">= 0" }
+                    )))?;
+                }
+            }
+        }
+        Ok(usable)
+    }
+
+    /// Direction lists (spec §7.3: FB3004 empty, FB3005 range, FB3006 duplicates). `Ok(false)`
+    /// if a list is empty or has an invalid direction.
+    fn check_direction_sets(&self, offset: u64, chk: &mut Checker) -> Result<bool> {
+        let mut usable = true;
         for (which, set) in [("views", &self.views), ("lights", &self.lights)] {
             for e in direction_findings(which, &set.directions, offset) {
                 if e.kind() == crate::ErrorKind::Format(FormatKind::MetadataField) {
@@ -500,22 +568,30 @@ impl Metadata {
         Ok(usable)
     }
 
-    fn unknown_keys(&self) -> Vec<String> {
+    /// Unknown keys as JSON pointers, in the order of spec §13.1 step 5; `resolution_keys` are
+    /// those of `reference` and `flat` (which keep none), descriptors list theirs themselves
+    /// ([`parse_descriptor`]).
+    fn unknown_keys(&self, resolution_keys: &[String]) -> Vec<String> {
         let mut out = Vec::new();
-        let mut add = |prefix: &str, e: &Extra| {
+        let parts = [
+            ("", &self.extra),
+            ("/material", &self.material.extra),
+            ("/provenance", &self.provenance.extra),
+        ];
+        for (prefix, e) in parts {
             out.extend(e.keys().map(|k| format!("{prefix}/{k}")));
-        };
-        add("", &self.extra);
-        add("/material", &self.material.extra);
-        add("/provenance", &self.provenance.extra);
-        add("/views", &self.views.extra);
-        add("/lights", &self.lights.extra);
-        add("/samples", &self.samples.extra);
-        if let Some(m) = &self.mesostructure {
-            add("/mesostructure", &m.extra);
         }
-        for (k, a) in self.arrays.iter().enumerate() {
-            add(&format!("/arrays/{k}"), &a.extra);
+        out.extend(resolution_keys.iter().cloned());
+        let mut parts = vec![
+            ("/views", &self.views.extra),
+            ("/lights", &self.lights.extra),
+            ("/samples", &self.samples.extra),
+        ];
+        if let Some(m) = &self.mesostructure {
+            parts.push(("/mesostructure", &m.extra));
+        }
+        for (prefix, e) in parts {
+            out.extend(e.keys().map(|k| format!("{prefix}/{k}")));
         }
         out
     }
@@ -525,6 +601,197 @@ impl Metadata {
         serde_json::to_vec(self)
             .map_err(|e| Error::usage(format!("the metadata does not serialize to JSON: {e}")))
     }
+}
+
+/// Parse JSON, recording the first name repeated within one object (spec §6.1): `None` when
+/// every object has unique names. Syntax errors win over a repeated name (spec §13.1 step 5).
+fn parse_unique(text: &str) -> std::result::Result<(Value, Option<String>), serde_json::Error> {
+    let first = RefCell::new(None);
+    let mut de = serde_json::Deserializer::from_str(text);
+    let v = Unique {
+        path: String::new(),
+        first: &first,
+    }
+    .deserialize(&mut de)?;
+    de.end()?;
+    Ok((v, first.into_inner()))
+}
+
+/// A JSON value whose objects are checked for repeated names; `path` is its JSON pointer.
+struct Unique<'a> {
+    path: String,
+    first: &'a RefCell<Option<String>>,
+}
+
+impl<'de> DeserializeSeed<'de> for Unique<'_> {
+    type Value = Value;
+    fn deserialize<D: serde::Deserializer<'de>>(
+        self,
+        d: D,
+    ) -> std::result::Result<Value, D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Unique<'_> {
+    type Value = Value;
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a JSON value")
+    }
+    fn visit_bool<E>(self, v: bool) -> std::result::Result<Value, E> {
+        Ok(Value::Bool(v))
+    }
+    fn visit_i64<E>(self, v: i64) -> std::result::Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_u64<E>(self, v: u64) -> std::result::Result<Value, E> {
+        Ok(Value::from(v))
+    }
+    fn visit_f64<E>(self, v: f64) -> std::result::Result<Value, E> {
+        // JSON text cannot hold NaN or infinity; serde_json refuses overflowing tokens itself.
+        Ok(serde_json::Number::from_f64(v).map_or(Value::Null, Value::Number))
+    }
+    fn visit_str<E>(self, v: &str) -> std::result::Result<Value, E> {
+        Ok(Value::String(v.to_string()))
+    }
+    fn visit_string<E>(self, v: String) -> std::result::Result<Value, E> {
+        Ok(Value::String(v))
+    }
+    fn visit_unit<E>(self) -> std::result::Result<Value, E> {
+        Ok(Value::Null)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<Value, A::Error> {
+        let mut out = Vec::new();
+        while let Some(v) = seq.next_element_seed(Unique {
+            path: format!("{}/{}", self.path, out.len()),
+            first: self.first,
+        })? {
+            out.push(v);
+        }
+        Ok(Value::Array(out))
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> std::result::Result<Value, A::Error> {
+        let mut out = Map::new();
+        while let Some(k) = map.next_key::<String>()? {
+            let path = format!("{}/{k}", self.path);
+            let v = map.next_value_seed(Unique {
+                path: path.clone(),
+                first: self.first,
+            })?;
+            if out.insert(k, v).is_some() {
+                let mut first = self.first.borrow_mut();
+                if first.is_none() {
+                    *first = Some(path);
+                }
+            }
+        }
+        Ok(Value::Object(out))
+    }
+}
+
+/// Values whose JSON type serde would accept in another spelling than spec §7.1 allows: an
+/// array for the `reference`/`flat` objects, `null` for an optional key.
+fn wrong_shapes(obj: &Map<String, Value>) -> Option<String> {
+    for key in ["reference", "flat"] {
+        if let Some(v) = obj.get(key)
+            && !v.is_object()
+        {
+            return Some(format!(
+                "/{key} is {v}, expected an object with width and height"
+            ));
+        }
+    }
+    let optional: [(&str, &[&str]); 5] = [
+        ("material", &["description"]),
+        ("provenance", &["created"]),
+        ("views", &["preset"]),
+        ("lights", &["preset"]),
+        (
+            "mesostructure",
+            &["max_height", "tile_size_mm", "reference_plane"],
+        ),
+    ];
+    if obj.get("mesostructure").is_some_and(Value::is_null) {
+        return Some("/mesostructure is null, expected an object".into());
+    }
+    for (parent, keys) in optional {
+        let Some(Value::Object(o)) = obj.get(parent) else {
+            continue;
+        };
+        for k in keys {
+            if o.get(*k).is_some_and(Value::is_null) {
+                return Some(format!("/{parent}/{k} is null, expected a value or no key"));
+            }
+        }
+    }
+    None
+}
+
+/// Unknown keys of `reference` and `flat`, which have no place to keep them.
+fn resolution_unknown_keys(obj: &Map<String, Value>) -> Vec<String> {
+    let mut out = Vec::new();
+    for key in ["reference", "flat"] {
+        if let Some(Value::Object(o)) = obj.get(key) {
+            let mut keys: Vec<&String> = o
+                .keys()
+                .filter(|k| *k != "width" && *k != "height")
+                .collect();
+            keys.sort();
+            out.extend(keys.into_iter().map(|k| format!("/{key}/{k}")));
+        }
+    }
+    out
+}
+
+/// One entry of `arrays` (spec §8.1): every key but `attrs` required, of its type (FB4001,
+/// reported for this array). Returns the descriptor and its unknown keys and codec parameters
+/// (spec §8.4), as JSON pointers.
+fn parse_descriptor(k: usize, v: Value, offset: u64) -> Result<(ArrayDescriptor, Vec<String>)> {
+    let label = match (
+        v.get("name").and_then(Value::as_str),
+        v.get("level").and_then(Value::as_u64),
+    ) {
+        (Some(n), Some(l)) => Some(format!("{n}@{l}")),
+        _ => None,
+    };
+    let bad = |m: String| {
+        let loc = match &label {
+            Some(l) => Location::array(l.clone()),
+            None => Location::section("META").at(offset),
+        };
+        Error::format(
+            FormatKind::ArrayDescriptor,
+            loc,
+            format!("/arrays/{k}: {m}"),
+        )
+    };
+    if !v.is_object() {
+        return Err(bad(format!("{v} is not an object")));
+    }
+    let d: ArrayDescriptor = serde_json::from_value(v).map_err(|e| bad(e.to_string()))?;
+    let mut keys: Vec<String> = d.extra.keys().map(|x| format!("/arrays/{k}/{x}")).collect();
+    for (j, c) in d.codecs.iter().enumerate() {
+        let known: &[&str] = match c.id.as_str() {
+            "zstd" => &["level"],
+            "shuffle" => &[],
+            _ => continue, // an unknown codec: its parameters mean nothing to this reader
+        };
+        if c.id == "zstd"
+            && let Some(l) = c.params.get("level")
+            && !(l.is_i64() || l.is_u64())
+        {
+            return Err(bad(format!(
+                "codec {j}: zstd level is {l}, expected an integer"
+            )));
+        }
+        keys.extend(
+            c.params
+                .keys()
+                .filter(|p| !known.contains(&p.as_str()))
+                .map(|p| format!("/arrays/{k}/codecs/{j}/{p}")),
+        );
+    }
+    Ok((d, keys))
 }
 
 fn resolve_set(which: &str, set: &mut DirectionSet, offset: u64) -> Result<()> {
@@ -642,6 +909,145 @@ mod tests {
         assert_eq!(s.preset.as_deref(), Some("ubo2003-81"));
         let s = DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]);
         assert_eq!(s.preset, None);
+    }
+
+    /// A complete, valid metadata document as JSON text, with `edit` applied to its text.
+    fn doc(edit: impl Fn(&str) -> String) -> Vec<u8> {
+        let text = r#"{"fbtf_meta":1,"material":{"name":"m"},"provenance":{"tool":"t","tool_version":"1","command":"c","sources":[]},"reference":{"width":2,"height":2},"flat":{"width":2,"height":2},"views":{"directions":[[0.0,0.0]]},"lights":{"directions":[[0.0,0.0]]},"samples":{"encoding":"u8_srgb","channels":["Y"],"color_space":"srgb"},"arrays":[{"name":"reflectance","level":0,"critical":true,"dtype":"u8","shape":[1,1,2,2,1],"chunk_shape":[1,1,2,2,1],"codecs":[{"id":"zstd","level":3}],"tile_index":1}]}"#;
+        edit(text).into_bytes()
+    }
+
+    /// The codes of every finding of a collecting parse, and the unknown keys.
+    fn codes(bytes: &[u8]) -> (Vec<&'static str>, Vec<String>) {
+        let mut chk = Checker::collecting(100);
+        let keys = match Metadata::parse_checked(bytes, 0, &mut chk).unwrap() {
+            Some((_, keys)) => keys,
+            None => Vec::new(),
+        };
+        (chk.findings.iter().map(|f| f.code).collect(), keys)
+    }
+
+    #[test]
+    fn the_reference_document_is_valid() {
+        assert_eq!(codes(&doc(|t| t.to_string())), (vec![], vec![]));
+    }
+
+    #[test]
+    fn repeated_names_are_refused_at_any_depth_after_unescaping() {
+        // Spec §6.1, FB3009.
+        for (from, to) in [
+            (r#""name":"m""#, r#""name":"m","name":"n""#),
+            (
+                r#""width":2,"height":2}"#,
+                r#""width":2,"height":2,"width":2}"#,
+            ),
+            (r#""level":3"#, r#""level":3,"\u006cevel":3"#),
+            (r#""fbtf_meta":1"#, r#""fbtf_meta":1,"fbtf_meta":1"#),
+        ] {
+            let (c, _) = codes(&doc(|t| t.replacen(from, to, 1)));
+            assert_eq!(c, vec!["FB3009"], "{to}");
+        }
+        // Syntax errors come first (spec §13.1 step 5).
+        let (c, _) = codes(&doc(|t| {
+            t.replacen(r#""name":"m""#, r#""name":"m","name":"n""#, 1) + "x"
+        }));
+        assert_eq!(c, vec!["FB3001"]);
+    }
+
+    #[test]
+    fn integers_are_decided_by_the_token() {
+        // Spec §7.1: 1.0, -0, 4e0 are not integers; another integer schema is FB3003.
+        let fbtf_meta = |v: &str| {
+            codes(&doc(|t| {
+                t.replacen(r#""fbtf_meta":1"#, &format!(r#""fbtf_meta":{v}"#), 1)
+            }))
+            .0
+        };
+        assert_eq!(fbtf_meta("1.0"), vec!["FB3004"]);
+        assert_eq!(fbtf_meta("1e0"), vec!["FB3004"]);
+        assert_eq!(fbtf_meta("-1"), vec!["FB3004"]);
+        assert_eq!(fbtf_meta("2"), vec!["FB3003"]);
+        assert_eq!(fbtf_meta("1e400"), vec!["FB3001"]);
+        for width in ["2.0", "-0", "2e0", "18446744073709551616", "\"2\""] {
+            let c = codes(&doc(|t| {
+                t.replacen(r#""width":2"#, &format!(r#""width":{width}"#), 1)
+            }))
+            .0;
+            assert_eq!(c, vec!["FB3004"], "width {width}");
+        }
+        // In a descriptor, the same is FB4001 (spec §8.1), and the document stays usable.
+        let c = codes(&doc(|t| t.replacen("[1,1,2,2,1]", "[1,1,2.0,2,1]", 1))).0;
+        assert_eq!(c, vec!["FB4001"]);
+        // The zstd level may be negative, but must be an integer.
+        assert_eq!(
+            codes(&doc(|t| t.replacen(r#""level":3"#, r#""level":-5"#, 1))).0,
+            vec![] as Vec<&str>
+        );
+        let c = codes(&doc(|t| t.replacen(r#""level":3"#, r#""level":3.5"#, 1))).0;
+        assert_eq!(c, vec!["FB4001"]);
+    }
+
+    #[test]
+    fn keys_and_ranges_of_7_2() {
+        let one = |from: &str, to: &str| codes(&doc(|t| t.replacen(from, to, 1))).0;
+        assert_eq!(
+            one(r#""flat":{"width":2,"height":2}"#, r#""flat":[2,2]"#),
+            vec!["FB3004"]
+        );
+        assert_eq!(one(r#","sources":[]"#, ""), vec!["FB3004"]);
+        assert_eq!(one(r#""name":"m""#, r#""name":"""#), vec!["FB3004"]);
+        assert_eq!(
+            one(r#""name":"m""#, r#""name":"m","description":null"#),
+            vec!["FB3004"]
+        );
+        assert_eq!(one(r#","arrays":[{"#, r#","ignored":[{"#), vec!["FB3004"]);
+        let meso = |m: &str| one(r#""arrays":"#, &format!(r#""mesostructure":{m},"arrays":"#));
+        assert_eq!(
+            meso(r#"{"units":"tile_width","max_height":0}"#),
+            vec![] as Vec<&str>
+        );
+        assert_eq!(meso(r#"{"units":"mm"}"#), vec!["FB3004"]);
+        assert_eq!(meso(r#"{"max_height":0.1}"#), vec!["FB3004"]);
+        assert_eq!(
+            meso(r#"{"units":"tile_width","tile_size_mm":0}"#),
+            vec!["FB3004"]
+        );
+        assert_eq!(
+            meso(r#"{"units":"tile_width","reference_plane":-0.5}"#),
+            vec!["FB3004"]
+        );
+        // A descriptor without a required key: FB4001, and only that array is dropped.
+        assert_eq!(one(r#","tile_index":1"#, ""), vec!["FB4001"]);
+        assert_eq!(
+            one(r#""codecs":[{"id":"zstd","level":3}],"#, ""),
+            vec!["FB4001"]
+        );
+        assert_eq!(
+            one(r#"{"id":"zstd","level":3}"#, r#"{"level":3}"#),
+            vec!["FB4001"]
+        );
+    }
+
+    #[test]
+    fn unknown_keys_and_codec_parameters_are_reported() {
+        let (c, keys) = codes(&doc(|t| {
+            t.replacen(r#""level":3}"#, r#""level":3,"window_log":20}"#, 1)
+                .replacen(
+                    r#""width":2,"height":2},"flat""#,
+                    r#""width":2,"height":2,"depth":1},"flat""#,
+                    1,
+                )
+                .replacen(r#""tile_index":1}"#, r#""tile_index":1,"note":"x"}"#, 1)
+        }));
+        assert_eq!(c, vec![] as Vec<&str>);
+        assert_eq!(
+            keys,
+            vec![
+                "/reference/depth",
+                "/arrays/0/note",
+                "/arrays/0/codecs/0/window_log"
+            ]
+        );
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use std::collections::HashMap;
 
-use crate::array::{ArraySpec, Grid, Interpreted, interpret};
+use crate::array::{ArraySpec, DType, Grid, Interpreted, interpret};
 use crate::check::{Checker, Finding, Severity};
 use crate::error::{Error, FormatKind, Location, Result, UnsupportedKind};
 use crate::format::*;
@@ -309,6 +309,17 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                     ),
                 ))?;
             }
+            // Spec §5.3: no checksum would cover an optional tile-checked section of unknown type.
+            None if e.flags & FLAG_TILE_CHECKED != 0 => {
+                chk.report(Error::format(
+                    FormatKind::SectionFlags,
+                    eloc(),
+                    format!(
+                        "TILE_CHECKED on optional section {:?} of a type this version does not define",
+                        e.type_name()
+                    ),
+                ))?;
+            }
             None => {
                 unknown_sections.push(k);
                 chk.note(Finding {
@@ -394,6 +405,8 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
     let mut used_tidx: HashMap<u64, String> = HashMap::new();
     let mut names: HashMap<(String, u64), ()> = HashMap::new();
     let mut total_tiles: u64 = 0;
+    // A file of a newer minor version may use codecs this reader does not know (spec §8.4).
+    let newer_file = header.minor_version > MINOR_VERSION;
     for desc in &meta.arrays {
         let label = format!("{}@{}", desc.name, desc.level);
         let aloc = || Location::array(label.clone());
@@ -433,29 +446,67 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                 continue;
             }
             Ok(Interpreted::Known(spec)) => spec,
+            // Spec §8.4: a known layer is skipped only for a codec of a newer minor version; in a
+            // file that claims this version, an undefined codec id is an error.
+            Ok(Interpreted::Skipped(reason))
+                if layers::known_critical(&desc.name).is_some() && !newer_file =>
+            {
+                chk.report(Error::unsupported(
+                    UnsupportedKind::Codec,
+                    aloc(),
+                    format!("{reason}, in a file of version 1.{}", header.minor_version),
+                ))?;
+                continue;
+            }
             Ok(Interpreted::Skipped(reason)) => {
-                if !tsec.length.is_multiple_of(TILE_ENTRY_LEN) {
+                // Spec §8.1, skipped arrays: what needs neither the element type nor the codecs.
+                let grid = match Grid::new(
+                    &desc.shape,
+                    &desc.chunk_shape,
+                    DType::U8,
+                    lim.max_dimension,
+                    &label,
+                ) {
+                    Ok(g) => g,
+                    Err(e) => {
+                        chk.report(e)?;
+                        continue;
+                    }
+                };
+                total_tiles = total_tiles.saturating_add(grid.tile_count());
+                if let Err(e) = Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc) {
+                    return chk.fatal(e);
+                }
+                if grid.tile_count().checked_mul(TILE_ENTRY_LEN) != Some(tsec.length) {
                     chk.report(Error::format(
                         FormatKind::TileIndexLength,
-                        aloc(),
+                        Location::array(label.clone()).at(tsec.offset),
                         format!(
-                            "TIDX of {} bytes is not a whole number of 32-byte entries",
-                            tsec.length
+                            "TIDX is {} bytes, expected {} tiles x 32 = {}",
+                            tsec.length,
+                            grid.tile_count(),
+                            grid.tile_count() as u128 * 32
                         ),
                     ))?;
                     continue;
                 }
-                total_tiles = total_tiles.saturating_add(tsec.length / TILE_ENTRY_LEN);
-                if let Err(e) = Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc) {
-                    return chk.fatal(e);
-                }
                 let Some(bytes) = read_section(src, tk_usize, &tsec, chk)? else {
                     continue;
                 };
-                let entries = bytes
+                let mut entries: Vec<TileEntry> = bytes
                     .chunks_exact(TILE_ENTRY_LEN as usize)
                     .map(TileEntry::from_bytes)
                     .collect();
+                for (lin, t) in entries.iter_mut().enumerate() {
+                    if t.is_empty() && *t != TileEntry::EMPTY {
+                        chk.report(empty_tile_error(
+                            Location::array(label.clone())
+                                .tile(&grid.coords(lin as u64))
+                                .at(tsec.offset + lin as u64 * TILE_ENTRY_LEN),
+                        ))?;
+                        *t = TileEntry::EMPTY;
+                    }
+                }
                 chk.note(Finding {
                     code: "FB4005",
                     severity: Severity::Info,
@@ -532,12 +583,9 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                     .at(tsec.offset + lin as u64 * TILE_ENTRY_LEN)
             };
             if t.is_empty() {
-                if t.stored_length != 0 || t.raw_length != 0 || t.checksum != 0 {
-                    chk.report(Error::format(
-                        FormatKind::EmptyTile,
-                        tloc(),
-                        "empty tile with non-zero lengths or checksum, expected all zero",
-                    ))?;
+                // Spec §8.5: one fixed entry, whatever the extent (raw_length 0 included).
+                if *t != TileEntry::EMPTY {
+                    chk.report(empty_tile_error(tloc()))?;
                     *t = TileEntry::EMPTY;
                 }
                 empty += 1;
@@ -611,7 +659,7 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         ))?;
     }
     let specs: Vec<&ArraySpec> = arrays.iter().map(|a| &a.spec).collect();
-    for e in layers::check_self_sized_levels(&specs) {
+    for e in level_and_dependency_errors(&meta, &specs) {
         chk.report(e)?;
     }
     for (ai, lin) in check_tile_placement(&sections, &arrays, &tiles, &skipped, chk)? {
@@ -629,6 +677,156 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         skipped,
         unknown_sections,
     }))
+}
+
+fn empty_tile_error(loc: Location) -> Error {
+    Error::format(
+        FormatKind::EmptyTile,
+        loc,
+        "empty tile with non-zero lengths or checksum, expected all zero",
+    )
+}
+
+/// Levels (spec §9.8, FB4011) and layer dependencies (§9.10, FB4013), array by array in
+/// descriptor order. Presence is by descriptor (understood or skipped); the `vdim_grid` grid axes
+/// are compared between understood arrays.
+fn level_and_dependency_errors(meta: &Metadata, understood: &[&ArraySpec]) -> Vec<Error> {
+    let present = |name: &str, level: u64| {
+        meta.arrays
+            .iter()
+            .any(|a| a.name == name && a.level == level)
+    };
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for d in &meta.arrays {
+        if !seen.insert((d.name.as_str(), d.level)) {
+            continue; // a duplicate, FB4003
+        }
+        let loc = || Location::array(format!("{}@{}", d.name, d.level));
+        if d.level > 0 && !present(&d.name, 0) {
+            out.push(Error::format(
+                FormatKind::LevelSize,
+                loc(),
+                format!("level {} exists without level 0", d.level),
+            ));
+        } else if d.name == layers::VDIM_GRID
+            && d.level > 0
+            && let Some(a) = understood
+                .iter()
+                .find(|a| a.name == d.name && a.level == d.level)
+            && let Some(b) = understood.iter().find(|b| b.name == d.name && b.level == 0)
+            && a.shape[..2] != b.shape[..2]
+        {
+            out.push(Error::format(
+                FormatKind::LevelSize,
+                loc(),
+                format!(
+                    "grid axes {:?} at level {}, but level 0 has {:?}",
+                    &a.shape[..2],
+                    d.level,
+                    &b.shape[..2]
+                ),
+            ));
+        }
+        let needs: &[&str] = match d.name.as_str() {
+            layers::MASK => &[layers::REFLECTANCE],
+            layers::VDIM_OFFSET | layers::VDIM_GRID => &[layers::VDIM_REF],
+            layers::MESO_VERTICES => &[layers::MESO_UV, layers::MESO_TRIANGLES],
+            layers::MESO_UV => &[layers::MESO_VERTICES, layers::MESO_TRIANGLES],
+            layers::MESO_TRIANGLES => &[layers::MESO_VERTICES, layers::MESO_UV],
+            _ => &[],
+        };
+        for need in needs.iter().filter(|n| !present(n, d.level)) {
+            out.push(Error::format(
+                FormatKind::LayerDependency,
+                loc(),
+                format!("{}@{} requires {need}@{}", d.name, d.level, d.level),
+            ));
+        }
+    }
+    out
+}
+
+/// The checksums a full check verifies beyond those of open (spec §5.2, §11.4): each section of
+/// a type this version does not define that is not `TILE_CHECKED` and lies inside the file
+/// (FB2008), in index order. Streams the bytes: nothing is allocated by a section's length.
+pub(crate) fn unknown_section_errors<S: ReadAt>(
+    src: &S,
+    sections: &[SectionEntry],
+) -> Result<Vec<Error>> {
+    let mut out = Vec::new();
+    for (k, e) in sections.iter().enumerate() {
+        let known = matches!(&e.kind, b"META" | b"TIDX" | b"DATA");
+        let inside = e
+            .offset
+            .checked_add(e.length)
+            .is_some_and(|x| x <= src.size());
+        if known || e.flags & FLAG_TILE_CHECKED != 0 || !inside {
+            continue;
+        }
+        let c = streamed_checksum(src, e.offset, e.length, "reading a section")?;
+        if c != e.checksum {
+            out.push(Error::format(
+                FormatKind::SectionChecksum,
+                Location::section(section_label(k, e)).at(e.offset),
+                format!(
+                    "section bytes hash to 0x{c:016x}, the index says 0x{:016x}",
+                    e.checksum
+                ),
+            ));
+        }
+    }
+    Ok(out)
+}
+
+/// Tile checksums of the arrays a reader skipped (spec §8.1, §11.4, FB5007), array by array,
+/// tile by tile; tiles found unusable on open are empty and left out.
+pub(crate) fn skipped_tile_errors<S: ReadAt>(
+    src: &S,
+    skipped: &[SkippedArray],
+) -> Result<Vec<Error>> {
+    let mut out = Vec::new();
+    for s in skipped {
+        let d = &s.descriptor;
+        let label = format!("{}@{}", d.name, d.level);
+        // The grid was built on open; it cannot fail here, but an error only drops coordinates.
+        let grid = Grid::new(&d.shape, &d.chunk_shape, DType::U8, u64::MAX, &label).ok();
+        for (lin, t) in s.tiles.iter().enumerate() {
+            if t.is_empty() {
+                continue;
+            }
+            let c = streamed_checksum(src, t.offset, t.stored_length, "reading a tile")?;
+            if c != t.checksum {
+                let mut loc = Location::array(label.clone()).at(t.offset);
+                if let Some(g) = &grid {
+                    loc = loc.tile(&g.coords(lin as u64));
+                }
+                out.push(Error::format(
+                    FormatKind::TileChecksum,
+                    loc,
+                    format!(
+                        "stored bytes hash to 0x{c:016x}, tile index says 0x{:016x}",
+                        t.checksum
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// XXH3-64 of `[offset, offset + len)`, read in 64 KiB pieces (the range is inside the file).
+fn streamed_checksum<S: ReadAt>(src: &S, offset: u64, len: u64, what: &str) -> Result<u64> {
+    let mut h = xxhash_rust::xxh3::Xxh3Default::new();
+    let mut buf = vec![0u8; len.min(1 << 16) as usize];
+    let mut done = 0u64;
+    while done < len {
+        let n = (len - done).min(buf.len() as u64) as usize;
+        read(src, offset + done, &mut buf[..n], what)?;
+        h.update(&buf[..n]);
+        done += n as u64;
+    }
+    Ok(h.digest())
 }
 
 /// Read a section already proven inside the file, and verify its checksum (FB2008).

@@ -803,11 +803,24 @@ impl<S: ReadAt> Reader<S> {
         }))
     }
 
-    /// Decode every tile of every understood array and check the padding of every DATA section:
-    /// the rules of `validate --deep` (FB5007–FB5011). Returns the first error.
+    /// The full check of spec §11.4 in the order of §13.1 step 8: checksums of unknown sections,
+    /// every tile of every understood array decoded, tile checksums of skipped arrays, padding of
+    /// every DATA section (FB2008, FB5007–FB5011). Returns the first error.
     pub fn verify_data(&self) -> Result<()> {
+        if let Some(e) = open::unknown_section_errors(&self.src, &self.sections)?
+            .into_iter()
+            .next()
+        {
+            return Err(e);
+        }
         for (id, _) in self.arrays() {
             self.for_each_tile(id, |_, _| {})?;
+        }
+        if let Some(e) = open::skipped_tile_errors(&self.src, &self.skipped)?
+            .into_iter()
+            .next()
+        {
+            return Err(e);
         }
         check_data_padding(
             &self.src,

@@ -141,6 +141,15 @@ fn write(case: &Case) -> (Vec<u8>, Vec<(String, Vec<u8>)>) {
             &[1, case.mask_chunks[1], case.mask_chunks[2], 2],
         )
         .with_codecs(codecs(3 - case.codec, DType::F32)),
+        // vdim_offset requires vdim_ref (spec §9.10).
+        ArraySpec::new(
+            "vdim_ref",
+            0,
+            DType::F32,
+            &[case.h, case.w, 2],
+            &[case.mask_chunks[1], case.mask_chunks[2], 2],
+        )
+        .with_codecs(codecs(case.codec, DType::F32)),
         ArraySpec::new(
             "appearance_q",
             0,
