@@ -155,7 +155,6 @@ fn header<S: ReadAt>(src: &S, chk: &mut Checker) -> Result<Option<Header>> {
 
 /// Open and check. `None` only in collecting mode, after a finding that stops checking.
 pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Result<Option<Opened>> {
-    let len = src.size();
     let Some(header) = header(src, chk)? else {
         return Ok(None);
     };
@@ -171,7 +170,37 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         });
     }
 
-    // Section index (spec §5).
+    let Some(sections) = section_index(src, &header, lim, chk)? else {
+        return Ok(None);
+    };
+    let Some(entries) = section_entries(src, &header, &sections, chk)? else {
+        return Ok(None);
+    };
+    let Some(meta) = metadata(src, &sections, &entries, lim, chk)? else {
+        return Ok(None);
+    };
+    let Some(a) = arrays(src, &header, &sections, &entries, &meta, lim, chk)? else {
+        return Ok(None);
+    };
+    Ok(Some(Opened {
+        header,
+        sections,
+        meta,
+        arrays: a.arrays,
+        tiles: a.tiles,
+        skipped: a.skipped,
+        unknown_sections: entries.unknown_sections,
+    }))
+}
+
+/// The section index (spec §5): its range, its checksum, its entries.
+fn section_index<S: ReadAt>(
+    src: &S,
+    header: &Header,
+    lim: &Limits,
+    chk: &mut Checker,
+) -> Result<Option<Vec<SectionEntry>>> {
+    let len = src.size();
     let count = header.section_count as u64;
     let idx_loc = || Location::section("section index").at(header.section_index_offset);
     if count == 0 || count > MAX_SECTIONS {
@@ -188,7 +217,7 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
     }
     let idx_len = count * SECTION_ENTRY_LEN;
     let idx_end = header.section_index_offset.checked_add(idx_len);
-    if header.section_index_offset % REGION_ALIGN != 0
+    if !header.section_index_offset.is_multiple_of(REGION_ALIGN)
         || header.section_index_offset < HEADER_LEN
         || idx_end.is_none_or(|e| e > len)
     {
@@ -224,6 +253,27 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         .map(SectionEntry::from_bytes)
         .collect();
 
+    Ok(Some(sections))
+}
+
+/// What [`section_entries`] found in the index.
+struct Entries {
+    /// `usable[k]`: section `k`'s range is inside the file.
+    usable: Vec<bool>,
+    /// Ordinals of unknown optional sections.
+    unknown_sections: Vec<usize>,
+    /// Ordinals of `META` sections.
+    metas: Vec<usize>,
+}
+
+/// Each entry of the index (spec §5.1–5.5) and the regions of the file (§3.2).
+fn section_entries<S: ReadAt>(
+    src: &S,
+    header: &Header,
+    sections: &[SectionEntry],
+    chk: &mut Checker,
+) -> Result<Option<Entries>> {
+    let len = src.size();
     // Each entry (spec §5.1–5.4). `usable[k]`: its range is inside the file.
     let mut usable = vec![true; sections.len()];
     let mut unknown_sections = Vec::new();
@@ -344,9 +394,24 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
             metas.push(k);
         }
     }
-    check_regions(src, &header, &sections, &usable, chk)?;
+    check_regions(src, header, sections, &usable, chk)?;
 
-    // Metadata (spec §6.1, §7).
+    Ok(Some(Entries {
+        usable,
+        unknown_sections,
+        metas,
+    }))
+}
+
+/// The metadata (spec §6.1, §7).
+fn metadata<S: ReadAt>(
+    src: &S,
+    sections: &[SectionEntry],
+    entries: &Entries,
+    lim: &Limits,
+    chk: &mut Checker,
+) -> Result<Option<Metadata>> {
+    let (usable, metas) = (&entries.usable, &entries.metas);
     if metas.len() != 1 {
         return chk.fatal(Error::format(
             FormatKind::MetaCount,
@@ -395,7 +460,31 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
         });
     }
 
-    // Arrays (spec §8, §9).
+    Ok(Some(meta))
+}
+
+/// The arrays of a file, as [`arrays`] proved them.
+struct OpenedArrays {
+    arrays: Vec<ArrayInfo>,
+    tiles: Vec<Vec<TileEntry>>,
+    skipped: Vec<SkippedArray>,
+}
+
+/// The arrays (spec §8, §9): descriptors, tile indexes, layers and levels, tile placement.
+fn arrays<S: ReadAt>(
+    src: &S,
+    header: &Header,
+    sections: &[SectionEntry],
+    entries: &Entries,
+    meta: &Metadata,
+    lim: &Limits,
+    chk: &mut Checker,
+) -> Result<Option<OpenedArrays>> {
+    // `metadata` proved there is exactly one META section
+    let meta_offset = sections[entries.metas[0]].offset;
+    let mloc = || Location::section("META").at(meta_offset);
+    let count = sections.len();
+    let usable = &entries.usable;
     if let Err(e) = Limits::check(meta.arrays.len() as u64, lim.max_arrays, "max_arrays", mloc) {
         return chk.fatal(e);
     }
@@ -534,7 +623,7 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
                 continue;
             }
         };
-        if let Err(e) = layers::check_layer(&spec, &meta) {
+        if let Err(e) = layers::check_layer(&spec, meta) {
             chk.report(e)?;
             continue;
         }
@@ -654,28 +743,24 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
     {
         chk.report(Error::format(
             FormatKind::MissingReflectance,
-            Location::section("META").at(me.offset),
+            Location::section("META").at(meta_offset),
             "no reflectance array at level 0",
         ))?;
     }
     let specs: Vec<&ArraySpec> = arrays.iter().map(|a| &a.spec).collect();
-    for e in level_and_dependency_errors(&meta, &specs) {
+    for e in level_and_dependency_errors(meta, &specs) {
         chk.report(e)?;
     }
-    for (ai, lin) in check_tile_placement(&sections, &arrays, &tiles, &skipped, chk)? {
+    for (ai, lin) in check_tile_placement(sections, &arrays, &tiles, &skipped, chk)? {
         match tiles.get_mut(ai) {
             Some(t) => t[lin] = TileEntry::EMPTY,
             None => skipped[ai - tiles.len()].tiles[lin] = TileEntry::EMPTY,
         }
     }
-    Ok(Some(Opened {
-        header,
-        sections,
-        meta,
+    Ok(Some(OpenedArrays {
         arrays,
         tiles,
         skipped,
-        unknown_sections,
     }))
 }
 
