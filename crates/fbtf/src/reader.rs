@@ -396,20 +396,9 @@ impl<S: ReadAt> Reader<S> {
                 self.arrays[id.0].spec.label()
             )));
         }
+        // `region_bytes` proved the box inside the array
         let a = &self.arrays[id.0];
         let rank = a.grid.rank();
-        let shape = a.grid.shape();
-        if start.len() != rank
-            || extent.len() != rank
-            || (0..rank).any(|k| {
-                extent[k] == 0 || start[k].checked_add(extent[k]).is_none_or(|e| e > shape[k])
-            })
-        {
-            return Err(Error::usage(format!(
-                "region start {start:?} extent {extent:?} is not inside {} of shape {shape:?}",
-                a.spec.label()
-            )));
-        }
         let elem = a.spec.dtype.size();
         let chunk = a.grid.chunk_shape();
         let lo: Vec<u64> = (0..rank).map(|k| start[k] / chunk[k]).collect();
