@@ -151,8 +151,9 @@ pub(crate) fn check<S: ReadAt>(
                 });
                 if !ok {
                     chk.note(finding("FB6007", Severity::Error, loc(), format!(
-                        "attrs.supersampling is {:?} for a {}x{} geometry image over a {fw}x{fh} flat grid, expected s >= 1 with Wg = s*Wf, Hg = s*Hf",
-                        a.spec.attrs.get("supersampling"), a.spec.shape[1], a.spec.shape[0])));
+                        "attrs.supersampling is {} for a {}x{} geometry image over a {fw}x{fh} flat grid, expected s >= 1 with Wg = s*Wf, Hg = s*Hf",
+                        a.spec.attrs.get("supersampling").map_or_else(|| "missing".to_string(), |v| v.to_string()),
+                        a.spec.shape[1], a.spec.shape[0])));
                 }
             }
             layers::APPEARANCE_Q => {
