@@ -22,7 +22,7 @@ use crate::source::{Classic, Dir, Flat, match_dirs};
 /// Indices of `dirs` in spiral order.
 pub fn spiral_order(dirs: &[Dir]) -> Vec<usize> {
     let mut idx: Vec<usize> = (0..dirs.len()).collect();
-    let key = |d: Dir| ((d.0 * 100.0).round() as i64, d.1.rem_euclid(360.0));
+    let key = |d: Dir| ((d.theta * 100.0).round() as i64, d.phi.rem_euclid(360.0));
     idx.sort_by(|&a, &b| {
         let (ka, kb) = (key(dirs[a]), key(dirs[b]));
         ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
@@ -320,7 +320,10 @@ mod tests {
             (30.0, -90.0),
             (15.0, 60.0),
         ];
-        assert_eq!(spiral_order(&dirs), vec![1, 3, 5, 2, 0, 4]);
+        assert_eq!(
+            spiral_order(&dirs.map(|(t, p)| Dir::new(t, p))),
+            vec![1, 3, 5, 2, 0, 4]
+        );
     }
 
     #[test]

@@ -189,7 +189,7 @@ pub fn reconstruction(
     let mut all = Running::default();
     let mut image_means = Vec::new();
     let mut per_view = Vec::new();
-    for (v, &(theta, phi)) in views.iter().enumerate() {
+    for (v, &Dir { theta, phi }) in views.iter().enumerate() {
         progress(v, views.len());
         let got = rebuilt.read_view(v)?;
         let want = reference.read_view(vmap[v])?;

@@ -10,8 +10,8 @@ use rayon::prelude::*;
 
 use crate::Error;
 
-/// A direction `(θ, φ)` in degrees.
-pub type Dir = (f64, f64);
+/// A direction `(θ, φ)` in degrees: the format's own type (spec §2.4).
+pub use fbtf::Direction as Dir;
 
 /// Opens a `.fbtf` file with the default reader limits.
 pub fn open_fbtf(path: &Path) -> Result<Reader<FileSource>, Error> {
@@ -25,7 +25,7 @@ pub fn is_fbtf(path: &Path) -> bool {
 }
 
 fn dirs_of(set: &fbtf::DirectionSet) -> Vec<Dir> {
-    set.directions.iter().map(|d| (d.theta, d.phi)).collect()
+    set.directions.clone()
 }
 
 fn need_rgb(r: &Reader<FileSource>, path: &Path) -> Result<(), Error> {
@@ -108,9 +108,7 @@ impl Classic {
     /// View directions, in the source's order.
     pub fn views(&self) -> Vec<Dir> {
         match self {
-            Classic::Images { catalog, .. } => {
-                catalog.views.iter().map(|d| (d.theta, d.phi)).collect()
-            }
+            Classic::Images { catalog, .. } => catalog.views.clone(),
             Classic::Rebuilt { reader, .. } => dirs_of(&reader.meta().views),
         }
     }
@@ -118,9 +116,7 @@ impl Classic {
     /// Light directions, in the source's order.
     pub fn lights(&self) -> Vec<Dir> {
         match self {
-            Classic::Images { catalog, .. } => {
-                catalog.lights.iter().map(|d| (d.theta, d.phi)).collect()
-            }
+            Classic::Images { catalog, .. } => catalog.lights.clone(),
             Classic::Rebuilt { reader, .. } => dirs_of(&reader.meta().lights),
         }
     }
@@ -215,8 +211,8 @@ impl Flat {
 /// Two directions are the same when both angles agree within 0.01° (φ modulo 360, any φ at the
 /// pole).
 pub fn same_dir(a: Dir, b: Dir) -> bool {
-    let dphi = ((a.1 - b.1).rem_euclid(360.0)).min((b.1 - a.1).rem_euclid(360.0));
-    (a.0 - b.0).abs() < 0.01 && (dphi < 0.01 || a.0.abs() < 0.01)
+    let dphi = ((a.phi - b.phi).rem_euclid(360.0)).min((b.phi - a.phi).rem_euclid(360.0));
+    (a.theta - b.theta).abs() < 0.01 && (dphi < 0.01 || a.theta.abs() < 0.01)
 }
 
 /// For each direction of `want`, its index in `have`; an error names the directions missing.
@@ -226,7 +222,7 @@ pub fn match_dirs(want: &[Dir], have: &[Dir], what: &str) -> Result<Vec<usize>, 
     for &d in want {
         match have.iter().position(|&h| same_dir(d, h)) {
             Some(k) => idx.push(k),
-            None => missing.push(format!("({}, {})", d.0, d.1)),
+            None => missing.push(format!("({}, {})", d.theta, d.phi)),
         }
     }
     if missing.is_empty() {
