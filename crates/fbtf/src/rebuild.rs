@@ -180,8 +180,13 @@ impl<S: ReadAt> Reader<S> {
     /// One `(view, light)` flat image of `reflectance` as linear values `[Hf][Wf][C]`
     /// (spec §9.1: `u8_srgb` decoded through the sRGB curve).
     pub fn read_image_linear(&self, view: u64, light: u64, level: u64) -> Result<Vec<f32>> {
-        let raw = self.read_image(view, light, level)?;
-        Ok(samples_to_linear(self.meta().samples.encoding, &raw))
+        let id = self
+            .array(layers::REFLECTANCE, level)
+            .ok_or_else(|| Error::usage(format!("the file has no array reflectance@{level}")))?;
+        let s = &self.info(id).spec.shape;
+        let mut out = vec![0f32; (s[2] * s[3] * s[4]) as usize];
+        self.read_image_linear_into(view, light, level, &mut out)?;
+        Ok(out)
     }
 
     /// Every light's flat image of one view at a level, as linear values `[L][Hf·Wf·C]`: the
