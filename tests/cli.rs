@@ -20,14 +20,16 @@ fn demo_writes_a_readable_material() {
     assert!(s.contains("views        81 (ubo2003-81)"), "{s}");
     assert!(s.contains("reflectance@0"), "{s}");
     assert!(s.contains("validation: valid"), "{s}");
-    // The classic images rebuilt through the VDIM are close to the rendered ones.
+    // The classic images rebuilt through the VDIM are close to the rendered ones: the ΔE76 of
+    // the ground truth's own rebuild (bilinear resampling of the knit) is 7.6 at 16², 3.9 at
+    // the default 40².
     let mean: f64 = s
-        .split("mean |rendered - rebuilt| = ")
+        .split("mean ΔE76 = ")
         .nth(1)
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|x| x.parse().ok())
+        .and_then(|r| r.split(',').next())
+        .and_then(|x| x.trim().parse().ok())
         .unwrap_or_else(|| panic!("no mean error in {s}"));
-    assert!(mean > 0.0 && mean < 0.06, "mean error {mean}");
+    assert!(mean > 0.5 && mean < 10.0, "mean ΔE76 {mean}");
 
     let file = out.join("demo.fbtf");
     let r = fbtf::Reader::open(&file).unwrap();

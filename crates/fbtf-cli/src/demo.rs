@@ -13,7 +13,6 @@ use fbtf::Reader;
 use fbtf_synth::{
     Direction, ImageFormat, Material, MaterialKind, SynthOptions, ubo_name, write_material,
 };
-use rayon::prelude::*;
 
 use crate::CliResult;
 
@@ -114,7 +113,9 @@ pub fn run(args: Args) -> CliResult {
 
     // 3. rebuild the classic images through the VDIM
     let t = Instant::now();
-    let check = rebuild_and_compare(&r, &opts, &report.classic_dir)?;
+    let rendered = fbtf_analyze::source::Classic::open(&report.classic_dir)?;
+    let rebuilt = fbtf_analyze::source::Classic::open(&path)?;
+    let check = fbtf_analyze::reconstruction::reconstruction(&rendered, &rebuilt, &|_, _| {})?;
     println!(
         "  3. rebuilt all {} classic images from the Flat-BTF through the VDIM \
          (BTF(v,l,x) = FlatBTF(v,l,VDIM_v(x)), bilinear) in {:.1} s:",
@@ -122,19 +123,20 @@ pub fn run(args: Args) -> CliResult {
         t.elapsed().as_secs_f64()
     );
     println!(
-        "     mean |rendered - rebuilt| = {:.4} (8-bit sRGB / 255); per view elevation:",
-        check.mean
+        "     rendered vs rebuilt: mean ΔE76 = {:.3}, 95th percentile {:.3} \
+         ('fbtf analyze reconstruction'); mean per view elevation:",
+        check.samples.mean, check.samples.p95
     );
     let rings: Vec<String> = check
         .per_theta
         .iter()
-        .map(|(th, e)| format!("{th:.0}° {e:.4}"))
+        .map(|(th, e)| format!("{th:.0}° {e:.3}"))
         .collect();
     println!("     {}", rings.join("  "));
     println!(
         "     masked (hidden from the view) flat texels: {:.1}% over all views, {:.1}% at 75°",
         100.0 * report.masked_fraction,
-        100.0 * check.masked_75
+        100.0 * masked_fraction_at(&r, &opts, 75.0)?
     );
 
     // 4. preview
@@ -175,16 +177,6 @@ fn file_name(p: &Path) -> String {
         .unwrap_or_default()
 }
 
-/// What the rebuild found.
-struct Check {
-    /// Mean absolute difference over every image, texel and channel, in 8-bit sRGB / 255.
-    mean: f64,
-    /// The mean per view elevation θ.
-    per_theta: Vec<(f64, f64)>,
-    /// Fraction of flat texels masked at θ = 75°.
-    masked_75: f64,
-}
-
 /// The classic image of one view rebuilt from the Flat-BTF (eq. 5.1): `[H, W, 3]` 8-bit sRGB,
 /// row `j = 0` first.
 fn rebuild(
@@ -217,58 +209,17 @@ fn read_classic(
         .collect())
 }
 
-fn rebuild_and_compare(
-    r: &Reader,
-    opts: &SynthOptions,
-    classic: &Path,
-) -> Result<Check, Box<dyn std::error::Error>> {
-    let n = opts.size;
-    let per_view: Vec<(f64, usize, f64)> = opts
-        .views
-        .par_iter()
-        .enumerate()
-        .map(|(v, view)| -> Result<_, String> {
-            let view_map = r.classic_view(v as u64, 0).map_err(|e| e.to_string())?;
-            let mut sum = 0u64;
-            for (l, light) in opts.lights.iter().enumerate() {
-                let rebuilt = rebuild(r, &view_map, v, l).map_err(|e| e.to_string())?;
-                let rendered = read_classic(classic, *light, *view).map_err(|e| e.to_string())?;
-                sum += rendered
-                    .iter()
-                    .zip(&rebuilt)
-                    .map(|(a, b)| u64::from(a.abs_diff(*b)))
-                    .sum::<u64>();
-            }
-            let mask = r.read_mask(v as u64, 0).map_err(|e| e.to_string())?;
-            let hidden = mask.iter().filter(|&&m| m == 0).count();
-            Ok((sum as f64 / 255.0, hidden, view.theta))
-        })
-        .collect::<Result<_, _>>()?;
-    let per_image = (n * n * 3 * opts.lights.len()) as f64;
-    let total: f64 = per_view.iter().map(|p| p.0).sum();
-    let mut per_theta: Vec<(f64, f64, usize)> = Vec::new();
-    let (mut hidden_75, mut views_75) = (0, 0);
-    for (sum, hidden, theta) in &per_view {
-        match per_theta.iter_mut().find(|p| p.0 == *theta) {
-            Some(p) => {
-                p.1 += sum;
-                p.2 += 1;
-            }
-            None => per_theta.push((*theta, *sum, 1)),
-        }
-        if *theta == 75.0 {
-            hidden_75 += hidden;
-            views_75 += 1;
+/// Fraction of flat texels hidden (mask 0) from the views at elevation `theta`.
+fn masked_fraction_at(r: &Reader, opts: &SynthOptions, theta: f64) -> Result<f64, fbtf::Error> {
+    let (mut hidden, mut texels) = (0usize, 0usize);
+    for (v, view) in opts.views.iter().enumerate() {
+        if view.theta == theta {
+            let mask = r.read_mask(v as u64, 0)?;
+            hidden += mask.iter().filter(|&&m| m == 0).count();
+            texels += mask.len();
         }
     }
-    Ok(Check {
-        mean: total / (per_image * per_view.len() as f64),
-        per_theta: per_theta
-            .into_iter()
-            .map(|(t, s, c)| (t, s / (per_image * c as f64)))
-            .collect(),
-        masked_75: hidden_75 as f64 / ((n * n * views_75.max(1)) as f64),
-    })
+    Ok(hidden as f64 / texels.max(1) as f64)
 }
 
 /// Four panels side by side, each scaled up: rendered, rebuilt, |difference| ×4, the flat image

@@ -76,6 +76,25 @@ fn with_arrays(
     build().expect("the fixed valid content builds")
 }
 
+/// A file the writer refuses because of a rule across arrays (spec §9.8, §9.10): written with
+/// arrays under placeholder names at level 0, then each `(placeholder, name, level)` renamed and
+/// moved, with its layer's criticality.
+fn relabelled(f: Vec<u8>, moves: &[(&str, &str, u64)]) -> Vec<u8> {
+    let mut m = Model::parse(&f);
+    let mut v = m.meta();
+    for a in v["arrays"].as_array_mut().into_iter().flatten() {
+        for &(from, to, level) in moves {
+            if a["name"] == from {
+                a["name"] = json!(to);
+                a["level"] = json!(level);
+                a["critical"] = json!(layers::known_critical(to).unwrap_or(false));
+            }
+        }
+    }
+    m.set_meta(&v);
+    m.assemble()
+}
+
 /// `vdim_ref` of a 4×4 file at the texel centres.
 fn vdim_ref(w: &mut Writer<std::io::Cursor<Vec<u8>>>) -> fbtf::Result<()> {
     let mut r = Vec::new();
@@ -274,13 +293,16 @@ pub fn all() -> Vec<Case> {
         "FB4011-level-without-base.fbtf".into(),
         Some("FB4011"),
         "geom_face at level 1 without level 0",
-        with_arrays(|w| {
-            let id = w.add_array(
-                ArraySpec::new(layers::GEOM_FACE, 1, DType::U32, &[2, 2], &[2, 2])
-                    .with_attr("supersampling", 1),
-            )?;
-            w.write_array(id, &[0xFFu8; 16])
-        }),
+        relabelled(
+            with_arrays(|w| {
+                let id = w.add_array(
+                    ArraySpec::new("x_geom_face", 0, DType::U32, &[2, 2], &[2, 2])
+                        .with_attr("supersampling", 1),
+                )?;
+                w.write_array(id, &[0xFFu8; 16])
+            }),
+            &[("x_geom_face", layers::GEOM_FACE, 1)],
+        ),
     );
     {
         let mut m = base.clone();
@@ -703,21 +725,24 @@ fn spec_1_0_1() -> Vec<Case> {
         "FB4011-mask-without-level-0",
         Some("FB4011"),
         "reflectance at levels 0 and 1, mask at level 1 only",
-        with_arrays(|w| {
-            let r = w.add_array(ArraySpec::new(
-                layers::REFLECTANCE,
-                1,
-                DType::U8,
-                &[2, 1, 2, 2, 3],
-                &[1, 1, 2, 2, 3],
-            ))?;
-            w.write_array(r, &[9u8; 24])?;
-            let m = w.add_array(
-                ArraySpec::new(layers::MASK, 1, DType::Bit, &[2, 2, 2], &[1, 2, 2])
-                    .with_codecs(vec![]),
-            )?;
-            w.write_array(m, &[1u8; 8])
-        }),
+        relabelled(
+            with_arrays(|w| {
+                let r = w.add_array(ArraySpec::new(
+                    layers::REFLECTANCE,
+                    1,
+                    DType::U8,
+                    &[2, 1, 2, 2, 3],
+                    &[1, 1, 2, 2, 3],
+                ))?;
+                w.write_array(r, &[9u8; 24])?;
+                let m = w.add_array(
+                    ArraySpec::new("x_mask", 0, DType::Bit, &[2, 2, 2], &[1, 2, 2])
+                        .with_codecs(vec![]),
+                )?;
+                w.write_array(m, &[1u8; 8])
+            }),
+            &[("x_mask", layers::MASK, 1)],
+        ),
     );
     // 5. Duplicate names (spec §6.1).
     add(
@@ -852,16 +877,19 @@ fn spec_1_0_1() -> Vec<Case> {
         "FB4013-vdim-offset-without-ref",
         Some("FB4013"),
         "vdim_offset without vdim_ref",
-        with_arrays(|w| {
-            let id = w.add_array(ArraySpec::new(
-                layers::VDIM_OFFSET,
-                0,
-                DType::F32,
-                &[2, 4, 4, 2],
-                &[1, 4, 4, 2],
-            ))?;
-            w.write_array(id, &f32s(&[0.0; 64]))
-        }),
+        relabelled(
+            with_arrays(|w| {
+                let id = w.add_array(ArraySpec::new(
+                    "x_vdim_offset",
+                    0,
+                    DType::F32,
+                    &[2, 4, 4, 2],
+                    &[1, 4, 4, 2],
+                ))?;
+                w.write_array(id, &f32s(&[0.0; 64]))
+            }),
+            &[("x_vdim_offset", layers::VDIM_OFFSET, 0)],
+        ),
     );
     add(
         "FB6013-geom-face-index",

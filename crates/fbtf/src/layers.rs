@@ -228,3 +228,67 @@ pub struct VdimGrid {
     /// `[Gθ, Gφ, H, W, 3]` values `(d, δx, δy)`.
     pub values: Vec<f32>,
 }
+
+/// Levels (spec §9.8, FB4011) and layer dependencies (§9.10, FB4013), array by array in
+/// descriptor order. Presence is by descriptor (understood or skipped); the `vdim_grid` grid axes
+/// are compared between understood arrays. The reader (spec §13 step 7) and the writer both
+/// apply these rules.
+pub(crate) fn level_and_dependency_errors(
+    meta: &Metadata,
+    understood: &[&ArraySpec],
+) -> Vec<Error> {
+    let present = |name: &str, level: u64| {
+        meta.arrays
+            .iter()
+            .any(|a| a.name == name && a.level == level)
+    };
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::new();
+    for d in &meta.arrays {
+        if !seen.insert((d.name.as_str(), d.level)) {
+            continue; // a duplicate, FB4003
+        }
+        let loc = || Location::array(format!("{}@{}", d.name, d.level));
+        if d.level > 0 && !present(&d.name, 0) {
+            out.push(Error::format(
+                FormatKind::LevelSize,
+                loc(),
+                format!("level {} exists without level 0", d.level),
+            ));
+        } else if d.name == VDIM_GRID
+            && d.level > 0
+            && let Some(a) = understood
+                .iter()
+                .find(|a| a.name == d.name && a.level == d.level)
+            && let Some(b) = understood.iter().find(|b| b.name == d.name && b.level == 0)
+            && a.shape[..2] != b.shape[..2]
+        {
+            out.push(Error::format(
+                FormatKind::LevelSize,
+                loc(),
+                format!(
+                    "grid axes {:?} at level {}, but level 0 has {:?}",
+                    &a.shape[..2],
+                    d.level,
+                    &b.shape[..2]
+                ),
+            ));
+        }
+        let needs: &[&str] = match d.name.as_str() {
+            MASK => &[REFLECTANCE],
+            VDIM_OFFSET | VDIM_GRID => &[VDIM_REF],
+            MESO_VERTICES => &[MESO_UV, MESO_TRIANGLES],
+            MESO_UV => &[MESO_VERTICES, MESO_TRIANGLES],
+            MESO_TRIANGLES => &[MESO_VERTICES, MESO_UV],
+            _ => &[],
+        };
+        for need in needs.iter().filter(|n| !present(n, d.level)) {
+            out.push(Error::format(
+                FormatKind::LayerDependency,
+                loc(),
+                format!("{}@{} requires {need}@{}", d.name, d.level, d.level),
+            ));
+        }
+    }
+    out
+}

@@ -483,252 +483,38 @@ fn arrays<S: ReadAt>(
     // `metadata` proved there is exactly one META section
     let meta_offset = sections[entries.metas[0]].offset;
     let mloc = || Location::section("META").at(meta_offset);
-    let count = sections.len();
-    let usable = &entries.usable;
     if let Err(e) = Limits::check(meta.arrays.len() as u64, lim.max_arrays, "max_arrays", mloc) {
         return chk.fatal(e);
     }
+    let mut walk = ArrayWalk {
+        src,
+        sections,
+        usable: &entries.usable,
+        meta,
+        lim,
+        // A file of a newer minor version may use codecs this reader does not know (spec §8.4).
+        newer_file: header.minor_version > MINOR_VERSION,
+        minor_version: header.minor_version,
+        used_tidx: HashMap::new(),
+        names: HashMap::new(),
+        total_tiles: 0,
+    };
     let mut arrays = Vec::new();
     let mut tiles = Vec::new();
     let mut skipped = Vec::new();
-    let mut used_tidx: HashMap<u64, String> = HashMap::new();
-    let mut names: HashMap<(String, u64), ()> = HashMap::new();
-    let mut total_tiles: u64 = 0;
-    // A file of a newer minor version may use codecs this reader does not know (spec §8.4).
-    let newer_file = header.minor_version > MINOR_VERSION;
     for desc in &meta.arrays {
-        let label = format!("{}@{}", desc.name, desc.level);
-        let aloc = || Location::array(label.clone());
-        if names.insert((desc.name.clone(), desc.level), ()).is_some() {
-            chk.report(Error::format(
-                FormatKind::DuplicateArray,
-                aloc(),
-                "a second array with this name and level",
-            ))?;
-            continue;
-        }
-        let tk = desc.tile_index;
-        let tsec_k = usize::try_from(tk).ok().filter(|&k| k < sections.len());
-        let Some(tk_usize) = tsec_k.filter(|&k| &sections[k].kind == b"TIDX") else {
-            chk.report(Error::format(
-                FormatKind::TileIndexRef,
-                aloc(),
-                format!("tile_index {tk} is not a TIDX section of the {count} sections"),
-            ))?;
-            continue;
-        };
-        let tsec = sections[tk_usize];
-        if let Some(other) = used_tidx.insert(tk, label.clone()) {
-            chk.report(Error::format(
-                FormatKind::TileIndexRef,
-                aloc(),
-                format!("tile_index {tk} is already the tile index of {other}"),
-            ))?;
-            continue;
-        }
-        if !usable[tk_usize] {
-            continue;
-        }
-        let spec = match interpret(desc, layers::known_critical(&desc.name).is_some()) {
-            Err(e) => {
-                chk.report(e)?;
-                continue;
+        match walk.descriptor(desc, chk)? {
+            Described::Known(info, entries) => {
+                arrays.push(info);
+                tiles.push(entries);
             }
-            Ok(Interpreted::Known(spec)) => spec,
-            // Spec §8.4: a known layer is skipped only for a codec of a newer minor version; in a
-            // file that claims this version, an undefined codec id is an error.
-            Ok(Interpreted::Skipped(reason))
-                if layers::known_critical(&desc.name).is_some() && !newer_file =>
-            {
-                chk.report(Error::unsupported(
-                    UnsupportedKind::Codec,
-                    aloc(),
-                    format!("{reason}, in a file of version 1.{}", header.minor_version),
-                ))?;
-                continue;
-            }
-            Ok(Interpreted::Skipped(reason)) => {
-                // Spec §8.1, skipped arrays: what needs neither the element type nor the codecs.
-                let grid = match Grid::new(
-                    &desc.shape,
-                    &desc.chunk_shape,
-                    DType::U8,
-                    lim.max_dimension,
-                    &label,
-                ) {
-                    Ok(g) => g,
-                    Err(e) => {
-                        chk.report(e)?;
-                        continue;
-                    }
-                };
-                total_tiles = total_tiles.saturating_add(grid.tile_count());
-                if let Err(e) = Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc) {
-                    return chk.fatal(e);
-                }
-                if grid.tile_count().checked_mul(TILE_ENTRY_LEN) != Some(tsec.length) {
-                    chk.report(Error::format(
-                        FormatKind::TileIndexLength,
-                        Location::array(label.clone()).at(tsec.offset),
-                        format!(
-                            "TIDX is {} bytes, expected {} tiles x 32 = {}",
-                            tsec.length,
-                            grid.tile_count(),
-                            grid.tile_count() as u128 * 32
-                        ),
-                    ))?;
-                    continue;
-                }
-                let Some(bytes) = read_section(src, tk_usize, &tsec, chk)? else {
-                    continue;
-                };
-                let mut entries: Vec<TileEntry> = bytes
-                    .chunks_exact(TILE_ENTRY_LEN as usize)
-                    .map(TileEntry::from_bytes)
-                    .collect();
-                for (lin, t) in entries.iter_mut().enumerate() {
-                    if t.is_empty() && *t != TileEntry::EMPTY {
-                        chk.report(empty_tile_error(
-                            Location::array(label.clone())
-                                .tile(&grid.coords(lin as u64))
-                                .at(tsec.offset + lin as u64 * TILE_ENTRY_LEN),
-                        ))?;
-                        *t = TileEntry::EMPTY;
-                    }
-                }
-                chk.note(Finding {
-                    code: "FB4005",
-                    severity: Severity::Info,
-                    location: aloc(),
-                    message: format!("{reason}; skipped and kept"),
-                });
-                skipped.push(SkippedArray {
-                    descriptor: desc.clone(),
-                    reason,
-                    tiles: entries,
-                });
-                continue;
-            }
-        };
-        let grid = match Grid::new(
-            &spec.shape,
-            &spec.chunk_shape,
-            spec.dtype,
-            lim.max_dimension,
-            &label,
-        ) {
-            Ok(g) => g,
-            Err(e) => {
-                chk.report(e)?;
-                continue;
-            }
-        };
-        if let Err(e) = layers::check_layer(&spec, meta) {
-            chk.report(e)?;
-            continue;
+            Described::Skipped(s) => skipped.push(s),
+            Described::Dropped => {}
+            Described::Fatal => return Ok(None),
         }
-        let full_tile = spec
-            .dtype
-            .raw_len(grid.chunk_elements())
-            .unwrap_or(u64::MAX);
-        if let Err(e) = Limits::check(full_tile, lim.max_tile_bytes, "max_tile_bytes", aloc) {
-            chk.report(e)?;
-            continue;
-        }
-        total_tiles = total_tiles.saturating_add(grid.tile_count());
-        if let Err(e) = Limits::check(total_tiles, lim.max_tiles, "max_tiles", aloc) {
-            return chk.fatal(e);
-        }
-        if grid.tile_count().checked_mul(TILE_ENTRY_LEN) != Some(tsec.length) {
-            chk.report(Error::format(
-                FormatKind::TileIndexLength,
-                Location::array(label.clone()).at(tsec.offset),
-                format!(
-                    "TIDX is {} bytes, expected {} tiles x 32 = {}",
-                    tsec.length,
-                    grid.tile_count(),
-                    grid.tile_count() as u128 * 32
-                ),
-            ))?;
-            continue;
-        }
-        let Some(bytes) = read_section(src, tk_usize, &tsec, chk)? else {
-            continue;
-        };
-        let mut entries: Vec<TileEntry> = bytes
-            .chunks_exact(TILE_ENTRY_LEN as usize)
-            .map(TileEntry::from_bytes)
-            .collect();
-        let (mut stored_bytes, mut raw_bytes, mut empty) = (0u64, 0u64, 0u64);
-        let compressed = spec
-            .codecs
-            .iter()
-            .any(|c| matches!(c, crate::Codec::Zstd { .. }));
-        for (lin, t) in entries.iter_mut().enumerate() {
-            let coords = grid.coords(lin as u64);
-            let tloc = || {
-                Location::array(label.clone())
-                    .tile(&coords)
-                    .at(tsec.offset + lin as u64 * TILE_ENTRY_LEN)
-            };
-            if t.is_empty() {
-                // Spec §8.5: one fixed entry, whatever the extent (raw_length 0 included).
-                if *t != TileEntry::EMPTY {
-                    chk.report(empty_tile_error(tloc()))?;
-                    *t = TileEntry::EMPTY;
-                }
-                empty += 1;
-                continue;
-            }
-            let raw = spec
-                .dtype
-                .raw_len(grid.tile_elements(&coords))
-                .unwrap_or(u64::MAX);
-            let mut bad = false;
-            if t.raw_length != raw {
-                chk.report(Error::format(
-                    FormatKind::RawLength,
-                    tloc(),
-                    format!("raw_length {}, the tile's extent needs {raw}", t.raw_length),
-                ))?;
-                bad = true;
-            }
-            if t.stored_length == 0 || (!compressed && t.stored_length != raw) {
-                chk.report(Error::format(
-                    FormatKind::StoredLength,
-                    tloc(),
-                    format!(
-                        "stored_length {}, expected {}",
-                        t.stored_length,
-                        if compressed {
-                            "at least 1".to_string()
-                        } else {
-                            raw.to_string()
-                        }
-                    ),
-                ))?;
-                bad = true;
-            }
-            if bad {
-                // Collecting: the tile is unusable; it is left out of every later check.
-                *t = TileEntry::EMPTY;
-                continue;
-            }
-            stored_bytes = stored_bytes.saturating_add(t.stored_length);
-            raw_bytes = raw_bytes.saturating_add(raw);
-        }
-        arrays.push(ArrayInfo {
-            spec,
-            grid,
-            tile_index_section: tk,
-            stored_bytes,
-            raw_bytes,
-            empty_tiles: empty,
-        });
-        tiles.push(entries);
     }
     for (k, s) in sections.iter().enumerate() {
-        if &s.kind == b"TIDX" && !used_tidx.contains_key(&(k as u64)) {
+        if &s.kind == b"TIDX" && !walk.used_tidx.contains_key(&(k as u64)) {
             chk.report(Error::format(
                 FormatKind::TileIndexRef,
                 Location::section(section_label(k, s)),
@@ -743,12 +529,12 @@ fn arrays<S: ReadAt>(
     {
         chk.report(Error::format(
             FormatKind::MissingReflectance,
-            Location::section("META").at(meta_offset),
+            mloc(),
             "no reflectance array at level 0",
         ))?;
     }
     let specs: Vec<&ArraySpec> = arrays.iter().map(|a| &a.spec).collect();
-    for e in level_and_dependency_errors(meta, &specs) {
+    for e in layers::level_and_dependency_errors(meta, &specs) {
         chk.report(e)?;
     }
     for (ai, lin) in check_tile_placement(sections, &arrays, &tiles, &skipped, chk)? {
@@ -764,72 +550,354 @@ fn arrays<S: ReadAt>(
     }))
 }
 
+/// What one array descriptor became.
+enum Described {
+    /// Understood: its interpretation, grid and checked tile index.
+    Known(ArrayInfo, Vec<TileEntry>),
+    /// Skipped and kept (spec §8.1).
+    Skipped(SkippedArray),
+    /// Left out after a collected finding.
+    Dropped,
+    /// A limit was exceeded: nothing more is checked.
+    Fatal,
+}
+
+/// The state of the walk over the descriptors: what earlier descriptors claimed.
+struct ArrayWalk<'a, S> {
+    src: &'a S,
+    sections: &'a [SectionEntry],
+    usable: &'a [bool],
+    meta: &'a Metadata,
+    lim: &'a Limits,
+    newer_file: bool,
+    minor_version: u16,
+    /// TIDX ordinal → the label of the array that uses it.
+    used_tidx: HashMap<u64, String>,
+    /// (name, level) pairs seen so far.
+    names: HashMap<(String, u64), ()>,
+    /// Tiles of every array so far, against `max_tiles`.
+    total_tiles: u64,
+}
+
+impl<S: ReadAt> ArrayWalk<'_, S> {
+    /// One descriptor: its name and tile index (§8.1), its interpretation (§8.2–8.4), then
+    /// either the skipped or the understood path.
+    fn descriptor(&mut self, desc: &ArrayDescriptor, chk: &mut Checker) -> Result<Described> {
+        let label = format!("{}@{}", desc.name, desc.level);
+        let Some(tk) = self.tile_index(desc, &label, chk)? else {
+            return Ok(Described::Dropped);
+        };
+        let known_layer = layers::known_critical(&desc.name).is_some();
+        match interpret(desc, known_layer) {
+            Err(e) => {
+                chk.report(e)?;
+                Ok(Described::Dropped)
+            }
+            Ok(Interpreted::Known(spec)) => self.known(spec, tk, &label, chk),
+            // Spec §8.4: a known layer is skipped only for a codec of a newer minor version; in a
+            // file that claims this version, an undefined codec id is an error.
+            Ok(Interpreted::Skipped(reason)) if known_layer && !self.newer_file => {
+                chk.report(Error::unsupported(
+                    UnsupportedKind::Codec,
+                    Location::array(label),
+                    format!("{reason}, in a file of version 1.{}", self.minor_version),
+                ))?;
+                Ok(Described::Dropped)
+            }
+            Ok(Interpreted::Skipped(reason)) => self.skipped(desc, reason, tk, &label, chk),
+        }
+    }
+
+    /// The name is not repeated (FB4003) and `tile_index` names a TIDX section no other array
+    /// uses (FB4008). `Some(ordinal)` when the section is also inside the file.
+    fn tile_index(
+        &mut self,
+        desc: &ArrayDescriptor,
+        label: &str,
+        chk: &mut Checker,
+    ) -> Result<Option<usize>> {
+        let aloc = || Location::array(label.to_string());
+        if self
+            .names
+            .insert((desc.name.clone(), desc.level), ())
+            .is_some()
+        {
+            chk.report(Error::format(
+                FormatKind::DuplicateArray,
+                aloc(),
+                "a second array with this name and level",
+            ))?;
+            return Ok(None);
+        }
+        let tk = desc.tile_index;
+        let count = self.sections.len();
+        let Some(k) = usize::try_from(tk)
+            .ok()
+            .filter(|&k| k < count && &self.sections[k].kind == b"TIDX")
+        else {
+            chk.report(Error::format(
+                FormatKind::TileIndexRef,
+                aloc(),
+                format!("tile_index {tk} is not a TIDX section of the {count} sections"),
+            ))?;
+            return Ok(None);
+        };
+        if let Some(other) = self.used_tidx.insert(tk, label.to_string()) {
+            chk.report(Error::format(
+                FormatKind::TileIndexRef,
+                aloc(),
+                format!("tile_index {tk} is already the tile index of {other}"),
+            ))?;
+            return Ok(None);
+        }
+        Ok(self.usable[k].then_some(k))
+    }
+
+    /// Counts the grid's tiles against `max_tiles`: false when the limit is exceeded.
+    fn count_tiles(&mut self, grid: &Grid, label: &str, chk: &mut Checker) -> Result<bool> {
+        self.total_tiles = self.total_tiles.saturating_add(grid.tile_count());
+        let aloc = || Location::array(label.to_string());
+        if let Err(e) = Limits::check(self.total_tiles, self.lim.max_tiles, "max_tiles", aloc) {
+            chk.fatal::<()>(e)?;
+            return Ok(false);
+        }
+        Ok(true)
+    }
+
+    /// The TIDX section of `grid`'s array: its length (FB4009), its bytes (FB2008), its entries.
+    fn tile_entries(
+        &self,
+        tk: usize,
+        grid: &Grid,
+        label: &str,
+        chk: &mut Checker,
+    ) -> Result<Option<Vec<TileEntry>>> {
+        let tsec = self.sections[tk];
+        if grid.tile_count().checked_mul(TILE_ENTRY_LEN) != Some(tsec.length) {
+            chk.report(Error::format(
+                FormatKind::TileIndexLength,
+                Location::array(label.to_string()).at(tsec.offset),
+                format!(
+                    "TIDX is {} bytes, expected {} tiles x 32 = {}",
+                    tsec.length,
+                    grid.tile_count(),
+                    grid.tile_count() as u128 * 32
+                ),
+            ))?;
+            return Ok(None);
+        }
+        let Some(bytes) = read_section(self.src, tk, &tsec, chk)? else {
+            return Ok(None);
+        };
+        Ok(Some(
+            bytes
+                .chunks_exact(TILE_ENTRY_LEN as usize)
+                .map(TileEntry::from_bytes)
+                .collect(),
+        ))
+    }
+
+    /// Spec §8.1, skipped arrays: what needs neither the element type nor the codecs.
+    fn skipped(
+        &mut self,
+        desc: &ArrayDescriptor,
+        reason: String,
+        tk: usize,
+        label: &str,
+        chk: &mut Checker,
+    ) -> Result<Described> {
+        let grid = match Grid::new(
+            &desc.shape,
+            &desc.chunk_shape,
+            DType::U8,
+            self.lim.max_dimension,
+            label,
+        ) {
+            Ok(g) => g,
+            Err(e) => {
+                chk.report(e)?;
+                return Ok(Described::Dropped);
+            }
+        };
+        if !self.count_tiles(&grid, label, chk)? {
+            return Ok(Described::Fatal);
+        }
+        let Some(mut tiles) = self.tile_entries(tk, &grid, label, chk)? else {
+            return Ok(Described::Dropped);
+        };
+        let tidx_offset = self.sections[tk].offset;
+        for (lin, t) in tiles.iter_mut().enumerate() {
+            if t.is_empty() && *t != TileEntry::EMPTY {
+                chk.report(empty_tile_error(tile_location(
+                    label,
+                    &grid,
+                    lin,
+                    tidx_offset,
+                )))?;
+                *t = TileEntry::EMPTY;
+            }
+        }
+        chk.note(Finding {
+            code: "FB4005",
+            severity: Severity::Info,
+            location: Location::array(label.to_string()),
+            message: format!("{reason}; skipped and kept"),
+        });
+        Ok(Described::Skipped(SkippedArray {
+            descriptor: desc.clone(),
+            reason,
+            tiles,
+        }))
+    }
+
+    /// An understood array: its grid, its layer's rules (§9), the tile-size limit, its tile
+    /// index and each entry's lengths (§8.5).
+    fn known(
+        &mut self,
+        spec: ArraySpec,
+        tk: usize,
+        label: &str,
+        chk: &mut Checker,
+    ) -> Result<Described> {
+        let aloc = || Location::array(label.to_string());
+        let grid = match Grid::new(
+            &spec.shape,
+            &spec.chunk_shape,
+            spec.dtype,
+            self.lim.max_dimension,
+            label,
+        ) {
+            Ok(g) => g,
+            Err(e) => {
+                chk.report(e)?;
+                return Ok(Described::Dropped);
+            }
+        };
+        if let Err(e) = layers::check_layer(&spec, self.meta) {
+            chk.report(e)?;
+            return Ok(Described::Dropped);
+        }
+        let full_tile = spec
+            .dtype
+            .raw_len(grid.chunk_elements())
+            .unwrap_or(u64::MAX);
+        if let Err(e) = Limits::check(full_tile, self.lim.max_tile_bytes, "max_tile_bytes", aloc) {
+            chk.report(e)?;
+            return Ok(Described::Dropped);
+        }
+        if !self.count_tiles(&grid, label, chk)? {
+            return Ok(Described::Fatal);
+        }
+        let Some(mut entries) = self.tile_entries(tk, &grid, label, chk)? else {
+            return Ok(Described::Dropped);
+        };
+        let tsec = self.sections[tk];
+        let totals = tile_lengths(&spec, &grid, &mut entries, tsec.offset, label, chk)?;
+        Ok(Described::Known(
+            ArrayInfo {
+                spec,
+                grid,
+                tile_index_section: tk as u64,
+                stored_bytes: totals.stored,
+                raw_bytes: totals.raw,
+                empty_tiles: totals.empty,
+            },
+            entries,
+        ))
+    }
+}
+
+/// The byte totals of an array's non-empty tiles.
+struct TileTotals {
+    stored: u64,
+    raw: u64,
+    empty: u64,
+}
+
+/// Each entry in C order (spec §8.5, §13 step 6): an empty entry in its one fixed form (FB5006),
+/// then `raw_length` against the tile's extent (FB5004) and `stored_length` against the codecs
+/// (FB5005). A bad entry is reported and made empty, so that it is left out of every later check.
+fn tile_lengths(
+    spec: &ArraySpec,
+    grid: &Grid,
+    entries: &mut [TileEntry],
+    tidx_offset: u64,
+    label: &str,
+    chk: &mut Checker,
+) -> Result<TileTotals> {
+    let mut totals = TileTotals {
+        stored: 0,
+        raw: 0,
+        empty: 0,
+    };
+    let compressed = spec
+        .codecs
+        .iter()
+        .any(|c| matches!(c, crate::Codec::Zstd { .. }));
+    for (lin, t) in entries.iter_mut().enumerate() {
+        let tloc = || tile_location(label, grid, lin, tidx_offset);
+        if t.is_empty() {
+            // One fixed entry, whatever the extent (raw_length 0 included).
+            if *t != TileEntry::EMPTY {
+                chk.report(empty_tile_error(tloc()))?;
+                *t = TileEntry::EMPTY;
+            }
+            totals.empty += 1;
+            continue;
+        }
+        let coords = grid.coords(lin as u64);
+        let raw = spec
+            .dtype
+            .raw_len(grid.tile_elements(&coords))
+            .unwrap_or(u64::MAX);
+        let mut bad = false;
+        if t.raw_length != raw {
+            chk.report(Error::format(
+                FormatKind::RawLength,
+                tloc(),
+                format!("raw_length {}, the tile's extent needs {raw}", t.raw_length),
+            ))?;
+            bad = true;
+        }
+        if t.stored_length == 0 || (!compressed && t.stored_length != raw) {
+            chk.report(Error::format(
+                FormatKind::StoredLength,
+                tloc(),
+                format!(
+                    "stored_length {}, expected {}",
+                    t.stored_length,
+                    if compressed {
+                        "at least 1".to_string()
+                    } else {
+                        raw.to_string()
+                    }
+                ),
+            ))?;
+            bad = true;
+        }
+        if bad {
+            *t = TileEntry::EMPTY;
+            continue;
+        }
+        totals.stored = totals.stored.saturating_add(t.stored_length);
+        totals.raw = totals.raw.saturating_add(raw);
+    }
+    Ok(totals)
+}
+
+/// Where tile `lin` of an array is described: its grid coordinates and its TIDX entry's offset.
+fn tile_location(label: &str, grid: &Grid, lin: usize, tidx_offset: u64) -> Location {
+    Location::array(label.to_string())
+        .tile(&grid.coords(lin as u64))
+        .at(tidx_offset + lin as u64 * TILE_ENTRY_LEN)
+}
+
 fn empty_tile_error(loc: Location) -> Error {
     Error::format(
         FormatKind::EmptyTile,
         loc,
         "empty tile with non-zero lengths or checksum, expected all zero",
     )
-}
-
-/// Levels (spec §9.8, FB4011) and layer dependencies (§9.10, FB4013), array by array in
-/// descriptor order. Presence is by descriptor (understood or skipped); the `vdim_grid` grid axes
-/// are compared between understood arrays.
-fn level_and_dependency_errors(meta: &Metadata, understood: &[&ArraySpec]) -> Vec<Error> {
-    let present = |name: &str, level: u64| {
-        meta.arrays
-            .iter()
-            .any(|a| a.name == name && a.level == level)
-    };
-    let mut seen = std::collections::HashSet::new();
-    let mut out = Vec::new();
-    for d in &meta.arrays {
-        if !seen.insert((d.name.as_str(), d.level)) {
-            continue; // a duplicate, FB4003
-        }
-        let loc = || Location::array(format!("{}@{}", d.name, d.level));
-        if d.level > 0 && !present(&d.name, 0) {
-            out.push(Error::format(
-                FormatKind::LevelSize,
-                loc(),
-                format!("level {} exists without level 0", d.level),
-            ));
-        } else if d.name == layers::VDIM_GRID
-            && d.level > 0
-            && let Some(a) = understood
-                .iter()
-                .find(|a| a.name == d.name && a.level == d.level)
-            && let Some(b) = understood.iter().find(|b| b.name == d.name && b.level == 0)
-            && a.shape[..2] != b.shape[..2]
-        {
-            out.push(Error::format(
-                FormatKind::LevelSize,
-                loc(),
-                format!(
-                    "grid axes {:?} at level {}, but level 0 has {:?}",
-                    &a.shape[..2],
-                    d.level,
-                    &b.shape[..2]
-                ),
-            ));
-        }
-        let needs: &[&str] = match d.name.as_str() {
-            layers::MASK => &[layers::REFLECTANCE],
-            layers::VDIM_OFFSET | layers::VDIM_GRID => &[layers::VDIM_REF],
-            layers::MESO_VERTICES => &[layers::MESO_UV, layers::MESO_TRIANGLES],
-            layers::MESO_UV => &[layers::MESO_VERTICES, layers::MESO_TRIANGLES],
-            layers::MESO_TRIANGLES => &[layers::MESO_VERTICES, layers::MESO_UV],
-            _ => &[],
-        };
-        for need in needs.iter().filter(|n| !present(n, d.level)) {
-            out.push(Error::format(
-                FormatKind::LayerDependency,
-                loc(),
-                format!("{}@{} requires {need}@{}", d.name, d.level, d.level),
-            ));
-        }
-    }
-    out
 }
 
 /// The checksums a full check verifies beyond those of open (spec §5.2, §11.4): each section of

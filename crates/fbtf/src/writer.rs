@@ -569,6 +569,31 @@ impl<W: Write + Seek> Writer<W> {
                 "a file needs a reflectance array at level 0 (spec §9)",
             ));
         }
+        // Spec §9.8 and §9.10: what a reader refuses across arrays (FB4011, FB4013).
+        let planned: Vec<crate::meta::ArrayDescriptor> = self
+            .arrays
+            .iter()
+            .map(|a| match &a.copied {
+                Some(d) => d.clone(),
+                None => a.spec.descriptor(0),
+            })
+            .collect();
+        let understood: Vec<&ArraySpec> = self
+            .arrays
+            .iter()
+            .filter(|a| a.copied.is_none())
+            .map(|a| &a.spec)
+            .collect();
+        let planned_meta = Metadata {
+            arrays: planned,
+            ..self.meta.clone()
+        };
+        if let Some(e) = layers::level_and_dependency_errors(&planned_meta, &understood)
+            .into_iter()
+            .next()
+        {
+            return Err(as_usage(e));
+        }
         let mut sections: Vec<SectionEntry> = Vec::new();
         if self.data_end > self.data_start {
             sections.push(SectionEntry {

@@ -200,3 +200,71 @@ fn inspection_lives_in_its_own_trait() {
     assert_eq!(stored.len() as u64, r.tile_entries(id)[0].stored_length);
     assert!(r.sections().iter().any(|s| &s.kind == b"META"));
 }
+
+/// A writer with the level-0 reflectance of `meta`, ready for `extra`.
+fn writer_with_reflectance() -> Writer<std::io::Cursor<Vec<u8>>> {
+    let mut w = Writer::in_memory(meta(SampleEncoding::U8Srgb), WriterOptions::default()).unwrap();
+    let id = w
+        .add_array(ArraySpec::new(
+            "reflectance",
+            0,
+            DType::U8,
+            &[2, 3, 2, 4, 3],
+            &[1, 3, 2, 4, 3],
+        ))
+        .unwrap();
+    w.write_array(id, &[7u8; 144]).unwrap();
+    w
+}
+
+#[test]
+fn the_writer_refuses_what_readers_refuse_across_arrays() {
+    // Spec §9.10 (FB4013): vdim_offset needs vdim_ref.
+    let mut w = writer_with_reflectance();
+    let id = w
+        .add_array(ArraySpec::new(
+            "vdim_offset",
+            0,
+            DType::F32,
+            &[2, 2, 4, 2],
+            &[1, 2, 4, 2],
+        ))
+        .unwrap();
+    w.write_array(id, &[0u8; 128]).unwrap();
+    let e = w.finish().unwrap_err();
+    assert!(matches!(e, Error::Usage(_)), "{e:?}");
+    assert!(e.to_string().contains("requires vdim_ref@0"), "{e}");
+
+    // Spec §9.8 (FB4011): a level without its level 0.
+    let mut w = writer_with_reflectance();
+    let id = w
+        .add_array(ArraySpec::new(
+            "mask",
+            1,
+            DType::Bit,
+            &[2, 1, 2],
+            &[1, 1, 2],
+        ))
+        .unwrap();
+    w.write_array(id, &[1u8; 4]).unwrap();
+    let e = w.finish().unwrap_err();
+    assert!(
+        e.to_string().contains("level 1 exists without level 0"),
+        "{e}"
+    );
+
+    // The same layers with what they depend on are written and read back.
+    let mut w = writer_with_reflectance();
+    for (name, shape, chunks) in [
+        ("vdim_ref", vec![2u64, 4, 2], vec![2u64, 4, 2]),
+        ("vdim_offset", vec![2, 2, 4, 2], vec![1, 2, 4, 2]),
+    ] {
+        let id = w
+            .add_array(ArraySpec::new(name, 0, DType::F32, &shape, &chunks))
+            .unwrap();
+        let n: u64 = shape.iter().product();
+        w.write_array(id, &vec![0u8; n as usize * 4]).unwrap();
+    }
+    let bytes = w.finish().unwrap();
+    Reader::from_bytes(bytes).unwrap();
+}
