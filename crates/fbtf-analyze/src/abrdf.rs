@@ -230,9 +230,6 @@ fn classic_texels(
             let m = reader.meta();
             let (wf, hf) = (m.flat.width as usize, m.flat.height as usize);
             let nl = m.lights.len();
-            let id = reader
-                .array(layers::REFLECTANCE, 0)
-                .ok_or_else(|| Error::input(format!("{}: no reflectance", path.display())))?;
             let mut all = Vec::with_capacity(texels.len());
             for &(i, j) in texels {
                 let (u, vv) = view.target(i, j);
@@ -246,10 +243,15 @@ fn classic_texels(
                     (1, 1, ax * ay),
                 ] {
                     let (a, b) = (cell.x[dx] as u64, cell.y[dy] as u64);
-                    let raw = reader
-                        .read_region(id, &[v as u64, 0, b, a, 0], &[1, nl as u64, 1, 1, 3])
+                    let mut lin = vec![0f32; nl * 3];
+                    reader
+                        .read_reflectance_linear_into(
+                            0,
+                            &[v as u64, 0, b, a, 0],
+                            &[1, nl as u64, 1, 1, 3],
+                            &mut lin,
+                        )
                         .map_err(e)?;
-                    let lin = samples_to_linear(m.samples.encoding, &raw);
                     for (l, o) in out.iter_mut().enumerate() {
                         for c in 0..3 {
                             o[c] += wgt * lin[l * 3 + c];

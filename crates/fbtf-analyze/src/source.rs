@@ -29,10 +29,9 @@ fn dirs_of(set: &fbtf::DirectionSet) -> Vec<Dir> {
 }
 
 fn need_rgb(r: &Reader<FileSource>, path: &Path) -> Result<(), Error> {
-    let id = r
-        .array(layers::REFLECTANCE, 0)
-        .ok_or_else(|| Error::input(format!("{}: no reflectance array", path.display())))?;
-    let c = r.info(id).spec.shape[4];
+    let c = r
+        .reflectance_shape(0)
+        .map_err(|_| Error::input(format!("{}: no reflectance at level 0", path.display())))?[4];
     if c != 3 {
         return Err(Error::input(format!(
             "{}: {c} channels per sample, the analyses need RGB (3)",

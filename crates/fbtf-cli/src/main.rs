@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod analyze;
+mod compress;
 mod convert;
 mod demo;
 mod exit;
@@ -41,6 +42,8 @@ enum Command {
     Convert(convert::Args),
     /// Rebuild classic BTF images from a Flat-BTF (or dump its flat slices and masks).
     Export(export::Args),
+    /// Compress a Flat-BTF: its reflectance as low-rank angular x spatial factors (lossy).
+    Compress(compress::Args),
     /// Quantize normals and colours of a PLY point stream to 32-bit words (and back), or report errors.
     Quantize(quantize::Args),
     /// Render a material on a plane or a sphere with its parallax (GPU, or --cpu), as a PNG.
@@ -79,6 +82,7 @@ fn main() -> ExitCode {
         Command::Validate(a) => validate::run(a),
         Command::Convert(a) => convert::run(a),
         Command::Export(a) => export::run(a),
+        Command::Compress(a) => compress::run(a),
         Command::Quantize(a) => quantize::run(a),
         Command::Render(a) => render::run(a),
         Command::Analyze(a) => analyze::run(a),

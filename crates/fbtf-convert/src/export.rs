@@ -132,11 +132,10 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
         source,
     })?;
     let meta = r.meta().clone();
-    let refl = r
-        .array(layers::REFLECTANCE, 0)
-        .ok_or_else(|| Error::Request("the file has no reflectance at level 0".into()))?;
-    let info = r.info(refl).clone();
-    let shape = info.spec.shape.clone();
+    // stored or factorized (spec §9.11): the reader decodes either
+    let shape = r
+        .reflectance_shape(0)
+        .map_err(|_| Error::Request("the file has no reflectance at level 0".into()))?;
     let (nv, nl, hf, wf) = (
         shape[0] as usize,
         shape[1] as usize,
@@ -149,7 +148,7 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
             shape[4]
         )));
     }
-    let dtype = info.spec.dtype;
+    let dtype = meta.samples.encoding.dtype();
     let src_format = meta
         .provenance
         .extra

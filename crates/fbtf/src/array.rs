@@ -229,7 +229,11 @@ pub struct ArrayId(pub(crate) usize);
 ///
 /// `known_name` says whether §9 defines the array's name (the caller looks it up: §8 comes before
 /// the layers of §9).
-pub(crate) fn interpret(desc: &ArrayDescriptor, known_name: bool) -> Result<Interpreted> {
+pub(crate) fn interpret(
+    desc: &ArrayDescriptor,
+    known_name: bool,
+    reader_minor: u16,
+) -> Result<Interpreted> {
     let label = format!("{}@{}", desc.name, desc.level);
     let loc = || Location::array(label.clone());
     if !known_name {
@@ -238,9 +242,8 @@ pub(crate) fn interpret(desc: &ArrayDescriptor, known_name: bool) -> Result<Inte
                 UnsupportedKind::CriticalArray,
                 loc(),
                 format!(
-                    "critical array {:?} is not defined by fbtf 1.{}",
-                    desc.name,
-                    crate::format::MINOR_VERSION
+                    "critical array {:?} is not defined by fbtf 1.{reader_minor}",
+                    desc.name
                 ),
             ));
         }

@@ -147,6 +147,14 @@ pub enum FormatKind {
     MissingReflectance,
     /// FB4013: a layer without a layer it requires (spec §9.10).
     LayerDependency,
+    /// FB4014: a layer of a later minor version than the file declares (annex FZ.1.2).
+    LaterLayer,
+    /// FB4015: `reflectance` and `factor_spatial` at one level (annex FZ.1.4).
+    TwoReflectances,
+    /// FB6014: `factor_angular` attributes missing or out of range (annex FZ.1.5).
+    FactorAttrs,
+    /// FB6015: a factor value not finite (annex FZ.1.6).
+    FactorValue,
     /// FB5001: tile outside every DATA section.
     TileOutOfBounds,
     /// FB5002: tile misaligned.
@@ -210,6 +218,10 @@ impl FormatKind {
             LevelSize => "FB4011",
             MissingReflectance => "FB4012",
             LayerDependency => "FB4013",
+            LaterLayer => "FB4014",
+            TwoReflectances => "FB4015",
+            FactorAttrs => "FB6014",
+            FactorValue => "FB6015",
             TileOutOfBounds => "FB5001",
             TileMisaligned => "FB5002",
             TileOverlap => "FB5003",

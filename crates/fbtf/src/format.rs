@@ -9,8 +9,9 @@ pub const IDENTIFIER: [u8; 12] = [
 pub const MAJOR_BYTE: usize = 6;
 /// The major version this crate implements.
 pub const MAJOR_VERSION: u8 = 1;
-/// The minor version this crate implements and writes.
-pub const MINOR_VERSION: u16 = 0;
+/// The minor version this crate implements (a writer declares the lowest one its layers need,
+/// annex FZ.1.2).
+pub const MINOR_VERSION: u16 = 1;
 /// Header size in bytes (spec §4.2).
 pub const HEADER_LEN: u64 = 64;
 /// Section index entry size (spec §5.1).

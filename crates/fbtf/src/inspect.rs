@@ -36,7 +36,7 @@ pub fn open_collecting<S: ReadAt>(
     opts: ReadOptions,
     chk: &mut Checker,
 ) -> Result<Option<Reader<S>>> {
-    let Some(o) = open::open(&src, &opts.limits, chk)? else {
+    let Some(o) = open::open(&src, &opts.limits, opts.reader_minor, chk)? else {
         return Ok(None);
     };
     // In collecting mode the notices are in `chk` with everything else.

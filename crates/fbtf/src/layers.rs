@@ -30,9 +30,13 @@ pub const GEOM_NORMAL: &str = "geom_normal";
 pub const GEOM_FACE: &str = "geom_face";
 /// Quantized appearance `[Hf, Wf]` (spec §9.7).
 pub const APPEARANCE_Q: &str = "appearance_q";
+/// Angular factors `[C, N, V, L]` (spec §9.11, annex FZ; minor version 1).
+pub const FACTOR_ANGULAR: &str = "factor_angular";
+/// Spatial factors `[C, N, Hf, Wf]` (spec §9.11, annex FZ; minor version 1).
+pub const FACTOR_SPATIAL: &str = "factor_spatial";
 
 /// Every layer name of this version with its criticality (spec §9 table).
-pub const KNOWN: [(&str, bool); 13] = [
+pub const KNOWN: [(&str, bool); 15] = [
     (REFLECTANCE, true),
     (MASK, true),
     (VDIM_REF, true),
@@ -46,11 +50,28 @@ pub const KNOWN: [(&str, bool); 13] = [
     (GEOM_NORMAL, false),
     (GEOM_FACE, false),
     (APPEARANCE_Q, false),
+    (FACTOR_ANGULAR, true),
+    (FACTOR_SPATIAL, true),
 ];
 
 /// Criticality of a known layer, `None` for unknown names.
 pub fn known_critical(name: &str) -> Option<bool> {
     KNOWN.iter().find(|(n, _)| *n == name).map(|(_, c)| *c)
+}
+
+/// The minor version that defines a known layer (annex FZ.1.2): 1 for the factor layers, 0 for
+/// the others.
+pub fn since_minor(name: &str) -> u16 {
+    match name {
+        FACTOR_ANGULAR | FACTOR_SPATIAL => 1,
+        _ => 0,
+    }
+}
+
+/// Criticality of a layer as a reader of minor version `minor` knows it: `None` for names that
+/// version does not define.
+pub fn known_critical_in(name: &str, minor: u16) -> Option<bool> {
+    known_critical(name).filter(|_| since_minor(name) <= minor)
 }
 
 /// Size of a spatial axis at a level (spec §9.8).
@@ -159,6 +180,25 @@ pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
                 return Err(bad(format!("u32 [{fh}, {fw}]")));
             }
         }
+        FACTOR_ANGULAR | FACTOR_SPATIAL => {
+            let (a, b, what) = if spec.name == FACTOR_ANGULAR {
+                (v, l, "views, lights")
+            } else {
+                (fh, fw, "flat height, flat width")
+            };
+            let max = crate::factor::MAX_COMPONENTS;
+            if dt != DType::F16 || !rank_ok(4) || s[0] != c || !(1..=max).contains(&s[1]) {
+                return Err(bad(format!(
+                    "f16 [{c}, N, {a}, {b}] (channels, components N in 1..={max}, {what})"
+                )));
+            }
+            if s[2..] != [a, b] {
+                return Err(bad(format!(
+                    "f16 [{c}, {}, {a}, {b}] ({what} at level {lv})",
+                    s[1]
+                )));
+            }
+        }
         _ => return Ok(()),
     }
     if let Some(want) = known_critical(&spec.name)
@@ -172,15 +212,20 @@ pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
     }
     if matches!(
         spec.name.as_str(),
-        MESO_HEIGHT | MESO_VERTICES | MESO_UV | MESO_TRIANGLES
+        MESO_HEIGHT | MESO_VERTICES | MESO_UV | MESO_TRIANGLES | FACTOR_ANGULAR
     ) && spec.level != 0
     {
         return Err(Error::format(
             FormatKind::LevelSize,
             loc(),
             format!(
-                "level {}, expected 0: mesostructure layers have no levels",
-                spec.level
+                "level {}, expected 0: {} has no levels",
+                spec.level,
+                if spec.name == FACTOR_ANGULAR {
+                    "the angular factor (annex FZ.1.1)"
+                } else {
+                    "a mesostructure layer"
+                }
             ),
         ));
     }
@@ -274,21 +319,69 @@ pub(crate) fn level_and_dependency_errors(
                 ),
             ));
         }
+        if d.name == MASK && !present(REFLECTANCE, d.level) && !present(FACTOR_SPATIAL, d.level) {
+            out.push(Error::format(
+                FormatKind::LayerDependency,
+                loc(),
+                format!(
+                    "mask@{0} requires reflectance@{0} or factor_spatial@{0}",
+                    d.level
+                ),
+            ));
+        }
+        // The angular factor is level 0 only: every level's spatial factor needs it there.
+        let at = if d.name == FACTOR_SPATIAL { 0 } else { d.level };
         let needs: &[&str] = match d.name.as_str() {
-            MASK => &[REFLECTANCE],
+            FACTOR_SPATIAL => &[FACTOR_ANGULAR],
+            FACTOR_ANGULAR => &[FACTOR_SPATIAL],
             VDIM_OFFSET | VDIM_GRID => &[VDIM_REF],
             MESO_VERTICES => &[MESO_UV, MESO_TRIANGLES],
             MESO_UV => &[MESO_VERTICES, MESO_TRIANGLES],
             MESO_TRIANGLES => &[MESO_VERTICES, MESO_UV],
             _ => &[],
         };
-        for need in needs.iter().filter(|n| !present(n, d.level)) {
+        for need in needs.iter().filter(|n| !present(n, at)) {
             out.push(Error::format(
                 FormatKind::LayerDependency,
                 loc(),
-                format!("{}@{} requires {need}@{}", d.name, d.level, d.level),
+                format!("{}@{} requires {need}@{at}", d.name, d.level),
             ));
         }
+        // The component axis N is one for both factor layers (annex FZ.1.1).
+        if d.name == FACTOR_SPATIAL
+            && let Some(sp) = understood
+                .iter()
+                .find(|a| a.name == d.name && a.level == d.level)
+            && let Some(an) = understood
+                .iter()
+                .find(|a| a.name == FACTOR_ANGULAR && a.level == 0)
+            && sp.shape[1] != an.shape[1]
+        {
+            out.push(Error::format(
+                FormatKind::LayerShape,
+                loc(),
+                format!(
+                    "{} components, but factor_angular@0 has {}",
+                    sp.shape[1], an.shape[1]
+                ),
+            ));
+        }
+    }
+    // Annex FZ.1.4: one representation of the reflectance per level, in increasing level.
+    let mut levels: Vec<u64> = meta
+        .arrays
+        .iter()
+        .filter(|a| a.name == FACTOR_SPATIAL && present(REFLECTANCE, a.level))
+        .map(|a| a.level)
+        .collect();
+    levels.sort_unstable();
+    levels.dedup();
+    for l in levels {
+        out.push(Error::format(
+            FormatKind::TwoReflectances,
+            Location::array(format!("{FACTOR_SPATIAL}@{l}")),
+            format!("reflectance@{l} and factor_spatial@{l}: one representation per level"),
+        ));
     }
     out
 }

@@ -57,6 +57,8 @@ mod codec; // §8.4: the codec pipeline
 
 pub mod layers; // §9: the layers of a Flat-BTF
 
+pub mod factor; // §9.11, annex FZ: factorized reflectance
+
 mod open; // §11: opening a file, every structural rule
 
 mod reader; // §11: random access

@@ -153,18 +153,25 @@ fn header<S: ReadAt>(src: &S, chk: &mut Checker) -> Result<Option<Header>> {
     Ok(Some(h))
 }
 
-/// Open and check. `None` only in collecting mode, after a finding that stops checking.
-pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Result<Option<Opened>> {
+/// Open and check as a reader of minor version `reader_minor` (at most [`MINOR_VERSION`]).
+/// `None` only in collecting mode, after a finding that stops checking.
+pub(crate) fn open<S: ReadAt>(
+    src: &S,
+    lim: &Limits,
+    reader_minor: u16,
+    chk: &mut Checker,
+) -> Result<Option<Opened>> {
+    let reader_minor = reader_minor.min(MINOR_VERSION);
     let Some(header) = header(src, chk)? else {
         return Ok(None);
     };
-    if header.minor_version > MINOR_VERSION {
+    if header.minor_version > reader_minor {
         chk.note(Finding {
             code: "FB1007",
             severity: Severity::Warning,
             location: Location::section("header").at(12),
             message: format!(
-                "file is version 1.{}, this reader implements 1.{MINOR_VERSION}: unknown optional parts are skipped",
+                "file is version 1.{}, this reader implements 1.{reader_minor}: unknown optional parts are skipped",
                 header.minor_version
             ),
         });
@@ -179,7 +186,17 @@ pub(crate) fn open<S: ReadAt>(src: &S, lim: &Limits, chk: &mut Checker) -> Resul
     let Some(meta) = metadata(src, &sections, &entries, lim, chk)? else {
         return Ok(None);
     };
-    let Some(a) = arrays(src, &header, &sections, &entries, &meta, lim, chk)? else {
+    let Some(a) = arrays(
+        src,
+        &header,
+        &sections,
+        &entries,
+        &meta,
+        lim,
+        reader_minor,
+        chk,
+    )?
+    else {
         return Ok(None);
     };
     Ok(Some(Opened {
@@ -478,6 +495,7 @@ fn arrays<S: ReadAt>(
     entries: &Entries,
     meta: &Metadata,
     lim: &Limits,
+    reader_minor: u16,
     chk: &mut Checker,
 ) -> Result<Option<OpenedArrays>> {
     // `metadata` proved there is exactly one META section
@@ -493,8 +511,9 @@ fn arrays<S: ReadAt>(
         meta,
         lim,
         // A file of a newer minor version may use codecs this reader does not know (spec §8.4).
-        newer_file: header.minor_version > MINOR_VERSION,
+        newer_file: header.minor_version > reader_minor,
         minor_version: header.minor_version,
+        reader_minor,
         used_tidx: HashMap::new(),
         names: HashMap::new(),
         total_tiles: 0,
@@ -522,15 +541,21 @@ fn arrays<S: ReadAt>(
             ))?;
         }
     }
-    if !meta
-        .arrays
-        .iter()
-        .any(|a| a.name == layers::REFLECTANCE && a.level == 0)
-    {
+    // Spec §9, annex FZ.1.4: the reflectance at level 0, stored or (from minor 1) factorized.
+    let factorized_ok = reader_minor >= layers::since_minor(layers::FACTOR_SPATIAL);
+    if !meta.arrays.iter().any(|a| {
+        a.level == 0
+            && (a.name == layers::REFLECTANCE
+                || (factorized_ok && a.name == layers::FACTOR_SPATIAL))
+    }) {
         chk.report(Error::format(
             FormatKind::MissingReflectance,
             mloc(),
-            "no reflectance array at level 0",
+            if factorized_ok {
+                "no reflectance or factor_spatial array at level 0"
+            } else {
+                "no reflectance array at level 0"
+            },
         ))?;
     }
     let specs: Vec<&ArraySpec> = arrays.iter().map(|a| &a.spec).collect();
@@ -571,6 +596,7 @@ struct ArrayWalk<'a, S> {
     lim: &'a Limits,
     newer_file: bool,
     minor_version: u16,
+    reader_minor: u16,
     /// TIDX ordinal → the label of the array that uses it.
     used_tidx: HashMap<u64, String>,
     /// (name, level) pairs seen so far.
@@ -587,8 +613,21 @@ impl<S: ReadAt> ArrayWalk<'_, S> {
         let Some(tk) = self.tile_index(desc, &label, chk)? else {
             return Ok(Described::Dropped);
         };
-        let known_layer = layers::known_critical(&desc.name).is_some();
-        match interpret(desc, known_layer) {
+        let known_layer = layers::known_critical_in(&desc.name, self.reader_minor).is_some();
+        let since = layers::since_minor(&desc.name);
+        if known_layer && since > self.minor_version {
+            // Annex FZ.1.2: a layer the file's declared version does not define.
+            chk.report(Error::format(
+                FormatKind::LaterLayer,
+                Location::array(label),
+                format!(
+                    "{} is defined from version 1.{since}, the file declares 1.{}",
+                    desc.name, self.minor_version
+                ),
+            ))?;
+            return Ok(Described::Dropped);
+        }
+        match interpret(desc, known_layer, self.reader_minor) {
             Err(e) => {
                 chk.report(e)?;
                 Ok(Described::Dropped)

@@ -3,6 +3,7 @@
 
 use std::cell::RefCell;
 use std::path::Path;
+use std::sync::{Arc, Mutex};
 
 use rayon::prelude::*;
 
@@ -10,6 +11,7 @@ use crate::array::{ArrayId, DType};
 use crate::check::{Checker, Finding};
 use crate::codec::{self, DecodeError};
 use crate::error::{Error, FormatKind, Location, Result};
+use crate::factor::{FactorModel, Factors};
 use crate::format::*;
 use crate::layers;
 use crate::limits::Limits;
@@ -26,6 +28,10 @@ pub struct ReadOptions {
     pub limits: Limits,
     /// Verify tile checksums before decoding (spec §8.5). On by default; fuzzing builds skip them.
     pub verify_checksums: bool,
+    /// The minor version the reader implements: [`crate::format::MINOR_VERSION`] by default. A
+    /// lower value reads a file as a reader of that version would (the layers later versions
+    /// define become unknown names), to check what older readers do with a file.
+    pub reader_minor: u16,
 }
 
 impl Default for ReadOptions {
@@ -33,6 +39,7 @@ impl Default for ReadOptions {
         ReadOptions {
             limits: Limits::default(),
             verify_checksums: !cfg!(fuzzing),
+            reader_minor: crate::format::MINOR_VERSION,
         }
     }
 }
@@ -46,6 +53,11 @@ impl ReadOptions {
     /// Whether tile checksums are verified before decoding.
     pub fn with_verify_checksums(mut self, on: bool) -> Self {
         self.verify_checksums = on;
+        self
+    }
+    /// Read as a reader of minor version `minor` (clamped to this crate's).
+    pub fn with_reader_minor(mut self, minor: u16) -> Self {
+        self.reader_minor = minor.min(crate::format::MINOR_VERSION);
         self
     }
 }
@@ -69,6 +81,8 @@ pub struct Reader<S: ReadAt = FileSource> {
     pub(crate) skipped: Vec<SkippedArray>,
     pub(crate) unknown_sections: Vec<usize>,
     pub(crate) notices: Vec<Finding>,
+    /// The factors of each level decoded so far (annex FZ): as large as the stored factors.
+    pub(crate) factors: Mutex<Vec<(u64, Arc<Factors>)>>,
 }
 
 impl<S: ReadAt> std::fmt::Debug for Reader<S> {
@@ -133,7 +147,7 @@ impl<S: ReadAt> Reader<S> {
     /// decoding. The first broken rule is the error.
     pub fn from_source(src: S, opts: ReadOptions) -> Result<Self> {
         let mut chk = Checker::strict();
-        let Some(o) = open::open(&src, &opts.limits, &mut chk)? else {
+        let Some(o) = open::open(&src, &opts.limits, opts.reader_minor, &mut chk)? else {
             return Err(Error::usage("file could not be opened"));
         };
         Ok(Self::from_opened(src, opts, o, chk.findings))
@@ -156,6 +170,7 @@ impl<S: ReadAt> Reader<S> {
             skipped: o.skipped,
             unknown_sections: o.unknown_sections,
             notices,
+            factors: Mutex::new(Vec::new()),
         }
     }
 
@@ -551,12 +566,189 @@ impl<S: ReadAt> Reader<S> {
         self.read_region(id, &vec![0; shape.len()], &shape)
     }
 
-    /// One `(view, light)` image of `reflectance` at a level: `[Hf, Wf, C]` elements of the
+    /// Whether the reflectance of a level is factorized (annex FZ) rather than stored.
+    pub fn is_factorized(&self, level: u64) -> bool {
+        self.array(layers::FACTOR_SPATIAL, level).is_some()
+    }
+
+    /// The shape `[V, L, Hf, Wf, C]` of the reflectance at a level, stored or factorized.
+    pub fn reflectance_shape(&self, level: u64) -> Result<[u64; 5]> {
+        if let Some(id) = self.array(layers::REFLECTANCE, level) {
+            let s = self.arrays[id.0].grid.shape();
+            return Ok([s[0], s[1], s[2], s[3], s[4]]);
+        }
+        let id = self.array(layers::FACTOR_SPATIAL, level).ok_or_else(|| {
+            Error::usage(format!(
+                "the file has no reflectance or factor_spatial at level {level}"
+            ))
+        })?;
+        let s = self.arrays[id.0].grid.shape();
+        Ok([
+            self.meta.views.len() as u64,
+            self.meta.lights.len() as u64,
+            s[2],
+            s[3],
+            s[0],
+        ])
+    }
+
+    /// The decoded factors of a level (annex FZ), `None` where the reflectance is stored. Decoded
+    /// once per level and kept (their size is the size of the stored factors, as `f32`); the
+    /// attributes are checked (FB6014) and every value must be finite (FB6015).
+    pub fn factors(&self, level: u64) -> Result<Option<Arc<Factors>>> {
+        let Some(sid) = self.array(layers::FACTOR_SPATIAL, level) else {
+            return Ok(None);
+        };
+        if let Some((_, f)) = self
+            .factors
+            .lock()
+            .map_err(|_| Error::usage("a thread panicked while decoding factors"))?
+            .iter()
+            .find(|(l, _)| *l == level)
+        {
+            return Ok(Some(f.clone()));
+        }
+        let aid = self.need(layers::FACTOR_ANGULAR, 0)?;
+        let aspec = &self.arrays[aid.0].spec;
+        let model = FactorModel::from_spec(aspec)?;
+        let finite = |id: ArrayId| -> Result<Vec<f32>> {
+            let v = to_f32(DType::F16, &self.read_array(id)?);
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::format(
+                    FormatKind::FactorValue,
+                    Location::array(self.arrays[id.0].spec.label()),
+                    format!("element {k} is {}, expected a finite value", v[k]),
+                ));
+            }
+            Ok(v)
+        };
+        let ss = self.arrays[sid.0].grid.shape();
+        let f = Arc::new(Factors {
+            model,
+            channels: ss[0] as usize,
+            n: ss[1] as usize,
+            views: self.meta.views.len(),
+            lights: self.meta.lights.len(),
+            height: ss[2] as usize,
+            width: ss[3] as usize,
+            angular: finite(aid)?,
+            spatial: finite(sid)?,
+        });
+        if let Ok(mut cache) = self.factors.lock() {
+            cache.push((level, f.clone()));
+        }
+        Ok(Some(f))
+    }
+
+    /// A region `[v, l, b, a, c]` of the reflectance at a level in the API form (elements of the
+    /// sample encoding's dtype, C order): read from `reflectance`, or decoded from the factors
+    /// (annex FZ.2.4) where the level is factorized.
+    pub fn read_reflectance_region(
+        &self,
+        level: u64,
+        start: &[u64; 5],
+        extent: &[u64; 5],
+    ) -> Result<Vec<u8>> {
+        let n = self.reflectance_region_len(level, start, extent)?;
+        let mut out = vec![0u8; n * self.meta.samples.encoding.dtype().size()];
+        self.read_reflectance_region_into(level, start, extent, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Reader::read_reflectance_region`] into the caller's buffer.
+    pub fn read_reflectance_region_into(
+        &self,
+        level: u64,
+        start: &[u64; 5],
+        extent: &[u64; 5],
+        out: &mut [u8],
+    ) -> Result<()> {
+        if let Some(id) = self.array(layers::REFLECTANCE, level) {
+            return self.read_region_into(id, start, extent, out);
+        }
+        let n = self.reflectance_region_len(level, start, extent)?;
+        let enc = self.meta.samples.encoding;
+        if out.len() != n * enc.dtype().size() {
+            return Err(Error::usage(format!(
+                "a buffer of {} bytes for {n} samples of {} bytes",
+                out.len(),
+                enc.dtype().size()
+            )));
+        }
+        let f = self.need_factors(level)?;
+        let mut x = vec![0f32; n];
+        decode_factored(&f, start, extent, &mut x);
+        f.encode(enc, &x, out);
+        Ok(())
+    }
+
+    /// A region of the reflectance as linear values (spec §9.1: `u8_srgb` through the sRGB curve
+    /// of [`crate::colour`], `f16`/`f32` as stored; a factorized level decoded to its encoding
+    /// first, so that both give what the samples' bytes say).
+    pub fn read_reflectance_linear_into(
+        &self,
+        level: u64,
+        start: &[u64; 5],
+        extent: &[u64; 5],
+        out: &mut [f32],
+    ) -> Result<()> {
+        if let Some(id) = self.array(layers::REFLECTANCE, level) {
+            return self.read_samples_linear(id, start, extent, out);
+        }
+        let n = self.reflectance_region_len(level, start, extent)?;
+        if out.len() != n {
+            return Err(Error::usage(format!(
+                "a buffer of {} elements for {n} samples",
+                out.len()
+            )));
+        }
+        let f = self.need_factors(level)?;
+        decode_factored(&f, start, extent, out);
+        f.linearize(self.meta.samples.encoding, out);
+        Ok(())
+    }
+
+    fn need_factors(&self, level: u64) -> Result<Arc<Factors>> {
+        self.factors(level)?.ok_or_else(|| {
+            Error::usage(format!(
+                "the file has no reflectance or factor_spatial at level {level}"
+            ))
+        })
+    }
+
+    /// Samples in a region of the reflectance, checked against its shape and the limits.
+    fn reflectance_region_len(
+        &self,
+        level: u64,
+        start: &[u64; 5],
+        extent: &[u64; 5],
+    ) -> Result<usize> {
+        if let Some(id) = self.array(layers::REFLECTANCE, level) {
+            let n = self.region_bytes(id, start, extent)?;
+            return Ok(n / self.arrays[id.0].spec.dtype.size());
+        }
+        let shape = self.reflectance_shape(level)?;
+        if (0..5)
+            .any(|k| extent[k] == 0 || start[k].checked_add(extent[k]).is_none_or(|e| e > shape[k]))
+        {
+            return Err(Error::usage(format!(
+                "region start {start:?} extent {extent:?} is not inside the reflectance@{level} \
+                 of shape {shape:?}"
+            )));
+        }
+        let n = extent.iter().try_fold(1u64, |acc, &e| acc.checked_mul(e));
+        let bytes = n.and_then(|n| n.checked_mul(4)).unwrap_or(u64::MAX);
+        self.opts.limits.alloc(bytes, || {
+            Location::array(format!("{}@{level}", layers::FACTOR_SPATIAL))
+        })?;
+        Ok(n.unwrap_or(u64::MAX) as usize)
+    }
+
+    /// One `(view, light)` image of the reflectance at a level: `[Hf, Wf, C]` elements of the
     /// sample encoding's dtype, row `j = 0` first (spec §2.3).
     pub fn read_image(&self, view: u64, light: u64, level: u64) -> Result<Vec<u8>> {
-        let id = self.need(layers::REFLECTANCE, level)?;
-        let s = self.arrays[id.0].grid.shape().to_vec();
-        self.read_region(id, &[view, light, 0, 0, 0], &[1, 1, s[2], s[3], s[4]])
+        let (start, extent) = self.image_box(view, light, level)?;
+        self.read_reflectance_region(level, &start, &extent)
             .map_err(|e| self.index_usage(e, view, light))
     }
 
@@ -575,38 +767,31 @@ impl<S: ReadAt> Reader<S> {
 
     /// [`Reader::read_image`] into the caller's buffer (`Hf·Wf·C` elements' bytes).
     pub fn read_image_into(&self, view: u64, light: u64, level: u64, out: &mut [u8]) -> Result<()> {
-        let (id, start, extent) = self.image_box(view, light, level)?;
-        self.read_region_into(id, &start, &extent, out)
+        let (start, extent) = self.image_box(view, light, level)?;
+        self.read_reflectance_region_into(level, &start, &extent, out)
             .map_err(|e| self.index_usage(e, view, light))
     }
 
-    fn image_box(
-        &self,
-        view: u64,
-        light: u64,
-        level: u64,
-    ) -> Result<(ArrayId, [u64; 5], [u64; 5])> {
-        let id = self.need(layers::REFLECTANCE, level)?;
-        let s = self.arrays[id.0].grid.shape();
-        Ok((id, [view, light, 0, 0, 0], [1, 1, s[2], s[3], s[4]]))
+    fn image_box(&self, view: u64, light: u64, level: u64) -> Result<([u64; 5], [u64; 5])> {
+        let s = self.reflectance_shape(level)?;
+        Ok(([view, light, 0, 0, 0], [1, 1, s[2], s[3], s[4]]))
     }
 
-    fn abrdf_box(&self, a: u64, b: u64, level: u64) -> Result<(ArrayId, [u64; 5], [u64; 5])> {
-        let id = self.need(layers::REFLECTANCE, level)?;
-        let s = self.arrays[id.0].grid.shape();
-        Ok((id, [0, 0, b, a, 0], [s[0], s[1], 1, 1, s[4]]))
+    fn abrdf_box(&self, a: u64, b: u64, level: u64) -> Result<([u64; 5], [u64; 5])> {
+        let s = self.reflectance_shape(level)?;
+        Ok(([0, 0, b, a, 0], [s[0], s[1], 1, 1, s[4]]))
     }
 
     /// One flat texel's ABRDF `(a, b)` (column, row) at a level: `[V, L, C]` elements.
     pub fn read_abrdf(&self, a: u64, b: u64, level: u64) -> Result<Vec<u8>> {
-        let (id, start, extent) = self.abrdf_box(a, b, level)?;
-        self.read_region(id, &start, &extent)
+        let (start, extent) = self.abrdf_box(a, b, level)?;
+        self.read_reflectance_region(level, &start, &extent)
     }
 
     /// [`Reader::read_abrdf`] into the caller's buffer (`V·L·C` elements' bytes).
     pub fn read_abrdf_into(&self, a: u64, b: u64, level: u64, out: &mut [u8]) -> Result<()> {
-        let (id, start, extent) = self.abrdf_box(a, b, level)?;
-        self.read_region_into(id, &start, &extent, out)
+        let (start, extent) = self.abrdf_box(a, b, level)?;
+        self.read_reflectance_region_into(level, &start, &extent, out)
     }
 
     /// One `(view, light)` flat image as linear values (spec §9.1: `u8_srgb` through the sRGB
@@ -618,8 +803,8 @@ impl<S: ReadAt> Reader<S> {
         level: u64,
         out: &mut [f32],
     ) -> Result<()> {
-        let (id, start, extent) = self.image_box(view, light, level)?;
-        self.read_samples_linear(id, &start, &extent, out)
+        let (start, extent) = self.image_box(view, light, level)?;
+        self.read_reflectance_linear_into(level, &start, &extent, out)
             .map_err(|e| self.index_usage(e, view, light))
     }
 
@@ -631,8 +816,8 @@ impl<S: ReadAt> Reader<S> {
         level: u64,
         out: &mut [f32],
     ) -> Result<()> {
-        let (id, start, extent) = self.abrdf_box(a, b, level)?;
-        self.read_samples_linear(id, &start, &extent, out)
+        let (start, extent) = self.abrdf_box(a, b, level)?;
+        self.read_reflectance_linear_into(level, &start, &extent, out)
     }
 
     fn read_samples_linear(
@@ -674,8 +859,7 @@ impl<S: ReadAt> Reader<S> {
                 self.read_region(id, &[view, 0, 0], &[1, s[1], s[2]])
             }
             None => {
-                let r = self.need(layers::REFLECTANCE, level)?;
-                let s = self.arrays[r.0].grid.shape();
+                let s = self.reflectance_shape(level)?;
                 if view >= s[0] {
                     return Err(Error::usage(format!(
                         "view {view} outside the {} views",
@@ -1065,5 +1249,35 @@ mod tests {
         let mut dst = vec![0u8; 2];
         scatter(&src, &[1, 1], &[2, 3], &mut dst, &[2, 2], &[1, 2], 1);
         assert_eq!(dst, vec![5, 6]);
+    }
+}
+
+/// The transfer-domain values of a region `[v, l, b, a, c]` of a factorized reflectance (annex
+/// FZ.2.1–2.2), C order; the region is inside the shape.
+fn decode_factored(f: &Factors, start: &[u64; 5], extent: &[u64; 5], out: &mut [f32]) {
+    let [v0, l0, b0, a0, c0] = start.map(|x| x as usize);
+    let [ev, el, eh, ew, ec] = extent.map(|x| x as usize);
+    let c = f.channels;
+    if eh == 1 && ew == 1 {
+        let mut x = vec![0f32; ev * el * c];
+        f.abrdf_block((a0, b0), (v0, ev), (l0, el), &mut x);
+        for (o, px) in out.chunks_exact_mut(ec).zip(x.chunks_exact(c)) {
+            o.copy_from_slice(&px[c0..c0 + ec]);
+        }
+        return;
+    }
+    let per_image = eh * ew * ec;
+    let mut x = vec![0f32; eh * ew * c];
+    for v in 0..ev {
+        for l in 0..el {
+            f.image_block(v0 + v, l0 + l, (b0, eh), (a0, ew), &mut x);
+            let o = (v * el + l) * per_image;
+            for (dst, px) in out[o..o + per_image]
+                .chunks_exact_mut(ec)
+                .zip(x.chunks_exact(c))
+            {
+                dst.copy_from_slice(&px[c0..c0 + ec]);
+            }
+        }
     }
 }

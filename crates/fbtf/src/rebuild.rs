@@ -177,13 +177,11 @@ impl ClassicView {
 }
 
 impl<S: ReadAt> Reader<S> {
-    /// One `(view, light)` flat image of `reflectance` as linear values `[Hf][Wf][C]`
-    /// (spec §9.1: `u8_srgb` decoded through the sRGB curve).
+    /// One `(view, light)` flat image of the reflectance as linear values `[Hf][Wf][C]`
+    /// (spec §9.1: `u8_srgb` decoded through the sRGB curve; a factorized level decoded by
+    /// annex FZ.2).
     pub fn read_image_linear(&self, view: u64, light: u64, level: u64) -> Result<Vec<f32>> {
-        let id = self
-            .array(layers::REFLECTANCE, level)
-            .ok_or_else(|| Error::usage(format!("the file has no array reflectance@{level}")))?;
-        let s = &self.info(id).spec.shape;
+        let s = self.reflectance_shape(level)?;
         let mut out = vec![0f32; (s[2] * s[3] * s[4]) as usize];
         self.read_image_linear_into(view, light, level, &mut out)?;
         Ok(out)
@@ -193,10 +191,21 @@ impl<S: ReadAt> Reader<S> {
     /// view's region is read once, so each tile is decoded once (reading image by image decodes
     /// a tile once per light it holds).
     pub fn read_view_linear(&self, view: u64, level: u64) -> Result<Vec<Vec<f32>>> {
+        let s = self.reflectance_shape(level)?;
+        if self.is_factorized(level) {
+            let per = (s[2] * s[3] * s[4]) as usize;
+            let mut all = vec![0f32; per * s[1] as usize];
+            self.read_reflectance_linear_into(
+                level,
+                &[view, 0, 0, 0, 0],
+                &[1, s[1], s[2], s[3], s[4]],
+                &mut all,
+            )?;
+            return Ok(all.chunks_exact(per.max(1)).map(<[f32]>::to_vec).collect());
+        }
         let id = self
             .array(layers::REFLECTANCE, level)
             .ok_or_else(|| Error::usage(format!("no reflectance array at level {level}")))?;
-        let s = self.info(id).spec.shape.clone();
         let raw = self.read_region(id, &[view, 0, 0, 0, 0], &[1, s[1], s[2], s[3], s[4]])?;
         let per = (s[2] * s[3] * s[4]) as usize * self.info(id).spec.dtype.size();
         let encoding = self.meta().samples.encoding;
@@ -212,10 +221,7 @@ impl<S: ReadAt> Reader<S> {
     /// The lookup that rebuilds view `view`'s classic images at a level from `vdim_ref` and
     /// `vdim_offset` (spec §9.3). Errors if the file has no VDIM.
     pub fn classic_view(&self, view: u64, level: u64) -> Result<ClassicView> {
-        let refl = self
-            .array(layers::REFLECTANCE, level)
-            .ok_or_else(|| Error::usage(format!("no reflectance array at level {level}")))?;
-        let shape = self.info(refl).spec.shape.clone();
+        let shape = self.reflectance_shape(level)?;
         let (hf, wf, c) = (shape[2] as usize, shape[3] as usize, shape[4] as usize);
         let vid = self
             .array(layers::VDIM_REF, level)

@@ -560,13 +560,15 @@ impl<W: Write + Seek> Writer<W> {
                 }
             }
         }
-        if !self
-            .arrays
-            .iter()
-            .any(|a| a.spec.name == layers::REFLECTANCE && a.spec.level == 0 && a.copied.is_none())
-        {
+        if !self.arrays.iter().any(|a| {
+            matches!(
+                a.spec.name.as_str(),
+                layers::REFLECTANCE | layers::FACTOR_SPATIAL
+            ) && a.spec.level == 0
+                && a.copied.is_none()
+        }) {
             return Err(Error::usage(
-                "a file needs a reflectance array at level 0 (spec §9)",
+                "a file needs a reflectance (or factor_spatial) array at level 0 (spec §9, §9.11)",
             ));
         }
         // Spec §9.8 and §9.10: what a reader refuses across arrays (FB4011, FB4013).
@@ -633,8 +635,14 @@ impl<W: Write + Seek> Writer<W> {
         sections.push(self.write_section(*b"META", FLAG_CRITICAL, &json)?);
         let index: Vec<u8> = sections.iter().flat_map(|s| s.to_bytes()).collect();
         let idx = self.write_section(*b"INDX", 0, &index)?;
+        // Annex FZ.1.2: the lowest minor version whose layers the file uses.
+        let minor_version = arrays
+            .iter()
+            .map(|a| layers::since_minor(&a.spec.name))
+            .max()
+            .unwrap_or(0);
         let header = Header {
-            minor_version: MINOR_VERSION,
+            minor_version,
             section_count: sections.len() as u32,
             section_index_offset: idx.offset,
             file_length: self.pos,

@@ -34,7 +34,7 @@ impl AoInput {
             let reader = Reader::open(path).map_err(|e| Error::in_file(path, e))?;
             let vdim = reader.array(layers::VDIM_REF, 0).is_some()
                 && reader.array(layers::VDIM_OFFSET, 0).is_some();
-            if reader.array(layers::REFLECTANCE, 0).is_none() {
+            if reader.reflectance_shape(0).is_err() {
                 return Err(Error::input(format!(
                     "{}: no reflectance array at level 0",
                     path.display()
@@ -113,10 +113,9 @@ impl AoInput {
         match self {
             AoInput::Fbtf { reader, vdim } => {
                 let e = |err: fbtf::Error| Error::context(format!("view {view}"), err);
-                let refl = reader
-                    .array(layers::REFLECTANCE, 0)
-                    .ok_or_else(|| Error::input("no reflectance array at level 0"))?;
-                let shape = reader.info(refl).spec.shape.clone();
+                let shape = reader
+                    .reflectance_shape(0)
+                    .map_err(|_| Error::input("no reflectance at level 0"))?;
                 let (hf, wf, c) = (shape[2] as usize, shape[3] as usize, shape[4] as usize);
                 let cv = if *vdim {
                     Some(reader.classic_view(view as u64, 0).map_err(e)?)

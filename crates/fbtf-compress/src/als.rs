@@ -1,0 +1,450 @@
+//! Masked low-rank fitting by alternating least squares (annex FZ.5).
+//!
+//! For one decorrelated channel the data is a matrix `X` with one row per (view, light) pair `r`
+//! and one column per flat texel `t`; only the samples whose view defines the texel (mask 1) enter
+//! the fit. The model is `X ≈ A·Sᵀ` with `A` (rows × n) the angular and `S` (texels × n) the
+//! spatial factors. Because the mask depends on the view only:
+//!
+//! - with `A` fixed, texel `t`'s factor solves `(Σ_{v sees t} G_v) s_t = Σ_{r defined} a_r x_rt`,
+//!   `G_v = Σ_l a_(v,l) a_(v,l)ᵀ`, and the right-hand sides of all texels are one product
+//!   `(M ⊙ X)ᵀ A`;
+//! - with `S` fixed, row `r = (v, l)` solves `(Σ_{t seen by v} s_t s_tᵀ) a_r = Σ_t s_t x_rt`: one
+//!   matrix per view, and the right-hand sides are one product `(M ⊙ X) S`.
+//!
+//! The fit starts from a range finder of `X` with each undefined sample replaced by its row's
+//! masked mean (so that no fill value is read), then alternates the two solves. Every product is a
+//! pass over the data in blocks of texels, multiplied by faer.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
+use rayon::prelude::*;
+
+use crate::data::Samples;
+
+/// The factors of every channel.
+pub(crate) struct Fit {
+    /// Per channel, `rows × n_c` row-major.
+    pub angular: Vec<Vec<f32>>,
+    /// Per channel, `texels × n_c` row-major.
+    pub spatial: Vec<Vec<f32>>,
+}
+
+/// What the fit reports as it goes: `(stage, done, total)`.
+pub(crate) type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
+
+/// Which views hide each texel and which texels each view hides.
+pub(crate) struct Hidden {
+    by_texel: Vec<Vec<u32>>,
+    by_view: Vec<Vec<u32>>,
+}
+
+impl Hidden {
+    pub(crate) fn new(s: &Samples) -> Self {
+        let mut by_texel = vec![Vec::new(); s.texels];
+        let mut by_view = vec![Vec::new(); s.views];
+        for v in 0..s.views {
+            for t in 0..s.texels {
+                if !s.defined(v, t) {
+                    by_texel[t].push(v as u32);
+                    by_view[v].push(t as u32);
+                }
+            }
+        }
+        Hidden { by_texel, by_view }
+    }
+}
+
+/// Fits each channel `c` with `comps[c]` components; `iterations` alternations after the start.
+pub(crate) fn fit(
+    s: &Samples,
+    hidden: &Hidden,
+    comps: &[usize],
+    iterations: usize,
+    block: usize,
+    seed: u64,
+    progress: Progress,
+) -> Fit {
+    let passes = 2 + 2 * iterations;
+    let mut pass = 0;
+    let mut step = |what: &str| {
+        progress(what, pass, passes);
+        pass += 1;
+    };
+    step("start");
+    let mut angular = start(s, hidden, comps, block, seed);
+    let mut spatial = Vec::new();
+    for it in 0..=iterations {
+        step("spatial factors");
+        spatial = solve_spatial(s, hidden, &angular, comps, block).0;
+        if it == iterations {
+            break;
+        }
+        step("angular factors");
+        angular = solve_angular(s, hidden, &spatial, comps, block);
+    }
+    progress("fitted", passes, passes);
+    Fit { angular, spatial }
+}
+
+/// One pass over the data: `f(t0, t1, blocks)` per block of texels, `blocks[c]` as
+/// [`Samples::block`] gives them.
+fn for_blocks(s: &Samples, block: usize, mut f: impl FnMut(usize, usize, &[Vec<f32>])) {
+    let mut bufs: Vec<Vec<f32>> = vec![Vec::new(); s.channels];
+    let mut t0 = 0;
+    while t0 < s.texels {
+        let t1 = (t0 + block).min(s.texels);
+        s.block(t0, t1, &mut bufs);
+        f(t0, t1, &bufs);
+        t0 = t1;
+    }
+}
+
+/// `dst (m × n) += lhs (m × k) · rhs (k × n)`, all row-major slices.
+fn gemm_acc(dst: &mut [f32], lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
+    let (m, n) = (lhs.nrows(), rhs.ncols());
+    let d = MatMut::from_row_major_slice_mut(dst, m, n);
+    matmul(d, Accum::Add, lhs, rhs, 1.0f32, Par::rayon(0));
+}
+
+/// The range finder: `Y = X̃ Ω` with `X̃` the data whose undefined samples are their row's masked
+/// mean, `Ω` Gaussian; the angular start is an orthonormal basis of `Y`'s columns.
+fn start(s: &Samples, hidden: &Hidden, comps: &[usize], block: usize, seed: u64) -> Vec<Vec<f32>> {
+    let rows = s.rows();
+    let mut rng = SplitMix(seed);
+    let omega: Vec<Vec<f32>> = comps
+        .iter()
+        .map(|&n| (0..s.texels * n).map(|_| rng.normal()).collect())
+        .collect();
+    let mut y: Vec<Vec<f32>> = comps.iter().map(|&n| vec![0f32; rows * n]).collect();
+    let mut row_sum: Vec<Vec<f64>> = vec![vec![0f64; rows]; s.channels];
+    for_blocks(s, block, |t0, t1, x| {
+        let tb = t1 - t0;
+        for c in 0..s.channels {
+            let n = comps[c];
+            let xm = MatRef::from_row_major_slice(&x[c], rows, tb);
+            let om = MatRef::from_row_major_slice(&omega[c][t0 * n..t1 * n], tb, n);
+            gemm_acc(&mut y[c], xm, om);
+            row_sum[c]
+                .par_iter_mut()
+                .zip(x[c].par_chunks_exact(tb))
+                .for_each(|(acc, row)| *acc += row.iter().map(|&v| f64::from(v)).sum::<f64>());
+        }
+    });
+    (0..s.channels)
+        .map(|c| {
+            let n = comps[c];
+            for v in 0..s.views {
+                let seen = s.texels - hidden.by_view[v].len();
+                let mut fill = vec![0f64; n];
+                for &t in &hidden.by_view[v] {
+                    for (k, f) in fill.iter_mut().enumerate() {
+                        *f += f64::from(omega[c][t as usize * n + k]);
+                    }
+                }
+                for l in 0..s.lights {
+                    let r = v * s.lights + l;
+                    let mean = if seen > 0 {
+                        row_sum[c][r] / seen as f64
+                    } else {
+                        0.0
+                    };
+                    for k in 0..n {
+                        y[c][r * n + k] += (mean * fill[k]) as f32;
+                    }
+                }
+            }
+            orthonormal_columns(&y[c], rows, n)
+        })
+        .collect()
+}
+
+/// An orthonormal basis of the columns of a `rows × n` row-major matrix (thin QR).
+fn orthonormal_columns(m: &[f32], rows: usize, n: usize) -> Vec<f32> {
+    let a = Mat::<f64>::from_fn(rows, n, |i, j| f64::from(m[i * n + j]));
+    let q = a.qr().compute_thin_Q();
+    let mut out = vec![0f32; rows * n];
+    for i in 0..rows {
+        for j in 0..n {
+            out[i * n + j] = q[(i, j)] as f32;
+        }
+    }
+    out
+}
+
+/// The spatial factors for fixed angular factors, and each channel's residual on the defined
+/// samples.
+#[allow(clippy::type_complexity)]
+pub(crate) fn solve_spatial(
+    s: &Samples,
+    hidden: &Hidden,
+    angular: &[Vec<f32>],
+    comps: &[usize],
+    block: usize,
+) -> (Vec<Vec<f32>>, Vec<(f64, u64)>) {
+    let rows = s.rows();
+    let mut rhs: Vec<Vec<f32>> = comps.iter().map(|&n| vec![0f32; s.texels * n]).collect();
+    let mut sum_sq = vec![0f64; s.channels];
+    for_blocks(s, block, |t0, t1, x| {
+        let tb = t1 - t0;
+        for c in 0..s.channels {
+            let n = comps[c];
+            let xm = MatRef::from_row_major_slice(&x[c], rows, tb);
+            let am = MatRef::from_row_major_slice(&angular[c], rows, n);
+            gemm_acc(&mut rhs[c][t0 * n..t1 * n], xm.transpose(), am);
+            sum_sq[c] += x[c]
+                .par_iter()
+                .map(|&v| f64::from(v) * f64::from(v))
+                .sum::<f64>();
+        }
+    });
+    let defined: u64 = (0..s.views)
+        .map(|v| ((s.texels - hidden.by_view[v].len()) * s.lights) as u64)
+        .sum();
+    let mut spatial = Vec::new();
+    let mut residual = Vec::new();
+    for c in 0..s.channels {
+        let n = comps[c];
+        // G_v = Σ_l a a^T per view, and their sum.
+        let grams: Vec<Vec<f64>> = (0..s.views)
+            .into_par_iter()
+            .map(|v| {
+                let mut g = vec![0f64; n * n];
+                for l in 0..s.lights {
+                    let a = &angular[c][(v * s.lights + l) * n..][..n];
+                    outer_add(&mut g, a, 1.0);
+                }
+                g
+            })
+            .collect();
+        let mut total = vec![0f64; n * n];
+        for g in &grams {
+            total.iter_mut().zip(g).for_each(|(t, x)| *t += x);
+        }
+        let b = &rhs[c];
+        let solved: Vec<(Vec<f32>, f64)> = (0..s.texels)
+            .into_par_iter()
+            .map(|t| {
+                let hid = &hidden.by_texel[t];
+                let mut h = if hid.len() * 2 <= s.views {
+                    let mut h = total.clone();
+                    for &v in hid {
+                        h.iter_mut()
+                            .zip(&grams[v as usize])
+                            .for_each(|(a, g)| *a -= g);
+                    }
+                    h
+                } else {
+                    let mut h = vec![0f64; n * n];
+                    for v in (0..s.views).filter(|v| !hid.contains(&(*v as u32))) {
+                        h.iter_mut().zip(&grams[v]).for_each(|(a, g)| *a += g);
+                    }
+                    h
+                };
+                let bt: Vec<f64> = b[t * n..(t + 1) * n]
+                    .iter()
+                    .map(|&x| f64::from(x))
+                    .collect();
+                let mut sol = bt.clone();
+                let hc = h.clone();
+                if !solve_spd(&mut h, n, &mut sol) {
+                    sol.iter_mut().for_each(|x| *x = 0.0);
+                }
+                // residual = Σx² − 2 s·b + sᵀ H s (the part of Σx² is added per channel)
+                let mut quad = 0.0;
+                for i in 0..n {
+                    let hs: f64 = (0..n).map(|j| hc[i * n + j] * sol[j]).sum();
+                    quad += sol[i] * hs;
+                }
+                let lin: f64 = sol.iter().zip(&bt).map(|(a, b)| a * b).sum();
+                (sol.iter().map(|&x| x as f32).collect(), quad - 2.0 * lin)
+            })
+            .collect();
+        let mut sp = Vec::with_capacity(s.texels * n);
+        let mut res = sum_sq[c];
+        for (v, r) in solved {
+            sp.extend_from_slice(&v);
+            res += r;
+        }
+        spatial.push(sp);
+        residual.push((res.max(0.0), defined));
+    }
+    (spatial, residual)
+}
+
+/// The angular factors for fixed spatial factors.
+pub(crate) fn solve_angular(
+    s: &Samples,
+    hidden: &Hidden,
+    spatial: &[Vec<f32>],
+    comps: &[usize],
+    block: usize,
+) -> Vec<Vec<f32>> {
+    let rows = s.rows();
+    let mut rhs: Vec<Vec<f32>> = comps.iter().map(|&n| vec![0f32; rows * n]).collect();
+    for_blocks(s, block, |t0, t1, x| {
+        let tb = t1 - t0;
+        for c in 0..s.channels {
+            let n = comps[c];
+            let xm = MatRef::from_row_major_slice(&x[c], rows, tb);
+            let sm = MatRef::from_row_major_slice(&spatial[c][t0 * n..t1 * n], tb, n);
+            gemm_acc(&mut rhs[c], xm, sm);
+        }
+    });
+    (0..s.channels)
+        .map(|c| {
+            let n = comps[c];
+            let sp = &spatial[c];
+            let mut total = vec![0f64; n * n];
+            for t in 0..s.texels {
+                outer_add(&mut total, &sp[t * n..(t + 1) * n], 1.0);
+            }
+            let per_view: Vec<Vec<f32>> = (0..s.views)
+                .into_par_iter()
+                .map(|v| {
+                    let hid = &hidden.by_view[v];
+                    let mut k = if hid.len() * 2 <= s.texels {
+                        let mut k = total.clone();
+                        for &t in hid {
+                            outer_add(&mut k, &sp[t as usize * n..][..n], -1.0);
+                        }
+                        k
+                    } else {
+                        let mut k = vec![0f64; n * n];
+                        for t in 0..s.texels {
+                            if s.defined(v, t) {
+                                outer_add(&mut k, &sp[t * n..][..n], 1.0);
+                            }
+                        }
+                        k
+                    };
+                    let chol = cholesky(&mut k, n);
+                    let mut out = vec![0f32; s.lights * n];
+                    for l in 0..s.lights {
+                        let r = v * s.lights + l;
+                        let mut b: Vec<f64> = rhs[c][r * n..(r + 1) * n]
+                            .iter()
+                            .map(|&x| f64::from(x))
+                            .collect();
+                        if chol {
+                            cholesky_solve(&k, n, &mut b);
+                        } else {
+                            b.iter_mut().for_each(|x| *x = 0.0);
+                        }
+                        for (o, x) in out[l * n..(l + 1) * n].iter_mut().zip(&b) {
+                            *o = *x as f32;
+                        }
+                    }
+                    out
+                })
+                .collect();
+            per_view.concat()
+        })
+        .collect()
+}
+
+fn outer_add(g: &mut [f64], a: &[f32], w: f64) {
+    let n = a.len();
+    for i in 0..n {
+        let ai = w * f64::from(a[i]);
+        for j in 0..n {
+            g[i * n + j] += ai * f64::from(a[j]);
+        }
+    }
+}
+
+/// In-place Cholesky of a symmetric `n × n` matrix with a small ridge (relative to its trace), so
+/// that a texel seen by few views gets the minimum-norm-like answer instead of a blow-up. False
+/// when the matrix is zero (nothing defines the unknowns).
+fn cholesky(h: &mut [f64], n: usize) -> bool {
+    let trace: f64 = (0..n).map(|i| h[i * n + i]).sum();
+    if trace <= 0.0 || !trace.is_finite() {
+        return false;
+    }
+    let ridge = 1e-7 * trace / n as f64;
+    for i in 0..n {
+        h[i * n + i] += ridge;
+    }
+    for j in 0..n {
+        let mut d = h[j * n + j];
+        for k in 0..j {
+            d -= h[j * n + k] * h[j * n + k];
+        }
+        if d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        h[j * n + j] = d;
+        for i in j + 1..n {
+            let mut x = h[i * n + j];
+            for k in 0..j {
+                x -= h[i * n + k] * h[j * n + k];
+            }
+            h[i * n + j] = x / d;
+        }
+    }
+    true
+}
+
+fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for i in 0..n {
+        let mut x = b[i];
+        for k in 0..i {
+            x -= l[i * n + k] * b[k];
+        }
+        b[i] = x / l[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut x = b[i];
+        for k in i + 1..n {
+            x -= l[k * n + i] * b[k];
+        }
+        b[i] = x / l[i * n + i];
+    }
+}
+
+fn solve_spd(h: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+    if !cholesky(h, n) {
+        return false;
+    }
+    cholesky_solve(h, n, b);
+    true
+}
+
+/// A small deterministic generator (SplitMix64) for the range finder.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    fn uniform(&mut self) -> f64 {
+        ((self.next() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    /// A standard normal value (Box–Muller).
+    fn normal(&mut self) -> f32 {
+        let (u, v) = (self.uniform(), self.uniform());
+        ((-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()) as f32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cholesky_solves_a_small_system() {
+        let mut h = vec![4.0, 2.0, 2.0, 3.0];
+        let mut b = vec![2.0, 1.0];
+        assert!(solve_spd(&mut h, 2, &mut b));
+        // 4x + 2y = 2, 2x + 3y = 1 → x = 0.5, y = 0
+        assert!((b[0] - 0.5).abs() < 1e-6 && b[1].abs() < 1e-6, "{b:?}");
+        let mut z = vec![0.0; 4];
+        assert!(!cholesky(&mut z, 2));
+    }
+}

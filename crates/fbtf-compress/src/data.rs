@@ -1,0 +1,86 @@
+//! The samples being fitted: the reflectance of one level held once in memory, in a compact form,
+//! and handed to the fit as per-channel blocks of texels (rows = (view, light) pairs, columns =
+//! texels), in the transfer domain and decorrelated (annex FZ.2.2–2.3), undefined samples zeroed.
+
+use fbtf::factor::FactorModel;
+use half::f16;
+use rayon::prelude::*;
+
+/// The samples of one level: `[V·L rows][T texels][C]`.
+pub(crate) enum Store {
+    /// 8-bit codes and the transfer-domain value of each code.
+    U8(Vec<u8>, Box<[f32; 256]>),
+    /// Transfer-domain values as `f16` (converted once from linear samples).
+    F16(Vec<f16>),
+}
+
+/// Everything the fit reads.
+pub(crate) struct Samples {
+    pub store: Store,
+    pub views: usize,
+    pub lights: usize,
+    pub texels: usize,
+    pub channels: usize,
+    /// `[V][T]`: 1 where the view defines the texel's samples (spec §9.2).
+    pub mask: Vec<u8>,
+    pub model: FactorModel,
+}
+
+impl Samples {
+    pub fn rows(&self) -> usize {
+        self.views * self.lights
+    }
+
+    /// Whether view `v` defines texel `t`.
+    #[inline]
+    pub fn defined(&self, v: usize, t: usize) -> bool {
+        self.mask[v * self.texels + t] != 0
+    }
+
+    /// The texels `t0..t1` of every row, per channel: `out[c]` is `rows × (t1 − t0)` row-major,
+    /// decorrelated transfer-domain values, 0 where undefined.
+    pub fn block(&self, t0: usize, t1: usize, out: &mut [Vec<f32>]) {
+        let (tb, c, t) = (t1 - t0, self.channels, self.texels);
+        let rows = self.rows();
+        for o in out.iter_mut() {
+            o.resize(rows * tb, 0.0);
+        }
+        // Split every channel's output by rows, in parallel over rows.
+        let mut per_row: Vec<Vec<&mut [f32]>> = (0..rows).map(|_| Vec::with_capacity(c)).collect();
+        for o in out.iter_mut() {
+            for (r, chunk) in o.chunks_exact_mut(tb).enumerate() {
+                per_row[r].push(chunk);
+            }
+        }
+        per_row.par_iter_mut().enumerate().for_each(|(r, outs)| {
+            let v = r / self.lights;
+            let mut px = vec![0f32; c];
+            for j in 0..tb {
+                let tt = t0 + j;
+                if !self.defined(v, tt) {
+                    for o in outs.iter_mut() {
+                        o[j] = 0.0;
+                    }
+                    continue;
+                }
+                let base = (r * t + tt) * c;
+                match &self.store {
+                    Store::U8(codes, table) => {
+                        for (k, p) in px.iter_mut().enumerate() {
+                            *p = table[usize::from(codes[base + k])];
+                        }
+                    }
+                    Store::F16(vals) => {
+                        for (k, p) in px.iter_mut().enumerate() {
+                            *p = vals[base + k].to_f32();
+                        }
+                    }
+                }
+                self.model.decorrelate(&mut px);
+                for (o, &p) in outs.iter_mut().zip(&px) {
+                    o[j] = p;
+                }
+            }
+        });
+    }
+}

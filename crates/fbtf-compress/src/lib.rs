@@ -1,0 +1,607 @@
+//! The lossy factorized Flat-BTF codec (spec §9.11, annex FZ).
+//!
+//! [`compress`] reads a `.fbtf` (stored or already factorized reflectance), fits, per channel of
+//! a decorrelated colour space, a low-rank model `X ≈ A·Sᵀ` of the level-0 reflectance (rows =
+//! (view, light) pairs, columns = flat texels) by masked alternating least squares — undefined
+//! samples (mask 0) carry no measurement and take no part in the fit — and writes a file whose
+//! reflectance is `factor_angular` + `factor_spatial` (every level), with the masks, the VDIM
+//! (offsets as `f16`) and the other layers kept.
+//!
+//! ```no_run
+//! let opts = fbtf_compress::Options::default().with_components(16);
+//! let report = fbtf_compress::compress_file(
+//!     "material.fbtf".as_ref(),
+//!     "material-c16.fbtf".as_ref(),
+//!     &opts,
+//!     |meta| meta.provenance.command = "example".into(),
+//!     &|_, _, _| {},
+//! )?;
+//! println!("{} bytes, {:.1}:1", report.output_bytes, report.ratio_raw8());
+//! # Ok::<(), fbtf_compress::Error>(())
+//! ```
+
+#![forbid(unsafe_code)]
+
+mod als;
+mod data;
+
+use std::path::Path;
+use std::time::Instant;
+
+use faer::Mat;
+use fbtf::factor::{FactorColour, FactorModel, FactorTransfer, MAX_COMPONENTS};
+use fbtf::inspect::Inspect;
+use fbtf::{
+    ArraySpec, DType, FileSource, Metadata, ReadAt, Reader, SampleEncoding, Writer, WriterOptions,
+    layers,
+};
+use half::f16;
+
+use crate::data::{Samples, Store};
+
+/// Errors of the codec.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The container refused (reading the input or writing the output; its code and location
+    /// are in the source).
+    #[error("{0}")]
+    Fbtf(#[from] fbtf::Error),
+    /// A file's size could not be read.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Options that cannot be used with this input.
+    #[error("{0}")]
+    Options(String),
+}
+
+/// Options of [`compress`]. Non-exhaustive: start from `Options::default()`.
+#[non_exhaustive]
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Components of the first (luminance) channel, or of every channel without YCoCg.
+    pub components: usize,
+    /// Components of the two chroma channels of YCoCg (`None`: a quarter of `components`, at
+    /// least 2).
+    pub chroma_components: Option<usize>,
+    /// Alternations of the least-squares solves after the start.
+    pub iterations: usize,
+    /// The domain the factors approximate (annex FZ.2.3).
+    pub transfer: FactorTransfer,
+    /// Texels per block of a pass over the data (memory of a pass: rows × block × channels × 4).
+    pub block_texels: usize,
+    /// Seed of the range finder.
+    pub seed: u64,
+    /// zstd level of the factor and VDIM arrays.
+    pub zstd_level: i32,
+    /// Fit every sample, the fill of undefined ones included (for comparison with the masked
+    /// fit; the default fits only the defined samples).
+    pub fit_fill: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            components: 16,
+            chroma_components: None,
+            iterations: 6,
+            transfer: FactorTransfer::Srgb,
+            block_texels: 1024,
+            seed: 0x5eed,
+            zstd_level: 9,
+            fit_fill: false,
+        }
+    }
+}
+
+impl Options {
+    /// With `n` luminance components.
+    pub fn with_components(mut self, n: usize) -> Self {
+        self.components = n;
+        self
+    }
+    /// With `n` components per chroma channel.
+    pub fn with_chroma_components(mut self, n: Option<usize>) -> Self {
+        self.chroma_components = n;
+        self
+    }
+    /// With `k` alternations.
+    pub fn with_iterations(mut self, k: usize) -> Self {
+        self.iterations = k;
+        self
+    }
+    /// Whether the fill of undefined samples is fitted too.
+    pub fn with_fit_fill(mut self, on: bool) -> Self {
+        self.fit_fill = on;
+        self
+    }
+    /// With this transfer domain.
+    pub fn with_transfer(mut self, t: FactorTransfer) -> Self {
+        self.transfer = t;
+        self
+    }
+
+    /// Components per channel for `channels` channels.
+    pub fn components_for(&self, channels: usize) -> Vec<usize> {
+        if channels == 3 {
+            let chroma = self
+                .chroma_components
+                .unwrap_or((self.components / 4).max(2));
+            vec![self.components, chroma, chroma]
+        } else {
+            vec![self.components; channels]
+        }
+    }
+}
+
+/// What [`compress`] did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Report {
+    /// Components per decorrelated channel.
+    pub components: Vec<usize>,
+    /// Bytes of the input file.
+    pub input_bytes: u64,
+    /// Bytes of the output file.
+    pub output_bytes: u64,
+    /// `V·L·W·H·C` at the reference size: the 8-bit raw classic reflectance.
+    pub raw8_classic_bytes: u64,
+    /// Stored bytes of the factor arrays (all levels).
+    pub factor_bytes: u64,
+    /// Stored bytes of `vdim_ref`, `vdim_offset`, `vdim_grid`.
+    pub vdim_bytes: u64,
+    /// Stored bytes of the masks.
+    pub mask_bytes: u64,
+    /// Stored bytes of every other array.
+    pub other_bytes: u64,
+    /// Per channel, the RMS of the fit's residual over the defined samples, in the transfer
+    /// domain of the decorrelated channel (before rounding the spatial factors to `f16`).
+    pub rms: Vec<f64>,
+    /// Seconds reading the samples, fitting, writing.
+    pub seconds: Stages,
+}
+
+/// Stage times in seconds.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Stages {
+    /// Reading and converting the samples.
+    pub read: f64,
+    /// The fit.
+    pub fit: f64,
+    /// Writing the output.
+    pub write: f64,
+}
+
+impl Report {
+    /// The compression ratio against the 8-bit raw classic reflectance.
+    pub fn ratio_raw8(&self) -> f64 {
+        self.raw8_classic_bytes as f64 / self.output_bytes.max(1) as f64
+    }
+}
+
+/// A factorized reflectance ready to write: the model and, per level, the spatial factors.
+pub struct Factorized {
+    /// The model (attributes of `factor_angular`).
+    pub model: FactorModel,
+    /// The component axis `N` (the largest count of a channel).
+    pub n: usize,
+    /// `factor_angular` `[C, N, V, L]`.
+    pub angular: Vec<f16>,
+    /// `(level, [C, N, Hf_l, Wf_l])` for each level to write.
+    pub spatial: Vec<(u64, Vec<f16>)>,
+    /// Per channel RMS of the residual over the defined samples.
+    pub rms: Vec<f64>,
+}
+
+/// Fits the reflectance of an open file (annex FZ.5). `progress(stage, done, total)`.
+pub fn factorize<S: ReadAt>(
+    r: &Reader<S>,
+    opts: &Options,
+    progress: &(dyn Fn(&str, usize, usize) + Sync),
+) -> Result<Factorized, Error> {
+    let samples = load(r, opts, progress)?;
+    fit_samples(r, &samples, opts, progress)
+}
+
+fn load<S: ReadAt>(
+    r: &Reader<S>,
+    opts: &Options,
+    progress: &(dyn Fn(&str, usize, usize) + Sync),
+) -> Result<Samples, Error> {
+    let meta = r.meta();
+    let [v, l, h, w, c] = r.reflectance_shape(0)?.map(|x| x as usize);
+    let comps = opts.components_for(c);
+    let max = comps.iter().copied().max().unwrap_or(1);
+    if comps.contains(&0) || max as u64 > MAX_COMPONENTS || max > (v * l).min(h * w) {
+        return Err(Error::Options(format!(
+            "components {comps:?}: each must be in 1..={} (annex FZ.1.1) and at most the {} \
+             (view, light) rows and the {} texels",
+            MAX_COMPONENTS,
+            v * l,
+            h * w
+        )));
+    }
+    let model = FactorModel {
+        components: comps,
+        colour: if c == 3 {
+            FactorColour::YCoCg
+        } else {
+            FactorColour::Identity
+        },
+        transfer: opts.transfer,
+    };
+    let per_view = l * h * w * c;
+    let store = match meta.samples.encoding {
+        SampleEncoding::U8Srgb => {
+            let table: [f32; 256] = match opts.transfer {
+                FactorTransfer::Srgb => std::array::from_fn(|k| k as f32 / 255.0),
+                FactorTransfer::Linear => *fbtf::colour::srgb8_table(),
+            };
+            let mut codes = vec![0u8; v * per_view];
+            for (k, chunk) in codes.chunks_exact_mut(per_view).enumerate() {
+                progress("reading", k, v);
+                r.read_reflectance_region_into(
+                    0,
+                    &[k as u64, 0, 0, 0, 0],
+                    &[1, l as u64, h as u64, w as u64, c as u64],
+                    chunk,
+                )?;
+            }
+            Store::U8(codes, Box::new(table))
+        }
+        SampleEncoding::F16Linear | SampleEncoding::F32Linear => {
+            let mut vals = Vec::with_capacity(v * per_view);
+            let mut buf = vec![0f32; per_view];
+            for k in 0..v {
+                progress("reading", k, v);
+                r.read_reflectance_linear_into(
+                    0,
+                    &[k as u64, 0, 0, 0, 0],
+                    &[1, l as u64, h as u64, w as u64, c as u64],
+                    &mut buf,
+                )?;
+                vals.extend(buf.iter().map(|&x| f16::from_f32(model.from_linear(x))));
+            }
+            Store::F16(vals)
+        }
+    };
+    progress("reading", v, v);
+    let mut mask = Vec::with_capacity(v * h * w);
+    for k in 0..v {
+        if opts.fit_fill {
+            mask.extend(std::iter::repeat_n(1u8, h * w));
+        } else {
+            mask.extend(r.read_mask(k as u64, 0)?);
+        }
+    }
+    Ok(Samples {
+        store,
+        views: v,
+        lights: l,
+        texels: h * w,
+        channels: c,
+        mask,
+        model,
+    })
+}
+
+fn fit_samples<S: ReadAt>(
+    r: &Reader<S>,
+    s: &Samples,
+    opts: &Options,
+    progress: &(dyn Fn(&str, usize, usize) + Sync),
+) -> Result<Factorized, Error> {
+    let comps = s.model.components.clone();
+    let hidden = als::Hidden::new(s);
+    let block = opts.block_texels.max(16);
+    let fit = als::fit(
+        s,
+        &hidden,
+        &comps,
+        opts.iterations,
+        block,
+        opts.seed,
+        progress,
+    );
+    let (rows, texels) = (s.rows(), s.texels);
+    // Per channel: rotate to the SVD basis (components by decreasing energy), scale each spatial
+    // factor to a maximum magnitude of 1, round the angular factors to f16, then solve the
+    // spatial factors once more against the rounded angular factors.
+    let mut angular_q: Vec<Vec<f32>> = Vec::new();
+    for c in 0..s.channels {
+        let n = comps[c];
+        let (a, sp) = svd_basis(&fit.angular[c], &fit.spatial[c], rows, texels, n);
+        let mut a = a;
+        for k in 0..n {
+            let m = (0..texels)
+                .map(|t| sp[t * n + k].abs())
+                .fold(0f32, f32::max);
+            if m > 0.0 {
+                for row in 0..rows {
+                    a[row * n + k] = f16::from_f32(a[row * n + k] * m).to_f32();
+                }
+            }
+        }
+        angular_q.push(a);
+    }
+    progress("rounding", 0, 1);
+    let (spatial, residual) = als::solve_spatial(s, &hidden, &angular_q, &comps, block);
+    progress("rounding", 1, 1);
+    let rms = residual
+        .iter()
+        .map(|&(ss, n)| (ss / n.max(1) as f64).sqrt())
+        .collect();
+    let nmax = comps.iter().copied().max().unwrap_or(1);
+    let (v, l) = (s.views, s.lights);
+    let mut angular = vec![f16::ZERO; s.channels * nmax * v * l];
+    for c in 0..s.channels {
+        let n = comps[c];
+        for row in 0..rows {
+            for k in 0..n {
+                angular[(c * nmax + k) * rows + row] = f16::from_f32(angular_q[c][row * n + k]);
+            }
+        }
+    }
+    let [_, _, h, w, _] = r.reflectance_shape(0)?.map(|x| x as usize);
+    let mut level0 = vec![0f32; s.channels * nmax * texels];
+    for c in 0..s.channels {
+        let n = comps[c];
+        for t in 0..texels {
+            for k in 0..n {
+                level0[(c * nmax + k) * texels + t] = spatial[c][t * n + k];
+            }
+        }
+    }
+    let mut levels = vec![(0u64, level0.clone())];
+    let top = r
+        .arrays()
+        .filter(|(_, a)| {
+            a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
+        })
+        .map(|(_, a)| a.spec.level)
+        .max()
+        .unwrap_or(0);
+    let (mut cur, mut cw, mut ch) = (level0, w, h);
+    for lv in 1..=top {
+        let (nw, nh) = (
+            layers::level_size(w as u64, lv) as usize,
+            layers::level_size(h as u64, lv) as usize,
+        );
+        let next = box_down(&cur, s.channels * nmax, (cw, ch), (nw, nh));
+        if r.reflectance_shape(lv).is_ok() {
+            levels.push((lv, next.clone()));
+        }
+        (cur, cw, ch) = (next, nw, nh);
+    }
+    Ok(Factorized {
+        model: s.model.clone(),
+        n: nmax,
+        angular,
+        spatial: levels
+            .into_iter()
+            .map(|(lv, v)| (lv, v.into_iter().map(to_f16_finite).collect()))
+            .collect(),
+        rms,
+    })
+}
+
+fn to_f16_finite(x: f32) -> f16 {
+    let h = f16::from_f32(x.clamp(-65504.0, 65504.0));
+    if h.is_finite() { h } else { f16::ZERO }
+}
+
+/// `planes` planes of `w × h` to `nw × nh`: texel `(a, b)` averages the texels `2a, 2a + 1` and
+/// `2b, 2b + 1` of the finer level, clamped to its last row and column (annex FZ.3).
+fn box_down(
+    src: &[f32],
+    planes: usize,
+    (w, h): (usize, usize),
+    (nw, nh): (usize, usize),
+) -> Vec<f32> {
+    let mut out = vec![0f32; planes * nw * nh];
+    for p in 0..planes {
+        let s = &src[p * w * h..(p + 1) * w * h];
+        for b in 0..nh {
+            for a in 0..nw {
+                let (a0, a1) = ((2 * a).min(w - 1), (2 * a + 1).min(w - 1));
+                let (b0, b1) = ((2 * b).min(h - 1), (2 * b + 1).min(h - 1));
+                out[p * nw * nh + b * nw + a] =
+                    0.25 * (s[b0 * w + a0] + s[b0 * w + a1] + s[b1 * w + a0] + s[b1 * w + a1]);
+            }
+        }
+    }
+    out
+}
+
+/// `A Sᵀ` in the basis of its singular vectors: `A' = Qa U Σ`, `S' = Qs V` from `A = Qa Ra`,
+/// `S = Qs Rs` and `Ra Rsᵀ = U Σ Vᵀ` (both `rows × n` / `texels × n`, row-major).
+fn svd_basis(a: &[f32], s: &[f32], rows: usize, texels: usize, n: usize) -> (Vec<f32>, Vec<f32>) {
+    let am = Mat::<f64>::from_fn(rows, n, |i, j| f64::from(a[i * n + j]));
+    let sm = Mat::<f64>::from_fn(texels, n, |i, j| f64::from(s[i * n + j]));
+    let qa = am.qr().compute_thin_Q();
+    let qs = sm.qr().compute_thin_Q();
+    let ra = qa.transpose() * &am;
+    let rs = qs.transpose() * &sm;
+    let m = &ra * rs.transpose();
+    let Ok(svd) = m.svd() else {
+        return (a.to_vec(), s.to_vec());
+    };
+    let sigma = svd.S().column_vector();
+    let a2 = &qa * svd.U();
+    let s2 = &qs * svd.V();
+    let mut ao = vec![0f32; rows * n];
+    let mut so = vec![0f32; texels * n];
+    for i in 0..rows {
+        for j in 0..n {
+            ao[i * n + j] = (a2[(i, j)] * sigma[j]) as f32;
+        }
+    }
+    for i in 0..texels {
+        for j in 0..n {
+            so[i * n + j] = s2[(i, j)] as f32;
+        }
+    }
+    (ao, so)
+}
+
+/// Grid steps per flat texel of the stored VDIM offsets: the rounding moves a lookup by at most
+/// 1/32 texel per axis (plus the `f16` rounding, below 2^−13 for offsets under ¼).
+pub const VDIM_STEPS: u64 = 16;
+
+/// Writes `f` and every layer of `r` but its reflectance into `w` (VDIM offsets as `f16` on a
+/// grid of 1/[`VDIM_STEPS`] flat texel).
+pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
+    r: &Reader<S>,
+    f: &Factorized,
+    w: &mut Writer<W>,
+    zstd_level: i32,
+) -> Result<(), Error> {
+    let meta = r.meta();
+    let (v, l, c) = (
+        meta.views.len() as u64,
+        meta.lights.len() as u64,
+        meta.samples.channels.len() as u64,
+    );
+    let n = f.n as u64;
+    let codecs = vec![
+        fbtf::Codec::Shuffle,
+        fbtf::Codec::Zstd { level: zstd_level },
+    ];
+    let mut spec = ArraySpec::new(
+        layers::FACTOR_ANGULAR,
+        0,
+        DType::F16,
+        &[c, n, v, l],
+        &[1, n, v, l],
+    )
+    .with_codecs(codecs.clone());
+    for (k, val) in f.model.attrs() {
+        spec = spec.with_attr(k, val);
+    }
+    let id = w.add_array(spec)?;
+    w.write_array(id, bytemuck_f16(&f.angular))?;
+    for (lv, sp) in &f.spatial {
+        let [_, _, h, wd, _] = r.reflectance_shape(*lv)?;
+        let id = w.add_array(
+            ArraySpec::new(
+                layers::FACTOR_SPATIAL,
+                *lv,
+                DType::F16,
+                &[c, n, h, wd],
+                &[1, n, h.min(64), wd.min(64)],
+            )
+            .with_codecs(codecs.clone()),
+        )?;
+        w.write_array(id, bytemuck_f16(sp))?;
+    }
+    for (id, a) in r.arrays() {
+        match a.spec.name.as_str() {
+            layers::REFLECTANCE | layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => {}
+            layers::VDIM_OFFSET => {
+                // Rounded to a grid of 1/VDIM_STEPS flat texel per axis, then to f16 (§9.3
+                // allows f16): the grid zeroes low significand bits, which zstd then removes.
+                let lv = a.spec.level;
+                let m = r.meta();
+                let steps = [
+                    (VDIM_STEPS * layers::level_size(m.flat.width, lv)) as f32,
+                    (VDIM_STEPS * layers::level_size(m.flat.height, lv)) as f32,
+                ];
+                let vals = fbtf::to_f32(a.spec.dtype, &r.read_array(id)?);
+                let halves: Vec<f16> = vals
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &x)| {
+                        let q = steps[k % 2];
+                        f16::from_f32((x * q).round() / q)
+                    })
+                    .collect();
+                let mut spec = a.spec.clone();
+                spec.dtype = DType::F16;
+                spec.codecs = codecs.clone();
+                let nid = w.add_array(spec)?;
+                w.write_array(nid, bytemuck_f16(&halves))?;
+            }
+            _ => {
+                w.copy_array(r, id)?;
+            }
+        }
+    }
+    for k in 0..r.skipped_arrays().len() {
+        w.copy_skipped_array(r, k)?;
+    }
+    Ok(())
+}
+
+fn bytemuck_f16(v: &[f16]) -> &[u8] {
+    bytemuck::cast_slice(v)
+}
+
+/// Compresses `input` into `output` (atomically): [`factorize`] then [`write_factorized`].
+/// `edit_meta` adjusts the output's metadata (e.g. its provenance).
+pub fn compress_file(
+    input: &Path,
+    output: &Path,
+    opts: &Options,
+    edit_meta: impl FnOnce(&mut Metadata),
+    progress: &(dyn Fn(&str, usize, usize) + Sync),
+) -> Result<Report, Error> {
+    let t = Instant::now();
+    let r: Reader<FileSource> = Reader::open(input)?;
+    let size = |p: &Path| {
+        std::fs::metadata(p)
+            .map(|m| m.len())
+            .map_err(|source| Error::Io {
+                path: p.to_path_buf(),
+                source,
+            })
+    };
+    let input_bytes = size(input)?;
+    let samples = load(&r, opts, progress)?;
+    let read = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let f = fit_samples(&r, &samples, opts, progress)?;
+    drop(samples);
+    let fit = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let mut meta = r.meta().clone();
+    meta.arrays.clear();
+    edit_meta(&mut meta);
+    let mut w = Writer::create_with(output, meta, WriterOptions::default())?;
+    write_factorized(&r, &f, &mut w, opts.zstd_level)?;
+    w.finish()?;
+    let write = t.elapsed().as_secs_f64();
+    let out = Reader::open(output)?;
+    let output_bytes = size(output)?;
+    let m = out.meta();
+    let raw8 = m.views.len() as u64
+        * m.lights.len() as u64
+        * m.reference.width
+        * m.reference.height
+        * m.samples.channels.len() as u64;
+    let (mut factor, mut vdim, mut mask, mut other) = (0, 0, 0, 0);
+    for (_, a) in out.arrays() {
+        let b = a.stored_bytes;
+        match a.spec.name.as_str() {
+            layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => factor += b,
+            layers::VDIM_REF | layers::VDIM_OFFSET | layers::VDIM_GRID => vdim += b,
+            layers::MASK => mask += b,
+            _ => other += b,
+        }
+    }
+    Ok(Report {
+        components: f.model.components.clone(),
+        input_bytes,
+        output_bytes,
+        raw8_classic_bytes: raw8,
+        factor_bytes: factor,
+        vdim_bytes: vdim,
+        mask_bytes: mask,
+        other_bytes: other,
+        rms: f.rms,
+        seconds: Stages { read, fit, write },
+    })
+}
