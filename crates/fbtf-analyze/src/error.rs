@@ -16,6 +16,9 @@ pub enum Error {
     /// The container refused a file or an operation (spec Appendix A code and location kept).
     #[error("{0}")]
     Fbtf(#[from] fbtf::Error),
+    /// The factorized codec failed.
+    #[error("{0}")]
+    Compress(#[from] fbtf_compress::Error),
     /// An error in a named file or step: `CONTEXT: ERROR`.
     #[error("{context}: {source}")]
     Context {

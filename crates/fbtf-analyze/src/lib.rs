@@ -14,6 +14,7 @@ pub mod coherence;
 mod error;
 pub mod lab;
 pub mod plot;
+pub mod rate_distortion;
 pub mod reconstruction;
 pub mod report;
 pub mod source;

@@ -39,6 +39,10 @@ pub struct Args {
     /// Fit display-encoded values (srgb, the default) or linear values (linear).
     #[arg(long, default_value = "srgb")]
     transfer: String,
+    /// Factorize the Flat-BTF (flat, the default) or the classic BTF rebuilt through its VDIM
+    /// (classic: the comparison of the thesis's claim; the output has an identity VDIM).
+    #[arg(long, default_value = "flat")]
+    space: String,
     /// Fit the fill of undefined samples too (by default only defined samples are fitted).
     #[arg(long)]
     fit_fill: bool,
@@ -56,7 +60,13 @@ pub fn run(args: Args) -> CliResult {
         "linear" => FactorTransfer::Linear,
         t => return Err(format!("--transfer {t:?}: expected srgb or linear").into()),
     };
+    let space = match args.space.as_str() {
+        "flat" => fbtf_compress::Space::Flat,
+        "classic" => fbtf_compress::Space::Classic,
+        s => return Err(format!("--space {s:?}: expected flat or classic").into()),
+    };
     let opts = Options::default()
+        .with_space(space)
         .with_components(args.components)
         .with_chroma_components(args.chroma_components)
         .with_iterations(args.iterations)

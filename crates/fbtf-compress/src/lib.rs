@@ -82,6 +82,20 @@ pub struct Options {
     /// Fit every sample, the fill of undefined ones included (for comparison with the masked
     /// fit; the default fits only the defined samples).
     pub fit_fill: bool,
+    /// Where the factorization runs: flat space (the Flat-BTF as stored) or classic space (the
+    /// classic BTF rebuilt through the VDIM, as `fbtf export` writes it; the output then has an
+    /// identity VDIM and no masks).
+    pub space: Space,
+}
+
+/// The space the reflectance is factorized in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Space {
+    /// The Flat-BTF: parallax removed, masked.
+    Flat,
+    /// The classic BTF rebuilt through the VDIM: parallax kept, no masks.
+    Classic,
 }
 
 impl Default for Options {
@@ -95,6 +109,7 @@ impl Default for Options {
             seed: 0x5eed,
             zstd_level: 9,
             fit_fill: false,
+            space: Space::Flat,
         }
     }
 }
@@ -113,6 +128,11 @@ impl Options {
     /// With `k` alternations.
     pub fn with_iterations(mut self, k: usize) -> Self {
         self.iterations = k;
+        self
+    }
+    /// In this space.
+    pub fn with_space(mut self, space: Space) -> Self {
+        self.space = space;
         self
     }
     /// Whether the fill of undefined samples is fitted too.
@@ -185,6 +205,8 @@ impl Report {
 
 /// A factorized reflectance ready to write: the model and, per level, the spatial factors.
 pub struct Factorized {
+    /// The space it was fitted in.
+    pub space: Space,
     /// The model (attributes of `factor_angular`).
     pub model: FactorModel,
     /// The component axis `N` (the largest count of a channel).
@@ -234,6 +256,9 @@ fn load<S: ReadAt>(
         },
         transfer: opts.transfer,
     };
+    if opts.space == Space::Classic {
+        return load_classic(r, model, progress);
+    }
     let per_view = l * h * w * c;
     let store = match meta.samples.encoding {
         SampleEncoding::U8Srgb => {
@@ -285,6 +310,52 @@ fn load<S: ReadAt>(
         texels: h * w,
         channels: c,
         mask,
+        model,
+    })
+}
+
+/// The classic BTF of `r` (every image rebuilt through the VDIM, spec §9.3), as `fbtf export`
+/// writes it: 8-bit codes for `u8_srgb` files, else linear values; no masks.
+fn load_classic<S: ReadAt>(
+    r: &Reader<S>,
+    model: FactorModel,
+    progress: &(dyn Fn(&str, usize, usize) + Sync),
+) -> Result<Samples, Error> {
+    let m = r.meta();
+    let (v, l, c) = (m.views.len(), m.lights.len(), m.samples.channels.len());
+    let (w, h) = (m.reference.width as usize, m.reference.height as usize);
+    let u8_codes = m.samples.encoding == SampleEncoding::U8Srgb;
+    let mut codes = Vec::new();
+    let mut vals = Vec::new();
+    for k in 0..v {
+        progress("rebuilding", k, v);
+        let view = r.classic_view(k as u64, 0)?;
+        for flat in r.read_view_linear(k as u64, 0)? {
+            let img = view.rebuild(&flat);
+            if u8_codes {
+                codes.extend(img.iter().map(|&x| fbtf::colour::linear_f32_to_srgb8(x)));
+            } else {
+                vals.extend(img.iter().map(|&x| f16::from_f32(model.from_linear(x))));
+            }
+        }
+    }
+    progress("rebuilding", v, v);
+    let store = if u8_codes {
+        let table: [f32; 256] = match model.transfer {
+            FactorTransfer::Srgb => std::array::from_fn(|k| k as f32 / 255.0),
+            FactorTransfer::Linear => *fbtf::colour::srgb8_table(),
+        };
+        Store::U8(codes, Box::new(table))
+    } else {
+        Store::F16(vals)
+    };
+    Ok(Samples {
+        store,
+        views: v,
+        lights: l,
+        texels: w * h,
+        channels: c,
+        mask: vec![1; v * w * h],
         model,
     })
 }
@@ -346,7 +417,11 @@ fn fit_samples<S: ReadAt>(
             }
         }
     }
-    let [_, _, h, w, _] = r.reflectance_shape(0)?.map(|x| x as usize);
+    let m = r.meta();
+    let (w, h) = match opts.space {
+        Space::Flat => (m.flat.width as usize, m.flat.height as usize),
+        Space::Classic => (m.reference.width as usize, m.reference.height as usize),
+    };
     let mut level0 = vec![0f32; s.channels * nmax * texels];
     for c in 0..s.channels {
         let n = comps[c];
@@ -357,14 +432,18 @@ fn fit_samples<S: ReadAt>(
         }
     }
     let mut levels = vec![(0u64, level0.clone())];
-    let top = r
-        .arrays()
-        .filter(|(_, a)| {
-            a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
-        })
-        .map(|(_, a)| a.spec.level)
-        .max()
-        .unwrap_or(0);
+    // Classic space has no levels: the classic BTF is rebuilt at level 0 only.
+    let top = if opts.space == Space::Classic {
+        0
+    } else {
+        r.arrays()
+            .filter(|(_, a)| {
+                a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
+            })
+            .map(|(_, a)| a.spec.level)
+            .max()
+            .unwrap_or(0)
+    };
     let (mut cur, mut cw, mut ch) = (level0, w, h);
     for lv in 1..=top {
         let (nw, nh) = (
@@ -378,6 +457,7 @@ fn fit_samples<S: ReadAt>(
         (cur, cw, ch) = (next, nw, nh);
     }
     Ok(Factorized {
+        space: opts.space,
         model: s.model.clone(),
         n: nmax,
         angular,
@@ -485,7 +565,13 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
     let id = w.add_array(spec)?;
     w.write_array(id, bytemuck_f16(&f.angular))?;
     for (lv, sp) in &f.spatial {
-        let [_, _, h, wd, _] = r.reflectance_shape(*lv)?;
+        let (wd, h) = match f.space {
+            Space::Flat => (
+                layers::level_size(meta.flat.width, *lv),
+                layers::level_size(meta.flat.height, *lv),
+            ),
+            Space::Classic => (meta.reference.width, meta.reference.height),
+        };
         let id = w.add_array(
             ArraySpec::new(
                 layers::FACTOR_SPATIAL,
@@ -497,6 +583,9 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
             .with_codecs(codecs.clone()),
         )?;
         w.write_array(id, bytemuck_f16(sp))?;
+    }
+    if f.space == Space::Classic {
+        return write_identity_vdim(w, meta, &codecs);
     }
     for (id, a) in r.arrays() {
         match a.spec.name.as_str() {
@@ -536,6 +625,57 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
     Ok(())
 }
 
+/// The VDIM of a classic-space file: each reference texel looks up itself (`vdim_ref` at the
+/// texel centres, offsets 0), so that the classic images rebuild exactly from the samples.
+fn write_identity_vdim<W: std::io::Write + std::io::Seek>(
+    w: &mut Writer<W>,
+    meta: &Metadata,
+    codecs: &[fbtf::Codec],
+) -> Result<(), Error> {
+    let (rw, rh, v) = (
+        meta.reference.width,
+        meta.reference.height,
+        meta.views.len() as u64,
+    );
+    let mut refs = Vec::with_capacity((rw * rh * 2) as usize);
+    for j in 0..rh {
+        for i in 0..rw {
+            refs.push((i as f32 + 0.5) / rw as f32);
+            refs.push((j as f32 + 0.5) / rh as f32);
+        }
+    }
+    let id = w.add_array(
+        ArraySpec::new(layers::VDIM_REF, 0, DType::F32, &[rh, rw, 2], &[rh, rw, 2])
+            .with_codecs(codecs.to_vec()),
+    )?;
+    let bytes: Vec<u8> = refs.iter().flat_map(|x| x.to_le_bytes()).collect();
+    w.write_array(id, &bytes)?;
+    let id = w.add_array(
+        ArraySpec::new(
+            layers::VDIM_OFFSET,
+            0,
+            DType::F16,
+            &[v, rh, rw, 2],
+            &[1, rh, rw, 2],
+        )
+        .with_codecs(codecs.to_vec()),
+    )?;
+    w.write_array(id, &vec![0u8; (v * rh * rw * 4) as usize])?;
+    Ok(())
+}
+
+/// The metadata of the output of [`write_factorized`]: the input's, without its array list,
+/// with the flat grid equal to the reference grid in classic space.
+pub fn output_meta<S: ReadAt>(r: &Reader<S>, f: &Factorized) -> Metadata {
+    let mut m = r.meta().clone();
+    m.arrays.clear();
+    if f.space == Space::Classic {
+        m.flat = m.reference;
+        m.mesostructure = None;
+    }
+    m
+}
+
 fn bytemuck_f16(v: &[f16]) -> &[u8] {
     bytemuck::cast_slice(v)
 }
@@ -567,8 +707,7 @@ pub fn compress_file(
     drop(samples);
     let fit = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let mut meta = r.meta().clone();
-    meta.arrays.clear();
+    let mut meta = output_meta(&r, &f);
     edit_meta(&mut meta);
     let mut w = Writer::create_with(output, meta, WriterOptions::default())?;
     write_factorized(&r, &f, &mut w, opts.zstd_level)?;

@@ -530,6 +530,7 @@ pub fn all() -> Vec<Case> {
         appearance(Some("cube17-rgb555-rep"), 0x0000_C000),
     );
     out.extend(spec_1_0_1());
+    out.extend(spec_1_1_0());
     // Over the format's metadata cap: 16 MiB, so generated at test time only.
     let mut big = base.clone();
     let k = big.find(b"META");
@@ -641,10 +642,10 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-unknown-codec-newer",
         Some("FB4005"),
-        "codec lz5 on the optional meso_height of a version 1.1 file: skipped",
+        "codec lz5 on the optional meso_height of a version 1.2 file: skipped",
         {
             let mut m = meso_height_with_codecs(&base, json!([{"id": "lz5"}]));
-            m.minor = 1;
+            m.minor = 2;
             m.assemble()
         },
     );
@@ -982,7 +983,7 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-appearance-scheme-newer",
         Some("FB4005"),
-        "appearance_q with scheme hex18-rgb555-rep in a version 1.1 file: skipped",
+        "appearance_q with scheme hex18-rgb555-rep in a version 1.2 file: skipped",
         with_minor(
             &with_arrays(|w| {
                 let id = w.add_array(
@@ -991,7 +992,7 @@ fn spec_1_0_1() -> Vec<Case> {
                 )?;
                 w.write_array(id, &[0x10u8, 0x42, 0, 0].repeat(16))
             }),
-            1,
+            2,
         ),
     );
     // 16. Codec parameters (spec §8.4).
@@ -1053,4 +1054,175 @@ fn spec_1_0_1() -> Vec<Case> {
         },
     );
     out
+}
+
+fn f16s(v: &[f32]) -> Vec<u8> {
+    v.iter()
+        .flat_map(|&x| half::f16::from_f32(x).to_le_bytes())
+        .collect()
+}
+
+/// The factor layers of a 4×4, 2-view, 1-light RGB file with `n` components (annex FZ):
+/// angular `[3, n, 2, 1]`, spatial `[3, n, 4, 4]` with values in `[0, 1]`, `spatial_nan` put
+/// into the first spatial value; `angular` / `spatial` are the names to write them under.
+fn factor_layers(
+    w: &mut Writer<std::io::Cursor<Vec<u8>>>,
+    (angular, spatial): (&str, &str),
+    n: u64,
+    spatial_nan: bool,
+) -> fbtf::Result<()> {
+    let mut a = ArraySpec::new(angular, 0, DType::F16, &[3, n, 2, 1], &[1, n, 2, 1])
+        .with_attr("components", json!([n, 1, 1]))
+        .with_attr("colour", "ycocg")
+        .with_attr("transfer", "srgb");
+    let mut sp = ArraySpec::new(spatial, 0, DType::F16, &[3, n, 4, 4], &[1, n, 4, 4]);
+    if !layers::known_critical(angular).unwrap_or(false) {
+        a.critical = false;
+    }
+    if !layers::known_critical(spatial).unwrap_or(false) {
+        sp.critical = false;
+    }
+    // Components beyond a channel's count are 0 (annex FZ.1.5).
+    let av: Vec<f32> = (0..3 * n * 2)
+        .map(|k| {
+            let (c, comp) = (k / (n * 2), (k / 2) % n);
+            if c > 0 && comp > 0 {
+                0.0
+            } else {
+                [0.5, 0.25, 0.125][c as usize] / (1 + comp) as f32
+            }
+        })
+        .collect();
+    let mut sv: Vec<f32> = (0..3 * n * 16).map(|k| (k % 16) as f32 / 16.0).collect();
+    if spatial_nan {
+        sv[0] = f32::NAN;
+    }
+    let id = w.add_array(a)?;
+    w.write_array(id, &f16s(&av))?;
+    let id = w.add_array(sp)?;
+    w.write_array(id, &f16s(&sv))
+}
+
+/// A 4×4, 2-view file whose reflectance is factorized (no `reflectance` array), with `extra`.
+fn factorized(
+    names: (&str, &str),
+    spatial_nan: bool,
+    extra: impl FnOnce(&mut Writer<std::io::Cursor<Vec<u8>>>) -> fbtf::Result<()>,
+) -> Vec<u8> {
+    let build = || -> fbtf::Result<Vec<u8>> {
+        let mut m = meta(4, 2);
+        m.lights = DirectionSet::from_list(vec![Direction::new(0.0, 0.0)]);
+        let mut w = Writer::in_memory(m, WriterOptions::default())?;
+        factor_layers(&mut w, names, 2, spatial_nan)?;
+        let mk = w.add_array(
+            ArraySpec::new(layers::MASK, 0, DType::Bit, &[2, 4, 4], &[1, 4, 4]).with_codecs(vec![]),
+        )?;
+        let mut mask = vec![1u8; 32];
+        mask[20] = 0;
+        w.write_array(mk, &mask)?;
+        extra(&mut w)?;
+        w.finish()
+    };
+    build().expect("the fixed factorized content builds")
+}
+
+/// The files of spec revision 1.1.0: the factorized reflectance of annex FZ.
+fn spec_1_1_0() -> Vec<Case> {
+    let mut out = Vec::new();
+    let mut add = |name: &str, code: Option<&'static str>, what: &str, bytes: Vec<u8>| {
+        out.push(Case {
+            name: format!("{name}.fbtf"),
+            code,
+            what: what.to_string(),
+            bytes,
+            generated_only: false,
+        })
+    };
+    let names = (layers::FACTOR_ANGULAR, layers::FACTOR_SPATIAL);
+    let valid = factorized(names, false, |_| Ok(()));
+    add(
+        "valid-factorized",
+        None,
+        "version 1.1: factor_angular [3, 2, 2, 1] and factor_spatial [3, 2, 4, 4] (YCoCg, sRGB transfer, components [2, 1, 1]) and a mask, no reflectance array",
+        valid.clone(),
+    );
+    add(
+        "FB4014-factorized-minor-0",
+        Some("FB4014"),
+        "valid-factorized declaring minor version 0",
+        with_minor(&valid, 0),
+    );
+    add(
+        "FB6014-factor-components",
+        Some("FB6014"),
+        "factor_angular attrs.components [3, 1, 1] with 2 components",
+        {
+            let mut m = Model::parse(&valid);
+            let mut v = m.meta();
+            v["arrays"][0]["attrs"]["components"] = json!([3, 1, 1]);
+            m.set_meta(&v);
+            m.assemble()
+        },
+    );
+    add(
+        "FB6015-factor-nan",
+        Some("FB6015"),
+        "a NaN in factor_spatial",
+        factorized(names, true, |_| Ok(())),
+    );
+    add(
+        "FB4013-factor-spatial-alone",
+        Some("FB4013"),
+        "factor_spatial without factor_angular (the angular factor under an unknown optional name), beside a reflectance array",
+        with_minor(
+            &relabelled(
+                with_arrays(|w| factor_layers(w, ("x_fa", "x_fs"), 2, false)),
+                &[("x_fs", layers::FACTOR_SPATIAL, 0)],
+            ),
+            1,
+        ),
+    );
+    // The writer refuses both layouts below: written under placeholder names beside a
+    // reflectance array, then relabelled.
+    let beside_reflectance = |n_spatial: u64| {
+        let f = with_arrays(|w| {
+            factor_layers(w, ("x_fa", "x_fs_unused"), 2, false)?;
+            let mut sp = ArraySpec::new(
+                "x_fs",
+                0,
+                DType::F16,
+                &[3, n_spatial, 4, 4],
+                &[1, n_spatial, 4, 4],
+            );
+            sp.critical = false;
+            let id = w.add_array(sp)?;
+            w.write_array(id, &f16s(&vec![0.5; (3 * n_spatial * 16) as usize]))
+        });
+        let mut f = relabelled(
+            f,
+            &[
+                ("x_fa", layers::FACTOR_ANGULAR, 0),
+                ("x_fs", layers::FACTOR_SPATIAL, 0),
+            ],
+        );
+        with_minor_in_place(&mut f, 1);
+        f
+    };
+    add(
+        "FB4015-reflectance-and-factors",
+        Some("FB4015"),
+        "reflectance and factor_spatial at level 0",
+        beside_reflectance(2),
+    );
+    add(
+        "FB4010-factor-components-axis",
+        Some("FB4010"),
+        "factor_spatial with 3 components, factor_angular with 2",
+        beside_reflectance(3),
+    );
+    out
+}
+
+fn with_minor_in_place(f: &mut Vec<u8>, minor: u16) {
+    *f = with_minor(f, minor);
 }

@@ -186,6 +186,16 @@ pub(crate) fn check<S: ReadAt>(
                     ));
                 }
             }
+            layers::FACTOR_ANGULAR => {
+                // Annex FZ.1.5.
+                if let Err(e) = fbtf::factor::FactorModel::from_spec(&a.spec) {
+                    let message = match &e {
+                        fbtf::Error::Format { message, .. } => message.clone(),
+                        e => e.to_string(),
+                    };
+                    chk.note(finding("FB6014", Severity::Error, loc(), message));
+                }
+            }
             _ => {}
         }
     }
@@ -315,6 +325,11 @@ pub(crate) fn check<S: ReadAt>(
                 })?
                 .report(chk, "FB6010", &label, "a finite sample")?
             }
+            // Annex FZ.1.6.
+            layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => scan_floats(r, id, 1, |v| {
+                (!v[0].is_finite()).then(|| format!("{}", v[0]))
+            })?
+            .report(chk, "FB6015", &label, "a finite factor value")?,
             _ => {}
         }
     }

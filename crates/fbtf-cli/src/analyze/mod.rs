@@ -8,6 +8,7 @@ use crate::CliResult;
 mod abrdf;
 mod ao;
 mod coherence;
+mod rate_distortion;
 mod reconstruction;
 mod report;
 mod storage;
@@ -22,6 +23,7 @@ mod vdim_sampling;
   fbtf analyze abrdf tricot/tricot.fbtf --texel 12,40 -o abrdf.png\n  \
   fbtf analyze ao tricot/tricot.fbtf -o ao/\n  \
   fbtf analyze vdim-sampling --material tricot --grid 8x32 --grid 16x16\n  \
+  fbtf analyze rate-distortion bouton/bouton.fbtf --plot rd.png\n  \
   fbtf analyze report --size 64")]
 pub struct Args {
     #[command(subcommand)]
@@ -44,6 +46,8 @@ enum Command {
     VdimSampling(vdim_sampling::Args),
     /// The thesis's tables on the four synthetic materials, ours beside theirs, and its claims.
     Report(report::Args),
+    /// Stored bytes against the error of the rebuilt classic images, flat vs classic space.
+    RateDistortion(rate_distortion::Args),
 }
 
 pub fn run(a: Args) -> CliResult {
@@ -55,6 +59,7 @@ pub fn run(a: Args) -> CliResult {
         Command::Reconstruction(a) => reconstruction::run(a),
         Command::Ao(a) => ao::run(a),
         Command::VdimSampling(a) => vdim_sampling::run(a),
+        Command::RateDistortion(a) => rate_distortion::run(a),
     }
 }
 

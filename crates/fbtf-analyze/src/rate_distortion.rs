@@ -1,0 +1,259 @@
+//! `rate-distortion` (beyond the thesis, issue of the factorized codec): the stored bytes of a
+//! compressed file — everything a renderer needs: factors, VDIM, masks, the rest — against the
+//! error of all its rebuilt classic images versus the reference classic images, for the
+//! factorization in flat space and in classic space, at several component counts.
+//!
+//! The two spaces run the same code ([`fbtf_compress`]) on the same reflectance: in flat space
+//! the Flat-BTF with its masks, in classic space the classic BTF that the lossless Flat-BTF
+//! rebuilds through its VDIM (what `fbtf export` writes). Both are compared with the same
+//! reference images, so the lossless file's own rebuild error is part of both.
+
+use std::path::Path;
+use std::time::Instant;
+
+use fbtf_compress::{Options, Space};
+
+use crate::Error;
+use crate::plot::{LinePlot, Series, palette};
+use crate::reconstruction::{Reconstruction, reconstruction};
+use crate::source::Classic;
+
+/// One compressed file of the curve.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Point {
+    /// Where the factorization ran.
+    pub space: Space,
+    /// Components per YCoCg channel.
+    pub components: Vec<usize>,
+    /// Bytes of the whole file.
+    pub bytes: u64,
+    /// Stored bytes of the factors.
+    pub factor_bytes: u64,
+    /// Stored bytes of the VDIM.
+    pub vdim_bytes: u64,
+    /// Stored bytes of the masks.
+    pub mask_bytes: u64,
+    /// The 8-bit raw classic reflectance over `bytes`.
+    pub ratio_raw8: f64,
+    /// Mean ΔE76 of every rebuilt classic texel against the reference.
+    pub mean: f64,
+    /// 95th percentile of the same.
+    pub p95: f64,
+    /// Seconds to compress.
+    pub compress_seconds: f64,
+}
+
+/// The curve of one material.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RateDistortion {
+    /// The lossless input: its bytes.
+    pub lossless_bytes: u64,
+    /// The lossless input's own rebuild error against the reference: mean ΔE76.
+    pub lossless_mean: f64,
+    /// And its 95th percentile.
+    pub lossless_p95: f64,
+    /// `V·L·W·H·C` at the reference size.
+    pub raw8_bytes: u64,
+    /// Every compressed file, by space then components.
+    pub points: Vec<Point>,
+    /// The targets, as measured (see [`Targets`]).
+    pub targets: Targets,
+}
+
+/// The two comparisons the codec is held to.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Targets {
+    /// Mean ΔE of classic space at 32 luminance components (if measured).
+    pub classic32_mean: Option<f64>,
+    /// Bytes of that classic-space file.
+    pub classic32_bytes: Option<u64>,
+    /// The smallest flat-space file whose mean ΔE is at most `classic32_mean`: its bytes over
+    /// `classic32_bytes` (target ≤ 0.5).
+    pub flat_over_classic_at_equal_error: Option<f64>,
+    /// The largest ratio against the 8-bit raw classic reflectance among flat-space files whose
+    /// mean ΔE is at most the lossless error + 1 (target ≥ 100).
+    pub ratio_within_1_of_lossless: Option<f64>,
+}
+
+/// Compresses `input` (a lossless `.fbtf` with a VDIM) in each space at each component count
+/// (luminance; chroma a quarter, at least 2) into a temporary folder and measures each file
+/// against `reference`. `progress(what)` is told each step.
+pub fn rate_distortion(
+    input: &Path,
+    reference: &Classic,
+    spaces: &[Space],
+    components: &[usize],
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<RateDistortion, Error> {
+    let quiet = |_: usize, _: usize| {};
+    let lossless = Classic::open(input)?;
+    progress("the lossless file's own rebuild error");
+    let base = reconstruction(reference, &lossless, &quiet)?;
+    let lossless_bytes = std::fs::metadata(input)
+        .map_err(|source| Error::Io {
+            what: input.display().to_string(),
+            source,
+        })?
+        .len();
+    let tmp = tempfile::tempdir().map_err(|source| Error::Io {
+        what: "a temporary folder".into(),
+        source,
+    })?;
+    let mut points = Vec::new();
+    let mut raw8 = 0;
+    for &space in spaces {
+        for &n in components {
+            progress(&format!("{space:?} space, {n} components"));
+            let out = tmp.path().join(format!("{space:?}-{n}.fbtf"));
+            let opts = Options::default().with_components(n).with_space(space);
+            let t = Instant::now();
+            let rep = fbtf_compress::compress_file(input, &out, &opts, |_| {}, &|_, _, _| {})?;
+            let secs = t.elapsed().as_secs_f64();
+            raw8 = rep.raw8_classic_bytes;
+            let rec: Reconstruction = reconstruction(reference, &Classic::open(&out)?, &quiet)?;
+            points.push(Point {
+                space,
+                components: rep.components.clone(),
+                bytes: rep.output_bytes,
+                factor_bytes: rep.factor_bytes,
+                vdim_bytes: rep.vdim_bytes,
+                mask_bytes: rep.mask_bytes,
+                ratio_raw8: rep.ratio_raw8(),
+                mean: rec.samples.mean,
+                p95: rec.samples.p95,
+                compress_seconds: secs,
+            });
+            let _ = std::fs::remove_file(&out);
+        }
+    }
+    let targets = targets(&points, base.samples.mean);
+    Ok(RateDistortion {
+        lossless_bytes,
+        lossless_mean: base.samples.mean,
+        lossless_p95: base.samples.p95,
+        raw8_bytes: raw8,
+        points,
+        targets,
+    })
+}
+
+fn targets(points: &[Point], lossless_mean: f64) -> Targets {
+    let classic32 = points
+        .iter()
+        .find(|p| p.space == Space::Classic && p.components.first() == Some(&32));
+    let flat = || points.iter().filter(|p| p.space == Space::Flat);
+    let flat_at = classic32.and_then(|c| {
+        flat()
+            .filter(|p| p.mean <= c.mean)
+            .map(|p| p.bytes)
+            .min()
+            .map(|b| b as f64 / c.bytes as f64)
+    });
+    let within = flat()
+        .filter(|p| p.mean <= lossless_mean + 1.0)
+        .map(|p| p.ratio_raw8)
+        .fold(None, |acc: Option<f64>, r| {
+            Some(acc.map_or(r, |a| a.max(r)))
+        });
+    Targets {
+        classic32_mean: classic32.map(|c| c.mean),
+        classic32_bytes: classic32.map(|c| c.bytes),
+        flat_over_classic_at_equal_error: flat_at,
+        ratio_within_1_of_lossless: within,
+    }
+}
+
+impl RateDistortion {
+    /// The table as text.
+    pub fn to_text(&self) -> String {
+        let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+        let mut s = format!(
+            "lossless: {:.2} MiB, mean ΔE76 {:.3} (p95 {:.3}) against the reference; 8-bit raw \
+             classic {:.1} MiB\n\n",
+            mib(self.lossless_bytes),
+            self.lossless_mean,
+            self.lossless_p95,
+            mib(self.raw8_bytes)
+        );
+        s += "| space | components (Y, Co, Cg) | file MiB | factors | VDIM | masks | ratio | mean ΔE76 | p95 | s |\n";
+        s += "|---|---|---|---|---|---|---|---|---|---|\n";
+        for p in &self.points {
+            s += &format!(
+                "| {:?} | {:?} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}:1 | {:.3} | {:.2} | {:.1} |\n",
+                p.space,
+                p.components,
+                mib(p.bytes),
+                mib(p.factor_bytes),
+                mib(p.vdim_bytes),
+                mib(p.mask_bytes),
+                p.ratio_raw8,
+                p.mean,
+                p.p95,
+                p.compress_seconds
+            );
+        }
+        let t = &self.targets;
+        s += &format!(
+            "\nflat bytes at classic-32's error (mean {}): {} of classic's (target <= 0.5)\n",
+            t.classic32_mean
+                .map_or("not measured".into(), |m| format!("{m:.3}")),
+            t.flat_over_classic_at_equal_error
+                .map_or("no flat file reaches it".into(), |r| format!("{r:.2}"))
+        );
+        s += &format!(
+            "best ratio within 1.0 of the lossless error ({:.3}): {} (target >= 100:1)\n",
+            self.lossless_mean + 1.0,
+            t.ratio_within_1_of_lossless
+                .map_or("no flat file within it".into(), |r| format!("{r:.1}:1"))
+        );
+        s
+    }
+
+    /// Mean ΔE (solid) and p95 (dotted) against MiB, one colour per space.
+    pub fn plot(&self, title: &str) -> LinePlot {
+        let mut p = LinePlot::new(
+            format!("RATE DISTORTION {}", title.to_uppercase()),
+            "FILE SIZE (MIB)",
+            "DELTA E76",
+        );
+        for (k, space) in [Space::Flat, Space::Classic].into_iter().enumerate() {
+            let pts: Vec<&Point> = self.points.iter().filter(|q| q.space == space).collect();
+            if pts.is_empty() {
+                continue;
+            }
+            let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+            let name = format!("{space:?}").to_uppercase();
+            p.series.push(Series::new(
+                format!("{name} MEAN"),
+                palette(k),
+                pts.iter().map(|q| (mib(q.bytes), q.mean)).collect(),
+            ));
+            p.series.push(
+                Series::new(
+                    format!("{name} P95"),
+                    palette(k),
+                    pts.iter().map(|q| (mib(q.bytes), q.p95)).collect(),
+                )
+                .dotted(),
+            );
+        }
+        p.series.push(
+            Series::new(
+                "LOSSLESS MEAN",
+                palette(2),
+                vec![
+                    (0.0, self.lossless_mean),
+                    (
+                        self.points
+                            .iter()
+                            .map(|q| q.bytes as f64 / (1024.0 * 1024.0))
+                            .fold(0.0, f64::max),
+                        self.lossless_mean,
+                    ),
+                ],
+            )
+            .dotted(),
+        );
+        p
+    }
+}

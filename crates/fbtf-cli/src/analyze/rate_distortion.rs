@@ -1,0 +1,92 @@
+//! `fbtf analyze rate-distortion`: stored bytes against the error of the rebuilt classic images,
+//! flat space vs classic space, at several component counts.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use fbtf_analyze::rate_distortion::rate_distortion;
+use fbtf_analyze::source::Classic;
+use fbtf_compress::Space;
+
+use crate::CliResult;
+
+#[derive(clap::Args)]
+#[command(after_help = "Examples:\n  \
+  fbtf analyze rate-distortion bouton/bouton.fbtf\n  \
+  fbtf analyze rate-distortion bouton/bouton.fbtf --classic bouton/classic --components 8,16,32 \
+--plot rd.png --json\n\n\
+Each point is a file written by 'fbtf compress' (everything a renderer needs counts: factors,\n\
+VDIM, masks, the rest) and the mean and 95th percentile ΔE76 of all its rebuilt classic images\n\
+against the reference images. Flat space factorizes the Flat-BTF (masked); classic space the\n\
+classic BTF the lossless file rebuilds through its VDIM, with the same code and options. Without\n\
+--classic, a classic/ folder beside the file (the layout 'fbtf synth' writes) is the reference.")]
+pub struct Args {
+    /// The lossless .fbtf file (with a VDIM)
+    file: PathBuf,
+    /// The reference classic BTF (folder, zip or manifest)
+    #[arg(long)]
+    classic: Option<PathBuf>,
+    /// Luminance component counts (chroma: a quarter, at least 2)
+    #[arg(long, value_delimiter = ',', default_value = "4,8,16,32,64")]
+    components: Vec<usize>,
+    /// Spaces: flat, classic or both
+    #[arg(long, value_delimiter = ',', default_value = "flat,classic")]
+    space: Vec<String>,
+    /// Write the curve as a PNG
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Print one JSON object on stdout
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: Args) -> CliResult {
+    let reference_path = match &a.classic {
+        Some(p) => p.clone(),
+        None => a
+            .file
+            .parent()
+            .map(|d| d.join("classic"))
+            .filter(|d| d.is_dir())
+            .ok_or_else(|| {
+                format!(
+                    "{}: name the reference classic images with --classic (no classic/ folder \
+                     beside the file)",
+                    a.file.display()
+                )
+            })?,
+    };
+    let spaces = a
+        .space
+        .iter()
+        .map(|s| match s.as_str() {
+            "flat" => Ok(Space::Flat),
+            "classic" => Ok(Space::Classic),
+            s => Err(format!("--space {s:?}: expected flat or classic")),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let reference = Classic::open(&reference_path)?;
+    let quiet = a.json;
+    let rd = rate_distortion(&a.file, &reference, &spaces, &a.components, &|what| {
+        if !quiet {
+            eprintln!("  {what}");
+        }
+    })?;
+    if let Some(p) = &a.plot {
+        let title = a
+            .file
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        rd.plot(&title)
+            .render()
+            .save(p)
+            .map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&rd)?);
+    } else {
+        print!("{}", rd.to_text());
+    }
+    Ok(ExitCode::SUCCESS)
+}
