@@ -33,7 +33,8 @@ pub enum Encoding {
 #[command(after_help = "Examples:\n  \
   fbtf convert UBO_CORDUROY256.zip -o corduroy.fbtf --estimate-height ao --height-scale 0.05\n  \
   fbtf convert btf-folder/ -o out.fbtf --height height.png --height-scale 0.08 --json\n  \
-  fbtf convert images.csv -o out.fbtf --mesh tile.obj --encoding f16 --levels 2\n\n\
+  fbtf convert images.csv -o out.fbtf --mesh tile.obj --encoding f16 --levels 2\n  \
+  fbtf convert btf-folder/ -o small.fbtf --height height.png --compress 32\n\n\
 Inputs: a folder or zip of images named by their angles (`tl015 pl060 tv030 pv090.jpg`, per-view\n\
 folders, UTIA underscores, decimal angles, any case), or a manifest (.csv or .json:\n\
 path,theta_l,phi_l,theta_v,phi_v). JPEG/PNG are read as sRGB, EXR/HDR as linear (EXR with X, Y, Z channels,\n\
@@ -78,6 +79,10 @@ pub struct Args {
     /// Material name (default: the input's name).
     #[arg(long)]
     name: Option<String>,
+    /// Compress the output: its reflectance as N luminance components (chroma N/4, at least 2)
+    /// of the factorized codec (spec §9.11, as 'fbtf compress --components N').
+    #[arg(long, value_name = "N")]
+    compress: Option<usize>,
     /// Print a machine-readable summary (stage timings, masked fraction per view) on stdout.
     #[arg(long)]
     json: bool,
@@ -162,10 +167,51 @@ pub fn run(args: Args) -> CliResult {
         ..ConvertOptions::default()
     };
     let bar = ViewBar::new(!args.json);
-    let summary = fbtf_convert::convert(&catalog, &meso, &args.output, &opts, &|_, done, all| {
+    // With --compress the lossless conversion goes to a temporary file beside the output.
+    let lossless = match args.compress {
+        Some(_) => {
+            let dir = args
+                .output
+                .parent()
+                .filter(|d| !d.as_os_str().is_empty())
+                .unwrap_or(std::path::Path::new("."));
+            Some(
+                tempfile::Builder::new()
+                    .prefix(".fbtf-lossless-")
+                    .suffix(".fbtf")
+                    .tempfile_in(dir)?
+                    .into_temp_path(),
+            )
+        }
+        None => None,
+    };
+    let target = lossless.as_deref().unwrap_or(&args.output).to_path_buf();
+    let summary = fbtf_convert::convert(&catalog, &meso, &target, &opts, &|_, done, all| {
         bar.update(done, all)
     })?;
     bar.finish();
+    let compressed = match (args.compress, &lossless) {
+        (Some(n), Some(tmp)) => {
+            let t = std::time::Instant::now();
+            let copts = fbtf_compress::Options::default().with_components(n);
+            let command = std::env::args().collect::<Vec<_>>().join(" ");
+            let quiet = args.json;
+            let rep = fbtf_compress::compress_file(
+                tmp,
+                &args.output,
+                &copts,
+                |m| m.provenance.command = command,
+                &move |stage: &str, done: usize, all: usize| {
+                    if !quiet && done == all {
+                        eprintln!("  compress: {stage} done");
+                    }
+                },
+            )?;
+            Some((rep, t.elapsed().as_secs_f64()))
+        }
+        _ => None,
+    };
+    drop(lossless);
     if args.json {
         let v = serde_json::json!({
             "output": args.output.display().to_string(),
@@ -174,6 +220,7 @@ pub fn run(args: Args) -> CliResult {
             "mesostructure": opts.meso_note,
             "total_s": started.elapsed().as_secs_f64(),
             "convert": summary,
+            "compress": compressed.as_ref().map(|(r, _)| r),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
@@ -195,6 +242,15 @@ pub fn run(args: Args) -> CliResult {
             summary.times.write_s,
             masked * 100.0
         );
+        if let Some((rep, secs)) = &compressed {
+            eprintln!(
+                "compressed in {secs:.1} s: {:.2} MiB ({:.1}:1 against the 8-bit raw classic BTF), \
+                 components {:?}",
+                rep.output_bytes as f64 / (1024.0 * 1024.0),
+                rep.ratio_raw8(),
+                rep.components
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,176 @@
+//! End-to-end tests of the factorized codec (spec §9.11): `convert --compress` → `export` → ΔE,
+//! `compress` in both spaces, `analyze rate-distortion`, and a 1.0 reader's refusal.
+
+mod common;
+use common::{fbtf, s, text};
+
+fn analyze_mean(file: &std::path::Path, classic: &std::path::Path) -> f64 {
+    let o = fbtf(&[
+        "analyze",
+        "reconstruction",
+        s(file),
+        "--classic",
+        s(classic),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    v["samples"]["mean"].as_f64().unwrap()
+}
+
+#[test]
+fn convert_compress_export_and_the_error_of_the_rebuilt_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t");
+    let o = fbtf(&[
+        "synth",
+        "tricot",
+        "-o",
+        s(&t),
+        "--size",
+        "24",
+        "--vdim-grid",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let classic = t.join("classic");
+    let lossless = dir.path().join("lossless.fbtf");
+    let o = fbtf(&[
+        "convert",
+        s(&classic),
+        "--height",
+        s(&t.join("height.exr")),
+        "-o",
+        s(&lossless),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let small = dir.path().join("small.fbtf");
+    let o = fbtf(&[
+        "convert",
+        s(&classic),
+        "--height",
+        s(&t.join("height.exr")),
+        "-o",
+        s(&small),
+        "--compress",
+        "16",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rep = &v["compress"];
+    assert_eq!(rep["components"], serde_json::json!([16, 4, 4]), "{v}");
+    let (big, out) = (
+        std::fs::metadata(&lossless).unwrap().len(),
+        std::fs::metadata(&small).unwrap().len(),
+    );
+    assert_eq!(rep["output_bytes"].as_u64(), Some(out));
+    assert!(out * 4 < big, "compressed {out} bytes, lossless {big}");
+    // no temporary file is left beside the output
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".fbtf-lossless-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+    let o = fbtf(&["validate", "--deep", s(&small)]);
+    assert!(o.status.success(), "{}", text(&o));
+
+    // Export rebuilds classic images from the factors; their error against the rendered images
+    // is the lossless conversion's plus the codec's.
+    let exported = dir.path().join("exported");
+    let o = fbtf(&["export", s(&small), "-o", s(&exported)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let e_lossless = analyze_mean(&lossless, &classic);
+    let e_small = analyze_mean(&small, &classic);
+    let e_exported = {
+        // the exported images against the rendered ones, through a flat-relief conversion
+        let o = fbtf(&[
+            "analyze",
+            "reconstruction",
+            s(&small),
+            "--classic",
+            s(&exported),
+            "--json",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v["samples"]["mean"].as_f64().unwrap()
+    };
+    assert!(
+        e_small >= e_lossless - 0.5 && e_small < e_lossless + 4.0,
+        "ΔE76 lossless {e_lossless}, compressed {e_small}"
+    );
+    // The exported images are the decoded file's rebuild, 8-bit rounded.
+    assert!(e_exported < 0.5, "exported vs decoded: {e_exported}");
+}
+
+#[test]
+fn compress_in_both_spaces_and_a_1_0_reader() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t");
+    let o = fbtf(&[
+        "synth",
+        "bouton",
+        "-o",
+        s(&t),
+        "--size",
+        "16",
+        "--vdim-grid",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let input = t.join("bouton.fbtf");
+    for space in ["flat", "classic"] {
+        let out = dir.path().join(format!("{space}.fbtf"));
+        let o = fbtf(&[
+            "compress",
+            s(&input),
+            "-o",
+            s(&out),
+            "--components",
+            "8",
+            "--space",
+            space,
+            "--json",
+        ]);
+        assert!(o.status.success(), "{space}: {}", text(&o));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let e = v["delta_e_vs_input"]["mean"].as_f64().unwrap();
+        assert!(e > 0.0 && e < 20.0, "{space}: ΔE76 {e}");
+        let r = fbtf::Reader::open(&out).unwrap();
+        assert!(r.is_factorized(0));
+        assert_eq!(r.header().minor_version, 1);
+        if space == "classic" {
+            // the identity VDIM of classic space
+            assert_eq!(r.meta().flat, r.meta().reference);
+            assert!(r.array("mask", 0).is_none());
+        }
+        let e = fbtf::Reader::open_with(&out, fbtf::ReadOptions::default().with_reader_minor(0))
+            .unwrap_err();
+        assert_eq!(e.code(), Some("FB4004"));
+    }
+    // A component count of 0 is refused, and nothing is written.
+    let bad = dir.path().join("bad.fbtf");
+    let o = fbtf(&["compress", s(&input), "-o", s(&bad), "--components", "0"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(!bad.exists());
+
+    let o = fbtf(&[
+        "analyze",
+        "rate-distortion",
+        s(&input),
+        "--components",
+        "2,8",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let points = v["points"].as_array().unwrap();
+    assert_eq!(points.len(), 4);
+    // more components: more bytes, less error (each space)
+    for pair in points.chunks(2) {
+        assert!(pair[1]["bytes"].as_u64() > pair[0]["bytes"].as_u64(), "{v}");
+        assert!(pair[1]["mean"].as_f64() < pair[0]["mean"].as_f64(), "{v}");
+    }
+}
