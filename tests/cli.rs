@@ -155,6 +155,8 @@ const READERS: &[&[&str]] = &[
     &["analyze", "ao", "FILE", "-o", "OUT"],
     &["analyze", "vdim-sampling", "FILE", "--views", "4"],
     &["export", "FILE", "-o", "OUT"],
+    &["compress", "FILE", "-o", "OUT"],
+    &["analyze", "rate-distortion", "FILE", "--classic", "FILE"],
 ];
 
 fn run_with(cmd: &[&str], file: &str, out: &str) -> std::process::Output {

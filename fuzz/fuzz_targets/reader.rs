@@ -15,6 +15,9 @@ fuzz_target!(|data: &[u8]| {
         let _ = r.read_image(0, 0, 0);
         let _ = r.read_abrdf(0, 0, 0);
         let _ = r.read_mask(0, 0);
+        // factorized files (spec §9.11) decode through the factors
+        let _ = r.factors(0);
+        let _ = r.read_image_linear(0, 0, 0);
         let _ = r.verify_data();
     }
 });

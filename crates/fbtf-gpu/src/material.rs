@@ -114,11 +114,13 @@ pub struct LoadOptions {
     pub max_bytes: Option<u64>,
 }
 
-/// Levels present for `reflectance`.
+/// Levels present for the reflectance, stored or factorized (spec §9.11).
 fn levels<S: ReadAt>(r: &Reader<S>) -> Vec<u64> {
     let mut v: Vec<u64> = r
         .arrays()
-        .filter(|(_, a)| a.spec.name == layers::REFLECTANCE)
+        .filter(|(_, a)| {
+            a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
+        })
         .map(|(_, a)| a.spec.level)
         .collect();
     v.sort_unstable();
@@ -164,10 +166,9 @@ impl Material {
             return Err(Error::Material("the file has no reflectance".into()));
         }
         let size_at = |l: u64| -> Result<(usize, usize, usize, usize), Error> {
-            let id = r
-                .array(layers::REFLECTANCE, l)
-                .ok_or_else(|| Error::Material(format!("no reflectance at level {l}")))?;
-            let s = r.info(id).grid.shape();
+            let s = r
+                .reflectance_shape(l)
+                .map_err(|_| Error::Material(format!("no reflectance at level {l}")))?;
             let (w, h) = (
                 layers::level_size(meta.reference.width, l) as usize,
                 layers::level_size(meta.reference.height, l) as usize,
@@ -234,15 +235,13 @@ impl Material {
         let meta = r.meta();
         let c = meta.samples.channels.len().max(1);
         let nl = meta.lights.len();
-        let id = r
-            .array(layers::REFLECTANCE, level)
-            .ok_or_else(|| Error::Material(format!("no reflectance at level {level}")))?;
-        let dtype = r.info(id).spec.dtype;
+        // Stored or factorized: a factorized level is decoded here (annex FZ.2).
+        let dtype = meta.samples.encoding.dtype();
         let n = fw * fh;
         let mut reflectance = Vec::with_capacity(view_indices.len() * nl * n * format.words());
         for &v in &view_indices {
-            let bytes = r.read_region(
-                id,
+            let bytes = r.read_reflectance_region(
+                level,
                 &[v as u64, 0, 0, 0, 0],
                 &[1, nl as u64, fh as u64, fw as u64, c as u64],
             )?;

@@ -623,6 +623,16 @@ impl<S: ReadAt> Reader<S> {
             Ok(v)
         };
         let ss = self.arrays[sid.0].grid.shape();
+        let ash = self.arrays[aid.0].grid.shape();
+        let (nv, nl) = (self.meta.views.len() as u64, self.meta.lights.len() as u64);
+        if ash != [ss[0], ss[1], nv, nl] {
+            // open refuses this (FB4010); a reader opened in collecting mode may still ask
+            return Err(Error::format(
+                FormatKind::LayerShape,
+                Location::array(self.arrays[sid.0].spec.label()),
+                format!("factor shapes {ss:?} and {ash:?} disagree on channels or components"),
+            ));
+        }
         let f = Arc::new(Factors {
             model,
             channels: ss[0] as usize,
