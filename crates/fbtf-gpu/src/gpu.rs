@@ -62,6 +62,11 @@ pub(crate) struct Params {
     pub light_dir: [f32; 4],
     pub right: [f32; 4],
     pub up: [f32; 4],
+    /// Factors (annex FZ): `N`, word offset of the spatial factors, flags (1 YCoCg, 2 sRGB),
+    /// channels (at most 3).
+    pub fac: [u32; 4],
+    /// Components per channel.
+    pub fac_comps: [u32; 4],
 }
 
 /// A device, its queue and the compiled kernels.
@@ -411,7 +416,20 @@ impl GpuContext {
             format: match m.format {
                 crate::TexelFormat::Srgb8 => 0,
                 crate::TexelFormat::Half => 1,
+                crate::TexelFormat::Factors => 2,
             },
+            fac: [
+                m.factors.n as u32,
+                m.factors.spatial_offset as u32,
+                u32::from(m.factors.ycocg) | u32::from(m.factors.srgb) << 1,
+                m.channels.min(3) as u32,
+            ],
+            fac_comps: [
+                m.factors.components[0],
+                m.factors.components[1],
+                m.factors.components[2],
+                0,
+            ],
             gt: gt as u32,
             gp: gp as u32,
             has_grid: u32::from(m.vdim_grid.is_some()),

@@ -45,7 +45,7 @@ mod render;
 
 pub use gpu::{GpuContext, GpuMaterial};
 pub use material::{
-    AppearanceSource, LoadOptions, Material, TexelFormat, VdimGridData, spread_views,
+    AppearanceSource, FactorTexels, LoadOptions, Material, TexelFormat, VdimGridData, spread_views,
 };
 pub use render::{BACKGROUND, Mode, RenderParams, Shape, read_png, render_cpu, write_png};
 

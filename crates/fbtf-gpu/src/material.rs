@@ -17,13 +17,32 @@ pub enum TexelFormat {
     /// Two words per flat texel: `R, G` and `B, 0` as pairs of half floats, linear (`f16_linear`
     /// files exactly; `f32_linear` files rounded to half).
     Half,
+    /// The factors of a factorized level (spec §9.11, annex FZ) as `f32` words: the angular
+    /// factors `[C, N, V, L]` of the loaded views, then the spatial factors `[C, N, Hf, Wf]`
+    /// (see [`FactorTexels`]); a sample is decoded where it is read.
+    Factors,
+}
+
+/// Where the factors lie in [`Material::reflectance`] and how they decode (annex FZ.2).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FactorTexels {
+    /// The component axis `N`.
+    pub n: usize,
+    /// Components used per channel (at most 3 channels; unused entries 0).
+    pub components: [u32; 3],
+    /// YCoCg (else identity).
+    pub ycocg: bool,
+    /// sRGB transfer (else linear).
+    pub srgb: bool,
+    /// Word index of the spatial factors.
+    pub spatial_offset: usize,
 }
 
 impl TexelFormat {
     /// Words per flat texel.
     pub fn words(self) -> usize {
         match self {
-            TexelFormat::Srgb8 => 1,
+            TexelFormat::Srgb8 | TexelFormat::Factors => 1,
             TexelFormat::Half => 2,
         }
     }
@@ -75,6 +94,8 @@ pub struct Material {
     pub channels: usize,
     /// Sample storage.
     pub format: TexelFormat,
+    /// With [`TexelFormat::Factors`]: the layout of the factors.
+    pub factors: FactorTexels,
     /// Reflectance words, `[V, L, Hf, Wf, words]` over the loaded views.
     pub reflectance: Vec<u32>,
     /// `R(i, j)`, `[H, W, 2]`.
@@ -161,6 +182,13 @@ impl Material {
             SampleEncoding::U8Srgb => TexelFormat::Srgb8,
             _ => TexelFormat::Half,
         };
+        // A factorized level is loaded as its factors: every view fits (annex FZ).
+        let factor_bytes = |l: u64| -> Option<u64> {
+            let id = r.array(layers::FACTOR_SPATIAL, l)?;
+            let a = r.array(layers::FACTOR_ANGULAR, 0)?;
+            let (s, an) = (r.info(id).grid.shape(), r.info(a).grid.shape());
+            Some(4 * (s.iter().product::<u64>() + an.iter().product::<u64>()))
+        };
         let lv = levels(r);
         if lv.is_empty() {
             return Err(Error::Material("the file has no reflectance".into()));
@@ -185,7 +213,9 @@ impl Material {
                 let mut pick = *lv.last().unwrap_or(&0);
                 for &l in &lv {
                     let (_, _, fw, fh) = size_at(l)?;
-                    if refl_bytes(nv, nl, fw, fh, format) <= max {
+                    let bytes =
+                        factor_bytes(l).unwrap_or_else(|| refl_bytes(nv, nl, fw, fh, format));
+                    if bytes <= max {
                         pick = l;
                         break;
                     }
@@ -204,6 +234,7 @@ impl Material {
                 }
                 v.clone()
             }
+            None if factor_bytes(level).is_some_and(|b| b <= max) => (0..all_views.len()).collect(),
             None => {
                 let per_view = refl_bytes(1, nl, fw, fh, format).max(1);
                 let fit = (max / per_view) as usize;
@@ -222,7 +253,55 @@ impl Material {
         if view_indices.is_empty() {
             return Err(Error::Material("no view to load".into()));
         }
+        let format = if r.is_factorized(level) {
+            TexelFormat::Factors
+        } else {
+            format
+        };
         Self::load_level(r, level, view_indices, (w, h, fw, fh), format)
+    }
+
+    /// The factors of a factorized level for the loaded views, as [`TexelFormat::Factors`] lays
+    /// them out.
+    fn load_factors<S: ReadAt>(
+        r: &Reader<S>,
+        level: u64,
+        view_indices: &[usize],
+    ) -> Result<(Vec<u32>, FactorTexels), Error> {
+        let f = r
+            .factors(level)?
+            .ok_or_else(|| Error::Material(format!("no factors at level {level}")))?;
+        let c = f.channels.min(3);
+        let mut words = Vec::new();
+        for ch in 0..c {
+            for k in 0..f.n {
+                for &v in view_indices {
+                    for l in 0..f.lights {
+                        words.push(f.a(ch, k, v, l).to_bits());
+                    }
+                }
+            }
+        }
+        let spatial_offset = words.len();
+        for ch in 0..c {
+            for k in 0..f.n {
+                words.extend(f.s_plane(ch, k).iter().map(|x| x.to_bits()));
+            }
+        }
+        let mut components = [0u32; 3];
+        for (ch, n) in components.iter_mut().enumerate().take(c) {
+            *n = f.model.components[ch] as u32;
+        }
+        Ok((
+            words,
+            FactorTexels {
+                n: f.n,
+                components,
+                ycocg: f.model.colour == fbtf::factor::FactorColour::YCoCg,
+                srgb: f.model.transfer == fbtf::factor::FactorTransfer::Srgb,
+                spatial_offset,
+            },
+        ))
     }
 
     fn load_level<S: ReadAt>(
@@ -238,8 +317,18 @@ impl Material {
         // Stored or factorized: a factorized level is decoded here (annex FZ.2).
         let dtype = meta.samples.encoding.dtype();
         let n = fw * fh;
-        let mut reflectance = Vec::with_capacity(view_indices.len() * nl * n * format.words());
-        for &v in &view_indices {
+        let mut factors = FactorTexels::default();
+        let mut reflectance = Vec::new();
+        if format == TexelFormat::Factors {
+            (reflectance, factors) = Self::load_factors(r, level, &view_indices)?;
+        }
+        let stored_views: &[usize] = if format == TexelFormat::Factors {
+            &[]
+        } else {
+            reflectance.reserve(view_indices.len() * nl * n * format.words());
+            &view_indices
+        };
+        for &v in stored_views {
             let bytes = r.read_reflectance_region(
                 level,
                 &[v as u64, 0, 0, 0, 0],
@@ -276,6 +365,7 @@ impl Material {
                         reflectance.push(hb(s[0]) | hb(s[1]) << 16);
                         reflectance.push(hb(s[2]));
                     }
+                    TexelFormat::Factors => {}
                 }
             }
         }
@@ -345,6 +435,7 @@ impl Material {
             lights,
             channels: c,
             format,
+            factors,
             reflectance,
             vdim_ref,
             vdim_offset,
@@ -402,7 +493,45 @@ impl Material {
                 let h = |x: u32| f16::from_bits(x as u16).to_f32();
                 [h(w0 & 0xFFFF), h(w0 >> 16), h(w1 & 0xFFFF)]
             }
+            TexelFormat::Factors => self.factor_sample(v, l, a, b),
         }
+    }
+
+    /// Annex FZ.2 for one sample, in the kernel's order: per channel the sum over its
+    /// components in increasing order, then YCoCg to RGB, then the transfer to linear. One
+    /// channel is shown as grey.
+    fn factor_sample(&self, v: usize, l: usize, a: usize, b: usize) -> [f32; 3] {
+        let f = &self.factors;
+        let (nv, nl) = (self.views.len(), self.lights.len());
+        let (fw, fh) = (self.flat_width, self.flat_height);
+        let c = self.channels.min(3);
+        let mut y = [0f32; 3];
+        for (ch, yc) in y.iter_mut().enumerate().take(c) {
+            for k in 0..f.components[ch] as usize {
+                let ai = ((ch * f.n + k) * nv + v) * nl + l;
+                let si = f.spatial_offset + ((ch * f.n + k) * fh + b) * fw + a;
+                *yc += f32::from_bits(self.reflectance[ai]) * f32::from_bits(self.reflectance[si]);
+            }
+        }
+        let x = if f.ycocg && c == 3 {
+            [y[0] + y[1] - y[2], y[0] + y[2], y[0] - y[1] - y[2]]
+        } else if c == 1 {
+            [y[0]; 3]
+        } else {
+            y
+        };
+        x.map(|e| {
+            if f.srgb {
+                let e = if e > 0.0 { e.min(1.0) } else { 0.0 };
+                if e <= 0.040_45 {
+                    e / 12.92
+                } else {
+                    ((e + 0.055) / 1.055).powf(2.4)
+                }
+            } else {
+                e.max(0.0)
+            }
+        })
     }
 
     /// Normal and albedo per flat texel by least squares over the lights of the view nearest the

@@ -398,6 +398,85 @@ fn btf_sampling_on_the_device_matches_the_reference_anywhere() {
     assert!(spread > 0.2, "{spread}");
 }
 
+// ---- Factorized reflectance (spec §9.11) ----
+
+/// The default synthetic material compressed with 6 luminance components, loaded as its factors.
+fn factor_material() -> &'static (Material, Vec<u8>) {
+    static M: OnceLock<(Material, Vec<u8>)> = OnceLock::new();
+    M.get_or_init(|| {
+        let r = Reader::from_bytes(synthetic(&SyntheticOptions::default()).unwrap()).unwrap();
+        let opts = fbtf_compress::Options::default().with_components(6);
+        let f = fbtf_compress::factorize(&r, &opts, &|_, _, _| {}).unwrap();
+        let mut w = fbtf::Writer::in_memory(
+            fbtf_compress::output_meta(&r, &f),
+            fbtf::WriterOptions::default(),
+        )
+        .unwrap();
+        fbtf_compress::write_factorized(&r, &f, &mut w, 3).unwrap();
+        let bytes = w.finish().unwrap();
+        let rr = Reader::from_bytes(bytes.clone()).unwrap();
+        (Material::load(&rr, &LoadOptions::default()).unwrap(), bytes)
+    })
+}
+
+#[test]
+fn factor_samples_are_the_readers_decoded_samples() {
+    let (m, bytes) = factor_material();
+    assert_eq!(m.format, fbtf_gpu::TexelFormat::Factors);
+    assert_eq!(m.views.len(), m.view_indices.len());
+    let r = Reader::from_bytes(bytes.clone()).unwrap();
+    let mut worst = 0f32;
+    for (v, l) in SAMPLE_PAIRS {
+        let img = r
+            .read_image_linear(m.view_indices[v] as u64, l as u64, 0)
+            .unwrap();
+        for b in 0..m.flat_height {
+            for a in 0..m.flat_width {
+                let s = m.sample(v, l, a, b);
+                let t = (b * m.flat_width + a) * 3;
+                for k in 0..3 {
+                    worst = worst.max((s[k] - img[t + k]).abs());
+                }
+            }
+        }
+    }
+    // The reader's samples of a u8_srgb file are its 8-bit codes (annex FZ.2.4); the kernels
+    // use the unrounded value: at most half a code apart in sRGB, which the transfer's steepest
+    // slope (2.4/1.055, at 1) makes at most 0.5/255 · 2.4/1.055 in linear.
+    assert!(worst <= 0.5 / 255.0 * 2.4 / 1.055 + 1e-6, "{worst}");
+    assert!(worst > 0.0, "the unrounded values are not the codes");
+}
+
+#[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
+fn btf_sampling_of_factors_on_the_device_matches_the_reference() {
+    let g = gpu();
+    let (m, _) = factor_material();
+    let gm = g.upload(m).unwrap();
+    let mut rng = SplitMix64::new(11);
+    let q: Vec<([f32; 2], [f32; 3], [f32; 3])> = (0..20000)
+        .map(|_| {
+            (
+                [rng.next_f64() as f32, rng.next_f64() as f32],
+                rand_dir(&mut rng, 85.0),
+                rand_dir(&mut rng, 85.0),
+            )
+        })
+        .collect();
+    let want: Vec<[f32; 3]> = q
+        .iter()
+        .map(|(p, a, b)| cpu::btf_sample(m, p[0], p[1], *a, *b))
+        .collect();
+    let got = g.btf_sample(&gm, &q).unwrap();
+    let d = max_diff3(&got, &want);
+    // f32 sums in the same order; pow on the device against powf: far below f16 rounding
+    // (2^-11 relative)
+    assert!(d < 1e-4, "{d}");
+    let spread = want.iter().map(|c| c[0]).fold(0.0f32, f32::max)
+        - want.iter().map(|c| c[0]).fold(1.0f32, f32::min);
+    assert!(spread > 0.1, "{spread}");
+}
+
 // ---- Renderer ----
 
 fn compare_renders(a: &[u32], b: &[u32]) -> (usize, u32) {

@@ -12,6 +12,8 @@ struct Params {
     light_dir: vec4<f32>,
     right: vec4<f32>,
     up: vec4<f32>,
+    fac: vec4<u32>,
+    fac_comps: vec4<u32>,
 }
 
 @group(0) @binding(0) var<storage, read> refl: array<u32>;
@@ -35,8 +37,53 @@ fn wrapi(i: i32, n: u32) -> u32 {
     return u32(((i % m) + m) % m);
 }
 
+// sRGB-encoded e (clamped to [0, 1]) to linear (annex FZ.2.3).
+fn srgb_inv(x: f32) -> f32 {
+    var e = 0.0;
+    if (x > 0.0) {
+        e = min(x, 1.0);
+    }
+    if (e <= 0.04045) {
+        return e / 12.92;
+    }
+    return pow((e + 0.055) / 1.055, 2.4);
+}
+
+// A sample of a factorized level (annex FZ.2): per channel the sum over its components in
+// increasing order, YCoCg to RGB, the transfer to linear.
+fn factor_sample(v: u32, l: u32, a: u32, b: u32) -> vec3<f32> {
+    let n = P.fac.x;
+    var y = vec3<f32>(0.0);
+    let c = min(P.fac.w, 3u);
+    for (var ch = 0u; ch < 3u; ch++) {
+        if (ch >= c) {
+            break;
+        }
+        var acc = 0.0;
+        for (var k = 0u; k < P.fac_comps[ch]; k++) {
+            let ai = ((ch * n + k) * P.nv + v) * P.nl + l;
+            let si = P.fac.y + ((ch * n + k) * P.fh + b) * P.fw + a;
+            acc = acc + bitcast<f32>(refl[ai]) * bitcast<f32>(refl[si]);
+        }
+        y[ch] = acc;
+    }
+    var x = y;
+    if ((P.fac.z & 1u) != 0u && c == 3u) {
+        x = vec3<f32>(y.x + y.y - y.z, y.x + y.z, y.x - y.y - y.z);
+    } else if (c == 1u) {
+        x = vec3<f32>(y.x);
+    }
+    if ((P.fac.z & 2u) != 0u) {
+        return vec3<f32>(srgb_inv(x.x), srgb_inv(x.y), srgb_inv(x.z));
+    }
+    return max(x, vec3<f32>(0.0));
+}
+
 // Linear RGB of reflectance sample (v, l, a, b).
 fn sample(v: u32, l: u32, a: u32, b: u32) -> vec3<f32> {
+    if (P.format == 2u) {
+        return factor_sample(v, l, a, b);
+    }
     let t = ((v * P.nl + l) * P.fh + b) * P.fw + a;
     if (P.format == 0u) {
         let w = refl[t];
