@@ -135,6 +135,8 @@ fn phong_without_appearance_words_says_it_estimates_them() {
         out.to_str().unwrap(),
         "--size",
         "32x32",
+        "--mode",
+        "phong",
         "--cpu",
     ]);
     assert!(o.status.success(), "{}", text(&o));

@@ -13,11 +13,14 @@ use crate::CliResult;
 #[derive(clap::Args)]
 #[command(
     after_help = "Examples:\n  fbtf render demo-out/demo.fbtf -o plane.png --view 45,30 --light 30,200\n  \
-fbtf render demo-out/demo.fbtf -o sphere.png --shape sphere --mode btf --size 800x800\n  \
+fbtf render demo-out/demo.fbtf -o sphere.png --shape sphere --size 800x800\n  \
+fbtf render demo-out/demo.fbtf -o phong.png --mode phong\n  \
 fbtf render demo-out/demo.fbtf -o cpu.png --cpu\n\n\
-Phong mode shades the quantized normal and albedo of `appearance_q`; a file without that layer \
-gets normals and albedo estimated from the reflectance of its most vertical view (said on \
-stderr). Btf mode blends the 3 nearest views x 3 nearest lights."
+Btf mode (the default) shows the measured appearance: it blends the 3 nearest views x 3 nearest \
+lights, each view through its VDIM; a compressed file (spec 9.11) is sampled from its factors, \
+all views loaded. Phong mode shades the quantized normal and albedo of `appearance_q`; a file \
+without that layer gets normals and albedo estimated from the reflectance of its most vertical \
+view (said on stderr)."
 )]
 pub struct Args {
     /// The .fbtf file.
@@ -37,8 +40,9 @@ pub struct Args {
     /// Image size WxH.
     #[arg(long, default_value = "512x512", value_parser = parse_size)]
     size: (u32, u32),
-    /// Shading: Phong on the quantized normal + albedo, or full BTF sampling.
-    #[arg(long, value_enum, default_value_t = ModeArg::Phong)]
+    /// Shading: full BTF sampling (the measured appearance), or Phong on the quantized normal +
+    /// albedo.
+    #[arg(long, value_enum, default_value_t = ModeArg::Btf)]
     mode: ModeArg,
     /// Tiles across the image (plane) or around the equator (sphere).
     #[arg(long, default_value_t = 2.0)]
