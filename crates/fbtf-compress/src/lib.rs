@@ -21,6 +21,9 @@
 //! ```
 
 #![forbid(unsafe_code)]
+// The fit indexes several parallel arrays (angular, spatial, right-hand sides) by the same
+// channel, component, view and texel: index loops say that more plainly than zipped iterators.
+#![allow(clippy::needless_range_loop)]
 
 mod als;
 mod data;

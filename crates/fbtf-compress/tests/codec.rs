@@ -188,7 +188,7 @@ fn a_low_rank_btf_is_recovered_to_f16_precision() {
 
 #[test]
 fn the_masked_fit_ignores_undefined_samples() {
-    let hide = |v: usize, t: usize| v > 0 && (t * 7 + v * 3) % 5 == 0;
+    let hide = |v: usize, t: usize| v > 0 && (t * 7 + v * 3).is_multiple_of(5);
     let clean = low_rank_file((5, 4, 6, 6, 3), 2, hide, false);
     let dirty = low_rank_file((5, 4, 6, 6, 3), 2, hide, true);
     assert_ne!(clean.samples, dirty.samples);
@@ -245,7 +245,7 @@ proptest! {
     ) {
         let c = if rgb { 3 } else { 1 };
         let n = n.min(v * l).min(h * w);
-        let input = low_rank_file((v, l, h, w, c), 2, |vv, t| (vv + t) % hide_mod == 0, false);
+        let input = low_rank_file((v, l, h, w, c), 2, |vv, t| (vv + t).is_multiple_of(hide_mod), false);
         let out = compress(&input.bytes, &linear(n));
         let r = Reader::from_bytes(out.clone()).unwrap();
         prop_assert_eq!(r.reflectance_shape(0).unwrap(), [v, l, h, w, c].map(|x| x as u64));

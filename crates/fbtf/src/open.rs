@@ -186,17 +186,11 @@ pub(crate) fn open<S: ReadAt>(
     let Some(meta) = metadata(src, &sections, &entries, lim, chk)? else {
         return Ok(None);
     };
-    let Some(a) = arrays(
-        src,
-        &header,
-        &sections,
-        &entries,
-        &meta,
-        lim,
+    let versions = Versions {
+        file_minor: header.minor_version,
         reader_minor,
-        chk,
-    )?
-    else {
+    };
+    let Some(a) = arrays(src, versions, &sections, &entries, &meta, lim, chk)? else {
         return Ok(None);
     };
     Ok(Some(Opened {
@@ -480,6 +474,13 @@ fn metadata<S: ReadAt>(
     Ok(Some(meta))
 }
 
+/// The minor version a file declares and the one the reader implements.
+#[derive(Clone, Copy)]
+struct Versions {
+    file_minor: u16,
+    reader_minor: u16,
+}
+
 /// The arrays of a file, as [`arrays`] proved them.
 struct OpenedArrays {
     arrays: Vec<ArrayInfo>,
@@ -490,14 +491,17 @@ struct OpenedArrays {
 /// The arrays (spec §8, §9): descriptors, tile indexes, layers and levels, tile placement.
 fn arrays<S: ReadAt>(
     src: &S,
-    header: &Header,
+    versions: Versions,
     sections: &[SectionEntry],
     entries: &Entries,
     meta: &Metadata,
     lim: &Limits,
-    reader_minor: u16,
     chk: &mut Checker,
 ) -> Result<Option<OpenedArrays>> {
+    let Versions {
+        file_minor,
+        reader_minor,
+    } = versions;
     // `metadata` proved there is exactly one META section
     let meta_offset = sections[entries.metas[0]].offset;
     let mloc = || Location::section("META").at(meta_offset);
@@ -511,8 +515,8 @@ fn arrays<S: ReadAt>(
         meta,
         lim,
         // A file of a newer minor version may use codecs this reader does not know (spec §8.4).
-        newer_file: header.minor_version > reader_minor,
-        minor_version: header.minor_version,
+        newer_file: file_minor > reader_minor,
+        minor_version: file_minor,
         reader_minor,
         used_tidx: HashMap::new(),
         names: HashMap::new(),

@@ -1197,6 +1197,36 @@ pub(crate) fn check_data_padding<S: ReadAt>(
     Ok(())
 }
 
+/// The transfer-domain values of a region `[v, l, b, a, c]` of a factorized reflectance (annex
+/// FZ.2.1–2.2), C order; the region is inside the shape.
+fn decode_factored(f: &Factors, start: &[u64; 5], extent: &[u64; 5], out: &mut [f32]) {
+    let [v0, l0, b0, a0, c0] = start.map(|x| x as usize);
+    let [ev, el, eh, ew, ec] = extent.map(|x| x as usize);
+    let c = f.channels;
+    if eh == 1 && ew == 1 {
+        let mut x = vec![0f32; ev * el * c];
+        f.abrdf_block((a0, b0), (v0, ev), (l0, el), &mut x);
+        for (o, px) in out.chunks_exact_mut(ec).zip(x.chunks_exact(c)) {
+            o.copy_from_slice(&px[c0..c0 + ec]);
+        }
+        return;
+    }
+    let per_image = eh * ew * ec;
+    let mut x = vec![0f32; eh * ew * c];
+    for v in 0..ev {
+        for l in 0..el {
+            f.image_block(v0 + v, l0 + l, (b0, eh), (a0, ew), &mut x);
+            let o = (v * el + l) * per_image;
+            for (dst, px) in out[o..o + per_image]
+                .chunks_exact_mut(ec)
+                .zip(x.chunks_exact(c))
+            {
+                dst.copy_from_slice(&px[c0..c0 + ec]);
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::{SCRATCH_RETAIN, scatter, scratch_capacity};
@@ -1259,35 +1289,5 @@ mod tests {
         let mut dst = vec![0u8; 2];
         scatter(&src, &[1, 1], &[2, 3], &mut dst, &[2, 2], &[1, 2], 1);
         assert_eq!(dst, vec![5, 6]);
-    }
-}
-
-/// The transfer-domain values of a region `[v, l, b, a, c]` of a factorized reflectance (annex
-/// FZ.2.1–2.2), C order; the region is inside the shape.
-fn decode_factored(f: &Factors, start: &[u64; 5], extent: &[u64; 5], out: &mut [f32]) {
-    let [v0, l0, b0, a0, c0] = start.map(|x| x as usize);
-    let [ev, el, eh, ew, ec] = extent.map(|x| x as usize);
-    let c = f.channels;
-    if eh == 1 && ew == 1 {
-        let mut x = vec![0f32; ev * el * c];
-        f.abrdf_block((a0, b0), (v0, ev), (l0, el), &mut x);
-        for (o, px) in out.chunks_exact_mut(ec).zip(x.chunks_exact(c)) {
-            o.copy_from_slice(&px[c0..c0 + ec]);
-        }
-        return;
-    }
-    let per_image = eh * ew * ec;
-    let mut x = vec![0f32; eh * ew * c];
-    for v in 0..ev {
-        for l in 0..el {
-            f.image_block(v0 + v, l0 + l, (b0, eh), (a0, ew), &mut x);
-            let o = (v * el + l) * per_image;
-            for (dst, px) in out[o..o + per_image]
-                .chunks_exact_mut(ec)
-                .zip(x.chunks_exact(c))
-            {
-                dst.copy_from_slice(&px[c0..c0 + ec]);
-            }
-        }
     }
 }
