@@ -83,6 +83,9 @@ pub struct ReportOptions {
     pub abrdf_texels: [(f64, f64); 2],
     /// Random seed of the synthesis.
     pub seed: u64,
+    /// Luminance component counts of the rate–distortion curve of the ground truth, flat and
+    /// classic space (empty: not measured).
+    pub rate_distortion: Vec<usize>,
 }
 
 impl ReportOptions {
@@ -95,6 +98,7 @@ impl ReportOptions {
             convert: true,
             abrdf_texels: [(0.3, 0.3), (0.6, 0.55)],
             seed: 1,
+            rate_distortion: vec![8, 32],
         }
     }
 }
@@ -158,6 +162,8 @@ pub struct MaterialReport {
     /// The VDIM-grid sampling experiment (Fig. 8.4) on the material's mesostructure; the plot is
     /// `pictures/vdim-sampling.png`.
     pub vdim_sampling: crate::vdim_sampling::SamplingReport,
+    /// The factorized codec on the ground truth, flat vs classic space (`rate_distortion`).
+    pub rate_distortion: Option<crate::rate_distortion::RateDistortion>,
     /// The thesis's figures.
     pub thesis: Thesis,
     /// Analysis seconds (everything but synthesis and conversion).
@@ -308,7 +314,23 @@ pub fn material_report(
     } else {
         None
     };
+    let rate_distortion = if opts.rate_distortion.is_empty() {
+        None
+    } else {
+        log(&format!("{name}: rate-distortion of the factorized codec"));
+        let t = Instant::now();
+        let rd = crate::rate_distortion::rate_distortion(
+            &synth.fbtf,
+            &classic,
+            &[fbtf_compress::Space::Flat, fbtf_compress::Space::Classic],
+            &opts.rate_distortion,
+            &|_| {},
+        )?;
+        analysis_seconds += t.elapsed().as_secs_f64();
+        Some(rd)
+    };
     Ok(MaterialReport {
+        rate_distortion,
         material: name.to_string(),
         size: opts.size,
         directions: (so.views.len(), so.lights.len()),
@@ -588,6 +610,49 @@ pub fn markdown(reports: &[MaterialReport]) -> String {
                     .get(k)
                     .map_or("–".into(), |(_, a)| format!("{a:.3}"))
             });
+        }
+    }
+    if reports.iter().any(|r| r.rate_distortion.is_some()) {
+        let _ = writeln!(
+            s,
+            "\n### Compression — the factorized codec in flat vs classic space (ground truth; \
+             mean ΔE76 of the rebuilt classic images against the rendered ones / file MiB; see \
+             `docs/compression.md`)\n"
+        );
+        head(&mut s, "");
+        let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+        row(&mut s, "lossless", &|r| {
+            r.rate_distortion.as_ref().map_or("–".into(), |d| {
+                format!("{:.2} / {:.1}", d.lossless_mean, mib(d.lossless_bytes))
+            })
+        });
+        let counts: Vec<(fbtf_compress::Space, Vec<usize>)> = reports
+            .iter()
+            .find_map(|r| r.rate_distortion.as_ref())
+            .map(|d| {
+                d.points
+                    .iter()
+                    .map(|p| (p.space, p.components.clone()))
+                    .collect()
+            })
+            .unwrap_or_default();
+        for (space, comps) in counts {
+            row(
+                &mut s,
+                &format!("{space:?} {comps:?}").to_lowercase(),
+                &|r| {
+                    r.rate_distortion
+                        .as_ref()
+                        .and_then(|d| {
+                            d.points
+                                .iter()
+                                .find(|p| p.space == space && p.components == comps)
+                        })
+                        .map_or("–".into(), |p| {
+                            format!("{:.2} / {:.2} ({:.0}:1)", p.mean, mib(p.bytes), p.ratio_raw8)
+                        })
+                },
+            );
         }
     }
     let _ = writeln!(s, "\n### Claims\n");

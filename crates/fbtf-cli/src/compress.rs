@@ -43,6 +43,9 @@ pub struct Args {
     /// (classic: the comparison of the thesis's claim; the output has an identity VDIM).
     #[arg(long, default_value = "flat")]
     space: String,
+    /// Leave out the mesostructure and geometry images (layers a BTF renderer does not read).
+    #[arg(long)]
+    render_layers_only: bool,
     /// Fit the fill of undefined samples too (by default only defined samples are fitted).
     #[arg(long)]
     fit_fill: bool,
@@ -71,7 +74,8 @@ pub fn run(args: Args) -> CliResult {
         .with_chroma_components(args.chroma_components)
         .with_iterations(args.iterations)
         .with_transfer(transfer)
-        .with_fit_fill(args.fit_fill);
+        .with_fit_fill(args.fit_fill)
+        .with_render_layers_only(args.render_layers_only);
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let quiet = args.json;
     let progress = move |stage: &str, done: usize, all: usize| {

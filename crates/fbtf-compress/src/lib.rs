@@ -1,6 +1,6 @@
 //! The lossy factorized Flat-BTF codec (spec §9.11, annex FZ).
 //!
-//! [`compress`] reads a `.fbtf` (stored or already factorized reflectance), fits, per channel of
+//! [`compress_file`] reads a `.fbtf` (stored or already factorized reflectance), fits, per channel of
 //! a decorrelated colour space, a low-rank model `X ≈ A·Sᵀ` of the level-0 reflectance (rows =
 //! (view, light) pairs, columns = flat texels) by masked alternating least squares — undefined
 //! samples (mask 0) carry no measurement and take no part in the fit — and writes a file whose
@@ -63,7 +63,7 @@ pub enum Error {
     Options(String),
 }
 
-/// Options of [`compress`]. Non-exhaustive: start from `Options::default()`.
+/// Options of [`compress_file`]. Non-exhaustive: start from `Options::default()`.
 #[non_exhaustive]
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -85,6 +85,9 @@ pub struct Options {
     /// Fit every sample, the fill of undefined ones included (for comparison with the masked
     /// fit; the default fits only the defined samples).
     pub fit_fill: bool,
+    /// Leave out the layers a BTF renderer does not read: the mesostructure (`meso_*`) and the
+    /// geometry images (`geom_*`), which are derived from it (spec §9.5, §9.6).
+    pub render_layers_only: bool,
     /// Where the factorization runs: flat space (the Flat-BTF as stored) or classic space (the
     /// classic BTF rebuilt through the VDIM, as `fbtf export` writes it; the output then has an
     /// identity VDIM and no masks).
@@ -112,6 +115,7 @@ impl Default for Options {
             seed: 0x5eed,
             zstd_level: 9,
             fit_fill: false,
+            render_layers_only: false,
             space: Space::Flat,
         }
     }
@@ -138,6 +142,11 @@ impl Options {
         self.space = space;
         self
     }
+    /// Whether the mesostructure and geometry images are left out.
+    pub fn with_render_layers_only(mut self, on: bool) -> Self {
+        self.render_layers_only = on;
+        self
+    }
     /// Whether the fill of undefined samples is fitted too.
     pub fn with_fit_fill(mut self, on: bool) -> Self {
         self.fit_fill = on;
@@ -162,7 +171,7 @@ impl Options {
     }
 }
 
-/// What [`compress`] did.
+/// What [`compress_file`] did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Report {
     /// Components per decorrelated channel.
@@ -210,6 +219,8 @@ impl Report {
 pub struct Factorized {
     /// The space it was fitted in.
     pub space: Space,
+    /// Whether [`write_factorized`] leaves out the mesostructure and geometry images.
+    pub render_layers_only: bool,
     /// The model (attributes of `factor_angular`).
     pub model: FactorModel,
     /// The component axis `N` (the largest count of a channel).
@@ -461,6 +472,7 @@ fn fit_samples<S: ReadAt>(
     }
     Ok(Factorized {
         space: opts.space,
+        render_layers_only: opts.render_layers_only,
         model: s.model.clone(),
         n: nmax,
         angular,
@@ -544,6 +556,7 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
     zstd_level: i32,
 ) -> Result<(), Error> {
     let meta = r.meta();
+    let drop_geometry = f.render_layers_only;
     let (v, l, c) = (
         meta.views.len() as u64,
         meta.lights.len() as u64,
@@ -616,6 +629,8 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
                 spec.codecs = codecs.clone();
                 let nid = w.add_array(spec)?;
                 w.write_array(nid, bytemuck_f16(&halves))?;
+            }
+            name if drop_geometry && (name.starts_with("meso_") || name.starts_with("geom_")) => {
             }
             _ => {
                 w.copy_array(r, id)?;

@@ -31,6 +31,10 @@ pub struct Args {
     /// Skip converting the classic images back to a Flat-BTF
     #[arg(long)]
     no_convert: bool,
+    /// Luminance component counts of the codec's rate-distortion points (flat and classic
+    /// space); 'none' to skip
+    #[arg(long, default_value = "8,32")]
+    rate_distortion: String,
     /// Also write the Markdown report to this file
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -76,6 +80,18 @@ pub fn run(a: Args) -> CliResult {
         size: a.size,
         materials: materials.clone(),
         convert: !a.no_convert,
+        rate_distortion: if a.rate_distortion == "none" {
+            Vec::new()
+        } else {
+            a.rate_distortion
+                .split(',')
+                .map(|x| {
+                    x.trim()
+                        .parse()
+                        .map_err(|_| format!("--rate-distortion {x:?}: a component count"))
+                })
+                .collect::<Result<_, _>>()?
+        },
         ..ReportOptions::new(&work)
     };
     let t0 = std::time::Instant::now();
