@@ -649,7 +649,12 @@ pub fn markdown(reports: &[MaterialReport]) -> String {
                                 .find(|p| p.space == space && p.components == comps)
                         })
                         .map_or("–".into(), |p| {
-                            format!("{:.2} / {:.2} ({:.0}:1)", p.mean, mib(p.bytes), p.ratio_raw8)
+                            format!(
+                                "{:.2} / {:.2} ({:.0}:1)",
+                                p.mean,
+                                mib(p.bytes),
+                                p.ratio_raw8
+                            )
                         })
                 },
             );

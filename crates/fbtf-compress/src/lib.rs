@@ -630,8 +630,7 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
                 let nid = w.add_array(spec)?;
                 w.write_array(nid, bytemuck_f16(&halves))?;
             }
-            name if drop_geometry && (name.starts_with("meso_") || name.starts_with("geom_")) => {
-            }
+            name if drop_geometry && (name.starts_with("meso_") || name.starts_with("geom_")) => {}
             _ => {
                 w.copy_array(r, id)?;
             }

@@ -277,6 +277,19 @@ pub fn btf_sample(m: &Material, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [
     let (vi, vw) = m.view_mesh.locate([vd[0], vd[1]]);
     let (li, lw) = m.light_mesh.locate([ld[0], ld[1]]);
     let mut c = [0.0f32; 3];
+    if m.format == crate::TexelFormat::Factors {
+        for k in 0..3 {
+            if vw[k] == 0.0 {
+                continue;
+            }
+            let uv = vdim_at(m, vi[k] as usize, x, y);
+            let s = factor_view(m, vi[k] as usize, li, lw, uv);
+            for ch in 0..3 {
+                c[ch] += vw[k] * s[ch];
+            }
+        }
+        return c;
+    }
     for k in 0..3 {
         if vw[k] == 0.0 {
             continue;
@@ -294,6 +307,44 @@ pub fn btf_sample(m: &Material, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [
         }
     }
     c
+}
+
+/// The three lights of one view of a factorized material at flat coordinates `uv`, blended with
+/// weights `lw` (annex FZ.2.5): each spatial factor is filtered bilinearly once (periodic wrap,
+/// as [`flat_bilinear`]) and shared by the three lights; each light's sum is then turned into
+/// RGB and linear values. Filtering the factors filters the transfer-domain samples, not the
+/// linear ones: this is the renderer's sampling of a compressed file.
+pub fn factor_view(m: &Material, v: usize, li: [u32; 3], lw: [f32; 3], uv: [f32; 2]) -> [f32; 3] {
+    let f = &m.factors;
+    let (fw, fh) = (m.flat_width, m.flat_height);
+    let fx = uv[0] * fw as f32 - 0.5;
+    let fy = uv[1] * fh as f32 - 0.5;
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let (tx, ty) = (fx - x0, fy - y0);
+    let a0 = wrapi(x0 as i32, fw);
+    let b0 = wrapi(y0 as i32, fh);
+    let a1 = (a0 + 1) % fw;
+    let b1 = (b0 + 1) % fh;
+    let (nv, nl) = (m.views.len(), m.lights.len());
+    let c = m.channels.min(3);
+    let word = |i: usize| f32::from_bits(m.reflectance[i]);
+    let mut y = [[0f32; 3]; 3];
+    for ch in 0..c {
+        for k in 0..f.components[ch] as usize {
+            let base = f.spatial_offset + (ch * f.n + k) * fh * fw;
+            let s00 = word(base + b0 * fw + a0);
+            let s10 = word(base + b0 * fw + a1);
+            let s01 = word(base + b1 * fw + a0);
+            let s11 = word(base + b1 * fw + a1);
+            let s = (1.0 - ty) * ((1.0 - tx) * s00 + tx * s10) + ty * ((1.0 - tx) * s01 + tx * s11);
+            let row = ((ch * f.n + k) * nv + v) * nl;
+            for q in 0..3 {
+                y[q][ch] += word(row + li[q] as usize) * s;
+            }
+        }
+    }
+    let d: Vec<[f32; 3]> = y.iter().map(|yq| m.factor_decode(*yq)).collect();
+    std::array::from_fn(|ch| lw[0] * d[0][ch] + lw[1] * d[1][ch] + lw[2] * d[2][ch])
 }
 
 /// `(θ, φ)` in degrees of a unit vector ([`Direction::from_vector`]).

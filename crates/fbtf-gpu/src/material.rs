@@ -513,6 +513,13 @@ impl Material {
                 *yc += f32::from_bits(self.reflectance[ai]) * f32::from_bits(self.reflectance[si]);
             }
         }
+        self.factor_decode(y)
+    }
+
+    /// Decorrelated channels to linear RGB (annex FZ.2.2–2.3; one channel as grey).
+    pub fn factor_decode(&self, y: [f32; 3]) -> [f32; 3] {
+        let f = &self.factors;
+        let c = self.channels.min(3);
         let x = if f.ycocg && c == 3 {
             [y[0] + y[1] - y[2], y[0] + y[2], y[0] - y[1] - y[2]]
         } else if c == 1 {

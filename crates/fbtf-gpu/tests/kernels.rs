@@ -448,6 +448,23 @@ fn factor_samples_are_the_readers_decoded_samples() {
 }
 
 #[test]
+fn filtered_factors_at_texel_centres_are_the_samples() {
+    // At a flat texel centre the bilinear weights are (1, 0, 0, 0): filtering the factors first
+    // (annex FZ.2.5) gives the decoded sample itself, bit for bit.
+    let (m, _) = factor_material();
+    for (v, l) in SAMPLE_PAIRS {
+        for (a, b) in [(0, 0), (3, 5), (m.flat_width - 1, m.flat_height - 1)] {
+            let uv = [
+                (a as f32 + 0.5) / m.flat_width as f32,
+                (b as f32 + 0.5) / m.flat_height as f32,
+            ];
+            let got = cpu::factor_view(m, v, [l as u32, 0, 0], [1.0, 0.0, 0.0], uv);
+            assert_eq!(got, m.sample(v, l, a, b), "({v}, {l}) at ({a}, {b})");
+        }
+    }
+}
+
+#[test]
 #[ignore = "needs a GPU adapter (CI: lavapipe)"]
 fn btf_sampling_of_factors_on_the_device_matches_the_reference() {
     let g = gpu();

@@ -67,6 +67,12 @@ fn factor_sample(v: u32, l: u32, a: u32, b: u32) -> vec3<f32> {
         }
         y[ch] = acc;
     }
+    return factor_decode(y);
+}
+
+// Decorrelated channels to linear RGB (annex FZ.2.2-2.3; one channel as grey).
+fn factor_decode(y: vec3<f32>) -> vec3<f32> {
+    let c = min(P.fac.w, 3u);
     var x = y;
     if ((P.fac.z & 1u) != 0u && c == 3u) {
         x = vec3<f32>(y.x + y.y - y.z, y.x + y.z, y.x - y.y - y.z);
@@ -77,6 +83,48 @@ fn factor_sample(v: u32, l: u32, a: u32, b: u32) -> vec3<f32> {
         return vec3<f32>(srgb_inv(x.x), srgb_inv(x.y), srgb_inv(x.z));
     }
     return max(x, vec3<f32>(0.0));
+}
+
+// The three lights of one view of a factorized material at flat coordinates uv, blended with
+// weights lw (annex FZ.2.5): each spatial factor filtered bilinearly once and shared by the
+// three lights, then each light's sum decoded.
+fn factor_view(v: u32, li: vec3<u32>, lw: vec3<f32>, uv: vec2<f32>) -> vec3<f32> {
+    let fx = uv.x * f32(P.fw) - 0.5;
+    let fy = uv.y * f32(P.fh) - 0.5;
+    let x0 = floor(fx);
+    let y0 = floor(fy);
+    let tx = fx - x0;
+    let ty = fy - y0;
+    let a0 = wrapi(i32(x0), P.fw);
+    let b0 = wrapi(i32(y0), P.fh);
+    let a1 = (a0 + 1u) % P.fw;
+    let b1 = (b0 + 1u) % P.fh;
+    let n = P.fac.x;
+    let c = min(P.fac.w, 3u);
+    var y0v = vec3<f32>(0.0);
+    var y1v = vec3<f32>(0.0);
+    var y2v = vec3<f32>(0.0);
+    for (var ch = 0u; ch < 3u; ch++) {
+        if (ch >= c) {
+            break;
+        }
+        for (var k = 0u; k < P.fac_comps[ch]; k++) {
+            let base = P.fac.y + (ch * n + k) * P.fh * P.fw;
+            let s00 = bitcast<f32>(refl[base + b0 * P.fw + a0]);
+            let s10 = bitcast<f32>(refl[base + b0 * P.fw + a1]);
+            let s01 = bitcast<f32>(refl[base + b1 * P.fw + a0]);
+            let s11 = bitcast<f32>(refl[base + b1 * P.fw + a1]);
+            let s = (1.0 - ty) * ((1.0 - tx) * s00 + tx * s10) + ty * ((1.0 - tx) * s01 + tx * s11);
+            let row = ((ch * n + k) * P.nv + v) * P.nl;
+            y0v[ch] = y0v[ch] + bitcast<f32>(refl[row + li.x]) * s;
+            y1v[ch] = y1v[ch] + bitcast<f32>(refl[row + li.y]) * s;
+            y2v[ch] = y2v[ch] + bitcast<f32>(refl[row + li.z]) * s;
+        }
+    }
+    let d0 = factor_decode(y0v);
+    let d1 = factor_decode(y1v);
+    let d2 = factor_decode(y2v);
+    return lw.x * d0 + lw.y * d1 + lw.z * d2;
 }
 
 // Linear RGB of reflectance sample (v, l, a, b).
@@ -409,6 +457,17 @@ fn btf(x: f32, y: f32, vd: vec3<f32>, ld: vec3<f32>) -> vec3<f32> {
     let nv = locate(0u, vd.xy);
     let nl = locate(P.light_mesh, ld.xy);
     var c = vec3<f32>(0.0);
+    if (P.format == 2u) {
+        for (var k = 0u; k < 3u; k++) {
+            let wv = nv.w[k];
+            if (wv == 0.0) {
+                continue;
+            }
+            let uv = vdim_at(nv.idx[k], x, y);
+            c = c + wv * factor_view(nv.idx[k], nl.idx, nl.w, uv);
+        }
+        return c;
+    }
     for (var k = 0u; k < 3u; k++) {
         let wv = nv.w[k];
         if (wv == 0.0) {
