@@ -68,13 +68,19 @@ impl BilinearCell {
 /// Periodic bilinear lookup of a `[hf][wf][c]` image at flat coordinates `(u, v)` into `out`
 /// (`c` values): the continuous texel coordinate is `u·wf − ½` (spec §2.5), indices wrap.
 pub fn bilinear_periodic(img: &[f32], wf: usize, hf: usize, u: f64, v: f64, out: &mut [f32]) {
+    blend(&BilinearCell::at(wf, hf, u, v), img, wf, out);
+}
+
+/// The bilinear blend of a `[hf][wf][c]` image over one cell into `out` (`c` values).
+#[inline]
+fn blend(cell: &BilinearCell, img: &[f32], wf: usize, out: &mut [f32]) {
     let c = out.len();
     let BilinearCell {
         x: [xa, xb],
         y: [ya, yb],
         ax,
         ay,
-    } = BilinearCell::at(wf, hf, u, v);
+    } = *cell;
     for (k, o) in out.iter_mut().enumerate() {
         let s = |x: usize, y: usize| img[(y * wf + x) * c + k];
         *o = (1.0 - ay) * ((1.0 - ax) * s(xa, ya) + ax * s(xb, ya))
@@ -87,6 +93,8 @@ pub fn bilinear_periodic(img: &[f32], wf: usize, hf: usize, u: f64, v: f64, out:
 pub struct ClassicView {
     /// `R(i, j) + Δ_v(i, j)` per reference texel, `[H][W]` flat coordinates (unwrapped).
     targets: Vec<(f64, f64)>,
+    /// The bilinear cell of each target, computed once: a rebuild is then gathers and blends.
+    cells: Vec<BilinearCell>,
     width: usize,
     height: usize,
     flat_width: usize,
@@ -117,7 +125,7 @@ impl ClassicView {
         if flat_width == 0 || flat_height == 0 || channels == 0 {
             return Err(Error::usage("empty flat grid or no channels"));
         }
-        let targets = vref
+        let targets: Vec<(f64, f64)> = vref
             .chunks_exact(2)
             .zip(offsets.chunks_exact(2))
             .map(|(r, d)| {
@@ -127,8 +135,13 @@ impl ClassicView {
                 )
             })
             .collect();
+        let cells = targets
+            .iter()
+            .map(|&(u, v)| BilinearCell::at(flat_width, flat_height, u, v))
+            .collect();
         Ok(ClassicView {
             targets,
+            cells,
             width,
             height,
             flat_width,
@@ -169,8 +182,9 @@ impl ClassicView {
             "flat image size"
         );
         let mut out = vec![0f32; self.targets.len() * c];
-        for (o, &(u, v)) in out.chunks_exact_mut(c).zip(&self.targets) {
-            bilinear_periodic(flat, self.flat_width, self.flat_height, u, v, o);
+        let wf = self.flat_width;
+        for (o, cell) in out.chunks_exact_mut(c).zip(&self.cells) {
+            blend(cell, flat, wf, o);
         }
         out
     }
