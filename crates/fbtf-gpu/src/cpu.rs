@@ -314,6 +314,7 @@ pub fn btf_sample(m: &Material, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [
 /// as [`flat_bilinear`]) and shared by the three lights; each light's sum is then turned into
 /// RGB and linear values. Filtering the factors filters the transfer-domain samples, not the
 /// linear ones: this is the renderer's sampling of a compressed file.
+#[allow(clippy::needless_range_loop)] // channel, component and light index parallel arrays
 pub fn factor_view(m: &Material, v: usize, li: [u32; 3], lw: [f32; 3], uv: [f32; 2]) -> [f32; 3] {
     let f = &m.factors;
     let (fw, fh) = (m.flat_width, m.flat_height);
