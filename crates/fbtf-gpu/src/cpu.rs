@@ -26,14 +26,14 @@ fn lerp3(tx: f32, ty: f32, s00: [f32; 3], s10: [f32; 3], s01: [f32; 3], s11: [f3
 /// Bilinear lookup of loaded view `v`, light `l` at flat coordinates `uv` with periodic wrap
 /// (thesis eq. 5.1; continuous texel coordinate `u·Wf − ½`, spec §2.5).
 pub fn flat_bilinear(m: &Material, v: usize, l: usize, uv: [f32; 2]) -> [f32; 3] {
-    let fx = uv[0] * m.flat_width as f32 - 0.5;
-    let fy = uv[1] * m.flat_height as f32 - 0.5;
-    let (x0, y0) = (fx.floor(), fy.floor());
-    let (tx, ty) = (fx - x0, fy - y0);
-    let a0 = wrapi(x0 as i32, m.flat_width);
-    let b0 = wrapi(y0 as i32, m.flat_height);
-    let a1 = (a0 + 1) % m.flat_width;
-    let b1 = (b0 + 1) % m.flat_height;
+    let FlatCell {
+        a0,
+        a1,
+        b0,
+        b1,
+        tx,
+        ty,
+    } = flat_cell(m, uv);
     lerp3(
         tx,
         ty,
@@ -42,6 +42,32 @@ pub fn flat_bilinear(m: &Material, v: usize, l: usize, uv: [f32; 2]) -> [f32; 3]
         m.sample(v, l, a0, b1),
         m.sample(v, l, a1, b1),
     )
+}
+
+/// The four flat texels around `uv` (periodic) and the weights towards the second of each pair.
+struct FlatCell {
+    a0: usize,
+    a1: usize,
+    b0: usize,
+    b1: usize,
+    tx: f32,
+    ty: f32,
+}
+
+fn flat_cell(m: &Material, uv: [f32; 2]) -> FlatCell {
+    let fx = uv[0] * m.flat_width as f32 - 0.5;
+    let fy = uv[1] * m.flat_height as f32 - 0.5;
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let a0 = wrapi(x0 as i32, m.flat_width);
+    let b0 = wrapi(y0 as i32, m.flat_height);
+    FlatCell {
+        a0,
+        a1: (a0 + 1) % m.flat_width,
+        b0,
+        b1: (b0 + 1) % m.flat_height,
+        tx: fx - x0,
+        ty: fy - y0,
+    }
 }
 
 /// `R(i, j)`.
@@ -318,14 +344,14 @@ pub fn btf_sample(m: &Material, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [
 pub fn factor_view(m: &Material, v: usize, li: [u32; 3], lw: [f32; 3], uv: [f32; 2]) -> [f32; 3] {
     let f = &m.factors;
     let (fw, fh) = (m.flat_width, m.flat_height);
-    let fx = uv[0] * fw as f32 - 0.5;
-    let fy = uv[1] * fh as f32 - 0.5;
-    let (x0, y0) = (fx.floor(), fy.floor());
-    let (tx, ty) = (fx - x0, fy - y0);
-    let a0 = wrapi(x0 as i32, fw);
-    let b0 = wrapi(y0 as i32, fh);
-    let a1 = (a0 + 1) % fw;
-    let b1 = (b0 + 1) % fh;
+    let FlatCell {
+        a0,
+        a1,
+        b0,
+        b1,
+        tx,
+        ty,
+    } = flat_cell(m, uv);
     let (nv, nl) = (m.views.len(), m.lights.len());
     let c = m.channels.min(3);
     let word = |i: usize| f32::from_bits(m.reflectance[i]);

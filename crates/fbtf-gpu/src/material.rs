@@ -529,12 +529,8 @@ impl Material {
         };
         x.map(|e| {
             if f.srgb {
-                let e = if e > 0.0 { e.min(1.0) } else { 0.0 };
-                if e <= 0.040_45 {
-                    e / 12.92
-                } else {
-                    ((e + 0.055) / 1.055).powf(2.4)
-                }
+                // the one sRGB transfer (annex FZ.2.3 clamps first)
+                fbtf::colour::srgb_to_linear_f32(if e > 0.0 { e.min(1.0) } else { 0.0 })
             } else {
                 e.max(0.0)
             }

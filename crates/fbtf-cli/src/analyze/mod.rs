@@ -76,3 +76,30 @@ pub fn progress(stage: &'static str, quiet: bool) -> impl Fn(usize, usize) + Syn
         }
     }
 }
+
+/// The reference classic images: `--classic`, or the `classic/` folder beside the file (the
+/// layout `fbtf synth` writes), said on stderr unless `quiet`.
+pub fn reference_path(
+    file: &std::path::Path,
+    classic: Option<&std::path::Path>,
+    quiet: bool,
+) -> Result<std::path::PathBuf, String> {
+    if let Some(p) = classic {
+        return Ok(p.to_path_buf());
+    }
+    let beside = file
+        .parent()
+        .map(|d| d.join("classic"))
+        .filter(|d| d.is_dir())
+        .ok_or_else(|| {
+            format!(
+                "{}: name the reference classic images with --classic (no classic/ folder beside \
+                 the file)",
+                file.display()
+            )
+        })?;
+    if !quiet {
+        eprintln!("  reference: {} (beside the file)", beside.display());
+    }
+    Ok(beside)
+}

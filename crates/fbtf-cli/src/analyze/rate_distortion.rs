@@ -41,21 +41,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> CliResult {
-    let reference_path = match &a.classic {
-        Some(p) => p.clone(),
-        None => a
-            .file
-            .parent()
-            .map(|d| d.join("classic"))
-            .filter(|d| d.is_dir())
-            .ok_or_else(|| {
-                format!(
-                    "{}: name the reference classic images with --classic (no classic/ folder \
-                     beside the file)",
-                    a.file.display()
-                )
-            })?,
-    };
+    let reference_path = super::reference_path(&a.file, a.classic.as_deref(), a.json)?;
     let spaces = a
         .space
         .iter()

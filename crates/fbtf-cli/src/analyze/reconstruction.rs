@@ -31,27 +31,7 @@ pub struct Args {
 
 pub fn run(a: Args) -> CliResult {
     let t0 = std::time::Instant::now();
-    let reference_path = match &a.classic {
-        Some(p) => p.clone(),
-        None => {
-            let beside = a
-                .file
-                .parent()
-                .map(|d| d.join("classic"))
-                .filter(|d| d.is_dir())
-                .ok_or_else(|| {
-                    format!(
-                        "{}: name the reference classic images with --classic (no classic/ \
-                         folder beside the file)",
-                        a.file.display()
-                    )
-                })?;
-            if !a.json {
-                eprintln!("  reference: {} (beside the file)", beside.display());
-            }
-            beside
-        }
-    };
+    let reference_path = super::reference_path(&a.file, a.classic.as_deref(), a.json)?;
     let reference = Classic::open(&reference_path)?;
     let rebuilt = Classic::rebuilt(open_fbtf(&a.file)?, &a.file)?;
     let r = reconstruction(&reference, &rebuilt, &progress("reconstruction", a.json))?;

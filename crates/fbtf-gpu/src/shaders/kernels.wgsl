@@ -89,16 +89,13 @@ fn factor_decode(y: vec3<f32>) -> vec3<f32> {
 // weights lw (annex FZ.2.5): each spatial factor filtered bilinearly once and shared by the
 // three lights, then each light's sum decoded.
 fn factor_view(v: u32, li: vec3<u32>, lw: vec3<f32>, uv: vec2<f32>) -> vec3<f32> {
-    let fx = uv.x * f32(P.fw) - 0.5;
-    let fy = uv.y * f32(P.fh) - 0.5;
-    let x0 = floor(fx);
-    let y0 = floor(fy);
-    let tx = fx - x0;
-    let ty = fy - y0;
-    let a0 = wrapi(i32(x0), P.fw);
-    let b0 = wrapi(i32(y0), P.fh);
-    let a1 = (a0 + 1u) % P.fw;
-    let b1 = (b0 + 1u) % P.fh;
+    let cell = flat_cell(uv);
+    let tx = cell.tx;
+    let ty = cell.ty;
+    let a0 = cell.a0;
+    let a1 = cell.a1;
+    let b0 = cell.b0;
+    let b1 = cell.b1;
     let n = P.fac.x;
     let c = min(P.fac.w, 3u);
     var y0v = vec3<f32>(0.0);
@@ -142,22 +139,35 @@ fn sample(v: u32, l: u32, a: u32, b: u32) -> vec3<f32> {
     return vec3<f32>(rg.x, rg.y, bb.x);
 }
 
-// Bilinear lookup in flat space with periodic wrap (eq. 5.1).
-fn flat_bilinear(v: u32, l: u32, uv: vec2<f32>) -> vec3<f32> {
+// The four flat texels around uv (periodic) and the weights towards the second of each pair.
+struct FlatCell {
+    a0: u32, a1: u32, b0: u32, b1: u32, tx: f32, ty: f32,
+}
+
+fn flat_cell(uv: vec2<f32>) -> FlatCell {
     let fx = uv.x * f32(P.fw) - 0.5;
     let fy = uv.y * f32(P.fh) - 0.5;
     let x0 = floor(fx);
     let y0 = floor(fy);
-    let tx = fx - x0;
-    let ty = fy - y0;
-    let a0 = wrapi(i32(x0), P.fw);
-    let b0 = wrapi(i32(y0), P.fh);
-    let a1 = (a0 + 1u) % P.fw;
-    let b1 = (b0 + 1u) % P.fh;
-    let s00 = sample(v, l, a0, b0);
-    let s10 = sample(v, l, a1, b0);
-    let s01 = sample(v, l, a0, b1);
-    let s11 = sample(v, l, a1, b1);
+    var c: FlatCell;
+    c.a0 = wrapi(i32(x0), P.fw);
+    c.b0 = wrapi(i32(y0), P.fh);
+    c.a1 = (c.a0 + 1u) % P.fw;
+    c.b1 = (c.b0 + 1u) % P.fh;
+    c.tx = fx - x0;
+    c.ty = fy - y0;
+    return c;
+}
+
+// Bilinear lookup in flat space with periodic wrap (eq. 5.1).
+fn flat_bilinear(v: u32, l: u32, uv: vec2<f32>) -> vec3<f32> {
+    let c = flat_cell(uv);
+    let tx = c.tx;
+    let ty = c.ty;
+    let s00 = sample(v, l, c.a0, c.b0);
+    let s10 = sample(v, l, c.a1, c.b0);
+    let s01 = sample(v, l, c.a0, c.b1);
+    let s11 = sample(v, l, c.a1, c.b1);
     return (1.0 - ty) * ((1.0 - tx) * s00 + tx * s10) + ty * ((1.0 - tx) * s01 + tx * s11);
 }
 
