@@ -150,6 +150,50 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
             .unwrap_err();
         assert_eq!(e.code(), Some("FB4004"));
     }
+    // --max-error: the fewest components within the bound, or nothing written.
+    let me = dir.path().join("max-error.fbtf");
+    let o = fbtf(&[
+        "compress",
+        s(&input),
+        "-o",
+        s(&me),
+        "--components",
+        "8",
+        "--max-error",
+        "0.01",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(
+        text(&o).contains("not reached with 8 components"),
+        "{}",
+        text(&o)
+    );
+    assert!(!me.exists());
+    let o = fbtf(&[
+        "compress",
+        s(&input),
+        "-o",
+        s(&me),
+        "--components",
+        "8",
+        "--max-error",
+        "30",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let mean = v["delta_e_vs_input"]["mean"].as_f64().unwrap();
+    assert!(mean <= 30.0, "{v}");
+    let k = v["components"][0].as_u64().unwrap();
+    assert!((1..=8).contains(&k), "{v}");
+    assert!(fbtf::Reader::open(&me).unwrap().is_factorized(0));
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".fbtf-max-error-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+
     // A component count of 0 is refused, and nothing is written.
     let bad = dir.path().join("bad.fbtf");
     let o = fbtf(&["compress", s(&input), "-o", s(&bad), "--components", "0"]);

@@ -15,7 +15,8 @@ use crate::CliResult;
 #[derive(clap::Args)]
 #[command(after_help = "Examples:\n  \
   fbtf compress corduroy.fbtf -o corduroy-c16.fbtf\n  \
-  fbtf compress corduroy.fbtf -o corduroy-c32.fbtf --components 32 --chroma-components 8 --json\n\n\
+  fbtf compress corduroy.fbtf -o corduroy-c32.fbtf --components 32 --chroma-components 8 --json\n  \
+  fbtf compress corduroy.fbtf -o corduroy-small.fbtf --components 64 --max-error 3\n\n\
 The reflectance of every level becomes angular and spatial factors per channel of YCoCg (masked\n\
 alternating least squares: undefined samples are not fitted); masks, VDIM (offsets as f16),\n\
 mesostructure and other layers are kept. The output declares version 1.1; a 1.0 reader refuses it\n\
@@ -49,6 +50,11 @@ pub struct Args {
     /// Fit the fill of undefined samples too (by default only defined samples are fitted).
     #[arg(long)]
     fit_fill: bool,
+    /// The fewest luminance components (up to --components) whose rebuilt classic images are
+    /// within this mean ΔE76 of the input's: one fit at --components, then its truncations
+    /// measured by bisection. If even --components does not reach it, nothing is written.
+    #[arg(long, value_name = "DELTA_E")]
+    max_error: Option<f64>,
     /// Do not compare the output's rebuilt classic images with the input's.
     #[arg(long)]
     no_check: bool,
@@ -86,6 +92,9 @@ pub fn run(args: Args) -> CliResult {
             }
         }
     };
+    if let Some(target) = args.max_error {
+        return max_error(&args, &opts, target, command, &progress);
+    }
     let report = fbtf_compress::compress_file(
         &args.input,
         &args.output,
@@ -153,6 +162,113 @@ pub fn run(args: Args) -> CliResult {
                 rec.samples.mean, rec.samples.p95, rec.samples.max, secs
             );
         }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--max-error`: one fit at `--components`, then the fewest components whose truncation's
+/// rebuilt classic images are within `target` mean ΔE76 of the input's.
+fn max_error(
+    args: &Args,
+    opts: &Options,
+    target: f64,
+    command: String,
+    progress: &(dyn Fn(&str, usize, usize) + Sync),
+) -> CliResult {
+    if !(target.is_finite() && target > 0.0) {
+        return Err(format!("--max-error {target}: expected a positive ΔE76").into());
+    }
+    let r = fbtf::Reader::open(&args.input)?;
+    let f = fbtf_compress::factorize(&r, opts, progress)?;
+    let reference = Classic::open(&args.input)?;
+    let dir = args
+        .output
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let channels = r.meta().samples.channels.len();
+    let fitted = f.model.components.clone();
+    let comps_for = |k: usize| -> Vec<usize> {
+        opts.clone()
+            .with_components(k)
+            .components_for(channels)
+            .iter()
+            .zip(&fitted)
+            .map(|(&a, &b)| a.min(b))
+            .collect()
+    };
+    let mut tried: Vec<(usize, f64)> = Vec::new();
+    let mut eval = |k: usize| -> Result<(f64, tempfile::TempPath), Box<dyn std::error::Error>> {
+        let t = f.truncated(&comps_for(k))?;
+        let tmp = tempfile::Builder::new()
+            .prefix(".fbtf-max-error-")
+            .suffix(".fbtf")
+            .tempfile_in(dir)?
+            .into_temp_path();
+        let mut meta = fbtf_compress::output_meta(&r, &t);
+        meta.provenance.command = command.clone();
+        let mut w = fbtf::Writer::create_with(&tmp, meta, fbtf::WriterOptions::default())?;
+        fbtf_compress::write_factorized(&r, &t, &mut w, opts.zstd_level)?;
+        w.finish()?;
+        let rec = reconstruction(&reference, &Classic::open(&tmp)?, &|_, _| {})?;
+        progress("measuring", k, fitted[0]);
+        tried.push((k, rec.samples.mean));
+        Ok((rec.samples.mean, tmp))
+    };
+    let top = fitted[0];
+    let (e_top, tmp_top) = eval(top)?;
+    if e_top > target {
+        return Err(format!(
+            "--max-error {target}: not reached with {top} components (mean ΔE76 {e_top:.3} \
+             against the input's rebuilt images); nothing written; allow more with --components"
+        )
+        .into());
+    }
+    let (mut lo, mut hi) = (1usize, top);
+    let mut best = (top, e_top, tmp_top);
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        let (e, tmp) = eval(mid)?;
+        if e <= target {
+            hi = mid;
+            best = (mid, e, tmp);
+        } else {
+            lo = mid + 1;
+        }
+    }
+    let (k, e, tmp) = best;
+    tmp.persist(&args.output)
+        .map_err(|e| format!("{}: {e}", args.output.display()))?;
+    let bytes = std::fs::metadata(&args.output)?.len();
+    let m = r.meta();
+    let raw8 = m.views.len() as u64
+        * m.lights.len() as u64
+        * m.reference.width
+        * m.reference.height
+        * m.samples.channels.len() as u64;
+    let ratio = raw8 as f64 / bytes.max(1) as f64;
+    if args.json {
+        let v = serde_json::json!({
+            "components": comps_for(k),
+            "output_bytes": bytes,
+            "ratio_raw8": ratio,
+            "max_error": target,
+            "delta_e_vs_input": {"mean": e},
+            "tried": tried.iter().map(|(k, e)| serde_json::json!({"components": k, "mean": e})).collect::<Vec<_>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        let tried: Vec<String> = tried.iter().map(|(k, e)| format!("{k}: {e:.3}")).collect();
+        println!(
+            "{} -> {}: components {:?} (the fewest within mean ΔE76 {target} of the input's \
+             rebuilt images: {e:.3}), {:.2} MiB, {ratio:.1}:1 against the 8-bit raw classic BTF\n  \
+             tried (luminance components: mean ΔE76): {}",
+            args.input.display(),
+            args.output.display(),
+            comps_for(k),
+            bytes as f64 / (1024.0 * 1024.0),
+            tried.join(", ")
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

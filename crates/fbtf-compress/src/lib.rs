@@ -484,6 +484,55 @@ fn fit_samples<S: ReadAt>(
     })
 }
 
+impl Factorized {
+    /// The same factors with only the first `comps[c]` components of each channel (components
+    /// are in SVD order, so this is the best truncation of the fitted model, not a new fit); the
+    /// component axis shrinks to the largest count.
+    pub fn truncated(&self, comps: &[usize]) -> Result<Factorized, Error> {
+        let c = self.model.components.len();
+        if comps.len() != c
+            || comps
+                .iter()
+                .zip(&self.model.components)
+                .any(|(&k, &n)| k == 0 || k > n)
+        {
+            return Err(Error::Options(format!(
+                "components {comps:?}: each must be in 1..= the fitted {:?}",
+                self.model.components
+            )));
+        }
+        let n2 = comps.iter().copied().max().unwrap_or(1);
+        let cut = |v: &[f16], plane: usize| -> Vec<f16> {
+            let mut out = vec![f16::ZERO; c * n2 * plane];
+            for ch in 0..c {
+                for k in 0..comps[ch] {
+                    let src = (ch * self.n + k) * plane;
+                    let dst = (ch * n2 + k) * plane;
+                    out[dst..dst + plane].copy_from_slice(&v[src..src + plane]);
+                }
+            }
+            out
+        };
+        let rows = self.angular.len() / (c * self.n);
+        Ok(Factorized {
+            space: self.space,
+            render_layers_only: self.render_layers_only,
+            model: FactorModel {
+                components: comps.to_vec(),
+                ..self.model.clone()
+            },
+            n: n2,
+            angular: cut(&self.angular, rows),
+            spatial: self
+                .spatial
+                .iter()
+                .map(|(lv, sp)| (*lv, cut(sp, sp.len() / (c * self.n))))
+                .collect(),
+            rms: self.rms.clone(),
+        })
+    }
+}
+
 fn to_f16_finite(x: f32) -> f16 {
     let h = f16::from_f32(x.clamp(-65504.0, 65504.0));
     if h.is_finite() { h } else { f16::ZERO }
