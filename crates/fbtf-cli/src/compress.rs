@@ -240,13 +240,7 @@ fn max_error(
     tmp.persist(&args.output)
         .map_err(|e| format!("{}: {e}", args.output.display()))?;
     let bytes = std::fs::metadata(&args.output)?.len();
-    let m = r.meta();
-    let raw8 = m.views.len() as u64
-        * m.lights.len() as u64
-        * m.reference.width
-        * m.reference.height
-        * m.samples.channels.len() as u64;
-    let ratio = raw8 as f64 / bytes.max(1) as f64;
+    let ratio = fbtf_compress::raw8_classic_bytes(r.meta()) as f64 / bytes.max(1) as f64;
     if args.json {
         let v = serde_json::json!({
             "components": comps_for(k),

@@ -75,7 +75,7 @@ pub(crate) fn fit(
     let mut spatial = Vec::new();
     for it in 0..=iterations {
         step("spatial factors");
-        spatial = solve_spatial(s, hidden, &angular, comps, block).0;
+        spatial = solve_spatial(s, hidden, &angular, comps, block, false).0;
         if it == iterations {
             break;
         }
@@ -171,8 +171,9 @@ fn orthonormal_columns(m: &[f32], rows: usize, n: usize) -> Vec<f32> {
     out
 }
 
-/// The spatial factors for fixed angular factors, and each channel's residual on the defined
-/// samples.
+/// The spatial factors for fixed angular factors, and, if `residual`, each channel's sum of
+/// squared residuals on the defined samples and their count (empty otherwise: the alternations
+/// do not need it, and it costs a pass over each block and an `n × n` product per texel).
 #[allow(clippy::type_complexity)]
 pub(crate) fn solve_spatial(
     s: &Samples,
@@ -180,6 +181,7 @@ pub(crate) fn solve_spatial(
     angular: &[Vec<f32>],
     comps: &[usize],
     block: usize,
+    residual: bool,
 ) -> (Vec<Vec<f32>>, Vec<(f64, u64)>) {
     let rows = s.rows();
     let mut rhs: Vec<Vec<f32>> = comps.iter().map(|&n| vec![0f32; s.texels * n]).collect();
@@ -191,6 +193,9 @@ pub(crate) fn solve_spatial(
             let xm = MatRef::from_row_major_slice(&x[c], rows, tb);
             let am = MatRef::from_row_major_slice(&angular[c], rows, n);
             gemm_acc(&mut rhs[c][t0 * n..t1 * n], xm.transpose(), am);
+            if !residual {
+                continue;
+            }
             sum_sq[c] += x[c]
                 .par_iter()
                 .map(|&v| f64::from(v) * f64::from(v))
@@ -201,7 +206,7 @@ pub(crate) fn solve_spatial(
         .map(|v| ((s.texels - hidden.by_view[v].len()) * s.lights) as u64)
         .sum();
     let mut spatial = Vec::new();
-    let mut residual = Vec::new();
+    let mut residuals = Vec::new();
     for c in 0..s.channels {
         let n = comps[c];
         // G_v = Σ_l a a^T per view, and their sum.
@@ -245,9 +250,12 @@ pub(crate) fn solve_spatial(
                     .map(|&x| f64::from(x))
                     .collect();
                 let mut sol = bt.clone();
-                let hc = h.clone();
+                let hc = if residual { h.clone() } else { Vec::new() };
                 if !solve_spd(&mut h, n, &mut sol) {
                     sol.iter_mut().for_each(|x| *x = 0.0);
+                }
+                if !residual {
+                    return (sol.iter().map(|&x| x as f32).collect(), 0.0);
                 }
                 // residual = Σx² − 2 s·b + sᵀ H s (the part of Σx² is added per channel)
                 let mut quad = 0.0;
@@ -266,9 +274,11 @@ pub(crate) fn solve_spatial(
             res += r;
         }
         spatial.push(sp);
-        residual.push((res.max(0.0), defined));
+        if residual {
+            residuals.push((res.max(0.0), defined));
+        }
     }
-    (spatial, residual)
+    (spatial, residuals)
 }
 
 /// The angular factors for fixed spatial factors.

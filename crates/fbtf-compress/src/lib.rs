@@ -276,10 +276,7 @@ fn load<S: ReadAt>(
     let per_view = l * h * w * c;
     let store = match meta.samples.encoding {
         SampleEncoding::U8Srgb => {
-            let table: [f32; 256] = match opts.transfer {
-                FactorTransfer::Srgb => std::array::from_fn(|k| k as f32 / 255.0),
-                FactorTransfer::Linear => *fbtf::colour::srgb8_table(),
-            };
+            let table = code_table(opts.transfer);
             let mut codes = vec![0u8; v * per_view];
             for (k, chunk) in codes.chunks_exact_mut(per_view).enumerate() {
                 progress("reading", k, v);
@@ -355,11 +352,7 @@ fn load_classic<S: ReadAt>(
     }
     progress("rebuilding", v, v);
     let store = if u8_codes {
-        let table: [f32; 256] = match model.transfer {
-            FactorTransfer::Srgb => std::array::from_fn(|k| k as f32 / 255.0),
-            FactorTransfer::Linear => *fbtf::colour::srgb8_table(),
-        };
-        Store::U8(codes, Box::new(table))
+        Store::U8(codes, Box::new(code_table(model.transfer)))
     } else {
         Store::F16(vals)
     };
@@ -372,6 +365,25 @@ fn load_classic<S: ReadAt>(
         mask: vec![1; v * w * h],
         model,
     })
+}
+
+/// The transfer-domain value of each 8-bit sRGB code (annex FZ.2.3: the code over 255 in the
+/// sRGB domain, its linear value in the linear one).
+fn code_table(transfer: FactorTransfer) -> [f32; 256] {
+    match transfer {
+        FactorTransfer::Srgb => std::array::from_fn(|k| k as f32 / 255.0),
+        FactorTransfer::Linear => *fbtf::colour::srgb8_table(),
+    }
+}
+
+/// `V·L·W·H·C` at the reference size: the bytes of the 8-bit raw classic reflectance, the
+/// baseline of the compression ratios.
+pub fn raw8_classic_bytes(m: &Metadata) -> u64 {
+    m.views.len() as u64
+        * m.lights.len() as u64
+        * m.reference.width
+        * m.reference.height
+        * m.samples.channels.len() as u64
 }
 
 fn fit_samples<S: ReadAt>(
@@ -414,7 +426,7 @@ fn fit_samples<S: ReadAt>(
         angular_q.push(a);
     }
     progress("rounding", 0, 1);
-    let (spatial, residual) = als::solve_spatial(s, &hidden, &angular_q, &comps, block);
+    let (spatial, residual) = als::solve_spatial(s, &hidden, &angular_q, &comps, block, true);
     progress("rounding", 1, 1);
     let rms = residual
         .iter()
@@ -782,11 +794,7 @@ pub fn compress_file(
     let out = Reader::open(output)?;
     let output_bytes = size(output)?;
     let m = out.meta();
-    let raw8 = m.views.len() as u64
-        * m.lights.len() as u64
-        * m.reference.width
-        * m.reference.height
-        * m.samples.channels.len() as u64;
+    let raw8 = raw8_classic_bytes(m);
     let (mut factor, mut vdim, mut mask, mut other) = (0, 0, 0, 0);
     for (_, a) in out.arrays() {
         let b = a.stored_bytes;

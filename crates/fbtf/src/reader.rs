@@ -366,8 +366,26 @@ impl<S: ReadAt> Reader<S> {
     /// The byte length of a region in the API form, checked against the array and the limits.
     fn region_bytes(&self, id: ArrayId, start: &[u64], extent: &[u64]) -> Result<usize> {
         let a = self.array_info(id)?;
-        let rank = a.grid.rank();
-        let shape = a.grid.shape();
+        self.box_bytes(
+            a.grid.shape(),
+            start,
+            extent,
+            a.spec.dtype.size(),
+            &a.spec.label(),
+        )
+    }
+
+    /// Bytes of a region of `elem`-byte elements inside `shape` (labelled `label` in errors),
+    /// checked against the shape and the allocation limit.
+    fn box_bytes(
+        &self,
+        shape: &[u64],
+        start: &[u64],
+        extent: &[u64],
+        elem: usize,
+        label: &str,
+    ) -> Result<usize> {
+        let rank = shape.len();
         if start.len() != rank
             || extent.len() != rank
             || (0..rank).any(|k| {
@@ -375,17 +393,16 @@ impl<S: ReadAt> Reader<S> {
             })
         {
             return Err(Error::usage(format!(
-                "region start {start:?} extent {extent:?} is not inside {} of shape {shape:?}",
-                a.spec.label()
+                "region start {start:?} extent {extent:?} is not inside {label} of shape {shape:?}"
             )));
         }
         let bytes = extent
             .iter()
-            .try_fold(a.spec.dtype.size() as u64, |acc, &e| acc.checked_mul(e))
+            .try_fold(elem as u64, |acc, &e| acc.checked_mul(e))
             .unwrap_or(u64::MAX);
         self.opts
             .limits
-            .alloc(bytes, || Location::array(a.spec.label()))
+            .alloc(bytes, || Location::array(label.to_string()))
     }
 
     fn array_info(&self, id: ArrayId) -> Result<&ArrayInfo> {
@@ -737,21 +754,10 @@ impl<S: ReadAt> Reader<S> {
             let n = self.region_bytes(id, start, extent)?;
             return Ok(n / self.arrays[id.0].spec.dtype.size());
         }
+        // decoded as f32 values: the limit is on those
         let shape = self.reflectance_shape(level)?;
-        if (0..5)
-            .any(|k| extent[k] == 0 || start[k].checked_add(extent[k]).is_none_or(|e| e > shape[k]))
-        {
-            return Err(Error::usage(format!(
-                "region start {start:?} extent {extent:?} is not inside the reflectance@{level} \
-                 of shape {shape:?}"
-            )));
-        }
-        let n = extent.iter().try_fold(1u64, |acc, &e| acc.checked_mul(e));
-        let bytes = n.and_then(|n| n.checked_mul(4)).unwrap_or(u64::MAX);
-        self.opts.limits.alloc(bytes, || {
-            Location::array(format!("{}@{level}", layers::FACTOR_SPATIAL))
-        })?;
-        Ok(n.unwrap_or(u64::MAX) as usize)
+        let label = format!("the reflectance@{level} (factor_spatial@{level})");
+        Ok(self.box_bytes(&shape, start, extent, 4, &label)? / 4)
     }
 
     /// One `(view, light)` image of the reflectance at a level: `[Hf, Wf, C]` elements of the
