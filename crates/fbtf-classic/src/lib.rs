@@ -24,6 +24,7 @@ pub mod hdr;
 pub mod image_io;
 mod names;
 mod source;
+pub mod ubo;
 
 pub use image_io::{Format, Image, ImageError};
 pub use names::{
