@@ -25,6 +25,8 @@ pub mod image_io;
 mod names;
 mod source;
 pub mod ubo;
+pub mod ubo_source;
+pub mod ubo_write;
 
 pub use image_io::{Format, Image, ImageError};
 pub use names::{

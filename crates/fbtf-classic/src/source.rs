@@ -97,6 +97,8 @@ pub enum ReadError {
 enum Container {
     Folder(PathBuf),
     Zip(Mutex<zip::ZipArchive<File>>),
+    /// A UBO2014 `.btf` file: images decoded from it (see [`crate::ubo_source`]).
+    Ubo(Box<crate::ubo_source::UboSource>),
 }
 
 impl Container {
@@ -126,6 +128,9 @@ impl Container {
                 f.by_ref().take(MAX_FILE_BYTES).read_to_end(&mut out)?;
                 Ok(out)
             }
+            Container::Ubo(_) => Err(ReadError::Io(std::io::Error::other(
+                "images of a .btf file are decoded, not read",
+            ))),
         }
     }
 }
@@ -221,6 +226,9 @@ fn is_junk(name: &str) -> bool {
 /// linear formats, missing (view, light) pairs) is collected and reported together, naming the
 /// files. Image headers are read; pixels are not decoded.
 pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> {
+    if crate::ubo::is_btf_path(input) {
+        return crate::ubo_source::scan_btf(input, &crate::ubo_source::BtfImport::default());
+    }
     let source_name = input.file_name().map_or_else(
         || input.display().to_string(),
         |n| n.to_string_lossy().to_string(),
@@ -471,6 +479,45 @@ pub fn scan(input: &Path, opts: &ImportOptions) -> Result<Catalog, ImportError> 
 }
 
 impl Catalog {
+    /// A catalogue of decoded `.btf` images (built by [`crate::ubo_source::scan_btf`]).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn from_ubo(
+        source: crate::ubo_source::UboSource,
+        source_name: String,
+        views: Vec<Direction>,
+        lights: Vec<Direction>,
+        width: usize,
+        height: usize,
+    ) -> Self {
+        let mut names = Vec::with_capacity(views.len() * lights.len());
+        for v in &views {
+            for l in &lights {
+                names.push(ubo_name(*l, *v));
+            }
+        }
+        Catalog {
+            container: Container::Ubo(Box::new(source)),
+            source_name,
+            table: (0..names.len()).collect(),
+            names,
+            views,
+            lights,
+            filled: Vec::new(),
+            width,
+            height,
+            format: Format::Exr,
+            ignored: Vec::new(),
+        }
+    }
+
+    /// The `.btf` file behind the catalogue, if it is one.
+    pub fn ubo(&self) -> Option<&crate::ubo_source::UboSource> {
+        match &self.container {
+            Container::Ubo(u) => Some(u),
+            _ => None,
+        }
+    }
+
     /// Number of views.
     pub fn view_count(&self) -> usize {
         self.views.len()
@@ -489,6 +536,9 @@ impl Catalog {
     /// Reads and decodes the images of view `v` for every light, in light order, in parallel
     /// (texel order, linear RGB). Errors name the file.
     pub fn read_view(&self, v: usize) -> Result<Vec<Image>, Error> {
+        if let Container::Ubo(u) = &self.container {
+            return u.read_view(v, self.width, self.height);
+        }
         let nl = self.lights.len();
         let idx: Vec<usize> = (0..nl).map(|l| self.table[v * nl + l]).collect();
         // Each file once, even when filled pairs share it.

@@ -18,12 +18,11 @@
 //! channels interleaved, views and lights in file order, directions in degrees (θ, φ) with
 //! φ in `[0, 360)`, rounded to 1e-4° (the file stores `f32` radians).
 
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
-use fbtf::{Direction, Limits};
+use fbtf::{Direction, FileSource, Limits, ReadAt};
 use serde::Serialize;
 
 mod colour;
@@ -33,27 +32,8 @@ pub use colour::{ColorModel, ColorTransform, DRR_EPS, lab_to_srgb, undecorrelate
 use parse::{Cursor, c_string};
 
 /// Reads exactly `buf.len()` bytes at `offset`.
-pub(crate) fn read_at(file: &File, buf: &mut [u8], offset: u64) -> std::io::Result<()> {
-    #[cfg(unix)]
-    {
-        std::os::unix::fs::FileExt::read_exact_at(file, buf, offset)
-    }
-    #[cfg(windows)]
-    {
-        let mut done = 0usize;
-        while done < buf.len() {
-            let n = std::os::windows::fs::FileExt::seek_read(
-                file,
-                &mut buf[done..],
-                offset + done as u64,
-            )?;
-            if n == 0 {
-                return Err(std::io::ErrorKind::UnexpectedEof.into());
-            }
-            done += n;
-        }
-        Ok(())
-    }
+pub(crate) fn read_at(src: &dyn ReadAt, buf: &mut [u8], offset: u64) -> std::io::Result<()> {
+    src.read_exact_at(offset, buf)
 }
 
 /// Most channels a file may name (spectral files have tens).
@@ -274,11 +254,14 @@ impl Scalar {
     fn decode(self, bytes: &[u8], out: &mut Vec<f32>) {
         match self {
             Scalar::Half => {
+                use half::slice::HalfFloatSliceExt;
                 let start = out.len();
                 out.resize(start + bytes.len() / 2, 0.0);
-                for (o, b) in out[start..].iter_mut().zip(bytes.chunks_exact(2)) {
-                    *o = half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])).to_f32();
-                }
+                let halves: Vec<half::f16> = bytes
+                    .chunks_exact(2)
+                    .map(|b| half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])))
+                    .collect();
+                halves.convert_to_f32_slice(&mut out[start..]);
             }
             Scalar::Single => out.extend(
                 bytes
@@ -416,9 +399,8 @@ enum Body {
 }
 
 /// An open `.btf` file.
-#[derive(Debug)]
 pub struct UboBtf {
-    file: File,
+    file: Box<dyn ReadAt>,
     path: PathBuf,
     limits: Limits,
     /// What the headers say.
@@ -729,6 +711,15 @@ fn components(cur: &mut Cursor, field: &str, limits: &Limits) -> Result<u64, Ubo
     Ok(k)
 }
 
+impl std::fmt::Debug for UboBtf {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("UboBtf")
+            .field("path", &self.path)
+            .field("info", &self.info)
+            .finish_non_exhaustive()
+    }
+}
+
 impl UboBtf {
     /// Opens a `.btf` file and reads its headers under the default [`Limits`].
     pub fn open(path: &Path) -> Result<Self, UboError> {
@@ -737,14 +728,22 @@ impl UboBtf {
 
     /// Opens a `.btf` file under `limits`: headers only, every size checked (see the module).
     pub fn open_with(path: &Path, limits: Limits) -> Result<Self, UboError> {
-        let io = |source| UboError::Io {
+        let file = FileSource::open(path).map_err(|source| UboError::Io {
             what: path.display().to_string(),
             offset: 0,
             source,
-        };
-        let file = File::open(path).map_err(io)?;
-        let len = file.metadata().map_err(io)?.len();
-        let mut cur = Cursor::new(&file, len, 0);
+        })?;
+        Self::from_source(Box::new(file), path, limits)
+    }
+
+    /// Reads the headers of a `.btf` held by any [`ReadAt`] source (`path` only names it).
+    pub fn from_source(
+        file: Box<dyn ReadAt>,
+        path: &Path,
+        limits: Limits,
+    ) -> Result<Self, UboError> {
+        let len = file.size();
+        let mut cur = Cursor::new(file.as_ref(), len, 0);
         let head_len = len.min(10);
         let head = cur.bytes(head_len, 10, "signature")?;
         let sig = Signature::identify(&head).ok_or_else(|| {
@@ -1221,7 +1220,7 @@ impl UboBtf {
             });
         }
         let mut buf = vec![0u8; n as usize];
-        read_at(&self.file, &mut buf, offset).map_err(|source| UboError::Io {
+        read_at(self.file.as_ref(), &mut buf, offset).map_err(|source| UboError::Io {
             what: what.into(),
             offset,
             source,
@@ -1452,20 +1451,25 @@ impl UboBtf {
             Vec::new()
         };
         if model != ColorModel::Rgb || drr || cosine {
-            for (i, px) in vals.chunks_exact_mut(nc).enumerate() {
-                undecorrelate(model, &t, px);
-                if drr {
-                    for x in px.iter_mut() {
-                        *x = x.exp() - DRR_EPS;
+            use rayon::prelude::*;
+            vals.par_chunks_mut(nc * ns.max(1))
+                .enumerate()
+                .for_each(|(a, img)| {
+                    for px in img.chunks_exact_mut(nc) {
+                        undecorrelate(model, &t, px);
+                        if drr {
+                            for x in px.iter_mut() {
+                                *x = x.exp() - DRR_EPS;
+                            }
+                        }
+                        if cosine {
+                            let c = cosines[a];
+                            for x in px.iter_mut() {
+                                *x /= c;
+                            }
+                        }
                     }
-                }
-                if cosine {
-                    let c = cosines[i / ns];
-                    for x in px.iter_mut() {
-                        *x /= c;
-                    }
-                }
-            }
+                });
         }
         Ok(vals)
     }
@@ -1539,13 +1543,20 @@ impl UboBtf {
 
 /// `[c][n]` planes to `[n][c]`.
 fn interleave(planes: &[Vec<f32>], n: usize) -> Vec<f32> {
+    use rayon::prelude::*;
+    const BLOCK: usize = 1 << 14;
     let nc = planes.len();
     let mut out = vec![0.0f32; n * nc];
-    for (c, p) in planes.iter().enumerate() {
-        for (i, &x) in p.iter().enumerate() {
-            out[i * nc + c] = x;
-        }
-    }
+    out.par_chunks_mut(BLOCK * nc)
+        .enumerate()
+        .for_each(|(b, chunk)| {
+            let i0 = b * BLOCK;
+            for (c, p) in planes.iter().enumerate() {
+                for (k, px) in chunk.chunks_exact_mut(nc).enumerate() {
+                    px[c] = p[i0 + k];
+                }
+            }
+        });
     out
 }
 

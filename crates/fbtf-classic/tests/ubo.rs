@@ -914,3 +914,302 @@ fn inflated_counts_are_refused_before_allocating() {
         "{e}"
     );
 }
+
+// ----- the writers, against the same layouts -----
+
+use fbtf_classic::ubo::{ColorTransform, UboMeta};
+use fbtf_classic::ubo_write::{self, DfmfChannel, UboHeader};
+
+fn header(g: &Geometry) -> UboHeader {
+    UboHeader {
+        meta: UboMeta {
+            version: 4,
+            measurement_setup: "setup".into(),
+            image_sensor: "sensor".into(),
+            light_source: "lamp".into(),
+            ppmm: 10.5,
+            rgb_scale_factor: [1.0, 2.0, 3.0],
+            xml: "<xml/>".into(),
+            ..UboMeta::default()
+        },
+        view_radians: g.views.clone(),
+        light_radians: g.lights.clone(),
+        width: g.w,
+        height: g.h,
+        rotations: Vec::new(),
+    }
+}
+
+#[test]
+fn dfmf_writer_is_btflibs_layout_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut g = Geometry::uniform(2, 3, 4, 2);
+    g.lights[1].pop();
+    let d = Dfmf::random(&g, 2, 3);
+    let rot = [[0.5; 9]];
+    let mut h = header(&g);
+    h.rotations = rot.to_vec();
+    let ch: Vec<DfmfChannel> = (0..3)
+        .map(|c| DfmfChannel {
+            k: 2,
+            s: vec![1.0; 2],
+            u: d.u[c].clone(),
+            sxv: d.sxv[c].clone(),
+        })
+        .collect();
+    let mean = [0.25, 0.5, 0.75];
+    let p = dir.path().join("w.btf");
+    ubo_write::write_dfmf(
+        &p,
+        &h,
+        ColorModel::YlogUdivYVdivY,
+        &ColorTransform { mean, matrix: EYE },
+        &ch,
+    )
+    .unwrap();
+    let want = dfmf_bytes(&g, &rgb_meta(), &d, 11, 2, false, &rot, mean, EYE);
+    assert_eq!(std::fs::read(&p).unwrap(), want);
+    // and it reads back: no temporary file left beside it
+    let b = UboBtf::open(&p).unwrap();
+    assert_eq!(b.info.color_model, ColorModel::YlogUdivYVdivY);
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    // a shape that does not fit is refused and leaves nothing
+    let q = dir.path().join("bad.btf");
+    let mut short = ch.clone();
+    short[1].u.pop();
+    assert!(
+        ubo_write::write_dfmf(
+            &q,
+            &h,
+            ColorModel::Rgb,
+            &ColorTransform { mean, matrix: EYE },
+            &short
+        )
+        .is_err()
+    );
+    assert!(!q.exists());
+}
+
+/// View `v`'s images `[l][j][i][c]` in texel order from `value(a, s, c)` (file texel `s`).
+fn view_images(g: &Geometry, v: usize, value: &dyn Fn(usize, usize, usize) -> f32) -> Vec<f32> {
+    let a0: usize = g.lights[..v].iter().map(Vec::len).sum();
+    let mut out = Vec::new();
+    for l in 0..g.lights[v].len() {
+        for j in 0..g.h {
+            for i in 0..g.w {
+                let s = (g.h - 1 - j) * g.w + i;
+                for c in 0..3 {
+                    out.push(value(a0 + l, s, c));
+                }
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn bdi_writer_is_btflibs_layout_byte_for_byte() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut g = Geometry::uniform(2, 3, 3, 9);
+    g.lights[0].truncate(1);
+    let value = |a: usize, s: usize, c: usize| val(a * 13 + s * 5 + c);
+    let p = dir.path().join("w.btf");
+    let mut asked = Vec::new();
+    ubo_write::write_bdi(&p, &header(&g), &mut |v| {
+        asked.push(v);
+        Ok(view_images(&g, v, &value))
+    })
+    .unwrap();
+    assert_eq!(asked, vec![0, 1]);
+    let want = bdi_bytes(&g, 4, 2, &|_, _| true, &value);
+    assert_eq!(std::fs::read(&p).unwrap(), want);
+    let b = UboBtf::open(&p).unwrap();
+    check_all(&b, &g, 3, 1e-6, &value);
+}
+
+#[test]
+fn factorize_then_dfmf_round_trips_a_low_rank_btf() {
+    let dir = tempfile::tempdir().unwrap();
+    let g = Geometry::uniform(3, 4, 5, 4);
+    // an exactly rank-2 BTF per channel
+    let value = |a: usize, s: usize, c: usize| {
+        let (x, y) = ((s % 5) as f32, (s / 5) as f32);
+        (1.0 + 0.1 * a as f32) * (0.5 + 0.05 * x) + (0.2 * c as f32 + 0.01 * a as f32) * (0.1 * y)
+    };
+    let h = header(&g);
+    let ch = ubo_write::factorize(&h, 2, &mut |v| Ok(view_images(&g, v, &value))).unwrap();
+    let p = dir.path().join("f.btf");
+    ubo_write::write_dfmf(
+        &p,
+        &h,
+        ColorModel::Rgb,
+        &ColorTransform {
+            mean: [0.0; 3],
+            matrix: EYE,
+        },
+        &ch,
+    )
+    .unwrap();
+    let b = UboBtf::open(&p).unwrap();
+    assert_eq!(b.info.components, vec![2, 2, 2]);
+    // half-float factors: about 3 significant digits
+    check_all(&b, &g, 3, 4e-3, &value);
+}
+
+#[test]
+fn a_btf_is_a_classic_source() {
+    use fbtf_classic::ubo_source::{BtfImport, scan_btf};
+    let dir = tempfile::tempdir().unwrap();
+    // views out of θ order in the file: the catalogue sorts them
+    let mut g = Geometry::uniform(3, 4, 4, 2);
+    g.views = vec![[rad(30.0), rad(90.0)], [0.0, 0.0], [rad(15.0), rad(0.0)]];
+    let d = Dfmf::random(&g, 2, 3);
+    let p = write(
+        dir.path(),
+        "cat.btf",
+        &dfmf_bytes(&g, &rgb_meta(), &d, 0, 2, false, &[], [0.0; 3], EYE),
+    );
+    let cat = fbtf_classic::scan(&p, &Default::default()).unwrap();
+    assert_eq!((cat.view_count(), cat.light_count()), (3, 4));
+    assert_eq!(cat.format, fbtf_classic::Format::Exr);
+    let thetas: Vec<f64> = cat.views.iter().map(|d| d.theta).collect();
+    assert_eq!(thetas, vec![0.0, 15.0, 30.0]);
+    let b = UboBtf::open(&p).unwrap();
+    for (cv, fv) in [(0, 1), (1, 2), (2, 0)] {
+        let imgs = cat.read_view(cv).unwrap();
+        let want = b.read_view(fv).unwrap();
+        // lights sorted θ then φ: the test's lights already are
+        for (l, img) in imgs.iter().enumerate() {
+            assert_eq!((img.width, img.height), (4, 2));
+            assert_eq!(img.rgb, want[l * 24..(l + 1) * 24]);
+        }
+    }
+    // per-view light sets: refused naming the views, unless resampled
+    let mut g2 = Geometry::uniform(2, 4, 2, 2);
+    g2.lights[1] = g2.lights[1][..3].to_vec();
+    let d2 = Dfmf::random(&g2, 1, 3);
+    let p2 = write(
+        dir.path(),
+        "own.btf",
+        &dfmf_bytes(&g2, &rgb_meta(), &d2, 0, 2, false, &[], [0.0; 3], EYE),
+    );
+    let e = fbtf_classic::scan(&p2, &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("tv015 pv090") && e.contains("own light set") && e.contains("--resample-lights"),
+        "{e}"
+    );
+    let cat = scan_btf(
+        &p2,
+        &BtfImport {
+            resample_lights: true,
+        },
+    )
+    .unwrap();
+    assert_eq!(cat.light_count(), 4);
+    assert_eq!(cat.ubo().unwrap().resampled_views(), vec![1]);
+    // spectral models are refused by name
+    let p3 = write(
+        dir.path(),
+        "spec.btf",
+        &dfmf_bytes(&g, &rgb_meta(), &d, 5, 2, false, &[], [0.0; 3], EYE),
+    );
+    let e = fbtf_classic::scan(&p3, &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("SPECTRAL") && e.contains("code 5"), "{e}");
+}
+
+/// `--resample-lights`: each view's lights blended onto the largest set. Exact for values
+/// linear in the projected light direction; the error on a Phong-like lobe is measured.
+#[test]
+fn resampled_light_sets_and_their_error() {
+    use fbtf_classic::ubo_source::{BtfImport, scan_btf};
+    let dir = tempfile::tempdir().unwrap();
+    // the UBO dome's first four rings as the full set; the second view lacks every other light
+    let rings = [
+        (0.0f32, 1usize, 0.0f32),
+        (11.0, 6, 15.0),
+        (23.5, 12, 0.0),
+        (30.0, 12, 15.0),
+        (37.5, 12, 0.0),
+        (45.0, 18, 0.0),
+    ];
+    let full: Vec<[f32; 2]> = rings
+        .iter()
+        .flat_map(|&(t, n, o)| (0..n).map(move |k| [rad(t), rad(o + 360.0 * k as f32 / n as f32)]))
+        .collect();
+    let sparse: Vec<[f32; 2]> = full
+        .iter()
+        .enumerate()
+        .filter(|(i, a)| i % 2 == 0 || a[0] > rad(44.0))
+        .map(|(_, a)| *a)
+        .collect();
+    let g = Geometry {
+        views: vec![[0.0, 0.0], [rad(30.0), 0.0]],
+        lights: vec![full.clone(), sparse.clone()],
+        w: 1,
+        h: 1,
+    };
+    let disc = |a: [f32; 2]| (a[0].sin() * a[1].cos(), a[0].sin() * a[1].sin());
+    for (name, f) in [
+        (
+            "linear",
+            Box::new(|a: [f32; 2]| {
+                let (x, y) = disc(a);
+                0.5 + 0.3 * x - 0.2 * y
+            }) as Box<dyn Fn([f32; 2]) -> f32>,
+        ),
+        (
+            "lobe",
+            Box::new(|a: [f32; 2]| {
+                let (x, y) = disc(a);
+                (-((x - 0.2).powi(2) + y * y) / 0.08).exp()
+            }),
+        ),
+    ] {
+        let all: Vec<[f32; 2]> = g.lights.concat();
+        let sxv = vec![vec![1.0f32]; 3];
+        let u: Vec<Vec<f32>> = (0..3)
+            .map(|_| all.iter().map(|&a| f(a)).collect())
+            .collect();
+        let d = Dfmf { k: 1, u, sxv };
+        let p = write(
+            dir.path(),
+            "rs.btf",
+            &dfmf_bytes(&g, &rgb_meta(), &d, 0, 4, false, &[], [0.0; 3], EYE),
+        );
+        let cat = scan_btf(
+            &p,
+            &BtfImport {
+                resample_lights: true,
+            },
+        )
+        .unwrap();
+        let imgs = cat.read_view(1).unwrap();
+        let mut sq = 0.0f64;
+        let mut worst = 0.0f64;
+        for (l, img) in imgs.iter().enumerate() {
+            let dirn = cat.lights[l];
+            let a = [
+                (dirn.theta as f32).to_radians(),
+                (dirn.phi as f32).to_radians(),
+            ];
+            let e = f64::from((img.rgb[0] - f(a)).abs());
+            sq += e * e;
+            worst = worst.max(e);
+        }
+        let rms = (sq / imgs.len() as f64).sqrt();
+        eprintln!(
+            "resample-lights {name}: rms {rms:.2e}, worst {worst:.2e} over {} lights",
+            imgs.len()
+        );
+        if name == "linear" {
+            assert!(worst < 1e-5, "{worst}");
+        } else {
+            // measured: rms 5.9e-2, worst 0.37 of a peak of 1 (a lobe of width 0.2 in the disc)
+            assert!(rms < 0.08 && worst < 0.5, "{rms} {worst}");
+        }
+    }
+}

@@ -1,14 +1,14 @@
 //! Reading the headers of a UBO2014 `.btf` file: a buffered, bounds-checked cursor over
 //! positioned reads, and the blocks every variant shares (docs/ubo2014.md §2–§4).
 
-use std::fs::File;
+use fbtf::ReadAt;
 
 use super::{UboError, read_at};
 
 /// A forward cursor over a file, reading ahead in blocks. Every read checks the file's end first
 /// and names the field it reads.
 pub(super) struct Cursor<'a> {
-    file: &'a File,
+    file: &'a dyn ReadAt,
     /// The file's length.
     pub len: u64,
     /// Offset of the next byte to read.
@@ -20,7 +20,7 @@ pub(super) struct Cursor<'a> {
 const BLOCK: u64 = 64 << 10;
 
 impl<'a> Cursor<'a> {
-    pub fn new(file: &'a File, len: u64, pos: u64) -> Self {
+    pub fn new(file: &'a dyn ReadAt, len: u64, pos: u64) -> Self {
         Cursor {
             file,
             len,
