@@ -34,6 +34,7 @@ pub fn valid_small() -> Vec<u8> {
         command: "make_fixtures".into(),
         sources: vec![],
         created: None,
+        source_frame: None,
         extra: Default::default(),
     };
     let meta = Metadata::new(

@@ -16,6 +16,7 @@ pub fn build() -> Vec<u8> {
         command: "test_vector".into(),
         sources: vec![],
         created: None,
+        source_frame: None,
         extra: Default::default(),
     };
     let meta = Metadata::new(

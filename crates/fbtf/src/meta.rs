@@ -74,6 +74,10 @@ pub struct Provenance {
     /// Creation time, RFC 3339.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub created: Option<String>,
+    /// The frame the classic source data was in (spec §2.7), informative: the file itself is in
+    /// the spec's frame whatever this says.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub source_frame: Option<String>,
     /// Unknown keys, kept.
     #[serde(flatten)]
     pub extra: Extra,
@@ -88,6 +92,7 @@ impl Provenance {
             command: command.into(),
             sources,
             created: None,
+            source_frame: None,
             extra: Extra::new(),
         }
     }
@@ -703,7 +708,7 @@ fn wrong_shapes(obj: &Map<String, Value>) -> Option<String> {
     }
     let optional: [(&str, &[&str]); 5] = [
         ("material", &["description"]),
-        ("provenance", &["created"]),
+        ("provenance", &["created", "source_frame"]),
         ("views", &["preset"]),
         ("lights", &["preset"]),
         (
@@ -1048,6 +1053,25 @@ mod tests {
                 "/arrays/0/codecs/0/window_log"
             ]
         );
+    }
+
+    #[test]
+    fn the_source_frame_is_a_known_informative_string() {
+        let with = |v: &str| {
+            let key = format!(r#""sources":[],"source_frame":{v}}}"#);
+            doc(move |t| t.replacen(r#""sources":[]}"#, &key, 1))
+        };
+        // A name of spec §2.7 or one it does not list (a label): known, no finding.
+        assert_eq!(codes(&with(r#""rows-flipped""#)), (vec![], vec![]));
+        assert_eq!(codes(&with(r#""turned-90""#)), (vec![], vec![]));
+        let (m, _) =
+            Metadata::parse_checked(&with(r#""phi-clockwise""#), 0, &mut Checker::collecting(10))
+                .unwrap()
+                .unwrap();
+        assert_eq!(m.provenance.source_frame.as_deref(), Some("phi-clockwise"));
+        // Not a string, or null: the wrong type.
+        assert_eq!(codes(&with("3")).0, vec!["FB3004"]);
+        assert_eq!(codes(&with("null")).0, vec!["FB3004"]);
     }
 
     #[test]
