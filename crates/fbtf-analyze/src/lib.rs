@@ -13,6 +13,7 @@ pub mod ao;
 pub mod coherence;
 mod error;
 pub mod lab;
+pub mod orientation;
 pub mod plot;
 pub mod rate_distortion;
 pub mod reconstruction;

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use fbtf::SampleEncoding;
 use fbtf_classic::ImportOptions;
-use fbtf_convert::{ChosenMeso, ConvertOptions, Relief};
+use fbtf_convert::{ChosenMeso, ConvertOptions, Frame, Relief};
 
 use crate::CliResult;
 
@@ -17,6 +17,9 @@ pub enum Estimate {
     Ao,
     /// Lambertian normals from the zenith view's lights, integrated by Frankot–Chellappa.
     Photometric,
+    /// Recommended: the photometric shape, scaled and placed by the parallax between views
+    /// (absolute heights; refuses --height-scale).
+    Auto,
 }
 
 /// Output sample encoding.
@@ -31,6 +34,7 @@ pub enum Encoding {
 /// Arguments of `fbtf convert`.
 #[derive(clap::Args)]
 #[command(after_help = "Examples:\n  \
+  fbtf convert UBO_CORDUROY256.zip -o corduroy.fbtf --estimate-height auto\n  \
   fbtf convert UBO_CORDUROY256.zip -o corduroy.fbtf --estimate-height ao --height-scale 0.05\n  \
   fbtf convert btf-folder/ -o out.fbtf --height height.png --height-scale 0.08 --json\n  \
   fbtf convert images.csv -o out.fbtf --mesh tile.obj --encoding f16 --levels 2\n  \
@@ -39,7 +43,15 @@ Inputs: a folder or zip of images named by their angles (`tl015 pl060 tv030 pv09
 folders, UTIA underscores, decimal angles, any case), or a manifest (.csv or .json:\n\
 path,theta_l,phi_l,theta_v,phi_v). JPEG/PNG are read as sRGB, EXR/HDR as linear (EXR with X, Y, Z channels,\n\
 as UTIA stores them, as CIE XYZ converted to linear sRGB).\n\
-Without --height, --mesh or --estimate-height the relief is taken as flat (no parallax).")]
+Without --height, --mesh or --estimate-height the relief is taken as flat (no parallax; a warning\n\
+says so).\n\n\
+Orientation (spec §2.7): data made elsewhere may store image rows from y = 0 at the top, or turn φ\n\
+clockwise. With a relief, --orientation auto (the default) converts a few views and lights under\n\
+each frame (spec, rows-flipped, phi-clockwise, rows-flipped-phi-clockwise) and keeps the one whose\n\
+Flat-BTF is the most coherent across views; a flat sample or a symmetric relief is ambiguous and\n\
+keeps spec. The choice and its margin are printed, in --json, and in the file's\n\
+provenance.source_frame. With an estimated relief only the sense of φ can be told.\n\
+  fbtf convert renders/ -o out.fbtf --height h.exr --orientation rows-flipped")]
 pub struct Args {
     /// Folder, .zip, or manifest (.csv/.json) of the classic BTF images.
     input: PathBuf,
@@ -86,6 +98,86 @@ pub struct Args {
     /// Print a machine-readable summary (stage timings, masked fraction per view) on stdout.
     #[arg(long)]
     json: bool,
+    /// The frame the images and their angles are in (spec §2.7): auto finds it from the data
+    /// with a relief given or estimated (spec's kept when ambiguous), or name it.
+    #[arg(long, value_enum, default_value_t = Orientation::Auto)]
+    orientation: Orientation,
+}
+
+/// `--orientation`: the source frames of spec §2.7, or `auto`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Orientation {
+    /// Find it from the data: each frame's Flat-BTF of a few views and lights, the most
+    /// coherent wins; the spec's frame when ambiguous or without a relief.
+    Auto,
+    /// Spec §2.3/§2.4: the top image row is y = 1, φ counter-clockwise seen from above.
+    Spec,
+    /// Image rows run the other way: the top row is y = 0.
+    RowsFlipped,
+    /// φ turns clockwise seen from above.
+    PhiClockwise,
+    /// Both.
+    RowsFlippedPhiClockwise,
+}
+
+impl Orientation {
+    fn frame(self) -> Option<Frame> {
+        match self {
+            Orientation::Auto => None,
+            Orientation::Spec => Some(Frame::Spec),
+            Orientation::RowsFlipped => Some(Frame::RowsFlipped),
+            Orientation::PhiClockwise => Some(Frame::PhiClockwise),
+            Orientation::RowsFlippedPhiClockwise => Some(Frame::RowsFlippedPhiClockwise),
+        }
+    }
+}
+
+/// The relief and the source frame (spec §2.7): forced, or found by
+/// [`fbtf_analyze::orientation::detect`] among the frames that the relief can tell apart (all
+/// four with a given height map or mesh; with an estimated relief only the sense of φ, as
+/// flipped rows then flip the relief with them). Warnings go to stderr.
+fn relief_and_frame(
+    args: &Args,
+    relief: &Relief,
+    catalog: &fbtf_classic::Catalog,
+    probe: &ConvertOptions,
+) -> Result<(ChosenMeso, Frame, serde_json::Value), Box<dyn std::error::Error>> {
+    if let Some(frame) = args.orientation.frame() {
+        let chosen = relief.build_in(catalog, frame, args.reference_plane)?;
+        let note = serde_json::json!({"chosen": frame, "method": "given"});
+        return Ok((chosen, frame, note));
+    }
+    let frames: &[Frame] = match relief {
+        Relief::Flat => {
+            let note = serde_json::json!({
+                "chosen": Frame::Spec,
+                "method": "spec (no relief: the frame cannot be found)",
+            });
+            return Ok((relief.build(catalog)?, Frame::Spec, note));
+        }
+        Relief::HeightMap { .. } | Relief::Mesh(_) => &Frame::ALL,
+        Relief::Estimate { .. } => &[Frame::Spec, Frame::PhiClockwise],
+    };
+    let mut built = Vec::with_capacity(frames.len());
+    for &f in frames {
+        built.push((f, relief.build_in(catalog, f, args.reference_plane)?));
+    }
+    let candidates: Vec<(Frame, &fbtf_convert::Meso)> =
+        built.iter().map(|(f, m)| (*f, &m.meso)).collect();
+    let det = fbtf_analyze::orientation::detect(catalog, &candidates, probe)?;
+    if det.ambiguous {
+        eprintln!("warning: {}", det.note);
+    } else if !args.json {
+        eprintln!("{}", det.note);
+    }
+    let frame = det.chosen;
+    let note = serde_json::json!({"method": "detected", "detection": det, "chosen": frame});
+    let chosen = built
+        .into_iter()
+        .find(|(f, _)| *f == frame)
+        .map(|(_, m)| m)
+        .ok_or("the spec's frame is always a candidate")?;
+    Ok((chosen, frame, note))
 }
 
 pub fn run(args: Args) -> CliResult {
@@ -123,18 +215,43 @@ pub fn run(args: Args) -> CliResult {
     } else if let Some(p) = &args.mesh {
         Relief::Mesh(p.clone())
     } else if let Some(est) = args.estimate_height {
+        if matches!(est, Estimate::Auto) && args.height_scale.is_some() {
+            return Err(
+                "--height-scale conflicts with --estimate-height auto, which measures the \
+                        heights from the parallax between views"
+                    .into(),
+            );
+        }
         Relief::Estimate {
             method: match est {
                 Estimate::Ao => fbtf_convert::Estimate::Ao,
                 Estimate::Photometric => fbtf_convert::Estimate::Photometric,
+                Estimate::Auto => fbtf_convert::Estimate::Auto,
             },
             scale: args.height_scale,
         }
     } else {
+        eprintln!(
+            "warning: no --height, --mesh or --estimate-height: the relief is taken as flat and \
+             parallax is not removed"
+        );
         Relief::Flat
     };
-    let ChosenMeso { meso, note } = relief.build(&catalog)?;
+    let probe = ConvertOptions {
+        rays_per_axis: args.rays,
+        reference_plane: args.reference_plane,
+        ..ConvertOptions::default()
+    };
+    let (ChosenMeso { meso, note }, frame, frame_note) =
+        relief_and_frame(&args, &relief, &catalog, &probe)?;
     let meso_s = t.elapsed().as_secs_f64();
+    let height_range = match &meso {
+        fbtf_convert::Meso::Height(hf) => Some(hf.min_max()),
+        fbtf_convert::Meso::Mesh(..) => None,
+    };
+    if !args.json {
+        eprintln!("relief: {note}");
+    }
     let encoding = match args.encoding {
         Some(Encoding::U8) => SampleEncoding::U8Srgb,
         Some(Encoding::F16) => SampleEncoding::F16Linear,
@@ -164,6 +281,8 @@ pub fn run(args: Args) -> CliResult {
         command: format!("fbtf {}", command.join(" ")),
         meso_note: note,
         reference_plane: args.reference_plane,
+        frame,
+        frame_note: Some(frame_note),
         ..ConvertOptions::default()
     };
     let bar = ViewBar::new(!args.json);
@@ -218,6 +337,8 @@ pub fn run(args: Args) -> CliResult {
             "scan_s": scan_s,
             "mesostructure_s": meso_s,
             "mesostructure": opts.meso_note,
+            "orientation": opts.frame_note,
+            "height_range": height_range.map(|(a, b)| [a, b]),
             "total_s": started.elapsed().as_secs_f64(),
             "convert": summary,
             "compress": compressed.as_ref().map(|(r, _)| r),

@@ -21,6 +21,7 @@ use fbtf_classic::Catalog;
 use fbtf_classic::image_io::Image;
 
 use crate::Error;
+use crate::orient::Frame;
 
 /// The mesostructure used to build the VDIM.
 #[derive(Clone, Debug)]
@@ -58,6 +59,13 @@ pub struct ConvertOptions {
     /// Height (tile widths) of the plane the input images are registered to (spec §2.2); VDIM
     /// rays start from it. 0: the sample's base.
     pub reference_plane: f64,
+    /// The frame the source images and directions are in (spec §2.7): they are mapped into the
+    /// spec's frame before anything else, and the frame is recorded as
+    /// `provenance.source_frame`.
+    pub frame: Frame,
+    /// How the frame was chosen (the evidence of a detection, or that it was forced), kept in
+    /// the provenance's `convert.orientation`.
+    pub frame_note: Option<serde_json::Value>,
 }
 
 impl Default for ConvertOptions {
@@ -71,6 +79,8 @@ impl Default for ConvertOptions {
             command: String::new(),
             meso_note: String::new(),
             reference_plane: 0.0,
+            frame: Frame::Spec,
+            frame_note: None,
         }
     }
 }
@@ -131,6 +141,15 @@ enum Tracer {
 }
 
 impl Tracer {
+    fn new(meso: &Meso) -> Tracer {
+        match meso {
+            Meso::Height(hfld) => Tracer::H(HeightfieldTracer::with_flat_map(
+                hfld.clone(),
+                FlatMap::Identity,
+            )),
+            Meso::Mesh(m, uv) => Tracer::M(MeshTracer::new(m.clone(), Some(uv.clone()))),
+        }
+    }
     fn map(&self, view: MDir, opts: &VdimOptions) -> Vec<DVec2> {
         match self {
             Tracer::H(t) => vdim_map(t, view, opts).0,
@@ -451,14 +470,17 @@ pub fn convert(
 /// the mesostructure's units and height (spec §9.5).
 fn metadata(catalog: &Catalog, opts: &ConvertOptions, max_height: f64) -> Metadata {
     let (w, h) = (catalog.width, catalog.height);
-    let dir_json = |d: Direction| serde_json::json!([d.theta, d.phi]);
+    let json_of = |d: Direction| serde_json::json!([d.theta, d.phi]);
     let mut prov = Provenance::this_tool(opts.command.clone(), vec![catalog.source_name.clone()]);
+    prov.source_frame = Some(opts.frame.name().into());
+    let dir_json = |d: Direction| json_of(opts.frame.direction(d));
     prov.extra.insert(
         "convert".into(),
         serde_json::json!({
             "source_format": catalog.format.extension(),
             "images": catalog.names.len(),
             "mesostructure": opts.meso_note,
+            "orientation": opts.frame_note,
             "filled_from_nearest_light": catalog.filled.iter().map(|f| serde_json::json!({
                 "view": dir_json(catalog.views[f.view]),
                 "light": dir_json(catalog.lights[f.light]),
@@ -474,8 +496,8 @@ fn metadata(catalog: &Catalog, opts: &ConvertOptions, max_height: f64) -> Metada
         &opts.material,
         res(w, h),
         res(w, h),
-        DirectionSet::from_list(catalog.views.clone()),
-        DirectionSet::from_list(catalog.lights.clone()),
+        DirectionSet::from_list(opts.frame.directions(&catalog.views)),
+        DirectionSet::from_list(opts.frame.directions(&catalog.lights)),
         Samples::rgb(opts.encoding),
         prov,
     );
@@ -580,13 +602,7 @@ fn create(
     times: &mut StageTimes,
 ) -> Result<(Writer, Setup), Error> {
     let (w, h) = (catalog.width, catalog.height);
-    let tracer = match meso {
-        Meso::Height(hfld) => Tracer::H(HeightfieldTracer::with_flat_map(
-            hfld.clone(),
-            FlatMap::Identity,
-        )),
-        Meso::Mesh(m, uv) => Tracer::M(MeshTracer::new(m.clone(), Some(uv.clone()))),
-    };
+    let tracer = Tracer::new(meso);
     let meta = metadata(catalog, opts, tracer.max_height());
     let mut wr = Writer::create(out, meta)?;
     let levels = add_levels(
@@ -693,6 +709,47 @@ fn scatter(
     (flat, defined)
 }
 
+/// Flat-space images of single views, made as [`convert`] makes them (level 0: VDIM, scatter,
+/// normalization, the defined test; no filling). For analyses of a few views that need no file,
+/// such as finding the source frame.
+pub struct FlatSampler {
+    tracer: Tracer,
+    vopts: VdimOptions,
+    defined_weight: f32,
+}
+
+impl FlatSampler {
+    /// A sampler of `meso` for `w × h` images, with the ray count, reference plane and defined
+    /// weight of `opts`.
+    pub fn new(meso: &Meso, (w, h): (usize, usize), opts: &ConvertOptions) -> FlatSampler {
+        FlatSampler {
+            tracer: Tracer::new(meso),
+            vopts: VdimOptions {
+                width: w,
+                height: h,
+                samples: SubTexel::Stratified(opts.rays_per_axis.clamp(1, 8)),
+                reference_z: opts.reference_plane,
+            },
+            defined_weight: opts.defined_weight,
+        }
+    }
+
+    /// The flat images (per light, `[Hf][Wf][3]` linear RGB) and defined texels of the view
+    /// `view` (spec frame) from its images (spec frame, all of the sampler's size).
+    pub fn flat_view(&self, view: Direction, images: &[Image]) -> (Vec<Vec<f32>>, Vec<bool>) {
+        let map = self
+            .tracer
+            .map(MDir::new(view.theta, view.phi), &self.vopts);
+        scatter(
+            images,
+            &map,
+            (self.vopts.width, self.vopts.height),
+            view.theta,
+            self.defined_weight,
+        )
+    }
+}
+
 /// Writes view `v` at level 0 (reflectance, mask) and its VDIM offsets at every level; returns
 /// the largest level-0 offset in flat texels.
 fn write_view(
@@ -768,9 +825,10 @@ fn convert_view(
     times: &mut StageTimes,
 ) -> Result<ViewSummary, Error> {
     let size = (catalog.width, catalog.height);
-    let vd = catalog.views[v];
+    let vd = opts.frame.direction(catalog.views[v]);
     let t = Instant::now();
-    let images: Vec<Image> = catalog.read_view(v)?;
+    let mut images: Vec<Image> = catalog.read_view(v)?;
+    images.par_iter_mut().for_each(|img| opts.frame.image(img));
     times.decode_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();

@@ -20,14 +20,17 @@ use std::path::PathBuf;
 mod convert;
 mod export;
 pub mod meso;
+pub mod orient;
+pub mod parallax;
 mod relief;
 
 pub use convert::{
-    ConvertOptions, ConvertSummary, Meso, Progress, StageTimes, ViewSummary, convert,
+    ConvertOptions, ConvertSummary, FlatSampler, Meso, Progress, StageTimes, ViewSummary, convert,
 };
 pub use export::{ExportOptions, ExportSummary, Select, export};
 pub use meso::MesoError;
-pub use relief::{ChosenMeso, Estimate, Relief};
+pub use orient::Frame;
+pub use relief::{AUTO_MAX_HEIGHT, ChosenMeso, Estimate, Relief};
 
 /// An error of a conversion or an export.
 #[derive(Debug, thiserror::Error)]

@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use fbtf_classic::{Catalog, image_io};
 
 use crate::meso::{self, MesoError};
+use crate::orient::{Frame, subset};
+use crate::parallax;
 use crate::{Error, Meso};
 
 /// How to estimate the relief from the BTF itself, from its zenith view's images.
@@ -17,7 +19,13 @@ pub enum Estimate {
     /// Lambertian normals integrated by Frankot–Chellappa
     /// ([`meso::estimate_height_photometric`]): absolute heights, optionally rescaled.
     Photometric,
+    /// The photometric shape scaled and offset to the heights that the parallax between
+    /// views measures ([`crate::parallax`]): absolute heights, no scale needed.
+    Auto,
 }
+
+/// Highest height (tile widths) the parallax sweep of [`Estimate::Auto`] searches.
+pub const AUTO_MAX_HEIGHT: f64 = 0.3;
 
 /// Where the mesostructure of a conversion comes from.
 #[derive(Clone, Debug, PartialEq)]
@@ -70,8 +78,23 @@ fn read(path: &Path) -> Result<Vec<u8>, Error> {
 impl Relief {
     /// Builds the mesostructure for `catalog`: reads the height map or mesh, or estimates the
     /// relief from the zenith view's images (read here), or makes a flat one of the catalogue's
-    /// size. Errors name the file.
+    /// size. Errors name the file. The catalogue is taken to be in the spec's frame
+    /// ([`Relief::build_in`]).
     pub fn build(&self, catalog: &Catalog) -> Result<ChosenMeso, Error> {
+        self.build_in(catalog, Frame::Spec, 0.0)
+    }
+
+    /// [`Relief::build`] for a catalogue in source frame `frame` (spec §2.7): an estimate reads
+    /// the zenith images and the light directions mapped into the spec's frame, so the relief
+    /// is in the spec's frame. A height map or mesh is the frame's reference and is read as is.
+    /// `reference_plane` is the height the images are registered to (spec §2.2), for the
+    /// parallax of [`Estimate::Auto`].
+    pub fn build_in(
+        &self,
+        catalog: &Catalog,
+        frame: Frame,
+        reference_plane: f64,
+    ) -> Result<ChosenMeso, Error> {
         let in_file = |path: &Path| {
             let path = path.to_path_buf();
             move |source: MesoError| Error::MesoFile { path, source }
@@ -118,7 +141,9 @@ impl Relief {
                             "--estimate-height needs a zenith view (θv = 0)".into(),
                         ))
                     })?;
-                let imgs = catalog.read_view(zenith)?;
+                let mut imgs = catalog.read_view(zenith)?;
+                imgs.iter_mut().for_each(|img| frame.image(img));
+                let lights = frame.directions(&catalog.lights);
                 match method {
                     Estimate::Ao => {
                         let s = scale.unwrap_or(0.05);
@@ -127,11 +152,45 @@ impl Relief {
                             note: format!("ambient-occlusion estimate, scale {s}"),
                         }
                     }
+                    Estimate::Auto => {
+                        let shape = meso::estimate_height_photometric(&imgs, &lights, None)?;
+                        let (vs, ls) = subset(&catalog.views, &catalog.lights);
+                        let mut views = Vec::with_capacity(vs.len());
+                        for &v in &vs {
+                            let all = catalog.read_view(v)?;
+                            let mut some: Vec<fbtf_classic::Image> =
+                                ls.iter().map(|&l| all[l].clone()).collect();
+                            some.iter_mut().for_each(|img| frame.image(img));
+                            views.push((frame.direction(catalog.views[v]), some));
+                        }
+                        let ph =
+                            parallax::parallax_heights(&views, reference_plane, AUTO_MAX_HEIGHT)?;
+                        let (hf, fit) = parallax::estimate_height_auto(
+                            shape.width(),
+                            shape.height(),
+                            shape.heights(),
+                            &ph,
+                        )?;
+                        let note = format!(
+                            "auto estimate (photometric shape, parallax of {} views): heights {:.4}–{:.4} tile widths{}",
+                            views.len(),
+                            fit.range[0],
+                            fit.range[1],
+                            if fit.parallax_only {
+                                ", parallax heights alone (the photometric shape did not fit)"
+                                    .to_string()
+                            } else {
+                                format!(", fit R² {:.2}", fit.r2)
+                            }
+                        );
+                        ChosenMeso {
+                            meso: Meso::Height(hf),
+                            note,
+                        }
+                    }
                     Estimate::Photometric => ChosenMeso {
                         meso: Meso::Height(meso::estimate_height_photometric(
-                            &imgs,
-                            &catalog.lights,
-                            *scale,
+                            &imgs, &lights, *scale,
                         )?),
                         note: "photometric estimate (Frankot–Chellappa)".into(),
                     },
