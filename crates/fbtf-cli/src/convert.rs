@@ -5,7 +5,6 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use fbtf::SampleEncoding;
-use fbtf_classic::ImportOptions;
 use fbtf_convert::{ChosenMeso, ConvertOptions, Relief};
 
 use crate::CliResult;
@@ -34,14 +33,16 @@ pub enum Encoding {
   fbtf convert UBO_CORDUROY256.zip -o corduroy.fbtf --estimate-height ao --height-scale 0.05\n  \
   fbtf convert btf-folder/ -o out.fbtf --height height.png --height-scale 0.08 --json\n  \
   fbtf convert images.csv -o out.fbtf --mesh tile.obj --encoding f16 --levels 2\n  \
-  fbtf convert btf-folder/ -o small.fbtf --height height.png --compress 32\n\n\
+  fbtf convert btf-folder/ -o small.fbtf --height height.png --compress 32\n  \
+  fbtf convert carpet05_W400xH400_L151xV151.btf -o carpet.fbtf --estimate-height ao --height-scale 0.05\n\n\
+A Bonn UBO2014 .btf file (DFMF, FMF, PVF, BDI) is decoded view by view (f16 output by default).\n\
 Inputs: a folder or zip of images named by their angles (`tl015 pl060 tv030 pv090.jpg`, per-view\n\
 folders, UTIA underscores, decimal angles, any case), or a manifest (.csv or .json:\n\
 path,theta_l,phi_l,theta_v,phi_v). JPEG/PNG are read as sRGB, EXR/HDR as linear (EXR with X, Y, Z channels,\n\
 as UTIA stores them, as CIE XYZ converted to linear sRGB).\n\
 Without --height, --mesh or --estimate-height the relief is taken as flat (no parallax).")]
 pub struct Args {
-    /// Folder, .zip, or manifest (.csv/.json) of the classic BTF images.
+    /// A .btf file, or a folder, .zip, or manifest (.csv/.json) of the classic BTF images.
     input: PathBuf,
     /// Output .fbtf file.
     #[arg(short, long)]
@@ -66,6 +67,10 @@ pub struct Args {
     /// Fill missing (view, light) images from the nearest light of the same view.
     #[arg(long)]
     allow_missing: bool,
+    /// A .btf whose views have their own light sets: blend every view onto the largest set
+    /// (barycentric over each view's lights) instead of refusing.
+    #[arg(long)]
+    resample_lights: bool,
     /// Extra resolution levels (1..=N, each half the size of the previous).
     #[arg(long, default_value_t = 0)]
     levels: u32,
@@ -90,12 +95,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
-    let catalog = fbtf_classic::scan(
-        &args.input,
-        &ImportOptions {
-            allow_missing: args.allow_missing,
-        },
-    )?;
+    let catalog = crate::btf::scan_input(&args.input, args.allow_missing, args.resample_lights)?;
     let scan_s = started.elapsed().as_secs_f64();
     if !args.json {
         eprintln!(

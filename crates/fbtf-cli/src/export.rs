@@ -13,7 +13,11 @@ use crate::CliResult;
 #[command(after_help = "Examples:\n  \
   fbtf export corduroy.fbtf -o corduroy-btf/\n  \
   fbtf export corduroy.fbtf -o corduroy.zip --format jpg\n  \
-  fbtf export corduroy.fbtf -o flat/ --flat --view 30,90 --light 0\n\n\
+  fbtf export corduroy.fbtf -o flat/ --flat --view 30,90 --light 0\n  \
+  fbtf export carpet.btf -o carpet-images/ --view 0\n  \
+  fbtf export corduroy.fbtf -o corduroy.btf --btf dfmf --components 32\n\n\
+A .btf input (Bonn UBO2014) exports its decoded images (EXR by default; --view/--light are indices).\n\
+An output ending in .btf writes the rebuilt classic BTF as a BDI (default) or a DFMF file.\n\
 Images are named like UBO2003 (`tl015 pl060 tv030 pv090.png`, row 0 of the file at the top).\n\
 --view/--light take an index into the file's directions or THETA,PHI in degrees; repeatable.")]
 pub struct Args {
@@ -40,6 +44,12 @@ pub struct Args {
     /// Print a JSON summary on stdout.
     #[arg(long)]
     json: bool,
+    /// With a .btf output: the variant written.
+    #[arg(long, value_enum, default_value = "bdi")]
+    btf: crate::btf::BtfKind,
+    /// With --btf dfmf: components per channel.
+    #[arg(long, default_value_t = 32)]
+    components: usize,
 }
 
 pub fn run(args: Args) -> CliResult {
@@ -64,6 +74,18 @@ pub fn run(args: Args) -> CliResult {
         views: parse(&args.view)?,
         lights: parse(&args.light)?,
     };
+    if crate::btf::is_btf(&args.file) || crate::btf::is_btf(&out) {
+        return crate::btf::export_run(
+            &args.file,
+            &out,
+            format,
+            &args.view,
+            &args.light,
+            args.btf,
+            args.components,
+            args.json,
+        );
+    }
     let s = fbtf_convert::export(&args.file, &out, &opts)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&s)?);

@@ -14,7 +14,7 @@ use crate::exit::{Exit, classify};
 /// Arguments of `fbtf info`.
 #[derive(clap::Args)]
 #[command(
-    after_help = "Examples:\n  fbtf info material.fbtf\n  fbtf info --json material.fbtf | jq .arrays"
+    after_help = "Examples:\n  fbtf info material.fbtf\n  fbtf info --json material.fbtf | jq .arrays\n  fbtf info carpet05_W400xH400_L151xV151.btf\n\nA .btf file (Bonn UBO2014: DFMF, FMF, PVF, BDI) is described by its headers."
 )]
 pub struct Args {
     /// Files to describe.
@@ -30,6 +30,22 @@ pub fn run(args: Args) -> CliResult {
     // the code of the first file that could not be described
     let mut failed: Option<Exit> = None;
     for path in &args.files {
+        if crate::btf::is_btf(path) {
+            match fbtf_classic::ubo::UboBtf::open(path) {
+                Ok(b) if args.json => docs.push(crate::btf::info_json(path, &b)),
+                Ok(b) => print!("{}", crate::btf::info_text(path, &b)),
+                Err(e) => {
+                    failed.get_or_insert(classify(&e));
+                    eprintln!("fbtf info: {}: {e}", path.display());
+                    if args.json {
+                        docs.push(
+                            json!({"file": path.display().to_string(), "error": e.to_string()}),
+                        );
+                    }
+                }
+            }
+            continue;
+        }
         match Reader::open(path) {
             Ok(r) => {
                 if args.json {
