@@ -393,6 +393,8 @@ enum Body {
     Bdi {
         chunk_begin: u64,
         per_chunk: u64,
+        /// Bytes from one chunk to the next (a full chunk and its size field).
+        chunk_stride: u64,
         /// Storage index of each texel (file order `y·W + x`), `u32::MAX` if not stored.
         storage: Vec<u32>,
     },
@@ -1188,9 +1190,16 @@ impl UboBtf {
         info.bdi_compression = Some(compression);
         info.bdi_stored = Some(stored as usize);
         info.scalar_sizes = vec![2];
+        // only files with a second chunk need the stride: their first chunk is full, so checked
+        let chunk_stride = if ci > 1 {
+            4 + per_chunk * abrdf_bytes
+        } else {
+            0
+        };
         Ok(Body::Bdi {
             chunk_begin,
             per_chunk,
+            chunk_stride,
             storage,
         })
     }
@@ -1311,7 +1320,11 @@ impl UboBtf {
             Sel::All => (0, texels),
             Sel::One(s) => (s, 1),
         };
-        self.check_alloc(na * ns * self.info.channels as u64, "decoded values")?;
+        self.check_alloc(
+            na.saturating_mul(ns)
+                .saturating_mul(self.info.channels as u64),
+            "decoded values",
+        )?;
         (0..self.info.channels)
             .map(|c| {
                 let ((am, amap), (sm, smap), mean) = self.factors(c, slot);
@@ -1368,6 +1381,7 @@ impl UboBtf {
         let Body::Bdi {
             chunk_begin,
             per_chunk,
+            chunk_stride,
             storage,
         } = &self.body
         else {
@@ -1380,9 +1394,8 @@ impl UboBtf {
             Sel::All => (0, texels),
             Sel::One(s) => (s, 1),
         };
-        self.check_alloc(na * ns * nc, "decoded values")?;
+        self.check_alloc(na.saturating_mul(ns).saturating_mul(nc), "decoded values")?;
         let mut out = vec![0.0f32; (na * ns * nc) as usize];
-        let chunk_bytes = 4 + per_chunk * abrdf * 2;
         let run = (na * nc) as usize;
         let mut tmp = Vec::with_capacity(run);
         for s in 0..ns {
@@ -1392,7 +1405,7 @@ impl UboBtf {
             }
             let st = u64::from(st);
             let (chunk, within) = (st / per_chunk, st % per_chunk);
-            let offset = chunk_begin + chunk * chunk_bytes + 4 + (within * abrdf + a0 * nc) * 2;
+            let offset = chunk_begin + chunk * chunk_stride + 4 + (within * abrdf + a0 * nc) * 2;
             let bytes = self.read_bytes(offset, na * nc * 2, "BDI chunk")?;
             tmp.clear();
             Scalar::Half.decode(&bytes, &mut tmp);
