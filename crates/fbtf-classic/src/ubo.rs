@@ -19,6 +19,7 @@
 //! φ in `[0, 360)`, rounded to 1e-4° (the file stores `f32` radians).
 
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
@@ -410,6 +411,24 @@ pub struct UboBtf {
     /// First (view, light) index of each view: `light_offset[v] + l` (§4).
     light_offset: Vec<u64>,
     body: Body,
+    /// Factor matrices decoded whole, by offset.
+    cache: Mutex<Vec<(u64, Arc<Vec<f32>>)>>,
+}
+
+/// Rows of a factor matrix: decoded for one request, or a range of a cached whole matrix.
+enum Rows {
+    Owned(Vec<f32>),
+    Shared(Arc<Vec<f32>>, usize, usize),
+}
+
+impl std::ops::Deref for Rows {
+    type Target = [f32];
+    fn deref(&self) -> &[f32] {
+        match self {
+            Rows::Owned(v) => v,
+            Rows::Shared(a, s, e) => &a[*s..*e],
+        }
+    }
 }
 
 /// Which texels a decode covers.
@@ -817,6 +836,7 @@ impl UboBtf {
             info,
             light_offset,
             body,
+            cache: Mutex::new(Vec::new()),
         })
     }
 
@@ -1238,7 +1258,7 @@ impl UboBtf {
     }
 
     /// Rows `map(i)` for `i` in `first..first + n` of `m`, as `n × k` values.
-    fn rows(&self, m: &Mat, map: RowMap, first: u64, n: u64) -> Result<Vec<f32>, UboError> {
+    fn rows(&self, m: &Mat, map: RowMap, first: u64, n: u64) -> Result<Rows, UboError> {
         let r0 = first * map.stride + map.off;
         let span = (n - 1) * map.stride + 1;
         if r0 + span > m.rows {
@@ -1249,6 +1269,21 @@ impl UboBtf {
                 m.rows
             )));
         }
+        let k = m.k as usize;
+        // a large part of a matrix: decode it whole, once (kept while the budget allows)
+        if span.saturating_mul(4) >= m.rows {
+            let whole = self.whole(m)?;
+            if map.stride == 1 {
+                let (s, e) = (r0 as usize * k, (r0 + span) as usize * k);
+                return Ok(Rows::Shared(whole, s, e));
+            }
+            let mut out = Vec::with_capacity(n as usize * k);
+            for i in 0..n as usize {
+                let r = r0 as usize + i * map.stride as usize;
+                out.extend_from_slice(&whole[r * k..(r + 1) * k]);
+            }
+            return Ok(Rows::Owned(out));
+        }
         self.check_alloc(span * m.k, &m.name)?;
         let sz = m.scalar.size();
         let offset = m.offset + r0 * m.k * sz;
@@ -1256,15 +1291,38 @@ impl UboBtf {
         let mut all = Vec::with_capacity((span * m.k) as usize);
         m.scalar.decode(&bytes, &mut all);
         if map.stride == 1 {
-            return Ok(all);
+            return Ok(Rows::Owned(all));
         }
-        let k = m.k as usize;
         let mut out = Vec::with_capacity((n * m.k) as usize);
         for i in 0..n as usize {
             let r = i * map.stride as usize;
             out.extend_from_slice(&all[r * k..(r + 1) * k]);
         }
-        Ok(out)
+        Ok(Rows::Owned(out))
+    }
+
+    /// Matrix `m` decoded whole, from the cache or read and (within half of
+    /// `max_alloc_bytes` over all matrices) kept.
+    fn whole(&self, m: &Mat) -> Result<Arc<Vec<f32>>, UboError> {
+        if let Ok(c) = self.cache.lock()
+            && let Some((_, v)) = c.iter().find(|(o, _)| *o == m.offset)
+        {
+            return Ok(v.clone());
+        }
+        let values = m.rows * m.k;
+        self.check_alloc(values, &m.name)?;
+        let sz = m.scalar.size();
+        let bytes = self.read_bytes(m.offset, values * sz, &m.name)?;
+        let mut all = Vec::with_capacity(values as usize);
+        m.scalar.decode(&bytes, &mut all);
+        let all = Arc::new(all);
+        if let Ok(mut c) = self.cache.lock() {
+            let held: u64 = c.iter().map(|(_, v)| v.len() as u64 * 4).sum();
+            if held + values * 4 <= self.limits.max_alloc_bytes / 2 {
+                c.push((m.offset, all.clone()));
+            }
+        }
+        Ok(all)
     }
 
     /// The factors of channel `c` (for PVF: of view slot `slot`): (angular matrix and rows,
@@ -1334,8 +1392,8 @@ impl UboBtf {
                 let mut out = vec![0.0f32; (na * ns) as usize];
                 let (na, ns) = (na as usize, ns as usize);
                 if na * ns * k >= 1 << 16 {
-                    let lhs = MatRef::from_row_major_slice(&a, na, k);
-                    let rhs = MatRef::from_row_major_slice(&b, ns, k);
+                    let lhs = MatRef::from_row_major_slice(&a[..], na, k);
+                    let rhs = MatRef::from_row_major_slice(&b[..], ns, k);
                     let dst = MatMut::from_row_major_slice_mut(&mut out, na, ns);
                     matmul(
                         dst,
@@ -1365,7 +1423,7 @@ impl UboBtf {
                     } else {
                         let m = self.rows(mm, mmap, s0, ns as u64)?;
                         for i in 0..na {
-                            for (x, mv) in out[i * ns..(i + 1) * ns].iter_mut().zip(&m) {
+                            for (x, mv) in out[i * ns..(i + 1) * ns].iter_mut().zip(m.iter()) {
                                 *x += mv;
                             }
                         }
