@@ -210,4 +210,43 @@ fn a_flat_relief_is_ambiguous_and_a_forced_frame_is_used() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("parallax is not removed"));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(j["orientation"]["chosen"], "spec");
+
+    // --estimate-height auto measures the scale: --height-scale is refused by name.
+    let o = fbtf(&[
+        "convert",
+        s(&m.join("classic")),
+        "-o",
+        s(&dir.path().join("refused.fbtf")),
+        "--estimate-height",
+        "auto",
+        "--height-scale",
+        "0.1",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--height-scale conflicts with --estimate-height auto"));
+
+    // Without a zenith view the estimate fails: a warning, and a flat relief.
+    for e in std::fs::read_dir(m.join("classic")).unwrap() {
+        let p = e.unwrap().path();
+        if p.file_name().unwrap().to_str().unwrap().contains("tv000") {
+            std::fs::remove_file(p).unwrap();
+        }
+    }
+    let o = fbtf(&[
+        "convert",
+        s(&m.join("classic")),
+        "-o",
+        s(&dir.path().join("fallback.fbtf")),
+        "--estimate-height",
+        "auto",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("the relief estimate failed"),
+        "{}",
+        text(&o)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["height_range"], serde_json::json!([0.0, 0.0]), "{j}");
 }

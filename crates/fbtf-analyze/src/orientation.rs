@@ -5,7 +5,7 @@
 //! the Flat-BTF then varies across views as much as the classic BTF does. [`detect`] resamples a
 //! few views and lights into flat space under each candidate frame ([`FlatSampler`], as
 //! `fbtf convert` does) and measures the appearance coherence of the result
-//! ([`coherence::Accumulator`], undefined samples ignored): the frame with the smallest mean σ
+//! ([`crate::coherence::Accumulator`], undefined samples ignored): the frame with the smallest mean σ
 //! wins. When the runner-up is within [`AMBIGUOUS_MARGIN`] of it (a flat sample, a relief with
 //! the symmetry that separates them) the evidence is *ambiguous* and the spec's frame is kept.
 
@@ -22,8 +22,11 @@ use crate::{BoxError, Error};
 
 /// Relative margin (runner-up σ / best σ − 1) under which the evidence is ambiguous.
 ///
-/// Measured on 32² synthetic materials (`tests/orientation.rs`): the true frame wins by a
-/// factor of 1.4 or more on every material with relief, candidates on a flat relief tie exactly.
+/// Measured on the 32² tricot of `tests/orientation.rs`: the true frame's σ is 2.3–2.4× smaller
+/// than that of a frame that undoes the parallax in the wrong direction (rows or φ alone
+/// wrong), but only 1.10–1.13× smaller than that of the mirrored material (rows and φ both
+/// wrong: the parallax is undone right, only the height map is not mirrored with the images;
+/// the knit is nearly symmetric). On a flat relief all candidates tie exactly.
 pub const AMBIGUOUS_MARGIN: f64 = 0.05;
 
 /// One candidate's measurement.

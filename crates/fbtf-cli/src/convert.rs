@@ -160,7 +160,32 @@ fn relief_and_frame(
     };
     let mut built = Vec::with_capacity(frames.len());
     for &f in frames {
-        built.push((f, relief.build_in(catalog, f, args.reference_plane)?));
+        match relief.build_in(catalog, f, args.reference_plane) {
+            Ok(m) => built.push((f, m)),
+            // The automatic estimate falls back to a flat relief rather than stopping.
+            Err(e)
+                if matches!(
+                    relief,
+                    Relief::Estimate {
+                        method: fbtf_convert::Estimate::Auto,
+                        ..
+                    }
+                ) =>
+            {
+                eprintln!(
+                    "warning: the relief estimate failed ({e}): the relief is taken as flat and \
+                     parallax is not removed"
+                );
+                let note = serde_json::json!({
+                    "chosen": Frame::Spec,
+                    "method": "spec (the relief estimate failed)",
+                });
+                let mut flat = Relief::Flat.build(catalog)?;
+                flat.note = format!("flat (the auto estimate failed: {e})");
+                return Ok((flat, Frame::Spec, note));
+            }
+            Err(e) => return Err(e.into()),
+        }
     }
     let candidates: Vec<(Frame, &fbtf_convert::Meso)> =
         built.iter().map(|(f, m)| (*f, &m.meso)).collect();

@@ -126,9 +126,9 @@ pub fn parallax_heights(
     if !(max_height.is_finite() && max_height > 0.0) {
         return Err(format!("parallax search range {max_height} is not positive").into());
     }
-    let f = (w.max(h).div_ceil(SWEEP_SIDE)).max(1);
-    let (gw, gh) = ((w / f).max(1), (h / f).max(1));
-    let f = (w / gw).min(h / gh).max(1);
+    // One box factor for both axes, no larger than either side.
+    let f = w.max(h).div_ceil(SWEEP_SIDE).clamp(1, w.min(h).max(1));
+    let (gw, gh) = (w / f, h / f);
     // Per view: its shift per unit height in grid texels, and its reduced images.
     let prepared: Vec<(DVec2, Vec<Vec<f32>>)> = views
         .par_iter()
@@ -272,6 +272,14 @@ pub fn estimate_height_auto(
     };
     // The shape on the sweep grid (box means).
     let (gw, gh) = (ph.width, ph.height);
+    if gw == 0 || gh == 0 || ph.heights.len() != gw * gh || ph.confidence.len() != gw * gh {
+        return Err(format!(
+            "parallax heights of {} values and {} weights for a {gw}×{gh} grid",
+            ph.heights.len(),
+            ph.confidence.len()
+        )
+        .into());
+    }
     let (fx, fy) = (w / gw, h / gh);
     let coarse: Vec<f64> = (0..gw * gh)
         .map(|t| {
@@ -315,16 +323,16 @@ pub fn estimate_height_auto(
     let parallax_only = !(scale > 0.0 && scale.is_finite());
     let heights: Vec<f64> = if parallax_only {
         // Bilinear upsampling of the sweep's heights.
+        let one: Vec<f32> = ph
+            .heights
+            .iter()
+            .flat_map(|&z| [z as f32, 0.0, 0.0])
+            .collect();
         (0..w * h)
             .map(|t| {
                 let (i, j) = (t % w, t / w);
                 let x = (i as f64 + 0.5) / w as f64 * gw as f64 - 0.5;
                 let y = (j as f64 + 0.5) / h as f64 * gh as f64 - 0.5;
-                let one: Vec<f32> = ph
-                    .heights
-                    .iter()
-                    .flat_map(|&z| [z as f32, 0.0, 0.0])
-                    .collect();
                 f64::from(sample(&one, gw, gh, x, y)[0])
             })
             .collect()
