@@ -17,6 +17,7 @@ mod quantize;
 mod render;
 mod synth;
 mod validate;
+mod view;
 
 /// Flat Bidirectional Texture Functions: inspect, build and convert `.fbtf` files.
 #[derive(Parser)]
@@ -51,6 +52,8 @@ enum Command {
     /// Measure a material: appearance coherence, reconstruction error, ABRDF images, ambient
     /// occlusion, VDIM sampling, and the thesis's tables side by side with ours.
     Analyze(analyze::Args),
+    /// Look at a material in the browser: a local server streams it to a WebGL2 viewer.
+    View(view::Args),
 }
 
 /// The top-level help after the options: examples and the exit-code table.
@@ -86,6 +89,7 @@ fn main() -> ExitCode {
         Command::Quantize(a) => quantize::run(a),
         Command::Render(a) => render::run(a),
         Command::Analyze(a) => analyze::run(a),
+        Command::View(a) => view::run(a),
     };
     match result {
         Ok(code) => code,
