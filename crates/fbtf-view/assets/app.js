@@ -344,6 +344,7 @@ async function loadFactors() {
   const nc = Math.min(3, Math.max(1, app.meta.channels));
   const t0 = performance.now();
   const [ang, vd] = await Promise.all([get('/api/factor_angular'), loadVdim(lv)]);
+  log(`angular factors and VDIM after ${performance.now().toFixed(0)} ms`);
   const fang = linTexture(gl, UNITS.u_fang, new Uint16Array(ang), gl.R16F, gl.RED, gl.HALF_FLOAT, 1);
   const tex = gl.createTexture();
   gl.activeTexture(gl.TEXTURE0 + UNITS.u_fspat);
@@ -595,7 +596,8 @@ function bindInput() {
     const rect = canvas.getBoundingClientRect();
     if (!drag.moved && e.target === canvas) {
       const sx = canvas.width / rect.width;
-      pick((e.clientX - rect.left) * sx, (e.clientY - rect.top) * sx);
+      // the centre of the canvas pixel under the pointer, as render.rs samples pixels
+      pick(Math.floor((e.clientX - rect.left) * sx) + 0.5, Math.floor((e.clientY - rect.top) * sx) + 0.5);
     }
     drag = null;
     writeUrl();
@@ -635,6 +637,7 @@ async function main() {
   try {
     const meta = await get('/api/meta', 'json');
     app.meta = meta;
+    log(`metadata of ${meta.file} after ${performance.now().toFixed(0)} ms`);
     document.title = `${meta.file} — fbtf view`;
     const m = meta.metadata;
     document.getElementById('meta').textContent = JSON.stringify({
@@ -644,6 +647,7 @@ async function main() {
     }, null, 1);
     await setupGl();
     setMeshes(meta);
+    log(`shader ready after ${performance.now().toFixed(0)} ms`);
     showFlat();
     const abrdf = showAbrdf();
     if (meta.levels.some((l) => l.factorized)) await loadFactors();
