@@ -197,9 +197,9 @@ impl Chrome {
             std::thread::sleep(Duration::from_millis(100));
         }
         while self.try_eval("fbtfView.app.done") != json!(true) {
-            if t0.elapsed() > Duration::from_secs(120) {
+            if t0.elapsed() > Duration::from_secs(180) {
                 let log = self.try_eval("fbtfView.app.status.join('\\n')");
-                panic!("{url} did not finish loading in 120 s; its log: {log}");
+                panic!("{url} did not finish loading in 180 s; its log: {log}");
             }
             std::thread::sleep(Duration::from_millis(100));
         }
@@ -392,14 +392,17 @@ fn canvas_matches_the_cpu_render_and_the_shader_matches_the_cpu_reference() {
         .map(|(x, y, vd, ld)| json!({"x": x, "y": y, "vd": vd, "ld": ld}))
         .collect();
     let got = chrome.eval(&format!("fbtfView.probe({})", Value::Array(js)));
-    let mut worst = 0f32;
+    let (mut worst, mut total) = (0f32, 0f32);
     for (k, (x, y, vd, ld)) in pts.iter().enumerate() {
         let want = fbtf_gpu::cpu::btf_sample(&m, *x, *y, *vd, *ld);
         for c in 0..3 {
             let g = got[k][c].as_f64().unwrap() as f32;
+            assert!(g.is_finite(), "point {k}: {g}");
             worst = worst.max((g - want[c]).abs());
+            total += want[c];
         }
     }
+    assert!(total > 1.0, "the points sample almost nothing: {total}");
     println!("btf.glsl vs cpu::btf_sample at 64 points: largest |Δ| {worst:.2e} (linear)");
     assert!(worst < 1e-3, "largest difference {worst}");
 }
@@ -494,6 +497,35 @@ fn clicking_a_texel_shows_its_abrdf() {
     let info = chrome.eval("document.getElementById('abrdf-info').textContent");
     assert!(info.as_str().unwrap().contains("flat texel"), "{info}");
     chrome.screenshot(&out_dir().join("page-abrdf.png"));
+
+    // a drag turns the view (φ by half a degree per pixel), a shift-drag the light; the URL follows
+    let drag = |chrome: &mut Chrome, modifiers: u32| {
+        let (x0, y0) = (left + 80.0, top + 80.0);
+        for (ty, x) in [
+            ("mousePressed", x0),
+            ("mouseMoved", x0 + 20.0),
+            ("mouseMoved", x0 + 40.0),
+            ("mouseReleased", x0 + 40.0),
+        ] {
+            chrome.call(
+                "Input.dispatchMouseEvent",
+                json!({"type": ty, "x": x, "y": y0, "button": "left", "buttons": 1,
+                       "clickCount": 1, "modifiers": modifiers}),
+            );
+        }
+    };
+    drag(&mut chrome, 0);
+    let view = chrome.eval("fbtfView.state.view");
+    assert_eq!(view[1].as_f64().map(|p| p.round()), Some(340.0), "{view}");
+    drag(&mut chrome, 8);
+    let light = chrome.eval("fbtfView.state.light");
+    assert_eq!(light[1].as_f64().map(|p| p.round()), Some(40.0), "{light}");
+    let search = chrome.eval("location.search");
+    let search = search.as_str().unwrap();
+    assert!(
+        search.contains("view=0,340") && search.contains("light=30,40"),
+        "{search}"
+    );
 }
 
 /// A 256² material, compressed (annex FZ) and stored with a coarse level: the time from
@@ -533,6 +565,7 @@ fn a_256_material_streams_and_a_refused_file_shows_its_error() {
             "| {name} | {} kB | {first:.0} ms | {total:.0} ms |",
             std::fs::metadata(file).unwrap().len() / 1000
         ));
+        println!("{name}: {}", log.as_str().unwrap().replace('\n', "; "));
         if file == &small {
             // every component of every channel arrived (the codec gives chroma fewer)
             let comps = chrome.eval("fbtfView.app.loaded.components");

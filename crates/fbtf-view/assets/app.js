@@ -82,14 +82,29 @@ function writeUrl() {
 }
 
 // --- fetching ---------------------------------------------------------------------------------
+// A GET whose answer must come within 30 s (asked up to 3 times: a lost request never stalls
+// the page); `kind` is 'json', 'text' or raw bytes.
 async function get(url, kind) {
-  const r = await fetch(url);
-  if (!r.ok) {
-    let msg = `${url}: HTTP ${r.status}`;
-    try { msg = `${url}: ${(await r.json()).error}`; } catch (_) { /* not JSON */ }
-    throw new Error(msg);
+  for (let attempt = 1; ; attempt++) {
+    const ctl = new AbortController();
+    const timer = setTimeout(() => ctl.abort(), 30000);
+    try {
+      const r = await fetch(url, { signal: ctl.signal });
+      if (!r.ok) {
+        let msg = `${url}: HTTP ${r.status}`;
+        try { msg = `${url}: ${(await r.json()).error}`; } catch (_) { /* not JSON */ }
+        throw new Error(msg);
+      }
+      if (kind === 'json') return await r.json();
+      if (kind === 'text') return await r.text();
+      return await r.arrayBuffer();
+    } catch (e) {
+      if (e.name !== 'AbortError' || attempt >= 3) throw e;
+      log(`${url}: no answer in 30 s, asking again`);
+    } finally {
+      clearTimeout(timer);
+    }
   }
-  return kind === 'json' ? r.json() : r.arrayBuffer();
 }
 
 // Runs `jobs` (functions returning promises) with at most `n` in flight.
@@ -146,7 +161,7 @@ async function setupGl() {
   const gl = canvas.getContext('webgl2', { preserveDrawingBuffer: true, antialias: false });
   if (!gl) throw new Error('this browser has no WebGL2');
   app.gl = gl;
-  const src = await (await fetch('/btf.glsl')).text();
+  const src = await get('/btf.glsl', 'text');
   const p = gl.createProgram();
   gl.attachShader(p, compile(gl, gl.VERTEX_SHADER, VERT));
   gl.attachShader(p, compile(gl, gl.FRAGMENT_SHADER, src));
