@@ -63,6 +63,14 @@ impl BilinearCell {
             ay: (fy - y0) as f32,
         }
     }
+
+    /// The bilinear blend of the cell's four samples `s(x[0], y[0])`, `s(x[1], y[0])`,
+    /// `s(x[0], y[1])`, `s(x[1], y[1])`: the one formula of every lookup in this module.
+    #[inline]
+    pub fn mix(&self, s00: f32, s10: f32, s01: f32, s11: f32) -> f32 {
+        let (ax, ay) = (self.ax, self.ay);
+        (1.0 - ay) * ((1.0 - ax) * s00 + ax * s10) + ay * ((1.0 - ax) * s01 + ax * s11)
+    }
 }
 
 /// Periodic bilinear lookup of a `[hf][wf][c]` image at flat coordinates `(u, v)` into `out`
@@ -75,16 +83,10 @@ pub fn bilinear_periodic(img: &[f32], wf: usize, hf: usize, u: f64, v: f64, out:
 #[inline]
 fn blend(cell: &BilinearCell, img: &[f32], wf: usize, out: &mut [f32]) {
     let c = out.len();
-    let BilinearCell {
-        x: [xa, xb],
-        y: [ya, yb],
-        ax,
-        ay,
-    } = *cell;
+    let ([xa, xb], [ya, yb]) = (cell.x, cell.y);
     for (k, o) in out.iter_mut().enumerate() {
         let s = |x: usize, y: usize| img[(y * wf + x) * c + k];
-        *o = (1.0 - ay) * ((1.0 - ax) * s(xa, ya) + ax * s(xb, ya))
-            + ay * ((1.0 - ax) * s(xa, yb) + ax * s(xb, yb));
+        *o = cell.mix(s(xa, ya), s(xb, ya), s(xa, yb), s(xb, yb));
     }
 }
 
@@ -245,6 +247,88 @@ impl<S: ReadAt> Reader<S> {
         let vref = self.read_vdim_ref(level)?;
         let offs = self.read_vdim_offset(view, level)?;
         ClassicView::new(&vref, &offs, (w, h), (wf, hf), c)
+    }
+
+    /// The classic ABRDF of reference texel `(i, j)` (column, row) at a level: `[V][L][C]`
+    /// linear values, each view's samples looked up at `R(i, j) + Δ_v(i, j)` exactly as
+    /// [`ClassicView::rebuild`] looks them up for that view's images (eq. 5.1), so that the
+    /// ABRDF and the rebuilt images agree value for value. Reads the texel's VDIM and, per view,
+    /// the 2 × 2 flat texels around its target for every light, nothing else. Errors if the
+    /// file has no VDIM or `(i, j)` is outside the reference grid.
+    pub fn read_classic_abrdf_linear(&self, i: u64, j: u64, level: u64) -> Result<Vec<f32>> {
+        let s = self.reflectance_shape(level)?;
+        let (nv, nl, hf, wf, c) = (s[0], s[1], s[2], s[3], s[4]);
+        let missing = |name: &str| Error::usage(format!("no {name} array at level {level}"));
+        let vid = self
+            .array(layers::VDIM_REF, level)
+            .ok_or_else(|| missing(layers::VDIM_REF))?;
+        let oid = self
+            .array(layers::VDIM_OFFSET, level)
+            .ok_or_else(|| missing(layers::VDIM_OFFSET))?;
+        let vs = &self.info(vid).spec.shape;
+        let (h, w) = (vs[0], vs[1]);
+        if i >= w || j >= h {
+            return Err(Error::usage(format!(
+                "reference texel ({i}, {j}) outside the {w}x{h} reference grid"
+            )));
+        }
+        let mut r = [0f32; 2];
+        self.read_region_f32_into(vid, &[j, i, 0], &[1, 1, 2], &mut r)?;
+        let mut d = vec![0f32; (nv * 2) as usize];
+        self.read_region_f32_into(oid, &[0, j, i, 0], &[nv, 1, 1, 2], &mut d)?;
+        let per_view = (nl * c) as usize;
+        let mut out = vec![0f32; nv as usize * per_view];
+        let (wfu, hfu) = (wf as usize, hf as usize);
+        out.par_chunks_mut(per_view.max(1))
+            .zip(d.par_chunks_exact(2))
+            .enumerate()
+            .try_for_each(|(v, (o, dv))| -> Result<()> {
+                let u = f64::from(r[0]) + f64::from(dv[0]);
+                let t = f64::from(r[1]) + f64::from(dv[1]);
+                let cell = BilinearCell::at(wfu, hfu, u, t);
+                let v = v as u64;
+                // samples[q] of corner q = (x, y) in the order of `mix`, [L][C] each
+                let corners = [
+                    (cell.x[0], cell.y[0]),
+                    (cell.x[1], cell.y[0]),
+                    (cell.x[0], cell.y[1]),
+                    (cell.x[1], cell.y[1]),
+                ];
+                let mut samples = vec![vec![0f32; per_view]; 4];
+                if cell.x[1] == cell.x[0] + 1 && cell.y[1] == cell.y[0] + 1 {
+                    // one 2 x 2 box: [L][2][2][C]
+                    let mut b = vec![0f32; per_view * 4];
+                    let (x0, y0) = (cell.x[0] as u64, cell.y[0] as u64);
+                    self.read_reflectance_linear_into(
+                        level,
+                        &[v, 0, y0, x0, 0],
+                        &[1, nl, 2, 2, c],
+                        &mut b,
+                    )?;
+                    let cu = c as usize;
+                    for (q, sq) in samples.iter_mut().enumerate() {
+                        let (dx, dy) = (q % 2, q / 2);
+                        for (l, sl) in sq.chunks_exact_mut(cu).enumerate() {
+                            let k = ((l * 2 + dy) * 2 + dx) * cu;
+                            sl.copy_from_slice(&b[k..k + cu]);
+                        }
+                    }
+                } else {
+                    for (sq, &(x, y)) in samples.iter_mut().zip(&corners) {
+                        self.read_reflectance_linear_into(
+                            level,
+                            &[v, 0, y as u64, x as u64, 0],
+                            &[1, nl, 1, 1, c],
+                            sq,
+                        )?;
+                    }
+                }
+                for (k, ov) in o.iter_mut().enumerate() {
+                    *ov = cell.mix(samples[0][k], samples[1][k], samples[2][k], samples[3][k]);
+                }
+                Ok(())
+            })?;
+        Ok(out)
     }
 }
 
