@@ -497,38 +497,52 @@ impl Catalog {
         unique.dedup();
         let decoded: Vec<(usize, Result<Image, Error>)> = unique
             .par_iter()
-            .map(|&k| {
-                let name = &self.names[k];
-                let r = self
-                    .container
-                    .read(name)
-                    .map_err(|source| Error::Read {
-                        file: name.clone(),
-                        source,
-                    })
-                    .and_then(|b| {
-                        let (_, img) = image_io::decode(&b).map_err(|source| Error::Image {
-                            file: name.clone(),
-                            source,
-                        })?;
-                        if (img.width, img.height) == (self.width, self.height) {
-                            Ok(img)
-                        } else {
-                            Err(Error::Image {
-                                file: name.clone(),
-                                source: ImageError::Content(
-                                    "image size changed since the scan".into(),
-                                ),
-                            })
-                        }
-                    });
-                (k, r)
-            })
+            .map(|&k| (k, self.decode_entry(k)))
             .collect();
         let mut by_entry = std::collections::HashMap::new();
         for (k, r) in decoded {
             by_entry.insert(k, r?);
         }
         Ok(idx.iter().map(|k| by_entry[k].clone()).collect())
+    }
+
+    /// Reads and decodes the image of view `v` and light `l` (texel order, linear RGB): one
+    /// file, nothing else. Errors name the file, or the pair when it is outside the catalogue.
+    pub fn read_image(&self, v: usize, l: usize) -> Result<Image, Error> {
+        let (nv, nl) = (self.views.len(), self.lights.len());
+        if v >= nv || l >= nl {
+            return Err(Error::Image {
+                file: format!("(view {v}, light {l})"),
+                source: ImageError::Content(format!(
+                    "outside the catalogue's {nv} views x {nl} lights"
+                )),
+            });
+        }
+        self.decode_entry(self.table[v * nl + l])
+    }
+
+    /// Reads and decodes entry `k`, checking its size against the scan's.
+    fn decode_entry(&self, k: usize) -> Result<Image, Error> {
+        let name = &self.names[k];
+        self.container
+            .read(name)
+            .map_err(|source| Error::Read {
+                file: name.clone(),
+                source,
+            })
+            .and_then(|b| {
+                let (_, img) = image_io::decode(&b).map_err(|source| Error::Image {
+                    file: name.clone(),
+                    source,
+                })?;
+                if (img.width, img.height) == (self.width, self.height) {
+                    Ok(img)
+                } else {
+                    Err(Error::Image {
+                        file: name.clone(),
+                        source: ImageError::Content("image size changed since the scan".into()),
+                    })
+                }
+            })
     }
 }
