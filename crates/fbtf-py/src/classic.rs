@@ -142,14 +142,13 @@ impl ClassicSet {
         (self.cat.width, self.cat.height)
     }
 
-    /// The images' format: `"jpeg"`, `"png"`, `"exr"` or `"hdr"`.
+    /// The images' format: `"jpg"`, `"png"`, `"exr"` or `"hdr"`.
     #[getter]
     fn format(&self) -> &'static str {
         self.cat.format.extension()
     }
 
-    /// Pairs filled from another light (`allow_missing=True`): dicts `view`, `light`,
-    /// `from_light`.
+    /// Pairs filled from another light (`allow_missing=True`): `(view, light, from_light)`.
     #[getter]
     fn filled(&self) -> Vec<(usize, usize, usize)> {
         self.cat
