@@ -1486,8 +1486,16 @@ impl UboBtf {
             Sel::One(_) => 1,
         } as usize;
         let global0 = v.map_or(a0, |v| self.light_offset[v] + a0);
+        // whole images come back in texel order (§5: j = H − 1 − y), rows interleaved at once
+        let rows = match sel {
+            Sel::All => Some((self.info.width, self.info.height)),
+            Sel::One(_) => None,
+        };
         let mut vals = match &self.body {
-            Body::Bdi { .. } => self.eval_bdi(global0, na, sel)?,
+            Body::Bdi { .. } => {
+                let v = self.eval_bdi(global0, na, sel)?;
+                if rows.is_some() { self.flip(&v, nc) } else { v }
+            }
             Body::Pvf(_) => {
                 // per view slot: split the pairs by view
                 let mut out = Vec::new();
@@ -1498,12 +1506,12 @@ impl UboBtf {
                     let local = g - self.light_offset[view];
                     let n = (self.info.lights[view].len() as u64 - local).min(end - g);
                     let planes = self.eval(view, local, n, sel)?;
-                    out.extend(interleave(&planes, n as usize * ns));
+                    out.extend(interleave(&planes, n as usize * ns, rows));
                     g += n;
                 }
                 out
             }
-            _ => interleave(&self.eval(0, global0, na, sel)?, na as usize * ns),
+            _ => interleave(&self.eval(0, global0, na, sel)?, na as usize * ns, rows),
         };
         // per value vector: colour model, dynamic range, cosine (§6)
         let model = self.info.color_model;
@@ -1523,10 +1531,12 @@ impl UboBtf {
         };
         if model != ColorModel::Rgb || drr || cosine {
             use rayon::prelude::*;
-            vals.par_chunks_mut(nc * ns.max(1))
+            let row_px = rows.map_or(1, |r| r.0);
+            vals.par_chunks_mut(nc * row_px)
                 .enumerate()
-                .for_each(|(a, img)| {
-                    for px in img.chunks_exact_mut(nc) {
+                .for_each(|(r, row)| {
+                    let a = r * row_px / ns;
+                    for px in row.chunks_exact_mut(nc) {
                         undecorrelate(model, &t, px);
                         if drr {
                             for x in px.iter_mut() {
@@ -1581,16 +1591,14 @@ impl UboBtf {
     /// Texels a sparse BDI does not store are 0.
     pub fn read_image(&self, v: usize, l: usize) -> Result<Vec<f32>, UboError> {
         self.check_view_light(v, Some(l))?;
-        let vals = self.decode(Some(v), l as u64, 1, Sel::All)?;
-        Ok(self.flip(&vals, self.info.channels))
+        self.decode(Some(v), l as u64, 1, Sel::All)
     }
 
     /// Every image of view `v`, light after light: `[l][j][i][c]` in texel order.
     pub fn read_view(&self, v: usize) -> Result<Vec<f32>, UboError> {
         self.check_view_light(v, None)?;
         let nl = self.info.lights[v].len() as u64;
-        let vals = self.decode(Some(v), 0, nl, Sel::All)?;
-        Ok(self.flip(&vals, self.info.channels))
+        self.decode(Some(v), 0, nl, Sel::All)
     }
 
     /// The ABRDF of texel `(i, j)` (texel order: `j = 0` the bottom row): every view's lights in
@@ -1612,22 +1620,22 @@ impl UboBtf {
     }
 }
 
-/// `[c][n]` planes to `[n][c]`.
-fn interleave(planes: &[Vec<f32>], n: usize) -> Vec<f32> {
+/// `[c][n]` planes to `[n][c]`; with `rows = (w, h)` the `n` values are whole images in file
+/// order and come out in texel order (row `y` of each image at `j = h − 1 − y`).
+fn interleave(planes: &[Vec<f32>], n: usize, rows: Option<(usize, usize)>) -> Vec<f32> {
     use rayon::prelude::*;
-    const BLOCK: usize = 1 << 14;
     let nc = planes.len();
     let mut out = vec![0.0f32; n * nc];
-    out.par_chunks_mut(BLOCK * nc)
-        .enumerate()
-        .for_each(|(b, chunk)| {
-            let i0 = b * BLOCK;
-            for (c, p) in planes.iter().enumerate() {
-                for (k, px) in chunk.chunks_exact_mut(nc).enumerate() {
-                    px[c] = p[i0 + k];
-                }
+    let (w, h) = rows.unwrap_or((n.max(1), 1));
+    out.par_chunks_mut(w * nc).enumerate().for_each(|(r, row)| {
+        let (img, j) = (r / h, r % h);
+        let src = (img * h + (h - 1 - j)) * w;
+        for (c, p) in planes.iter().enumerate() {
+            for (px, &x) in row.chunks_exact_mut(nc).zip(&p[src..src + w]) {
+                px[c] = x;
             }
-        });
+        }
+    });
     out
 }
 
