@@ -568,6 +568,9 @@ impl Catalog {
                 )),
             });
         }
+        if let Container::Ubo(u) = &self.container {
+            return u.read_image(v, l, self.width, self.height);
+        }
         self.decode_entry(self.table[v * nl + l])
     }
 

@@ -85,6 +85,40 @@ impl UboSource {
             })
             .collect())
     }
+
+    /// Decodes the image of catalogue view `v` and light `l` alone (texel order, linear RGB):
+    /// one stored image, or the few a blended light is made of.
+    pub(crate) fn read_image(
+        &self,
+        v: usize,
+        l: usize,
+        w: usize,
+        h: usize,
+    ) -> Result<Image, Error> {
+        let fv = self.view_map[v];
+        let read = |fl: usize| {
+            self.btf
+                .read_image(fv, fl)
+                .map_err(|e| ubo_error(&self.btf, e))
+        };
+        let rgb = match &self.light_map[v][l] {
+            LightSource::Stored(fl) => read(*fl)?,
+            LightSource::Blend(parts) => {
+                let mut out = vec![0.0f32; w * h * 3];
+                for &(fl, wt) in parts.iter().filter(|p| p.1 != 0.0) {
+                    for (o, x) in out.iter_mut().zip(read(fl)?) {
+                        *o += wt * x;
+                    }
+                }
+                out
+            }
+        };
+        Ok(Image {
+            width: w,
+            height: h,
+            rgb,
+        })
+    }
 }
 
 fn ubo_error(btf: &UboBtf, e: UboError) -> Error {

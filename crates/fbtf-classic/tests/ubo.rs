@@ -1082,6 +1082,8 @@ fn a_btf_is_a_classic_source() {
         for (l, img) in imgs.iter().enumerate() {
             assert_eq!((img.width, img.height), (4, 2));
             assert_eq!(img.rgb, want[l * 24..(l + 1) * 24]);
+            // one image alone: the same values as the view's
+            assert_eq!(cat.read_image(cv, l).unwrap().rgb, img.rgb);
         }
     }
     // per-view light sets: refused naming the views, unless resampled
@@ -1109,6 +1111,10 @@ fn a_btf_is_a_classic_source() {
     .unwrap();
     assert_eq!(cat.light_count(), 4);
     assert_eq!(cat.ubo().unwrap().resampled_views(), vec![1]);
+    let view = cat.read_view(1).unwrap();
+    for (l, img) in view.iter().enumerate() {
+        assert_eq!(cat.read_image(1, l).unwrap().rgb, img.rgb, "light {l}");
+    }
     // spectral models are refused by name
     let p3 = write(
         dir.path(),
