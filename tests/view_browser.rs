@@ -184,8 +184,28 @@ impl Chrome {
     }
 
     /// Loads the viewer at `url` and waits for it to finish loading; returns `fbtfView.ready`'s
-    /// value.
+    /// value. Every request must have been answered at its first asking (the page asks again
+    /// after 30 s without an answer), and the time to first picture, printed, must stay well
+    /// under those 30 s (the bound is loose: the machine may be loaded).
     fn open(&mut self, url: &str) -> Value {
+        let ready = self.load(url);
+        let log = self.eval("fbtfView.app.status.join('\\n')");
+        let log = log.as_str().unwrap_or_default();
+        assert!(
+            !log.contains("asking again"),
+            "{url}: a request went unanswered for 30 s; the page's log: {log}"
+        );
+        if let Some(ms) = ready["firstPicture"].as_f64() {
+            println!("time to first picture: {ms:.0} ms ({url})");
+            assert!(
+                ms < 20_000.0,
+                "{url}: first picture after {ms:.0} ms; log: {log}"
+            );
+        }
+        ready
+    }
+
+    fn load(&mut self, url: &str) -> Value {
         self.call("Page.navigate", json!({"url": url}));
         let t0 = Instant::now();
         let probe = format!(

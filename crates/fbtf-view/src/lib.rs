@@ -9,9 +9,13 @@
 //! - the file's data, level by level (spec §9.8), read on demand: see [`api`] for the endpoints.
 //!
 //! Nothing else is ever served: request paths are matched against a fixed table, never mapped to
-//! the file system. Memory is bounded whatever the file's size: a response is produced one
-//! tile-aligned slab at a time by a fixed number of worker threads. A file the reader refuses is
-//! still served: the page shows the reader's error (FB code, location) instead of a picture.
+//! the file system. The server is [hyper](https://hyper.rs) (HTTP/1.1) on a small tokio runtime:
+//! every connection is a task, so idle keep-alive connections never hold back a new one (they
+//! are closed after 20 s idle; at most 256 are served at once). Memory is bounded whatever the
+//! file's size: the handlers run on a bounded pool of blocking threads ([`ViewOptions::workers`]),
+//! a response is produced one tile-aligned slab at a time and sent in chunks of at most 1 MiB,
+//! each read only when the client is ready for it. A file the reader refuses is still served:
+//! the page shows the reader's error (FB code, location) instead of a picture.
 //!
 //! ```no_run
 //! let v = fbtf_view::Viewer::start("material.fbtf".as_ref(), &fbtf_view::ViewOptions::default())?;
@@ -25,7 +29,9 @@
 use std::net::{IpAddr, Ipv4Addr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::thread::JoinHandle;
+use std::time::Duration;
+
+use tokio::sync::oneshot;
 
 pub mod api;
 mod http;
@@ -69,7 +75,8 @@ pub struct ViewOptions {
     pub bind: IpAddr,
     /// Port (0: any free port).
     pub port: u16,
-    /// Worker threads answering requests (at least 1).
+    /// Threads answering requests at once: the routes and the reads of streamed bodies
+    /// (at least 1).
     pub workers: usize,
 }
 
@@ -103,36 +110,44 @@ impl ViewOptions {
 
 /// A running server.
 pub struct Viewer {
-    http: Arc<tiny_http::Server>,
+    rt: tokio::runtime::Runtime,
+    server: tokio::task::JoinHandle<()>,
+    stop: oneshot::Sender<()>,
     addr: SocketAddr,
-    workers: Vec<JoinHandle<()>>,
     state: Arc<api::State>,
 }
 
 impl Viewer {
-    /// Opens `path` and starts serving it on worker threads.
+    /// Opens `path` and starts serving it.
     pub fn start(path: &Path, opts: &ViewOptions) -> Result<Viewer, Error> {
         let state = Arc::new(api::State::open(path)?);
         let want = SocketAddr::new(opts.bind, opts.port);
-        let http = tiny_http::Server::http(want).map_err(|e| Error::Bind {
+        let bind_err = |e: std::io::Error| Error::Bind {
             addr: want,
             msg: e.to_string(),
-        })?;
-        let addr = http.server_addr().to_ip().ok_or_else(|| Error::Bind {
-            addr: want,
-            msg: "not an IP listener".into(),
-        })?;
-        let http = Arc::new(http);
-        let workers = (0..opts.workers.max(1))
-            .map(|_| {
-                let (http, state) = (Arc::clone(&http), Arc::clone(&state));
-                std::thread::spawn(move || http::worker(&http, &state))
-            })
-            .collect();
+        };
+        let listener = std::net::TcpListener::bind(want).map_err(bind_err)?;
+        listener.set_nonblocking(true).map_err(bind_err)?;
+        let addr = listener.local_addr().map_err(bind_err)?;
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .max_blocking_threads(opts.workers.max(1))
+            .thread_name("fbtf-view")
+            .enable_io()
+            .enable_time()
+            .build()
+            .map_err(bind_err)?;
+        let listener = {
+            let _in_rt = rt.enter();
+            tokio::net::TcpListener::from_std(listener).map_err(bind_err)?
+        };
+        let (stop, stopped) = oneshot::channel();
+        let server = rt.spawn(http::serve(listener, Arc::clone(&state), stopped));
         Ok(Viewer {
-            http,
+            rt,
+            server,
+            stop,
             addr,
-            workers,
             state,
         })
     }
@@ -157,18 +172,21 @@ impl Viewer {
 
     /// Serves until the process ends.
     pub fn wait(self) {
-        for w in self.workers {
-            let _ = w.join();
-        }
+        let Viewer {
+            rt, server, stop, ..
+        } = self;
+        let _ = rt.block_on(server);
+        drop(stop);
     }
 
-    /// Stops the workers (requests in flight finish first).
+    /// Stops the server: no new connections; the requests in flight finish first (for at most
+    /// a few seconds), idle connections are closed.
     pub fn stop(self) {
-        for _ in &self.workers {
-            self.http.unblock();
-        }
-        for w in self.workers {
-            let _ = w.join();
-        }
+        let Viewer {
+            rt, server, stop, ..
+        } = self;
+        let _ = stop.send(());
+        let _ = rt.block_on(server);
+        rt.shutdown_timeout(Duration::from_secs(1));
     }
 }
