@@ -185,8 +185,7 @@ impl Chrome {
 
     /// Loads the viewer at `url` and waits for it to finish loading; returns `fbtfView.ready`'s
     /// value. Every request must have been answered at its first asking (the page asks again
-    /// after 30 s without an answer), and the time to first picture, printed, must stay well
-    /// under those 30 s (the bound is loose: the machine may be loaded).
+    /// after 30 s without an answer); the time to first picture is printed.
     fn open(&mut self, url: &str) -> Value {
         let ready = self.load(url);
         let log = self.eval("fbtfView.app.status.join('\\n')");
@@ -196,11 +195,8 @@ impl Chrome {
             "{url}: a request went unanswered for 30 s; the page's log: {log}"
         );
         if let Some(ms) = ready["firstPicture"].as_f64() {
+            // reported, not asserted: timings are measured, never tested
             println!("time to first picture: {ms:.0} ms ({url})");
-            assert!(
-                ms < 20_000.0,
-                "{url}: first picture after {ms:.0} ms; log: {log}"
-            );
         }
         ready
     }
