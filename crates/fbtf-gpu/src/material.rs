@@ -135,19 +135,6 @@ pub struct LoadOptions {
     pub max_bytes: Option<u64>,
 }
 
-/// Levels present for the reflectance, stored or factorized (spec §9.11).
-fn levels<S: ReadAt>(r: &Reader<S>) -> Vec<u64> {
-    let mut v: Vec<u64> = r
-        .arrays()
-        .filter(|(_, a)| {
-            a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
-        })
-        .map(|(_, a)| a.spec.level)
-        .collect();
-    v.sort_unstable();
-    v
-}
-
 /// An even subset of `k` views: farthest-point sampling in the projected disc from the view
 /// nearest the zenith, returned in file order.
 pub fn spread_views(dirs: &[Direction], k: usize) -> Vec<usize> {
@@ -189,7 +176,7 @@ impl Material {
             let (s, an) = (r.info(id).grid.shape(), r.info(a).grid.shape());
             Some(4 * (s.iter().product::<u64>() + an.iter().product::<u64>()))
         };
-        let lv = levels(r);
+        let lv = r.reflectance_levels();
         if lv.is_empty() {
             return Err(Error::Material("the file has no reflectance".into()));
         }

@@ -327,17 +327,7 @@ impl File {
     /// Resolution levels of the reflectance (stored or factorized), finest first.
     #[getter]
     fn levels(&self) -> Vec<u64> {
-        let mut v: Vec<u64> = self
-            .r
-            .arrays()
-            .filter(|(_, a)| {
-                a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
-            })
-            .map(|(_, a)| a.spec.level)
-            .collect();
-        v.sort_unstable();
-        v.dedup();
-        v
+        self.r.reflectance_levels()
     }
 
     /// Whether the file has a VDIM (`vdim_ref` and `vdim_offset`) at `level`.

@@ -85,20 +85,6 @@ impl State {
     }
 }
 
-/// The levels with reflectance (stored or factorized), increasing.
-fn levels(r: &Reader<FileSource>) -> Vec<u64> {
-    let mut v: Vec<u64> = r
-        .arrays()
-        .filter(|(_, a)| {
-            a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
-        })
-        .map(|(_, a)| a.spec.level)
-        .collect();
-    v.sort_unstable();
-    v.dedup();
-    v
-}
-
 fn mesh_json(m: &DirectionMesh) -> Value {
     json!({
         "points": m.points,
@@ -112,7 +98,7 @@ fn mesh_json(m: &DirectionMesh) -> Value {
 fn meta_json(r: &Reader<FileSource>, name: &str, len: u64) -> Result<Vec<u8>, String> {
     let m = r.meta();
     let mut lv = Vec::new();
-    for l in levels(r) {
+    for l in r.reflectance_levels() {
         let s = r.reflectance_shape(l).map_err(|e| e.to_string())?;
         let has = |n: &str| r.array(n, l).is_some();
         lv.push(json!({
@@ -230,7 +216,7 @@ fn data(s: &State, f: &Loaded, rest: &str) -> Result<Reply, Reply> {
         }
         ["level", l, what @ ..] => {
             let l = num(Some(l), "level")?;
-            if !levels(r).contains(&l) {
+            if !r.reflectance_levels().contains(&l) {
                 return Err(Reply::error(404, format!("no reflectance at level {l}")));
             }
             level(r, l, what)

@@ -583,6 +583,20 @@ impl<S: ReadAt> Reader<S> {
         self.read_region(id, &vec![0; shape.len()], &shape)
     }
 
+    /// The levels (§9.8) that hold reflectance, stored or factorized (§9.11), finest first.
+    pub fn reflectance_levels(&self) -> Vec<u64> {
+        let mut v: Vec<u64> = self
+            .arrays()
+            .filter(|(_, a)| {
+                a.spec.name == layers::REFLECTANCE || a.spec.name == layers::FACTOR_SPATIAL
+            })
+            .map(|(_, a)| a.spec.level)
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
     /// Whether the reflectance of a level is factorized (annex FZ) rather than stored.
     pub fn is_factorized(&self, level: u64) -> bool {
         self.array(layers::FACTOR_SPATIAL, level).is_some()
