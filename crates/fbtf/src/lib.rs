@@ -76,6 +76,8 @@ pub mod fill; // §9.1–9.2: push-pull fill of undefined samples
 
 pub mod rebuild; // §9.3: classic images rebuilt through the VDIM (eq. 5.1)
 
+pub mod vdim_cast; // §9.3, §9.5: the VDIM offsets cast from a stored heightfield
+
 pub use array::{ArrayId, ArraySpec, Codec, DType, Grid, MAX_RANK};
 pub use check::{Checker, Finding, Severity};
 pub use error::{Error, ErrorKind, FormatKind, Location, Result, UnsupportedKind};

@@ -1,0 +1,94 @@
+//! `build_vdim` on a heightfield against the normative cast of `fbtf::vdim_cast` (spec §9.3):
+//! the same surface, rays and flat map, so the offsets agree once rounded onto the grid.
+
+use fbtf::vdim_cast::{CastGrid, CastSurface, cast_map, cast_offsets, round_to_grid};
+use fbtf_meso::{
+    FlatMap, Heightfield, HeightfieldTracer, MvcOptions, SubTexel, VdimOptions, build_vdim,
+};
+
+/// A heightfield whose heights and flat coordinates are `f32` numbers, as a file stores them.
+fn stored_surface(w: usize, h: usize, amp: f64) -> (Heightfield, Vec<[f32; 2]>) {
+    let hf = Heightfield::random_sines(w, h, 6, 4, amp, 11);
+    let hf = Heightfield::new(
+        w,
+        h,
+        hf.heights().iter().map(|&z| f64::from(z as f32)).collect(),
+    );
+    let uv = hf
+        .mvc_uvs(&MvcOptions::default())
+        .expect("a heightfield mesh parameterizes")
+        .uvs
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32])
+        .collect();
+    (hf, uv)
+}
+
+#[test]
+fn build_vdim_agrees_with_the_normative_cast_on_the_grid() {
+    let views = fbtf::preset_directions("ubo2003-81").expect("the Bonn preset");
+    let (w, h) = (20, 16);
+    let (hf, uv) = stored_surface(w, h, 0.15);
+    let file_hf = fbtf::layers::Heightfield {
+        width: w,
+        height: h,
+        values: hf.heights().iter().map(|&z| z as f32).collect(),
+    };
+    for flat in [false, true] {
+        let uv_in = flat.then_some(uv.as_slice());
+        let tracer = if flat {
+            HeightfieldTracer::with_flat_map(
+                hf.clone(),
+                FlatMap::PerVertex(
+                    uv.iter()
+                        .map(|p| glam::DVec2::new(f64::from(p[0]), f64::from(p[1])))
+                        .collect(),
+                ),
+            )
+        } else {
+            HeightfieldTracer::new(hf.clone())
+        };
+        let surface = CastSurface::new(&file_hf, uv_in).expect("a valid heightfield");
+        for k in [1u32, 2] {
+            let opts = VdimOptions {
+                samples: SubTexel::Stratified(k),
+                ..VdimOptions::new(24, 18)
+            };
+            let vdim = build_vdim(&tracer, &views, &opts);
+            let grid = CastGrid {
+                width: 24,
+                height: 18,
+                rays: k,
+                reference_z: 0.0,
+                steps: [16.0 * 24.0, 16.0 * 18.0],
+            };
+            let zenith = cast_map(&surface, fbtf::Direction::new(0.0, 0.0), &grid).unwrap();
+            let (mut differ, mut total, mut nonzero) = (0usize, 0usize, 0usize);
+            for (v, dir) in views.iter().enumerate() {
+                let cast = cast_offsets(&surface, *dir, &zenith, &grid).unwrap();
+                let n = 24 * 18;
+                for (q, c) in cast.iter().enumerate() {
+                    let m = f64::from(vdim.offsets[v * n + q / 2][q % 2]);
+                    let want = round_to_grid(m, grid.steps[q % 2]) as f32;
+                    total += 1;
+                    nonzero += usize::from(*c != 0.0);
+                    if *c != want {
+                        differ += 1;
+                        // only a rounding tie, crossed by the f32 of the meso offset, may differ
+                        assert!(
+                            (f64::from(*c) - f64::from(want)).abs() * grid.steps[q % 2]
+                                <= 1.0 + 1e-9,
+                            "flat map {flat}, {k}² rays, view {dir:?}, component {q}: cast {c} \
+                             against {want} (meso {m})"
+                        );
+                    }
+                }
+            }
+            assert!(nonzero > total / 2, "the relief moves most offsets");
+            assert!(
+                differ * 10_000 <= total,
+                "flat map {flat}, {k}² rays: {differ} of {total} components differ"
+            );
+        }
+    }
+}

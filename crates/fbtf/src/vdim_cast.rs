@@ -1,0 +1,737 @@
+//! The VDIM offsets cast from a stored heightfield (spec §9.3, §9.5): one algorithm, fixed to the
+//! last step, so that a reader can recompute the offsets a writer left out.
+//!
+//! [`cast_offsets`] computes `Δ_v(i, j)` of §9.3 for one view as follows.
+//!
+//! 1. **Surface.** The heightfield `meso_height` (`Wm × Hm` samples, §9.5), periodic, read as
+//!    binary64. Cell `(ci, cj)` is the square between the texel centres `(ci, cj)`, `(ci+1, cj)`,
+//!    `(ci, cj+1)` and `(ci+1, cj+1)` (indices modulo the grid); it holds two triangles cut by the
+//!    diagonal from `(ci, cj)` to `(ci+1, cj+1)`: triangle 0 is `[(ci, cj), (ci+1, cj),
+//!    (ci+1, cj+1)]` (local coordinates `s ≥ r`) and triangle 1 is `[(ci, cj), (ci+1, cj+1),
+//!    (ci, cj+1)]` (`s ≤ r`), each the plane through its three samples. (`s`, `r`) are the
+//!    coordinates in the cell, in grid units, `x = (ci + ½ + s)/Wm`, `y = (cj + ½ + r)/Hm`.
+//! 2. **Flat map.** [`FlatMap::Identity`]: a hit's unwrapped flat coordinates are its `(x, y)`.
+//!    [`FlatMap::PerVertex`]: `(Wm+1)·(Hm+1)` flat coordinates, vertex `j·(Wm+1) + i` at texel
+//!    centre `(i, j)` of one period (the mesh of a heightfield, so `meso_uv` of such a file),
+//!    interpolated linearly over the hit triangle (its barycentric coordinates), plus the whole
+//!    periods between that period and the one hit.
+//! 3. **Rays.** For reference texel `(i, j)` of a `W × H` grid and `k` rays per axis, the points
+//!    `p_ab = ((i + (a+½)/k)/W, (j + (b+½)/k)/H, z_r)` of the reference plane, `b` the outer and
+//!    `a` the inner index, `a, b ∈ 0..k`. Each ray follows the line through `p_ab` along the view
+//!    vector `v` (§2.4), from the viewer (above every sample and above `z_r`) downwards.
+//! 4. **Hit.** The first point of the surface on that line seen from the viewer: the smallest
+//!    parameter `t` of `p_ab + v·(z0 − t)` over all triangles of all periods. Points on an edge
+//!    belong to both triangles; both give the same flat coordinates (the map is continuous), so a
+//!    tie between triangles is no choice. A heightfield covers the plane, so every ray hits.
+//! 5. **Average.** The mean of the `k²` unwrapped flat coordinates, summed in ray order. (A ray
+//!    that found no hit through rounding would be left out of the mean; a texel with none takes
+//!    its own centre.)
+//! 6. **Offset.** `Δ = mean_v − mean_zenith`, each axis clamped to `[−4, 4]` (§9.3), then rounded to
+//!    the nearest multiple of `1/(G·Wf)` along `u` and `1/(G·Hf)` along `v` (`G` grid steps per flat
+//!    texel, `Wf × Hf` the flat grid of the level; halves away from zero), stored as `f32`.
+//!
+//! The arithmetic is binary64. Two implementations of steps 1–5 that round differently (a fused
+//! multiply-add, another form of the plane equation) give means that differ by a few ulps; after
+//! step 6 the offsets are the same except where a mean lies within those ulps of a rounding tie
+//! (a half step of the grid), or where a ray grazes an edge of an occlusion, so that a rounding
+//! difference changes the surface it hits. The spec states both cases; a reader's results are
+//! exact otherwise.
+//!
+//! The tracer walks a min/max hierarchy of the cells (blocks of `2^k × 2^k` cells). It skips
+//! blocks the ray's height range over the block misses, and visits cells in ray order, so the
+//! first cell with a hit holds the nearest hit: the hierarchy changes the speed only (tested
+//! against testing every cell).
+
+use rayon::prelude::*;
+
+use crate::Direction;
+use crate::error::{Error, Result};
+use crate::layers;
+
+/// Most rays per texel axis the cast accepts.
+pub const MAX_RAYS: u32 = 16;
+
+/// Grid steps per flat texel of the compressed offsets (annex FZ.5), and of the cast's rounding.
+pub const GRID_STEPS: u32 = 16;
+
+/// How a hit on the heightfield maps to flat space (step 2 of the [module](self) text).
+#[derive(Clone, Debug, PartialEq)]
+pub enum FlatMap {
+    /// `(u, v) = (x, y)` of the hit, unwrapped.
+    Identity,
+    /// `(Wm+1)·(Hm+1)` flat coordinates, vertex `j·(Wm+1) + i` at texel centre `(i, j)`.
+    PerVertex(Vec<[f64; 2]>),
+}
+
+/// A hit found by a walk: `(t, local cell x, local cell y, period offset, triangle, s, r)`.
+type Found = (f64, usize, usize, [f64; 2], u32, f64, f64);
+
+#[derive(Clone, Debug)]
+struct Level {
+    w: usize,
+    h: usize,
+    range: Vec<(f64, f64)>,
+}
+
+/// A periodic heightfield with its flat map and min/max hierarchy, ready for [`cast_map`].
+#[derive(Clone, Debug)]
+pub struct CastSurface {
+    w: usize,
+    h: usize,
+    /// Corner heights `[h(i,j), h(i+1,j), h(i,j+1), h(i+1,j+1)]` of each cell.
+    cells: Vec<[f64; 4]>,
+    levels: Vec<Level>,
+    flat: FlatMap,
+}
+
+impl CastSurface {
+    /// The surface of `hf` with flat coordinates `uv` (`None`: the identity map).
+    ///
+    /// Errors (naming the array) when the heightfield is empty, its values are not `w·h` finite
+    /// numbers, or `uv` does not hold `(w+1)·(h+1)` finite pairs.
+    pub fn new(hf: &layers::Heightfield, uv: Option<&[[f32; 2]]>) -> Result<Self> {
+        let (w, h) = (hf.width, hf.height);
+        let n = w
+            .checked_mul(h)
+            .ok_or_else(|| Error::usage("meso_height: size overflows"))?;
+        if n == 0 || hf.values.len() != n {
+            return Err(Error::usage(format!(
+                "meso_height: expected {w} × {h} = {n} > 0 values, found {}",
+                hf.values.len()
+            )));
+        }
+        if let Some(k) = hf.values.iter().position(|x| !x.is_finite()) {
+            return Err(Error::usage(format!(
+                "meso_height: value {k} is not finite (spec §9.5)"
+            )));
+        }
+        let flat = match uv {
+            None => FlatMap::Identity,
+            Some(uv) => {
+                let m = (w + 1) * (h + 1);
+                if uv.len() != m {
+                    return Err(Error::usage(format!(
+                        "meso_uv: expected ({w}+1)·({h}+1) = {m} vertices for the heightfield's \
+                         mesh, found {}",
+                        uv.len()
+                    )));
+                }
+                if let Some(k) = uv
+                    .iter()
+                    .position(|p| !(p[0].is_finite() && p[1].is_finite()))
+                {
+                    return Err(Error::usage(format!("meso_uv: vertex {k} is not finite")));
+                }
+                FlatMap::PerVertex(
+                    uv.iter()
+                        .map(|p| [f64::from(p[0]), f64::from(p[1])])
+                        .collect(),
+                )
+            }
+        };
+        let get = |i: usize, j: usize| f64::from(hf.values[(j % h) * w + (i % w)]);
+        let mut cells = Vec::with_capacity(n);
+        let mut range = Vec::with_capacity(n);
+        for j in 0..h {
+            for i in 0..w {
+                let c = [get(i, j), get(i + 1, j), get(i, j + 1), get(i + 1, j + 1)];
+                cells.push(c);
+                range.push((
+                    c.iter().copied().fold(f64::INFINITY, f64::min),
+                    c.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+                ));
+            }
+        }
+        let mut levels = vec![Level { w, h, range }];
+        while let Some(prev) = levels.last().filter(|l| l.w > 1 || l.h > 1) {
+            let (nw, nh) = (prev.w.div_ceil(2), prev.h.div_ceil(2));
+            let mut range = vec![(f64::INFINITY, f64::NEG_INFINITY); nw * nh];
+            for y in 0..prev.h {
+                for x in 0..prev.w {
+                    let (lo, hi) = prev.range[y * prev.w + x];
+                    let r = &mut range[(y / 2) * nw + x / 2];
+                    r.0 = r.0.min(lo);
+                    r.1 = r.1.max(hi);
+                }
+            }
+            levels.push(Level {
+                w: nw,
+                h: nh,
+                range,
+            });
+        }
+        Ok(Self {
+            w,
+            h,
+            cells,
+            levels,
+            flat,
+        })
+    }
+
+    /// Lowest and highest sample.
+    pub fn z_range(&self) -> (f64, f64) {
+        self.levels[self.levels.len() - 1].range[0]
+    }
+
+    /// The flat map.
+    pub fn flat_map(&self) -> &FlatMap {
+        &self.flat
+    }
+
+    /// Unwrapped flat coordinates of the first hit of the ray `o + t·d`, `t ≥ 0`, `d.z < 0`, or
+    /// `None`.
+    pub fn first_hit(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
+        let (t, ci, cj, period, k, s, r) = self.walk(o, d)?;
+        Some(self.flat_coords(o, d, t, ci, cj, period, k, s, r))
+    }
+
+    /// The same by testing every cell the ray crosses over its height range, without the
+    /// hierarchy (for tests: the hierarchy must not change results).
+    #[doc(hidden)]
+    pub fn first_hit_exhaustive(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
+        let (zlo, zhi) = self.z_range();
+        let pad = 1e-9 * (1.0 + zlo.abs().max(zhi.abs()));
+        let (ta, tb) = ((zhi + pad - o[2]) / d[2], (zlo - pad - o[2]) / d[2]);
+        let (t0, t1) = (ta.max(0.0), tb);
+        let (gw, gh) = (self.w as f64, self.h as f64);
+        let og = [o[0] * gw - 0.5, o[1] * gh - 0.5, o[2]];
+        let dg = [d[0] * gw, d[1] * gh, d[2]];
+        let pa = [og[0] + dg[0] * t0, og[1] + dg[1] * t0];
+        let pb = [og[0] + dg[0] * t1, og[1] + dg[1] * t1];
+        let (x0, x1) = (
+            pa[0].min(pb[0]).floor() - 1.0,
+            pa[0].max(pb[0]).floor() + 1.0,
+        );
+        let (y0, y1) = (
+            pa[1].min(pb[1]).floor() - 1.0,
+            pa[1].max(pb[1]).floor() + 1.0,
+        );
+        let mut best: Option<Found> = None;
+        let mut cy = y0;
+        while cy <= y1 {
+            let mut cx = x0;
+            while cx <= x1 {
+                let (lx, bx) = wrap_axis(cx, self.w);
+                let (ly, by) = wrap_axis(cy, self.h);
+                let corners = self.cells[ly * self.w + lx];
+                for k in 0..2 {
+                    if let Some((t, s, r)) = triangle_hit(corners, k, cx, cy, og, dg)
+                        && t >= t0
+                        && best.is_none_or(|b| t < b.0)
+                    {
+                        best = Some((t, lx, ly, [bx / gw, by / gh], k, s, r));
+                    }
+                }
+                cx += 1.0;
+            }
+            cy += 1.0;
+        }
+        let (t, ci, cj, period, k, s, r) = best?;
+        Some(self.flat_coords(o, d, t, ci, cj, period, k, s, r))
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn flat_coords(
+        &self,
+        o: [f64; 3],
+        d: [f64; 3],
+        t: f64,
+        ci: usize,
+        cj: usize,
+        period: [f64; 2],
+        k: u32,
+        s: f64,
+        r: f64,
+    ) -> [f64; 2] {
+        match &self.flat {
+            FlatMap::Identity => [o[0] + d[0] * t, o[1] + d[1] * t],
+            FlatMap::PerVertex(uv) => {
+                let (s, r) = (s.clamp(0.0, 1.0), r.clamp(0.0, 1.0));
+                let v = |i: usize, j: usize| uv[j * (self.w + 1) + i];
+                let (a, c) = (v(ci, cj), v(ci + 1, cj + 1));
+                let (b, wa, wb, wc) = if k == 0 {
+                    (v(ci + 1, cj), 1.0 - s, (s - r).max(0.0), r)
+                } else {
+                    (v(ci, cj + 1), 1.0 - r, (r - s).max(0.0), s)
+                };
+                [
+                    a[0] * wa + b[0] * wb + c[0] * wc + period[0],
+                    a[1] * wa + b[1] * wb + c[1] * wc + period[1],
+                ]
+            }
+        }
+    }
+
+    /// The first cell hit along the ray: `(t, local cell, period offset, triangle, s, r)`.
+    fn walk(&self, o: [f64; 3], d: [f64; 3]) -> Option<Found> {
+        let top = self.levels.len() - 1;
+        let (zlo, zhi) = self.levels[top].range[0];
+        // The slab is padded: a hit on a face at exactly the lowest (or highest) height lies at
+        // the slab's end up to rounding and must not be cut off.
+        let pad = 1e-9 * (1.0 + zlo.abs().max(zhi.abs()));
+        if d[2] >= 0.0 {
+            return None;
+        }
+        let (ta, tb) = ((zhi + pad - o[2]) / d[2], (zlo - pad - o[2]) / d[2]);
+        let t_min = 0.0;
+        let (mut t, t_end) = (ta.max(t_min), tb);
+        if t > t_end {
+            return None;
+        }
+        let (nw, nh) = (self.w, self.h);
+        let (w, h) = (nw as f64, nh as f64);
+        // grid space: texel centre (i, j) at integer (i, j); t is unchanged by this affine map
+        let o = [o[0] * w - 0.5, o[1] * h - 0.5, o[2]];
+        let d = [d[0] * w, d[1] * h, d[2]];
+        let mut level = top;
+        loop {
+            let p = [o[0] + d[0] * t, o[1] + d[1] * t];
+            let cx = floor_biased(p[0], d[0]);
+            let cy = floor_biased(p[1], d[1]);
+            let lv = &self.levels[level];
+            let (lx, basex) = wrap_axis(cx, nw);
+            let (ly, basey) = wrap_axis(cy, nh);
+            let (bx, x0, x1) = block(lx, basex, nw, level);
+            let (by, y0, y1) = block(ly, basey, nh, level);
+            let exit = |o: f64, d: f64, lo: f64, hi: f64| {
+                if d > 0.0 {
+                    (hi - o) / d
+                } else if d < 0.0 {
+                    (lo - o) / d
+                } else {
+                    f64::INFINITY
+                }
+            };
+            let mut t_exit = exit(o[0], d[0], x0, x1)
+                .min(exit(o[1], d[1], y0, y1))
+                .min(t_end);
+            if t_exit <= t {
+                t_exit = t.next_up();
+            }
+            let (za, zb) = (o[2] + d[2] * t, o[2] + d[2] * t_exit);
+            let (rlo, rhi) = (za.min(zb), za.max(zb));
+            let (blo, bhi) = lv.range[by * lv.w + bx];
+            let margin = 1e-12 * (1.0 + bhi.abs());
+            if rlo <= bhi + margin && rhi >= blo - margin {
+                if level > 0 {
+                    level -= 1;
+                    continue;
+                }
+                let t_lo = if t <= t_min {
+                    t_min
+                } else {
+                    t - 1e-12 * t.abs().max(1.0)
+                };
+                let corners = self.cells[ly * nw + lx];
+                if let Some((th, k, s, r)) = cell_hit(corners, cx, cy, o, d, t, t_lo, t_exit) {
+                    return Some((th, lx, ly, [basex / w, basey / h], k, s, r));
+                }
+            }
+            if t_exit >= t_end {
+                return None;
+            }
+            t = t_exit;
+            if level < top {
+                level += 1;
+            }
+        }
+    }
+}
+
+/// The two triangles of a cell at unwrapped grid position `(cx, cy)` against the grid-space ray
+/// `o + t·d`, `t ∈ [t_lo, t1]`, `t0` the ray's entry into the cell: `(t, triangle, s, r)` of the
+/// nearer.
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn cell_hit(
+    corners: [f64; 4],
+    cx: f64,
+    cy: f64,
+    o: [f64; 3],
+    d: [f64; 3],
+    t0: f64,
+    t_lo: f64,
+    t1: f64,
+) -> Option<(f64, u32, f64, f64)> {
+    const EPS: f64 = 1e-10;
+    let [h00, h10, h01, h11] = corners;
+    let (s0, r0, z0) = (
+        o[0] + d[0] * t0 - cx,
+        o[1] + d[1] * t0 - cy,
+        o[2] + d[2] * t0,
+    );
+    let mut best: Option<(f64, u32, f64, f64)> = None;
+    for (k, gx, gy) in [(0u32, h10 - h00, h11 - h10), (1u32, h11 - h01, h01 - h00)] {
+        // the plane z = h00 + gx·s + gy·r
+        let den = d[2] - gx * d[0] - gy * d[1];
+        if den == 0.0 {
+            continue;
+        }
+        let dt = (h00 + gx * s0 + gy * r0 - z0) / den;
+        let t = t0 + dt;
+        if t < t_lo || t > t1 {
+            continue;
+        }
+        let (s, r) = (s0 + d[0] * dt, r0 + d[1] * dt);
+        let inside = if k == 0 { s >= r - EPS } else { s <= r + EPS };
+        if inside && best.is_none_or(|b| t < b.0) {
+            best = Some((t, k, s, r));
+        }
+    }
+    best
+}
+
+/// Triangle `k` of a cell against the grid-space ray, with no hierarchy and no walk: `(t, s, r)`
+/// when the ray meets it inside the triangle (edges included, up to `1e-10`).
+fn triangle_hit(
+    corners: [f64; 4],
+    k: u32,
+    cx: f64,
+    cy: f64,
+    o: [f64; 3],
+    d: [f64; 3],
+) -> Option<(f64, f64, f64)> {
+    const EPS: f64 = 1e-10;
+    let [h00, h10, h01, h11] = corners;
+    let (gx, gy) = if k == 0 {
+        (h10 - h00, h11 - h10)
+    } else {
+        (h11 - h01, h01 - h00)
+    };
+    let (s0, r0) = (o[0] - cx, o[1] - cy);
+    let den = d[2] - gx * d[0] - gy * d[1];
+    if den == 0.0 {
+        return None;
+    }
+    let t = (h00 + gx * s0 + gy * r0 - o[2]) / den;
+    let (s, r) = (s0 + d[0] * t, r0 + d[1] * t);
+    let in_cell = (-EPS..=1.0 + EPS).contains(&s) && (-EPS..=1.0 + EPS).contains(&r);
+    let in_tri = if k == 0 { s >= r - EPS } else { s <= r + EPS };
+    (in_cell && in_tri).then_some((t, s, r))
+}
+
+/// `⌊p⌋`, nudged along the ray's direction so that a point on a cell border lies in the cell the
+/// ray enters.
+#[inline]
+fn floor_biased(p: f64, d: f64) -> f64 {
+    let bias = 1e-9 * p.abs().max(1.0);
+    if d > 0.0 {
+        (p + bias).floor()
+    } else if d < 0.0 {
+        (p - bias).floor()
+    } else {
+        p.floor()
+    }
+}
+
+/// Unwrapped cell `c` of a periodic axis of `n` cells as its local index and the unwrapped index
+/// of local cell 0 of its period.
+#[inline]
+fn wrap_axis(c: f64, n: usize) -> (usize, f64) {
+    let n_f = n as f64;
+    let mut period = (c / n_f).floor();
+    let mut local = c - period * n_f;
+    if local < 0.0 {
+        local += n_f;
+        period -= 1.0;
+    } else if local >= n_f {
+        local -= n_f;
+        period += 1.0;
+    }
+    ((local as usize).min(n - 1), period * n_f)
+}
+
+/// The level-`level` block holding local cell `local`: its index and unwrapped cell range.
+#[inline]
+fn block(local: usize, base: f64, n: usize, level: usize) -> (usize, f64, f64) {
+    let b = local >> level;
+    let start = (b << level) as f64 + base;
+    let end = (((b + 1) << level).min(n)) as f64 + base;
+    (b, start, end)
+}
+
+/// The reference grid of a cast and its rounding (steps 3 and 6 of the [module](self) text).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CastGrid {
+    /// Reference width `W`.
+    pub width: usize,
+    /// Reference height `H`.
+    pub height: usize,
+    /// Rays per texel axis `k` (`1..=MAX_RAYS`).
+    pub rays: u32,
+    /// The reference plane `z_r` (`mesostructure.reference_plane`, 0 by default).
+    pub reference_z: f64,
+    /// Rounding steps per unit along `u` and `v` (`G·Wf`, `G·Hf`).
+    pub steps: [f64; 2],
+}
+
+impl CastGrid {
+    /// The grid of level `level` of `meta`, `k` rays per axis, [`GRID_STEPS`] per flat texel.
+    pub fn for_level(meta: &crate::Metadata, level: u64, rays: u32) -> Self {
+        let ls = |n: u64| layers::level_size(n, level);
+        Self {
+            width: ls(meta.reference.width) as usize,
+            height: ls(meta.reference.height) as usize,
+            rays,
+            reference_z: meta
+                .mesostructure
+                .as_ref()
+                .and_then(|m| m.reference_plane)
+                .unwrap_or(0.0),
+            steps: [
+                (u64::from(GRID_STEPS) * ls(meta.flat.width)) as f64,
+                (u64::from(GRID_STEPS) * ls(meta.flat.height)) as f64,
+            ],
+        }
+    }
+
+    fn check(&self) -> Result<()> {
+        if self.width == 0 || self.height == 0 || !(1..=MAX_RAYS).contains(&self.rays) {
+            return Err(Error::usage(format!(
+                "VDIM cast: a {} × {} grid with {} rays per axis (expected a non-empty grid, \
+                 1 to {MAX_RAYS} rays)",
+                self.width, self.height, self.rays
+            )));
+        }
+        if !self.reference_z.is_finite() || !self.steps.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(Error::usage(
+                "VDIM cast: reference plane or steps not finite",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Step 3–5: the mean unwrapped flat coordinates seen through every texel of `grid` from `view`
+/// (`θ < 90°`), `[H, W]`, row 0 first.
+pub fn cast_map(surface: &CastSurface, view: Direction, grid: &CastGrid) -> Result<Vec<[f64; 2]>> {
+    grid.check()?;
+    if !(view.theta.is_finite() && view.phi.is_finite() && (0.0..90.0).contains(&view.theta)) {
+        return Err(Error::usage(format!(
+            "VDIM cast: view θ = {} (expected 0 ≤ θ < 90)",
+            view.theta
+        )));
+    }
+    let v = view.to_vector();
+    let (w, h, k) = (grid.width, grid.height, grid.rays as usize);
+    let z_ref = grid.reference_z;
+    let z_start = surface.z_range().1.max(z_ref) + 1e-3;
+    let dir = [-v[0], -v[1], -v[2]];
+    let rows: Vec<Vec<[f64; 2]>> = (0..h)
+        .into_par_iter()
+        .map(|j| {
+            let mut row = Vec::with_capacity(w);
+            for i in 0..w {
+                let (mut sum, mut hits) = ([0.0f64; 2], 0usize);
+                for b in 0..k {
+                    for a in 0..k {
+                        let x = (i as f64 + (a as f64 + 0.5) / k as f64) / w as f64;
+                        let y = (j as f64 + (b as f64 + 0.5) / k as f64) / h as f64;
+                        let s = (z_start - z_ref) / v[2];
+                        let o = [x + v[0] * s, y + v[1] * s, z_start];
+                        if let Some(p) = surface.first_hit(o, dir) {
+                            sum[0] += p[0];
+                            sum[1] += p[1];
+                            hits += 1;
+                        }
+                    }
+                }
+                row.push(if hits == 0 {
+                    [(i as f64 + 0.5) / w as f64, (j as f64 + 0.5) / h as f64]
+                } else {
+                    [sum[0] / hits as f64, sum[1] / hits as f64]
+                });
+            }
+            row
+        })
+        .collect();
+    Ok(rows.into_iter().flatten().collect())
+}
+
+/// Step 6 for one axis: `d` clamped to `[−4, 4]` and rounded to the nearest multiple of
+/// `1/steps` (halves away from zero).
+pub fn round_to_grid(d: f64, steps: f64) -> f64 {
+    (d.clamp(-4.0, 4.0) * steps).round() / steps
+}
+
+/// The offsets `Δ_v` of one view (`[H, W, 2]` as `f32`, on the grid) from the zenith map
+/// `zenith` (= [`cast_map`] of `θ = 0`). The zenith view itself gives zeros.
+pub fn cast_offsets(
+    surface: &CastSurface,
+    view: Direction,
+    zenith: &[[f64; 2]],
+    grid: &CastGrid,
+) -> Result<Vec<f32>> {
+    let map = cast_map(surface, view, grid)?;
+    if zenith.len() != map.len() {
+        return Err(Error::usage(format!(
+            "VDIM cast: zenith map of {} texels for a grid of {}",
+            zenith.len(),
+            map.len()
+        )));
+    }
+    Ok(map
+        .iter()
+        .zip(zenith)
+        .flat_map(|(p, z)| {
+            [
+                round_to_grid(p[0] - z[0], grid.steps[0]) as f32,
+                round_to_grid(p[1] - z[1], grid.steps[1]) as f32,
+            ]
+        })
+        .collect())
+}
+
+/// `R(i, j)`: the zenith map wrapped to `[0, 1)` per axis (`vdim_ref`, §9.3), as `f32`.
+pub fn reference_from_zenith(zenith: &[[f64; 2]]) -> Vec<f32> {
+    let wrap = |x: f64| {
+        let y = x - x.floor();
+        if y >= 1.0 { 0.0 } else { y }
+    };
+    zenith
+        .iter()
+        .flat_map(|p| [wrap(p[0]) as f32, wrap(p[1]) as f32])
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sines(w: usize, h: usize, amp: f64) -> layers::Heightfield {
+        let mut values = Vec::with_capacity(w * h);
+        for j in 0..h {
+            for i in 0..w {
+                let (x, y) = ((i as f64 + 0.5) / w as f64, (j as f64 + 0.5) / h as f64);
+                let z = amp
+                    * (0.5
+                        + 0.3 * (std::f64::consts::TAU * (2.0 * x + y)).sin()
+                        + 0.2 * (std::f64::consts::TAU * 3.0 * y).cos()
+                        + 0.15 * (std::f64::consts::TAU * (5.0 * x - 2.0 * y)).sin());
+                values.push(z as f32);
+            }
+        }
+        layers::Heightfield {
+            width: w,
+            height: h,
+            values,
+        }
+    }
+
+    #[test]
+    fn the_hierarchy_does_not_change_the_hits() {
+        let hf = sines(13, 10, 0.2);
+        let uv: Vec<[f32; 2]> = (0..=10)
+            .flat_map(|j| {
+                (0..=13).map(move |i| {
+                    let (x, y) = ((i as f32 + 0.5) / 13.0, (j as f32 + 0.5) / 10.0);
+                    [x + 0.02 * (6.0 * y).sin(), y + 0.03 * (4.0 * x).cos()]
+                })
+            })
+            .collect();
+        for s in [
+            CastSurface::new(&hf, None).unwrap(),
+            CastSurface::new(&hf, Some(&uv)).unwrap(),
+        ] {
+            let mut n = 0;
+            for view in [(30.0, 10.0), (60.0, 200.0), (75.0, 95.0), (85.0, 300.0)] {
+                let v = Direction::new(view.0, view.1).to_vector();
+                let dir = [-v[0], -v[1], -v[2]];
+                for q in 0..400 {
+                    let (x, y) = (q as f64 * 0.6180339 % 1.0, q as f64 * 0.4142135 % 1.0);
+                    let o = [x + v[0] * 1.0 / v[2], y + v[1] * 1.0 / v[2], 1.0];
+                    let (a, b) = (s.first_hit(o, dir), s.first_hit_exhaustive(o, dir));
+                    let (a, b) = (a.expect("a heightfield is always hit"), b.unwrap());
+                    assert!(
+                        (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
+                        "{view:?} ray {q}: {a:?} vs {b:?}"
+                    );
+                    n += 1;
+                }
+            }
+            assert_eq!(n, 1600);
+        }
+    }
+
+    #[test]
+    fn a_flat_field_shifts_by_its_height() {
+        // A flat field at height z is seen from (θ, φ) displaced by z·tan θ·(cos φ, sin φ).
+        let hf = layers::Heightfield {
+            width: 4,
+            height: 4,
+            values: vec![0.125; 16],
+        };
+        let s = CastSurface::new(&hf, None).unwrap();
+        let g = CastGrid {
+            width: 8,
+            height: 8,
+            rays: 2,
+            reference_z: 0.0,
+            steps: [128.0, 128.0],
+        };
+        let zen = cast_map(&s, Direction::new(0.0, 0.0), &g).unwrap();
+        for (k, p) in zen.iter().enumerate() {
+            let (i, j) = (k % 8, k / 8);
+            assert!((p[0] - (i as f64 + 0.5) / 8.0).abs() < 1e-12, "{k}: {p:?}");
+            assert!((p[1] - (j as f64 + 0.5) / 8.0).abs() < 1e-12, "{k}: {p:?}");
+        }
+        let view = Direction::new(45.0, 90.0);
+        let off = cast_offsets(&s, view, &zen, &g).unwrap();
+        for o in off.chunks_exact(2) {
+            assert_eq!(o[0], 0.0);
+            assert_eq!(o[1], 0.125, "z·tan 45° along +y, on the 1/128 grid");
+        }
+        let zero = cast_offsets(&s, Direction::new(0.0, 0.0), &zen, &g).unwrap();
+        assert!(zero.iter().all(|&x| x == 0.0));
+    }
+
+    #[test]
+    fn rounding_is_onto_the_grid_and_clamped() {
+        assert_eq!(round_to_grid(0.0312, 64.0), 2.0 / 64.0);
+        assert_eq!(
+            round_to_grid(-1.5 / 64.0, 64.0),
+            -2.0 / 64.0,
+            "halves away from zero"
+        );
+        assert_eq!(round_to_grid(9.0, 64.0), 4.0);
+        assert_eq!(round_to_grid(-9.0, 64.0), -4.0);
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let bad = layers::Heightfield {
+            width: 2,
+            height: 2,
+            values: vec![0.0, f32::NAN, 0.0, 0.0],
+        };
+        assert!(CastSurface::new(&bad, None).is_err());
+        let short = layers::Heightfield {
+            width: 2,
+            height: 2,
+            values: vec![0.0; 3],
+        };
+        assert!(CastSurface::new(&short, None).is_err());
+        let ok = layers::Heightfield {
+            width: 2,
+            height: 2,
+            values: vec![0.0; 4],
+        };
+        assert!(
+            CastSurface::new(&ok, Some(&[[0.0, 0.0]; 8])).is_err(),
+            "needs 9 uvs"
+        );
+        let s = CastSurface::new(&ok, None).unwrap();
+        let mut g = CastGrid {
+            width: 2,
+            height: 2,
+            rays: 0,
+            reference_z: 0.0,
+            steps: [32.0, 32.0],
+        };
+        assert!(cast_map(&s, Direction::new(10.0, 0.0), &g).is_err());
+        g.rays = 1;
+        assert!(cast_map(&s, Direction::new(90.0, 0.0), &g).is_err());
+        assert!(cast_map(&s, Direction::new(89.0, 0.0), &g).is_ok());
+    }
+}
