@@ -19,8 +19,8 @@
 //!    `p_ab = ((i + (a+½)/k)/W, (j + (b+½)/k)/H, z_r)` of the reference plane, `b` the outer and
 //!    `a` the inner index, `a, b ∈ 0..k`. Each ray follows the line through `p_ab` along the view
 //!    vector `v` (§2.4), from the viewer (above every sample and above `z_r`) downwards.
-//! 4. **Hit.** The first point of the surface on that line seen from the viewer: the smallest
-//!    parameter `t` of `p_ab + v·(z0 − t)` over all triangles of all periods. Points on an edge
+//! 4. **Hit.** The point of the surface on that line nearest the viewer: the largest `s` such
+//!    that `p_ab + s·v` lies on a triangle, over all triangles of all periods. Points on an edge
 //!    belong to both triangles; both give the same flat coordinates (the map is continuous), so a
 //!    tie between triangles is no choice. A heightfield covers the plane, so every ray hits.
 //! 5. **Average.** The mean of the `k²` unwrapped flat coordinates, summed in ray order. (A ray
@@ -187,9 +187,9 @@ impl CastSurface {
     }
 
     /// The same by testing every cell the ray crosses over its height range, without the
-    /// hierarchy (for tests: the hierarchy must not change results).
-    #[doc(hidden)]
-    pub fn first_hit_exhaustive(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
+    /// hierarchy or the walk (the hierarchy must not change results).
+    #[cfg(test)]
+    fn first_hit_exhaustive(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
         let (zlo, zhi) = self.z_range();
         let pad = 1e-9 * (1.0 + zlo.abs().max(zhi.abs()));
         let (ta, tb) = ((zhi + pad - o[2]) / d[2], (zlo - pad - o[2]) / d[2]);
@@ -382,6 +382,7 @@ fn cell_hit(
     best
 }
 
+#[cfg(test)]
 /// Triangle `k` of a cell against the grid-space ray, with no hierarchy and no walk: `(t, s, r)`
 /// when the ray meets it inside the triangle (edges included, up to `1e-10`).
 fn triangle_hit(
