@@ -148,3 +148,97 @@ fn per_view_light_sets_are_refused_unless_resampled() {
     let info = json(&["info", "--json", s(&out)]);
     assert_eq!(info["lights"]["count"], 4, "{info}");
 }
+
+#[test]
+fn convert_takes_the_height_map_an_fmf12_file_stores() {
+    let dir = tempfile::tempdir().unwrap();
+    let src = fixture("fmf12.btf");
+    let stored = UboBtf::open(&src).unwrap().info.height_map.unwrap();
+    let top = stored.values.iter().copied().fold(0.0f32, f32::max);
+    assert!(top > 0.0, "the fixture's height map is not flat");
+    let out = dir.path().join("h.fbtf");
+    let j = json(&[
+        "convert",
+        s(&src),
+        "-o",
+        s(&out),
+        "--stored-height",
+        "--height-scale",
+        "0.1",
+        "--orientation",
+        "spec",
+        "--json",
+    ]);
+    // the relief is the stored map × 0.1 tile widths: its range is the map's
+    let range = j["height_range"].as_array().expect("height_range");
+    let (lo, hi) = (range[0].as_f64().unwrap(), range[1].as_f64().unwrap());
+    let lo_want = f64::from(stored.values.iter().copied().fold(f32::MAX, f32::min)) * 0.1;
+    assert!((lo - lo_want).abs() < 1e-6, "{j}");
+    assert!((hi - f64::from(top) * 0.1).abs() < 1e-6, "{j}");
+    assert!(j.to_string().contains("stored in fmf12.btf"), "{j}");
+    assert!(out.exists());
+    // without a scale: refused, naming the option
+    let o = fbtf(&[
+        "convert",
+        s(&src),
+        "-o",
+        s(&dir.path().join("a.fbtf")),
+        "--stored-height",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("--stored-height needs --height-scale"),
+        "{}",
+        text(&o)
+    );
+    // a file without a height map: refused by name
+    let o = fbtf(&[
+        "convert",
+        s(&fixture("dfmf.btf")),
+        "-o",
+        s(&dir.path().join("b.fbtf")),
+        "--stored-height",
+        "--height-scale",
+        "0.1",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("dfmf.btf (!DFMF08FCR) stores no height map"),
+        "{}",
+        text(&o)
+    );
+    // an input that is not a .btf: refused before it is read
+    let o = fbtf(&[
+        "convert",
+        s(dir.path()),
+        "-o",
+        s(&dir.path().join("c.fbtf")),
+        "--stored-height",
+        "--height-scale",
+        "0.1",
+    ]);
+    assert!(!o.status.success());
+    assert!(text(&o).contains("is not a .btf file"), "{}", text(&o));
+    // conflicting reliefs: refused by clap, both options named
+    for other in [
+        ["--height", "h.png"],
+        ["--estimate-height", "ao"],
+        ["--mesh", "m.obj"],
+    ] {
+        let o = fbtf(&[
+            "convert",
+            s(&src),
+            "-o",
+            s(&dir.path().join("d.fbtf")),
+            "--stored-height",
+            other[0],
+            other[1],
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        let t = text(&o);
+        assert!(t.contains("--stored-height") && t.contains(other[0]), "{t}");
+    }
+    for name in ["a.fbtf", "b.fbtf", "c.fbtf", "d.fbtf"] {
+        assert!(!dir.path().join(name).exists(), "{name}");
+    }
+}

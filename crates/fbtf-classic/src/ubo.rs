@@ -19,6 +19,7 @@
 //! φ in `[0, 360)`, rounded to 1e-4° (the file stores `f32` radians).
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 
 use faer::linalg::matmul::matmul;
@@ -29,6 +30,7 @@ use serde::Serialize;
 mod colour;
 mod parse;
 
+use colour::undecorrelate_all;
 pub use colour::{ColorModel, ColorTransform, DRR_EPS, lab_to_srgb, undecorrelate};
 use parse::{Cursor, c_string};
 
@@ -255,14 +257,9 @@ impl Scalar {
     fn decode(self, bytes: &[u8], out: &mut Vec<f32>) {
         match self {
             Scalar::Half => {
-                use half::slice::HalfFloatSliceExt;
                 let start = out.len();
                 out.resize(start + bytes.len() / 2, 0.0);
-                let halves: Vec<half::f16> = bytes
-                    .chunks_exact(2)
-                    .map(|b| half::f16::from_bits(u16::from_le_bytes([b[0], b[1]])))
-                    .collect();
-                halves.convert_to_f32_slice(&mut out[start..]);
+                decode_halves(bytes, &mut out[start..]);
             }
             Scalar::Single => out.extend(
                 bytes
@@ -273,6 +270,20 @@ impl Scalar {
                 f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f32
             })),
         }
+    }
+}
+
+/// Little-endian halves to `f32`, through `half`'s slice conversion (F16C where the processor
+/// has it) in blocks of 1024 values.
+fn decode_halves(bytes: &[u8], out: &mut [f32]) {
+    use half::slice::HalfFloatSliceExt;
+    let mut buf = [half::f16::ZERO; 1024];
+    for (src, dst) in bytes.chunks(2048).zip(out.chunks_mut(1024)) {
+        let n = dst.len();
+        for (h, b) in buf[..n].iter_mut().zip(src.chunks_exact(2)) {
+            *h = half::f16::from_bits(u16::from_le_bytes([b[0], b[1]]));
+        }
+        buf[..n].convert_to_f32_slice(dst);
     }
 }
 
@@ -413,6 +424,11 @@ pub struct UboBtf {
     body: Body,
     /// Factor matrices decoded whole, by offset.
     cache: Mutex<Vec<(u64, Arc<Vec<f32>>)>>,
+    /// Spatial factors decoded whole and transposed per file row ([`UboBtf::planes`]), by
+    /// matrix offset and row map.
+    planes: Mutex<Vec<((u64, u64, u64), Arc<Vec<f32>>)>>,
+    /// Whether decoded factors are kept ([`UboBtf::set_factor_cache`]).
+    keep_factors: AtomicBool,
 }
 
 /// Rows of a factor matrix: decoded for one request, or a range of a cached whole matrix.
@@ -430,6 +446,10 @@ impl std::ops::Deref for Rows {
         }
     }
 }
+
+/// Up to this many images, [`UboBtf::images_into`] multiplies along the row itself; above, the
+/// blocked product of faer.
+const SMALL_PRODUCT: usize = 4;
 
 /// Which texels a decode covers.
 #[derive(Clone, Copy)]
@@ -837,6 +857,8 @@ impl UboBtf {
             light_offset,
             body,
             cache: Mutex::new(Vec::new()),
+            planes: Mutex::new(Vec::new()),
+            keep_factors: AtomicBool::new(true),
         })
     }
 
@@ -1310,19 +1332,120 @@ impl UboBtf {
             return Ok(v.clone());
         }
         let values = m.rows * m.k;
+        let all = Arc::new(self.decode_whole(m)?);
+        if self.may_keep(values)
+            && let Ok(mut c) = self.cache.lock()
+        {
+            c.push((m.offset, all.clone()));
+        }
+        Ok(all)
+    }
+
+    /// Matrix `m` read and decoded whole (not kept).
+    fn decode_whole(&self, m: &Mat) -> Result<Vec<f32>, UboError> {
+        let values = m.rows * m.k;
         self.check_alloc(values, &m.name)?;
         let sz = m.scalar.size();
         let bytes = self.read_bytes(m.offset, values * sz, &m.name)?;
         let mut all = Vec::with_capacity(values as usize);
         m.scalar.decode(&bytes, &mut all);
-        let all = Arc::new(all);
+        Ok(all)
+    }
+
+    /// Whether `values` more `f32` may be kept: the cache is on and all it holds stays within
+    /// half of `max_alloc_bytes`.
+    fn may_keep(&self, values: u64) -> bool {
+        self.keep_factors.load(Ordering::Relaxed)
+            && self
+                .factor_cache_bytes()
+                .saturating_add(values.saturating_mul(4))
+                <= self.limits.max_alloc_bytes / 2
+    }
+
+    /// Keeps (`true`, the default) or stops keeping and drops (`false`) the decoded factor
+    /// matrices.
+    ///
+    /// Every image needs every texel's spatial factors: with the cache on, the first image
+    /// decodes them once, as `f32` in the component-major order the image kernel reads, and later
+    /// images and views only read the small angular rows from the file. The cache holds at most
+    /// `4 · k · W · H` bytes per channel for the spatial factors plus `4 · k · pairs` per channel
+    /// for the angular ones (twice the file's own half-float factors: 64 MB for a 151 × 151 × 400²
+    /// DFMF with 32 components), never more than half of `Limits::max_alloc_bytes` in all (what
+    /// does not fit is decoded per request). PVF's spatial factors are per view, so a cache of
+    /// every view grows to twice the file. With the cache off, each image reads and decodes its
+    /// spatial factors from the file again, row by row (bounded memory, slower).
+    pub fn set_factor_cache(&self, keep: bool) {
+        self.keep_factors.store(keep, Ordering::Relaxed);
+        if !keep {
+            self.clear_factor_cache();
+        }
+    }
+
+    /// Drops the decoded factor matrices now (the cache stays on if it was, and fills again on
+    /// the next request).
+    pub fn clear_factor_cache(&self) {
         if let Ok(mut c) = self.cache.lock() {
-            let held: u64 = c.iter().map(|(_, v)| v.len() as u64 * 4).sum();
-            if held + values * 4 <= self.limits.max_alloc_bytes / 2 {
-                c.push((m.offset, all.clone()));
+            c.clear();
+        }
+        if let Ok(mut c) = self.planes.lock() {
+            c.clear();
+        }
+    }
+
+    /// Bytes the factor cache holds now.
+    pub fn factor_cache_bytes(&self) -> u64 {
+        let cache = self.cache.lock().map_or(0, |c| {
+            c.iter().map(|(_, a)| a.len() as u64 * 4).sum::<u64>()
+        });
+        let planes = self.planes.lock().map_or(0, |c| {
+            c.iter().map(|(_, a)| a.len() as u64 * 4).sum::<u64>()
+        });
+        cache + planes
+    }
+
+    /// Spatial factor `m` (rows `map(s)` for the `n = W·H` texels `s`) decoded whole and, file
+    /// row by file row, transposed to component-major (row `y` is `k` runs of `W` values,
+    /// contiguous, at `y·k·W`), from the cache or read and kept if [`UboBtf::may_keep`].
+    fn planes(&self, m: &Mat, map: RowMap, n: u64) -> Result<Arc<Vec<f32>>, UboError> {
+        let key = (m.offset, map.stride, map.off);
+        if let Ok(c) = self.planes.lock()
+            && let Some((_, v)) = c.iter().find(|(o, _)| *o == key)
+        {
+            return Ok(v.clone());
+        }
+        let k = m.k as usize;
+        let values = n.saturating_mul(m.k);
+        let span = n.saturating_sub(1).saturating_mul(map.stride) + 1;
+        if n == 0 || map.off + span > m.rows {
+            return Err(UboError::Request(format!(
+                "{}: {n} texels with row map {map:?} outside its {} rows",
+                m.name, m.rows
+            )));
+        }
+        self.check_alloc(values.saturating_add(m.rows * m.k), &m.name)?;
+        // the whole matrix, then each file row's `W × k` block transposed to `k` runs of `W`
+        let rows = self.decode_whole(m)?;
+        let (n, stride, off) = (n as usize, map.stride as usize, map.off as usize);
+        let w = self.info.width.max(1);
+        let mut out = vec![0.0f32; n * k];
+        for (y, blk) in out.chunks_mut(k * w).enumerate() {
+            for x0 in (0..w).step_by(64) {
+                let x1 = (x0 + 64).min(w);
+                for i in 0..k {
+                    for x in x0..x1 {
+                        blk[i * w + x] = rows[((y * w + x) * stride + off) * k + i];
+                    }
+                }
             }
         }
-        Ok(all)
+        drop(rows);
+        let out = Arc::new(out);
+        if self.may_keep(values)
+            && let Ok(mut c) = self.planes.lock()
+        {
+            c.push((key, out.clone()));
+        }
+        Ok(out)
     }
 
     /// The factors of channel `c` (for PVF: of view slot `slot`): (angular matrix and rows,
@@ -1434,6 +1557,159 @@ impl UboBtf {
             .collect()
     }
 
+    /// Whole images of the factorized variants, decoded into `out` (`[a][j][i][c]`, texel
+    /// order): pairs `a0..a0 + na` (global, or the light index within view slot `slot` for
+    /// PVF), `cosines` the divisor of each (empty without the cosine flag).
+    ///
+    /// One pass per file row (in parallel): per channel, the row's spatial factors (`W × k`,
+    /// component-major, from [`UboBtf::planes`] or read from the file) times the angular rows
+    /// (`k × na`) into a `W × na` block (faer's matrix product); then per texel the colour model,
+    /// dynamic range and cosine (§6) and the write, channels interleaved, to row `j = H − 1 − y`
+    /// of each image.
+    fn images_into(
+        &self,
+        slot: usize,
+        a0: u64,
+        na: u64,
+        cosines: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), UboError> {
+        use rayon::prelude::*;
+        let (w, h, nc) = (self.info.width, self.info.height, self.info.channels);
+        let texels = (w * h) as u64;
+        if na == 0 || texels == 0 {
+            return Ok(());
+        }
+        enum Spatial<'a> {
+            Planes(Arc<Vec<f32>>),
+            File(&'a Mat, RowMap),
+        }
+        struct Chan<'a> {
+            k: usize,
+            angular: Rows,
+            spatial: Spatial<'a>,
+            /// The mean (PVF): per pair, or its matrix and rows per texel.
+            mean: Option<(&'a Mat, RowMap, bool)>,
+            angular_mean: Option<Rows>,
+        }
+        let keep = self.keep_factors.load(Ordering::Relaxed);
+        let chans = (0..nc)
+            .map(|c| {
+                let ((am, amap), (sm, smap), mean) = self.factors(c, slot);
+                let spatial = if keep {
+                    Spatial::Planes(self.planes(sm, smap, texels)?)
+                } else {
+                    Spatial::File(sm, smap)
+                };
+                let angular_mean = match mean {
+                    Some((mm, mmap, true)) => Some(self.rows(mm, mmap, a0, na)?),
+                    _ => None,
+                };
+                Ok(Chan {
+                    k: am.k as usize,
+                    angular: self.rows(am, amap, a0, na)?,
+                    spatial,
+                    mean,
+                    angular_mean,
+                })
+            })
+            .collect::<Result<Vec<_>, UboError>>()?;
+        let na = na as usize;
+        let model = self.info.color_model;
+        let t = self.info.color_transform;
+        let drr = self.info.dynamic_range_reduction != 0;
+        let plain = model == ColorModel::Rgb && !drr && cosines.is_empty();
+        // output rows grouped by image row j: rows[j] holds row j of every image
+        let mut by_row: Vec<Vec<&mut [f32]>> = (0..h).map(|_| Vec::with_capacity(na)).collect();
+        for (r, row) in out.chunks_mut(w * nc).enumerate() {
+            by_row[r % h].push(row);
+        }
+        by_row.into_par_iter().enumerate().try_for_each_init(
+            || (vec![0.0f32; nc * w * na], Vec::new()),
+            |(block, tmp), (j, rows)| -> Result<(), UboError> {
+                let y = h - 1 - j;
+                let s0 = y * w;
+                for (c, ch) in chans.iter().enumerate() {
+                    let k = ch.k;
+                    if k == 0 {
+                        block[c * w * na..(c + 1) * w * na].fill(0.0);
+                        continue;
+                    }
+                    // the row's spatial factors: `k` runs of `W` values, `stride` apart
+                    let (src, stride): (&[f32], usize) = match &ch.spatial {
+                        Spatial::Planes(p) => (&p[y * k * w..(y + 1) * k * w], w),
+                        Spatial::File(m, map) => {
+                            let b = self.rows(m, *map, s0 as u64, w as u64)?;
+                            tmp.clear();
+                            tmp.resize(w * k, 0.0);
+                            for x in 0..w {
+                                for i in 0..k {
+                                    tmp[i * w + x] = b[x * k + i];
+                                }
+                            }
+                            (&tmp[..], w)
+                        }
+                    };
+                    if na <= SMALL_PRODUCT {
+                        // a few images: one multiply-add per component along the row
+                        let plane = &mut block[c * w * na..(c + 1) * w * na];
+                        for (a, col) in plane.chunks_exact_mut(w).enumerate() {
+                            let coef = &ch.angular[a * k..(a + 1) * k];
+                            col.fill(0.0);
+                            for (i, &ai) in coef.iter().enumerate() {
+                                let run = &src[i * stride..i * stride + w];
+                                for (d, &sv) in col.iter_mut().zip(run) {
+                                    *d += ai * sv;
+                                }
+                            }
+                        }
+                    } else {
+                        let dst = MatMut::from_column_major_slice_mut(
+                            &mut block[c * w * na..(c + 1) * w * na],
+                            w,
+                            na,
+                        );
+                        let lhs = MatRef::from_column_major_slice_with_stride(src, w, k, stride);
+                        let rhs = MatRef::from_row_major_slice(&ch.angular[..], na, k).transpose();
+                        matmul(dst, Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
+                    }
+                    let plane = &mut block[c * w * na..(c + 1) * w * na];
+                    if let Some(m) = &ch.angular_mean {
+                        for (col, mv) in plane.chunks_exact_mut(w).zip(m.iter()) {
+                            col.iter_mut().for_each(|x| *x += mv);
+                        }
+                    } else if let Some((mm, mmap, false)) = ch.mean {
+                        let m = self.rows(mm, mmap, s0 as u64, w as u64)?;
+                        for col in plane.chunks_exact_mut(w) {
+                            for (x, mv) in col.iter_mut().zip(m.iter()) {
+                                *x += mv;
+                            }
+                        }
+                    }
+                }
+                for (a, orow) in rows.into_iter().enumerate() {
+                    for c in 0..nc {
+                        let col = &block[(c * na + a) * w..(c * na + a + 1) * w];
+                        for (px, &v) in orow.chunks_exact_mut(nc).zip(col) {
+                            px[c] = v;
+                        }
+                    }
+                    if plain {
+                        continue;
+                    }
+                    undecorrelate_all(model, &t, orow, nc);
+                    if drr {
+                        orow.iter_mut().for_each(|v| *v = v.exp() - DRR_EPS);
+                    }
+                    if let Some(&cs) = cosines.get(a) {
+                        orow.iter_mut().for_each(|v| *v /= cs);
+                    }
+                }
+                Ok(())
+            },
+        )
+    }
+
     /// BDI: stored values `[a][s][c]` for the pairs `a0..a0 + na` (global) of texels `sel`.
     fn eval_bdi(&self, a0: u64, na: u64, sel: Sel) -> Result<Vec<f32>, UboError> {
         let Body::Bdi {
@@ -1486,6 +1762,50 @@ impl UboBtf {
             Sel::One(_) => 1,
         } as usize;
         let global0 = v.map_or(a0, |v| self.light_offset[v] + a0);
+        let cosine = self.info.meta.cosine_flag;
+        let cosines: Vec<f32> = if cosine {
+            (global0..global0 + na)
+                .map(|g| {
+                    let view = self.light_offset.partition_point(|&o| o <= g) - 1;
+                    let l = (g - self.light_offset[view]) as usize;
+                    (f64::from(self.info.light_radians[view][l][0])).cos() as f32
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        if na == 0 {
+            return Ok(Vec::new());
+        }
+        // whole images of the factorized variants: one fused pass (`images_into`)
+        if matches!(sel, Sel::All) && !matches!(self.body, Body::Bdi { .. }) {
+            self.check_alloc(
+                na.saturating_mul(texels)
+                    .saturating_mul(self.info.channels as u64),
+                "decoded values",
+            )?;
+            let per_image = texels as usize * nc;
+            let mut out = vec![0.0f32; na as usize * per_image];
+            let mut g = global0;
+            let end = global0 + na;
+            while g < end {
+                // PVF: one view slot at a time; the others: all pairs at once
+                let (slot, local, n) = if matches!(self.body, Body::Pvf(_)) {
+                    let view = self.light_offset.partition_point(|&o| o <= g) - 1;
+                    let local = g - self.light_offset[view];
+                    let n = (self.info.lights[view].len() as u64 - local).min(end - g);
+                    (view, local, n)
+                } else {
+                    (0, g, end - g)
+                };
+                let i0 = (g - global0) as usize;
+                let i1 = i0 + n as usize;
+                let cs = if cosine { &cosines[i0..i1] } else { &[][..] };
+                self.images_into(slot, local, n, cs, &mut out[i0 * per_image..i1 * per_image])?;
+                g += n;
+            }
+            return Ok(out);
+        }
         // whole images come back in texel order (§5: j = H − 1 − y), rows interleaved at once
         let rows = match sel {
             Sel::All => Some((self.info.width, self.info.height)),
@@ -1517,18 +1837,6 @@ impl UboBtf {
         let model = self.info.color_model;
         let t = self.info.color_transform;
         let drr = self.info.dynamic_range_reduction != 0;
-        let cosine = self.info.meta.cosine_flag;
-        let cosines: Vec<f32> = if cosine {
-            (global0..global0 + na)
-                .map(|g| {
-                    let view = self.light_offset.partition_point(|&o| o <= g) - 1;
-                    let l = (g - self.light_offset[view]) as usize;
-                    (f64::from(self.info.light_radians[view][l][0])).cos() as f32
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
         if model != ColorModel::Rgb || drr || cosine {
             use rayon::prelude::*;
             let row_px = rows.map_or(1, |r| r.0);
@@ -1536,19 +1844,13 @@ impl UboBtf {
                 .enumerate()
                 .for_each(|(r, row)| {
                     let a = r * row_px / ns;
-                    for px in row.chunks_exact_mut(nc) {
-                        undecorrelate(model, &t, px);
-                        if drr {
-                            for x in px.iter_mut() {
-                                *x = x.exp() - DRR_EPS;
-                            }
-                        }
-                        if cosine {
-                            let c = cosines[a];
-                            for x in px.iter_mut() {
-                                *x /= c;
-                            }
-                        }
+                    undecorrelate_all(model, &t, row, nc);
+                    if drr {
+                        row.iter_mut().for_each(|x| *x = x.exp() - DRR_EPS);
+                    }
+                    if cosine {
+                        let c = cosines[a];
+                        row.iter_mut().for_each(|x| *x /= c);
                     }
                 });
         }

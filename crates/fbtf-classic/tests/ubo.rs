@@ -264,6 +264,22 @@ fn check_all(
         }
         a0 += nl;
     }
+    // the factor cache off: every image read from the file again, the same values
+    let cached: Vec<Vec<f32>> = (0..g.views.len())
+        .map(|v| btf.read_view(v).unwrap())
+        .collect();
+    assert_eq!(btf.factor_cache_bytes() > 0, btf.info.format != "BDI");
+    btf.set_factor_cache(false);
+    assert_eq!(btf.factor_cache_bytes(), 0);
+    for (v, want) in cached.iter().enumerate() {
+        assert_eq!(
+            &btf.read_view(v).unwrap(),
+            want,
+            "view {v}, factor cache off"
+        );
+        assert_eq!(btf.factor_cache_bytes(), 0);
+    }
+    btf.set_factor_cache(true);
     for j in 0..h {
         for i in 0..w {
             let ab = btf.read_abrdf(i, j).unwrap();
@@ -281,7 +297,8 @@ fn check_all(
 #[test]
 fn dfmf_rank2_each_scalar_size_and_orientation() {
     let dir = tempfile::tempdir().unwrap();
-    let g = Geometry::uniform(2, 3, 4, 2);
+    // 6 lights: a view (6 images) takes the blocked product, an image the row loop
+    let g = Geometry::uniform(2, 6, 4, 2);
     let d = Dfmf::random(&g, 2, 3);
     for size in [2u8, 4, 8] {
         for transposed in [false, true] {
@@ -609,7 +626,7 @@ fn fmf_bytes(
 #[test]
 fn fmf_both_orientations_with_drr_and_height_map() {
     let dir = tempfile::tempdir().unwrap();
-    let g = Geometry::uniform(2, 2, 3, 2);
+    let g = Geometry::uniform(2, 6, 3, 2);
     let (k, nc) = (2, 3);
     let hm: Vec<f32> = (0..6).map(|i| i as f32 * 0.25).collect();
     for angular in [true, false] {
@@ -678,8 +695,8 @@ fn fmf_both_orientations_with_drr_and_height_map() {
 #[test]
 fn pvf_both_orientations_and_legacy() {
     let dir = tempfile::tempdir().unwrap();
-    let mut g = Geometry::uniform(2, 3, 2, 2);
-    g.lights[1].pop(); // 3 and 2 lights
+    let mut g = Geometry::uniform(2, 6, 2, 2);
+    g.lights[1].pop(); // 6 and 5 lights
     let (k, nc) = (2usize, 3usize);
     for angular in [true, false] {
         for legacy in [false, true] {

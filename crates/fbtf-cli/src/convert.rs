@@ -38,7 +38,8 @@ pub enum Encoding {
   fbtf convert btf-folder/ -o out.fbtf --height height.png --height-scale 0.08 --json\n  \
   fbtf convert images.csv -o out.fbtf --mesh tile.obj --encoding f16 --levels 2\n  \
   fbtf convert btf-folder/ -o small.fbtf --height height.png --compress 32\n  \
-  fbtf convert carpet05_W400xH400_L151xV151.btf -o carpet.fbtf --estimate-height ao --height-scale 0.05\n\n\
+  fbtf convert carpet05_W400xH400_L151xV151.btf -o carpet.fbtf --estimate-height ao --height-scale 0.05\n  \
+  fbtf convert resampled_fmf12.btf -o out.fbtf --stored-height --height-scale 0.01\n\n\
 A Bonn UBO2014 .btf file (DFMF, FMF, PVF, BDI) is decoded view by view (f16 output by default).\n\
 Inputs: a folder or zip of images named by their angles (`tl015 pl060 tv030 pv090.jpg`, per-view\n\
 folders, UTIA underscores, decimal angles, any case), or a manifest (.csv or .json:\n\
@@ -64,9 +65,17 @@ pub struct Args {
     #[arg(long, conflicts_with_all = ["mesh", "estimate_height"])]
     height: Option<PathBuf>,
     /// Height in tile widths of the map's full-scale value (255 or 65535; float maps default to
-    /// 1, heights given in tile widths), or of the estimate's highest point.
+    /// 1, heights given in tile widths), or of the estimate's highest point; with
+    /// --stored-height, tile widths per unit of the stored values (required).
     #[arg(long)]
     height_scale: Option<f64>,
+    /// A .btf input of variant FMF12 (header version 2): take the relief from the height map
+    /// stored in the file (f16 values, file row 0 at the top, as btflib's writer stores them;
+    /// btflib gives them no unit, so --height-scale S is required: height in tile widths =
+    /// value × S, e.g. S = ppmm / width for heights in millimetres). Refused by name for other
+    /// inputs and for files that store no height map.
+    #[arg(long, conflicts_with_all = ["height", "mesh", "estimate_height"])]
+    stored_height: bool,
     /// Tile mesh as Wavefront OBJ (positions in tile widths; its UVs are the parameterization).
     #[arg(long, conflicts_with = "estimate_height")]
     mesh: Option<PathBuf>,
@@ -160,7 +169,7 @@ fn relief_and_frame(
             });
             return Ok((relief.build(catalog)?, Frame::Spec, note));
         }
-        Relief::HeightMap { .. } | Relief::Mesh(_) => &Frame::ALL,
+        Relief::HeightMap { .. } | Relief::Heights { .. } | Relief::Mesh(_) => &Frame::ALL,
         Relief::Estimate { .. } => &[Frame::Spec, Frame::PhiClockwise],
     };
     let mut built = Vec::with_capacity(frames.len());
@@ -210,8 +219,63 @@ fn relief_and_frame(
     Ok((chosen, frame, note))
 }
 
+/// `--stored-height`: the height map an FMF12 `.btf` input stores (docs/ubo2014.md §7.2).
+fn stored_height(
+    args: &Args,
+    catalog: &fbtf_classic::Catalog,
+) -> Result<Relief, Box<dyn std::error::Error>> {
+    let input = &args.input;
+    let name = input.file_name().map_or_else(
+        || input.display().to_string(),
+        |n| n.to_string_lossy().to_string(),
+    );
+    let btf = fbtf_classic::ubo::UboBtf::open(input)?;
+    let Some(map) = btf
+        .info
+        .height_map
+        .as_ref()
+        .filter(|m| m.width * m.height > 0)
+    else {
+        return Err(format!(
+            "--stored-height: {name} ({}) stores no height map (only !FMF12FCER files of header \
+             version 2 with a non-empty map do)",
+            btf.info.signature.text()
+        )
+        .into());
+    };
+    let Some(scale) = args.height_scale else {
+        return Err(format!(
+            "--stored-height needs --height-scale: {name} stores its {}×{} height map without a \
+             unit (btflib defines none); height in tile widths = value × scale",
+            map.width, map.height
+        )
+        .into());
+    };
+    if (map.width, map.height) != (catalog.width, catalog.height) {
+        eprintln!(
+            "warning: the stored height map is {}×{}, the images {}×{}",
+            map.width, map.height, catalog.width, catalog.height
+        );
+    }
+    Ok(Relief::Heights {
+        width: map.width,
+        height: map.height,
+        values: map.values.iter().map(|&v| f64::from(v)).collect(),
+        scale,
+        source: format!("stored in {name}"),
+    })
+}
+
 pub fn run(args: Args) -> CliResult {
     let started = Instant::now();
+    if args.stored_height && !fbtf_classic::ubo::is_btf_path(&args.input) {
+        return Err(format!(
+            "--stored-height: {} is not a .btf file (only UBO FMF12 .btf files store a height \
+             map; give an image with --height)",
+            args.input.display()
+        )
+        .into());
+    }
     let catalog = crate::btf::scan_input(&args.input, args.allow_missing, args.resample_lights)?;
     let scan_s = started.elapsed().as_secs_f64();
     if !args.json {
@@ -232,7 +296,9 @@ pub fn run(args: Args) -> CliResult {
         );
     }
     let t = Instant::now();
-    let relief = if let Some(p) = &args.height {
+    let relief = if args.stored_height {
+        stored_height(&args, &catalog)?
+    } else if let Some(p) = &args.height {
         Relief::HeightMap {
             path: p.clone(),
             scale: args.height_scale,

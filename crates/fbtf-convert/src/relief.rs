@@ -41,6 +41,21 @@ pub enum Relief {
         /// Tile widths of the full-scale value.
         scale: Option<f64>,
     },
+    /// Heights given as values, e.g. the height map stored in a UBO FMF12 `.btf` file
+    /// (`fbtf convert --stored-height`): height in tile widths = value × `scale`. The map is the
+    /// frame's reference, as a height map file.
+    Heights {
+        /// Texels per row.
+        width: usize,
+        /// Rows.
+        height: usize,
+        /// The values, texel order (row `j = 0` at the bottom).
+        values: Vec<f64>,
+        /// Tile widths per unit of the values.
+        scale: f64,
+        /// Where the values come from, for the provenance (e.g. `stored in x.btf`).
+        source: String,
+    },
     /// A tile mesh as Wavefront OBJ (see [`meso::parse_obj`]); its UVs are the
     /// parameterization.
     Mesh(PathBuf),
@@ -124,6 +139,16 @@ impl Relief {
                     note: format!("height map {}, scale {s}", file_name(path)),
                 }
             }
+            Relief::Heights {
+                width,
+                height,
+                values,
+                scale,
+                source,
+            } => ChosenMeso {
+                meso: Meso::Height(meso::height_from_map(*width, *height, values, 1.0, *scale)?),
+                note: format!("height map {source}, scale {scale}"),
+            },
             Relief::Mesh(path) => {
                 let (m, uv) = meso::parse_obj(&read(path)?).map_err(in_file(path))?;
                 ChosenMeso {

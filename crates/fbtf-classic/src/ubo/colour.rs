@@ -160,6 +160,7 @@ pub struct ColorTransform {
 }
 
 /// Undoes `model` on one value vector (its channels), in place, as btflib's `undecorrelate`.
+#[inline(always)]
 pub fn undecorrelate(model: ColorModel, t: &ColorTransform, v: &mut [f32]) {
     let eps = DRR_EPS;
     match model {
@@ -213,5 +214,34 @@ pub fn undecorrelate(model: ColorModel, t: &ColorTransform, v: &mut [f32]) {
                 *x = x.exp() - eps;
             }
         }
+    }
+}
+
+/// [`undecorrelate`] on every value vector of `vals` (`nc` channels each), with the model's
+/// branch taken once for all of them (the same operations, so the same values, as one call per
+/// vector).
+pub(crate) fn undecorrelate_all(
+    model: ColorModel,
+    t: &ColorTransform,
+    vals: &mut [f32],
+    nc: usize,
+) {
+    macro_rules! each {
+        ($m:expr) => {
+            for px in vals.chunks_exact_mut(nc) {
+                undecorrelate($m, t, px)
+            }
+        };
+    }
+    match model {
+        ColorModel::Rgb | ColorModel::Spectral | ColorModel::SpectralLinear => {}
+        ColorModel::Yuv => each!(ColorModel::Yuv),
+        ColorModel::Lab => each!(ColorModel::Lab),
+        ColorModel::Pca => each!(ColorModel::Pca),
+        ColorModel::YCoCg => each!(ColorModel::YCoCg),
+        ColorModel::YlogUv => each!(ColorModel::YlogUv),
+        ColorModel::YlogUlogVlog => each!(ColorModel::YlogUlogVlog),
+        ColorModel::YlogUdivYVdivY => each!(ColorModel::YlogUdivYVdivY),
+        ColorModel::LogRgb => each!(ColorModel::LogRgb),
     }
 }
