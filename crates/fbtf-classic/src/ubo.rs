@@ -412,6 +412,9 @@ enum Body {
     },
 }
 
+/// A cached spatial factor: its matrix's offset and the row map's stride and offset.
+type PlanesKey = (u64, u64, u64);
+
 /// An open `.btf` file.
 pub struct UboBtf {
     file: Box<dyn ReadAt>,
@@ -426,7 +429,7 @@ pub struct UboBtf {
     cache: Mutex<Vec<(u64, Arc<Vec<f32>>)>>,
     /// Spatial factors decoded whole and transposed per file row ([`UboBtf::planes`]), by
     /// matrix offset and row map.
-    planes: Mutex<Vec<((u64, u64, u64), Arc<Vec<f32>>)>>,
+    planes: Mutex<Vec<(PlanesKey, Arc<Vec<f32>>)>>,
     /// Whether decoded factors are kept ([`UboBtf::set_factor_cache`]).
     keep_factors: AtomicBool,
 }
