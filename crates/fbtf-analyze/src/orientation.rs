@@ -79,15 +79,15 @@ pub fn detect(
 ) -> Result<Detection, Error> {
     let (vs, ls) = subset(&catalog.views, &catalog.lights);
     let size = (catalog.width, catalog.height);
+    // Only the subset's images, each decoded once.
     let mut source: Vec<(Direction, Vec<Image>)> = Vec::with_capacity(vs.len());
     for &v in &vs {
-        let all = catalog
-            .read_view(v)
+        let imgs = ls
+            .par_iter()
+            .map(|&l| catalog.read_image(v, l))
+            .collect::<Result<Vec<Image>, _>>()
             .map_err(|e| Error::Classic(BoxError::from(e)))?;
-        source.push((
-            catalog.views[v],
-            ls.iter().map(|&l| all[l].clone()).collect(),
-        ));
+        source.push((catalog.views[v], imgs));
     }
     let texels = size.0 * size.1;
     let mut classic = Accumulator::new(texels, ls.len());

@@ -216,7 +216,12 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
             let img = reader(bytes, f).decode().map_err(codec("unreadable EXR"))?;
             img.into_rgb32f().into_raw()
         }
-        Format::Jpeg | Format::Png => {
+        Format::Jpeg => {
+            // Straight to texel order: one pass from the decoder's 8-bit rows.
+            let rgb8 = decode_jpeg_rgb8(bytes, w, h)?;
+            return Ok((f, srgb8_rows_to_texels(&rgb8, w, h)));
+        }
+        Format::Png => {
             let img = reader(bytes, f)
                 .decode()
                 .map_err(codec(format!("unreadable {f:?}")))?;
@@ -258,6 +263,71 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
             rgb: flip_rows(&top_first, w * 3, h),
         },
     ))
+}
+
+/// A JPEG of `w × h` pixels (from [`probe`]) as 8-bit RGB, top row first, decoded by zune-jpeg
+/// with the options and colour spaces of the `image` crate's JPEG decoder (the same pixels, without
+/// its copies): grey expands to RGB, alpha is dropped, other colour spaces (CMYK, YCCK) are
+/// converted to RGB by the decoder.
+pub fn decode_jpeg_rgb8(bytes: &[u8], w: usize, h: usize) -> Result<Vec<u8>, ImageError> {
+    use zune_core::colorspace::ColorSpace;
+    let codec_err =
+        |e: zune_jpeg::errors::DecodeErrors| ImageError::Content(format!("unreadable Jpeg: {e:?}"));
+    let options = zune_core::options::DecoderOptions::default()
+        .set_strict_mode(false)
+        .set_max_width(MAX_SIDE as usize)
+        .set_max_height(MAX_SIDE as usize);
+    let mut dec = zune_jpeg::JpegDecoder::new_with_options(
+        zune_core::bytestream::ZCursor::new(bytes),
+        options,
+    );
+    dec.decode_headers().map_err(codec_err)?;
+    let (dw, dh) = dec
+        .dimensions()
+        .ok_or_else(|| ImageError::content("JPEG without a frame header"))?;
+    if (dw, dh) != (w, h) {
+        return Err(ImageError::Content(format!(
+            "JPEG frame is {dw}×{dh}, its header said {w}×{h}"
+        )));
+    }
+    let out_cs = match dec.input_colorspace() {
+        Some(cs @ (ColorSpace::RGB | ColorSpace::RGBA | ColorSpace::Luma | ColorSpace::LumaA)) => {
+            cs
+        }
+        _ => ColorSpace::RGB,
+    };
+    dec.set_options(dec.options().jpeg_set_out_colorspace(out_cs));
+    let n = out_cs.num_components();
+    let len = w
+        .checked_mul(h)
+        .and_then(|p| p.checked_mul(n))
+        .ok_or_else(|| ImageError::content("JPEG size overflows"))?;
+    let mut px = vec![0u8; len];
+    dec.decode_into(&mut px).map_err(codec_err)?;
+    Ok(match n {
+        3 => px,
+        1 => px.iter().flat_map(|&l| [l; 3]).collect(),
+        2 => px.chunks_exact(2).flat_map(|c| [c[0]; 3]).collect(),
+        _ => px
+            .chunks_exact(n)
+            .flat_map(|c| [c[0], c[1], c[2]])
+            .collect(),
+    })
+}
+
+/// 8-bit sRGB RGB rows, top first, to a linear image in texel order (rows flipped, spec §2.3).
+fn srgb8_rows_to_texels(rgb8: &[u8], w: usize, h: usize) -> Image {
+    let t = fbtf::colour::srgb8_table();
+    let stride = w * 3;
+    let mut rgb = Vec::with_capacity(rgb8.len());
+    for row in rgb8.chunks_exact(stride).rev() {
+        rgb.extend(row.iter().map(|&v| t[usize::from(v)]));
+    }
+    Image {
+        width: w,
+        height: h,
+        rgb,
+    }
 }
 
 /// The size and channel names of an EXR's first layer, from its header, within the size limits.

@@ -545,15 +545,35 @@ impl Catalog {
         let mut unique = idx.clone();
         unique.sort_unstable();
         unique.dedup();
-        let decoded: Vec<(usize, Result<Image, Error>)> = unique
-            .par_iter()
-            .map(|&k| (k, self.decode_entry(k)))
-            .collect();
-        let mut by_entry = std::collections::HashMap::new();
-        for (k, r) in decoded {
-            by_entry.insert(k, r?);
+        let decoded: Vec<Result<Image, Error>> =
+            unique.par_iter().map(|&k| self.decode_entry(k)).collect();
+        let mut slots: Vec<Option<Image>> = Vec::with_capacity(unique.len());
+        for r in decoded {
+            slots.push(Some(r?));
         }
-        Ok(idx.iter().map(|k| by_entry[k].clone()).collect())
+        // Uses left of each entry: its image moves out at the last one and is cloned before.
+        let mut left = vec![0usize; unique.len()];
+        let at: Vec<usize> = idx
+            .iter()
+            .map(|k| unique.binary_search(k).unwrap_or(0))
+            .collect();
+        for &a in &at {
+            left[a] += 1;
+        }
+        let mut out = Vec::with_capacity(nl);
+        for &a in &at {
+            left[a] -= 1;
+            let img = if left[a] == 0 {
+                slots[a].take()
+            } else {
+                slots[a].clone()
+            };
+            out.push(img.ok_or_else(|| Error::Image {
+                file: self.names[unique[a]].clone(),
+                source: ImageError::Content("image taken twice".into()),
+            })?);
+        }
+        Ok(out)
     }
 
     /// Reads and decodes the image of view `v` and light `l` (texel order, linear RGB): one

@@ -16,7 +16,6 @@ use fbtf_meso::{
     SubTexel, TileMesh, VdimOptions, vdim_map,
 };
 
-use fbtf::colour::linear_f32_to_srgb8;
 use fbtf_classic::Catalog;
 use fbtf_classic::image_io::Image;
 
@@ -85,7 +84,9 @@ impl Default for ConvertOptions {
     }
 }
 
-/// Seconds spent per stage, summed over views.
+/// Seconds spent per stage, summed over views. Decoding, VDIM, scattering and push-pull run on
+/// the converting thread; the writing of finished views (`write_s`, `levels_s`) runs on its own
+/// thread at the same time, so the stages add up to more than the total.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct StageTimes {
     /// Reading and decoding images.
@@ -100,6 +101,9 @@ pub struct StageTimes {
     pub levels_s: f64,
     /// Encoding and writing tiles, and committing the file.
     pub write_s: f64,
+    /// The converting thread waiting for the writer thread to take a finished view (the part of
+    /// the writing that is not overlapped).
+    pub write_wait_s: f64,
 }
 
 /// Per-view result.
@@ -294,6 +298,22 @@ fn c64(n: usize) -> u64 {
     n.min(64) as u64
 }
 
+/// One image's samples in the sample encoding, in the same order (spec §9.1).
+fn encode_samples(img: &[f32], enc: SampleEncoding) -> Vec<u8> {
+    match enc {
+        SampleEncoding::U8Srgb => {
+            let mut out = Vec::with_capacity(img.len());
+            fbtf::colour::linear_f32_slice_to_srgb8(img, &mut out);
+            out
+        }
+        SampleEncoding::F16Linear => img
+            .iter()
+            .flat_map(|&x| half::f16::from_f32(x).to_le_bytes())
+            .collect(),
+        SampleEncoding::F32Linear => img.iter().flat_map(|&x| x.to_le_bytes()).collect(),
+    }
+}
+
 /// Writes the tiles of one view of a `[V, L, Hf, Wf, C]` reflectance array from per-light images.
 fn write_reflectance_view(
     w: &mut Writer,
@@ -307,6 +327,12 @@ fn write_reflectance_view(
     let ch = grid.chunk_shape().to_vec();
     let (cl, cb, ca) = (ch[1] as usize, ch[2] as usize, ch[3] as usize);
     let nl = imgs.len();
+    // Each image encoded once, then tiles gathered row by row.
+    let encoded: Vec<Vec<u8>> = imgs
+        .par_iter()
+        .map(|img| encode_samples(img, enc))
+        .collect();
+    let texel = 3 * enc.dtype().size();
     let tiles: Vec<(Vec<u64>, Vec<u8>)> = (0..nl.div_ceil(cl))
         .into_par_iter()
         .flat_map_iter(|tl| {
@@ -314,23 +340,13 @@ fn write_reflectance_view(
                 .flat_map(move |tb| (0..wf.div_ceil(ca)).map(move |ta| (tl, tb, ta)))
         })
         .map(|(tl, tb, ta)| {
-            let mut raw = Vec::new();
-            for img in &imgs[tl * cl..((tl + 1) * cl).min(nl)] {
-                for b in tb * cb..((tb + 1) * cb).min(hf) {
-                    for a in ta * ca..((ta + 1) * ca).min(wf) {
-                        for k in 0..3 {
-                            let x = img[(b * wf + a) * 3 + k];
-                            match enc {
-                                SampleEncoding::U8Srgb => raw.push(linear_f32_to_srgb8(x)),
-                                SampleEncoding::F16Linear => {
-                                    raw.extend_from_slice(&half::f16::from_f32(x).to_le_bytes());
-                                }
-                                SampleEncoding::F32Linear => {
-                                    raw.extend_from_slice(&x.to_le_bytes())
-                                }
-                            }
-                        }
-                    }
+            let ls = &encoded[tl * cl..((tl + 1) * cl).min(nl)];
+            let (a0, a1) = (ta * ca, ((ta + 1) * ca).min(wf));
+            let rows = tb * cb..((tb + 1) * cb).min(hf);
+            let mut raw = Vec::with_capacity(ls.len() * rows.len() * (a1 - a0) * texel);
+            for img in ls {
+                for b in rows.clone() {
+                    raw.extend_from_slice(&img[(b * wf + a0) * texel..(b * wf + a1) * texel]);
                 }
             }
             (vec![v as u64, tl as u64, tb as u64, ta as u64, 0], raw)
@@ -431,8 +447,11 @@ struct Setup {
 /// the footprint filter of `splats` (growing up to `1/cos θ` flat texels at grazing views);
 /// normalize by the accumulated weights; flat texels with weight below
 /// [`ConvertOptions::defined_weight`] are undefined (mask 0) and filled by push-pull; write the
-/// view's tiles. Only one view's images are held at a time. The flat grid equals the reference
-/// grid. The file is committed atomically at the end. Progress goes to `progress`.
+/// view's tiles. The tiles of a finished view are encoded, compressed and written on a writer
+/// thread while the next view is made, in view order (the file is the one a single thread would
+/// write); at most three views are held at a time (one being made, one queued, one being
+/// written). The flat grid equals the reference grid. The file is committed atomically at the
+/// end. Progress goes to `progress` (from the writer thread, after each view is written).
 pub fn convert(
     catalog: &Catalog,
     meso: &Meso,
@@ -444,13 +463,75 @@ pub fn convert(
     let (w, h) = (catalog.width, catalog.height);
     let nv = catalog.view_count();
     let mut times = StageTimes::default();
-    let (mut wr, setup) = create(catalog, meso, out, opts, &mut times)?;
-    let mut per_view = Vec::with_capacity(nv);
+    let (wr, setup) = create(catalog, meso, out, opts, &mut times)?;
     progress("views", 0, nv);
-    for v in 0..nv {
-        per_view.push(convert_view(catalog, &mut wr, &setup, v, opts, &mut times)?);
-        progress("views", v + 1, nv);
-    }
+    // Two threads: this one decodes and scatters view v + 1 while the writer thread encodes,
+    // compresses and appends the finished view v. The writer takes the views in order, so the
+    // file is the same as written in one thread; the queue holds one finished view, which with
+    // the view being made and the one being written bounds the memory to three views.
+    let (per_view, wr) = std::thread::scope(|s| -> Result<_, Error> {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Finished>(1);
+        let setup = &setup;
+        let writer = s.spawn(move || -> Result<(Writer, StageTimes), Error> {
+            let mut wr = wr;
+            let mut t_w = StageTimes::default();
+            for f in rx {
+                let t = Instant::now();
+                write_view(
+                    &mut wr,
+                    setup,
+                    f.v,
+                    (&f.flat, &f.defined),
+                    &f.maps,
+                    (w, h),
+                    opts.encoding,
+                )?;
+                t_w.write_s += t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                write_levels(
+                    &mut wr,
+                    setup,
+                    f.v,
+                    f.flat,
+                    &f.defined,
+                    (w, h),
+                    opts.encoding,
+                )?;
+                t_w.levels_s += t.elapsed().as_secs_f64();
+                progress("views", f.v + 1, nv);
+            }
+            Ok((wr, t_w))
+        });
+        let mut per_view = Vec::with_capacity(nv);
+        let mut made: Result<(), Error> = Ok(());
+        for v in 0..nv {
+            match convert_view(catalog, &setup, v, opts, &mut times) {
+                Ok((summary, finished)) => {
+                    per_view.push(summary);
+                    let t = Instant::now();
+                    // A closed queue: the writer stopped on an error, which its join returns.
+                    let sent = tx.send(finished);
+                    times.write_wait_s += t.elapsed().as_secs_f64();
+                    if sent.is_err() {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    made = Err(e);
+                    break;
+                }
+            }
+        }
+        drop(tx);
+        let written = writer
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        made?;
+        let (wr, t_w) = written?;
+        times.write_s += t_w.write_s;
+        times.levels_s += t_w.levels_s;
+        Ok((per_view, wr))
+    })?;
     let t = Instant::now();
     wr.finish()?;
     times.write_s += t.elapsed().as_secs_f64();
@@ -750,8 +831,7 @@ impl FlatSampler {
     }
 }
 
-/// Writes view `v` at level 0 (reflectance, mask) and its VDIM offsets at every level; returns
-/// the largest level-0 offset in flat texels.
+/// Writes view `v` at level 0 (reflectance, mask) and its VDIM offsets at every level.
 fn write_view(
     wr: &mut Writer,
     setup: &Setup,
@@ -760,12 +840,11 @@ fn write_view(
     maps: &[Vec<DVec2>],
     (wf, hf): (usize, usize),
     enc: SampleEncoding,
-) -> fbtf::Result<f64> {
+) -> fbtf::Result<()> {
     let lv = &setup.levels;
     write_reflectance_view(wr, lv[0].refl, v, flat, (wf, hf), enc)?;
     write_mask_view(wr, lv[0].mask, v, defined, (wf, hf))?;
-    let mut max_off = 0f64;
-    for (k, (l, (map, z))) in lv.iter().zip(maps.iter().zip(&setup.zenith)).enumerate() {
+    for (l, (map, z)) in lv.iter().zip(maps.iter().zip(&setup.zenith)) {
         let off: Vec<f32> = map
             .iter()
             .zip(z)
@@ -774,16 +853,17 @@ fn write_view(
                 [d.x as f32, d.y as f32]
             })
             .collect();
-        if k == 0 {
-            max_off = map
-                .iter()
-                .zip(z)
-                .map(|(p, r)| ((p.x - r.x) * wf as f64).hypot((p.y - r.y) * hf as f64))
-                .fold(0.0, f64::max);
-        }
         write_spatial_f32(wr, l.voff, Some(v), &off, l.ref_size, 2)?;
     }
-    Ok(max_off)
+    Ok(())
+}
+
+/// The largest offset of a level-0 view map from the zenith map, in flat texels.
+fn max_offset(map: &[DVec2], zenith: &[DVec2], (wf, hf): (usize, usize)) -> f64 {
+    map.iter()
+        .zip(zenith)
+        .map(|(p, r)| ((p.x - r.x) * wf as f64).hypot((p.y - r.y) * hf as f64))
+        .fold(0.0, f64::max)
 }
 
 /// Writes the coarser levels of view `v` (spec §9.8): 2×2 box reductions of the level above; a
@@ -815,15 +895,25 @@ fn write_levels(
     Ok(())
 }
 
-/// One view, phase by phase: decode, VDIM, scatter, push-pull, write, coarser levels.
+/// A view made by [`convert_view`], waiting for the writer thread.
+struct Finished {
+    v: usize,
+    /// Per light, the filled flat image (level 0).
+    flat: Vec<Vec<f32>>,
+    defined: Vec<bool>,
+    /// The view's map per level.
+    maps: Vec<Vec<DVec2>>,
+}
+
+/// One view, phase by phase: decode, VDIM, scatter, push-pull; what is left to write (the level-0
+/// tiles and the coarser levels) goes to the writer thread.
 fn convert_view(
     catalog: &Catalog,
-    wr: &mut Writer,
     setup: &Setup,
     v: usize,
     opts: &ConvertOptions,
     times: &mut StageTimes,
-) -> Result<ViewSummary, Error> {
+) -> Result<(ViewSummary, Finished), Error> {
     let size = (catalog.width, catalog.height);
     let vd = opts.frame.direction(catalog.views[v]);
     let t = Instant::now();
@@ -851,19 +941,20 @@ fn convert_view(
         .collect();
     times.pushpull_s += t.elapsed().as_secs_f64();
 
-    let t = Instant::now();
-    let max_off = write_view(wr, setup, v, (&flat, &defined), &maps, size, opts.encoding)?;
-    times.write_s += t.elapsed().as_secs_f64();
-
-    let t = Instant::now();
-    write_levels(wr, setup, v, flat, &defined, size, opts.encoding)?;
-    times.levels_s += t.elapsed().as_secs_f64();
-
-    Ok(ViewSummary {
+    let summary = ViewSummary {
         view: [vd.theta, vd.phi],
         masked_fraction: defined.iter().filter(|d| !**d).count() as f64 / defined.len() as f64,
-        max_offset_texels: max_off,
-    })
+        max_offset_texels: max_offset(&maps[0], &setup.zenith[0], size),
+    };
+    Ok((
+        summary,
+        Finished {
+            v,
+            flat,
+            defined,
+            maps,
+        },
+    ))
 }
 
 #[cfg(test)]

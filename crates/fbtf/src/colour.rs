@@ -79,9 +79,81 @@ pub fn linear_to_srgb8(v: f64) -> u8 {
     c as u8
 }
 
-/// [`linear_to_srgb8`] of an `f32`.
+/// [`linear_to_srgb8`] of an `f32`, the same code: a table indexed by the value's bit pattern
+/// (the exponent and 7 mantissa bits: buckets narrower than the gap between two thresholds,
+/// checked when the table is made) gives the code at the bucket's lower end, and one comparison
+/// with the next threshold (as the smallest `f32` that reaches it) finishes.
 pub fn linear_f32_to_srgb8(v: f32) -> u8 {
-    linear_to_srgb8(f64::from(v))
+    F32Encoder::get().encode(v)
+}
+
+/// [`linear_f32_to_srgb8`] of every value of `src`, appended to `dst`: the tables are looked up
+/// once, and the loop inlined.
+pub fn linear_f32_slice_to_srgb8(src: &[f32], dst: &mut Vec<u8>) {
+    let e = F32Encoder::get();
+    dst.reserve(src.len());
+    dst.extend(src.iter().map(|&v| e.encode(v)));
+}
+
+/// Mantissa bits below the buckets of [`linear_f32_to_srgb8`].
+const F32_BUCKET_SHIFT: u32 = 16;
+
+struct F32Encoder {
+    /// For every bucket of positive `f32` values below 1 (bit pattern `>> F32_BUCKET_SHIFT`),
+    /// the code of its lowest value.
+    bucket: Vec<u8>,
+    /// `at[c]`: the smallest `f32` whose code is above `c`.
+    at: [f32; 255],
+}
+
+impl F32Encoder {
+    fn get() -> &'static F32Encoder {
+        static T: OnceLock<F32Encoder> = OnceLock::new();
+        T.get_or_init(|| {
+            let t = thresholds();
+            let at = std::array::from_fn(|c| {
+                // the f32 nearest the f64 threshold, then up or down to the smallest that reaches it
+                let mut x = t.at[c] as f32;
+                while f64::from(x) < t.at[c] {
+                    x = f32::from_bits(x.to_bits() + 1);
+                }
+                while x > 0.0 && f64::from(f32::from_bits(x.to_bits() - 1)) >= t.at[c] {
+                    x = f32::from_bits(x.to_bits() - 1);
+                }
+                x
+            });
+            let n = (1.0f32.to_bits() >> F32_BUCKET_SHIFT) as usize;
+            let bucket: Vec<u8> = (0..n)
+                .map(|k| linear_to_srgb8(f64::from(f32::from_bits((k as u32) << F32_BUCKET_SHIFT))))
+                .collect();
+            // a bucket's highest value is at most one code above its lowest one
+            for (k, &c) in bucket.iter().enumerate() {
+                let highest = f32::from_bits((((k + 1) as u32) << F32_BUCKET_SHIFT) - 1);
+                assert!(
+                    linear_to_srgb8(f64::from(highest)) <= c.saturating_add(1),
+                    "sRGB bucket {k} holds two thresholds"
+                );
+            }
+            F32Encoder { bucket, at }
+        })
+    }
+
+    #[inline]
+    fn encode(&self, v: f32) -> u8 {
+        // NaN and non-positive values are 0, as in `linear_to_srgb8`
+        if v.is_nan() || v <= 0.0 {
+            return 0;
+        }
+        if v >= 1.0 {
+            return 255;
+        }
+        let c = self.bucket[(v.to_bits() >> F32_BUCKET_SHIFT) as usize];
+        if c < 255 && v >= self.at[usize::from(c)] {
+            c + 1
+        } else {
+            c
+        }
+    }
 }
 
 const BUCKETS: usize = 4096;
@@ -163,6 +235,55 @@ mod tests {
             ),
             (0, 255, 255)
         );
+    }
+
+    #[test]
+    fn encoding_an_f32_equals_encoding_it_as_f64() {
+        let t = thresholds();
+        let check = |v: f32| {
+            assert_eq!(
+                linear_f32_to_srgb8(v),
+                linear_to_srgb8(f64::from(v)),
+                "{v:e} (bits {:#x})",
+                v.to_bits()
+            );
+        };
+        // the f32 values on both sides of every threshold
+        for &a in &t.at {
+            let near = a as f32;
+            for d in -3i32..=3 {
+                check(f32::from_bits(near.to_bits().wrapping_add_signed(d)));
+            }
+        }
+        // every 251st bit pattern of [0, 1], subnormals included, and the ends
+        let one = 1.0f32.to_bits();
+        for bits in (0..=one).step_by(251) {
+            check(f32::from_bits(bits));
+        }
+        let specials = [
+            0.0,
+            -0.0,
+            -1.0,
+            1.0,
+            2.0,
+            f32::MIN_POSITIVE,
+            f32::INFINITY,
+            f32::NAN,
+        ];
+        for v in specials {
+            check(v);
+        }
+        // the slice form is the same function
+        let src: Vec<f32> = (0..=one)
+            .step_by(9973)
+            .map(f32::from_bits)
+            .chain(specials)
+            .collect();
+        let mut out = vec![7u8];
+        linear_f32_slice_to_srgb8(&src, &mut out);
+        assert_eq!(out[0], 7);
+        let each: Vec<u8> = src.iter().map(|&v| linear_to_srgb8(f64::from(v))).collect();
+        assert_eq!(&out[1..], &each[..]);
     }
 
     #[test]
