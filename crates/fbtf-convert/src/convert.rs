@@ -505,7 +505,7 @@ pub fn convert(
         let mut per_view = Vec::with_capacity(nv);
         let mut made: Result<(), Error> = Ok(());
         for v in 0..nv {
-            match convert_view(catalog, &setup, v, opts, &mut times) {
+            match convert_view(catalog, setup, v, opts, &mut times) {
                 Ok((summary, finished)) => {
                     per_view.push(summary);
                     let t = Instant::now();
