@@ -34,8 +34,8 @@ pub(crate) type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
 
 /// Which views hide each texel and which texels each view hides.
 pub(crate) struct Hidden {
-    by_texel: Vec<Vec<u32>>,
-    by_view: Vec<Vec<u32>>,
+    pub(crate) by_texel: Vec<Vec<u32>>,
+    pub(crate) by_view: Vec<Vec<u32>>,
 }
 
 impl Hidden {
@@ -88,7 +88,7 @@ pub(crate) fn fit(
 
 /// One pass over the data: `f(t0, t1, blocks)` per block of texels, `blocks[c]` as
 /// [`Samples::block`] gives them.
-fn for_blocks(s: &Samples, block: usize, mut f: impl FnMut(usize, usize, &[Vec<f32>])) {
+pub(crate) fn for_blocks(s: &Samples, block: usize, mut f: impl FnMut(usize, usize, &[Vec<f32>])) {
     let mut bufs: Vec<Vec<f32>> = vec![Vec::new(); s.channels];
     let mut t0 = 0;
     while t0 < s.texels {
@@ -100,7 +100,7 @@ fn for_blocks(s: &Samples, block: usize, mut f: impl FnMut(usize, usize, &[Vec<f
 }
 
 /// `dst (m × n) += lhs (m × k) · rhs (k × n)`, all row-major slices.
-fn gemm_acc(dst: &mut [f32], lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
+pub(crate) fn gemm_acc(dst: &mut [f32], lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
     let (m, n) = (lhs.nrows(), rhs.ncols());
     let d = MatMut::from_row_major_slice_mut(dst, m, n);
     matmul(d, Accum::Add, lhs, rhs, 1.0f32, Par::rayon(0));
@@ -412,7 +412,7 @@ fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
     }
 }
 
-fn solve_spd(h: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+pub(crate) fn solve_spd(h: &mut [f64], n: usize, b: &mut [f64]) -> bool {
     if !cholesky(h, n) {
         return false;
     }
@@ -421,10 +421,10 @@ fn solve_spd(h: &mut [f64], n: usize, b: &mut [f64]) -> bool {
 }
 
 /// A small deterministic generator (SplitMix64) for the range finder.
-struct SplitMix(u64);
+pub(crate) struct SplitMix(pub(crate) u64);
 
 impl SplitMix {
-    fn next(&mut self) -> u64 {
+    pub(crate) fn next(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -432,7 +432,7 @@ impl SplitMix {
         z ^ (z >> 31)
     }
 
-    fn uniform(&mut self) -> f64 {
+    pub(crate) fn uniform(&mut self) -> f64 {
         ((self.next() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
     }
 

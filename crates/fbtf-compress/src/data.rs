@@ -31,6 +31,48 @@ impl Samples {
         self.views * self.lights
     }
 
+    /// The samples of the texels `idx` only (in that order), copied: a texel cluster of the
+    /// local-PCA family, fitted by the same least-squares code as the whole.
+    pub fn subset(&self, idx: &[u32]) -> Samples {
+        let (rows, c, t) = (self.rows(), self.channels, self.texels);
+        let gather = |src: &[u8]| -> Vec<u8> {
+            let mut out = Vec::with_capacity(rows * idx.len() * c);
+            for r in 0..rows {
+                for &tt in idx {
+                    let base = (r * t + tt as usize) * c;
+                    out.extend_from_slice(&src[base..base + c]);
+                }
+            }
+            out
+        };
+        let store = match &self.store {
+            Store::U8(codes, table) => Store::U8(gather(codes), table.clone()),
+            Store::F16(vals) => {
+                let mut out = Vec::with_capacity(rows * idx.len() * c);
+                for r in 0..rows {
+                    for &tt in idx {
+                        let base = (r * t + tt as usize) * c;
+                        out.extend_from_slice(&vals[base..base + c]);
+                    }
+                }
+                Store::F16(out)
+            }
+        };
+        let mut mask = Vec::with_capacity(self.views * idx.len());
+        for v in 0..self.views {
+            mask.extend(idx.iter().map(|&tt| self.mask[v * t + tt as usize]));
+        }
+        Samples {
+            store,
+            views: self.views,
+            lights: self.lights,
+            texels: idx.len(),
+            channels: c,
+            mask,
+            model: self.model.clone(),
+        }
+    }
+
     /// Whether view `v` defines texel `t`.
     #[inline]
     pub fn defined(&self, v: usize, t: usize) -> bool {

@@ -27,6 +27,7 @@
 
 mod als;
 mod data;
+pub mod local_pca;
 
 use std::path::Path;
 use std::time::Instant;
@@ -408,23 +409,9 @@ fn fit_samples<S: ReadAt>(
     // Per channel: rotate to the SVD basis (components by decreasing energy), scale each spatial
     // factor to a maximum magnitude of 1, round the angular factors to f16, then solve the
     // spatial factors once more against the rounded angular factors.
-    let mut angular_q: Vec<Vec<f32>> = Vec::new();
-    for c in 0..s.channels {
-        let n = comps[c];
-        let (a, sp) = svd_basis(&fit.angular[c], &fit.spatial[c], rows, texels, n);
-        let mut a = a;
-        for k in 0..n {
-            let m = (0..texels)
-                .map(|t| sp[t * n + k].abs())
-                .fold(0f32, f32::max);
-            if m > 0.0 {
-                for row in 0..rows {
-                    a[row * n + k] = f16::from_f32(a[row * n + k] * m).to_f32();
-                }
-            }
-        }
-        angular_q.push(a);
-    }
+    let angular_q: Vec<Vec<f32>> = (0..s.channels)
+        .map(|c| rounded_angular(&fit.angular[c], &fit.spatial[c], rows, texels, comps[c]))
+        .collect();
     progress("rounding", 0, 1);
     let (spatial, residual) = als::solve_spatial(s, &hidden, &angular_q, &comps, block, true);
     progress("rounding", 1, 1);
@@ -571,6 +558,31 @@ fn box_down(
         }
     }
     out
+}
+
+/// The angular factors to store for a fit `A·Sᵀ` (`rows × n`, `texels × n`): rotated to the SVD
+/// basis (components by decreasing energy), each multiplied by the largest magnitude of its
+/// spatial factor (so that the spatial factors solved against it are at most about 1), and
+/// rounded to `f16`.
+pub(crate) fn rounded_angular(
+    a: &[f32],
+    s: &[f32],
+    rows: usize,
+    texels: usize,
+    n: usize,
+) -> Vec<f32> {
+    let (mut a, sp) = svd_basis(a, s, rows, texels, n);
+    for k in 0..n {
+        let m = (0..texels)
+            .map(|t| sp[t * n + k].abs())
+            .fold(0f32, f32::max);
+        if m > 0.0 {
+            for row in 0..rows {
+                a[row * n + k] = f16::from_f32(a[row * n + k] * m).to_f32();
+            }
+        }
+    }
+    a
 }
 
 /// `A Sᵀ` in the basis of its singular vectors: `A' = Qa U Σ`, `S' = Qs V` from `A = Qa Ra`,
