@@ -7,20 +7,70 @@
 //! the Flat-BTF with its masks, in classic space the classic BTF that the lossless Flat-BTF
 //! rebuilds through its VDIM (what `fbtf export` writes). Both are compared with the same
 //! reference images, so the lossless file's own rebuild error is part of both.
+//!
+//! A second family can be measured against the first in the same run ([`Family::LocalPca`],
+//! flat space only): local PCA over texel clusters ([`fbtf_compress::local_pca`]). It is not a
+//! layer of the container, so no file of it is written: its bytes are those of its arrays as the
+//! container's writer encodes them (`f16`, shuffle + zstd, as the first family's factors), plus
+//! everything else a renderer needs, taken from a file of the first family with zero factors
+//! ([`fbtf_compress::local_pca::write_carrier`]: the same VDIM, masks and other layers); its
+//! classic images are its decoded flat images rebuilt through that file's VDIM, and measured by
+//! the same code ([`reconstruction_of`]).
 
 use std::path::Path;
 use std::time::Instant;
 
+use fbtf_compress::local_pca::{self, LocalPcaOptions};
 use fbtf_compress::{Options, Space};
+use rayon::prelude::*;
 
 use crate::Error;
 use crate::plot::{LinePlot, Series, palette};
-use crate::reconstruction::{Reconstruction, reconstruction};
+use crate::reconstruction::{Rebuilt, Reconstruction, reconstruction, reconstruction_of};
 use crate::source::Classic;
+
+/// A family of the lossy codec.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Family {
+    /// One low-rank factorization of all texels per channel (spec §9.11, annex FZ).
+    Global,
+    /// Local PCA: texel clusters, each with its own angular basis (not a layer of the spec).
+    LocalPca,
+}
+
+impl Family {
+    /// Its name on the command line and in the table.
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::Global => "global",
+            Family::LocalPca => "local-pca",
+        }
+    }
+}
+
+/// What [`rate_distortion_with`] measures.
+#[derive(Clone, Debug)]
+pub struct RdOptions {
+    /// Spaces of the global family.
+    pub spaces: Vec<Space>,
+    /// Luminance component counts (chroma: a quarter, at least 2), per cluster for local PCA.
+    pub components: Vec<usize>,
+    /// Families.
+    pub families: Vec<Family>,
+    /// Cluster counts of the local-PCA family.
+    pub clusters: Vec<usize>,
+    /// Reassignments of the local-PCA fit.
+    pub reassignments: usize,
+}
 
 /// One compressed file of the curve.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Point {
+    /// The codec's family.
+    pub family: Family,
+    /// Clusters (local PCA only).
+    pub clusters: Option<usize>,
     /// Where the factorization ran.
     pub space: Space,
     /// Components per YCoCg channel.
@@ -67,11 +117,11 @@ pub struct Targets {
     pub classic32_mean: Option<f64>,
     /// Bytes of that classic-space file.
     pub classic32_bytes: Option<u64>,
-    /// The smallest flat-space file whose mean ΔE is at most `classic32_mean`: its bytes over
-    /// `classic32_bytes` (target ≤ 0.5).
+    /// The smallest flat-space file (global family) whose mean ΔE is at most `classic32_mean`:
+    /// its bytes over `classic32_bytes` (target ≤ 0.5).
     pub flat_over_classic_at_equal_error: Option<f64>,
-    /// The largest ratio against the 8-bit raw classic reflectance among flat-space files whose
-    /// mean ΔE is at most the lossless error + 1 (target ≥ 100).
+    /// The largest ratio against the 8-bit raw classic reflectance among flat-space files
+    /// (global family) whose mean ΔE is at most the lossless error + 1 (target ≥ 100).
     pub ratio_within_1_of_lossless: Option<f64>,
 }
 
@@ -85,6 +135,34 @@ pub fn rate_distortion(
     components: &[usize],
     progress: &(dyn Fn(&str) + Sync),
 ) -> Result<RateDistortion, Error> {
+    rate_distortion_with(
+        input,
+        reference,
+        &RdOptions {
+            spaces: spaces.to_vec(),
+            components: components.to_vec(),
+            families: vec![Family::Global],
+            clusters: Vec::new(),
+            reassignments: 1,
+        },
+        progress,
+    )
+}
+
+/// [`rate_distortion`] of the families of `o`: the global family in each of `o.spaces`, local
+/// PCA (flat space) at each of `o.clusters`, each at every component count.
+pub fn rate_distortion_with(
+    input: &Path,
+    reference: &Classic,
+    o: &RdOptions,
+    progress: &(dyn Fn(&str) + Sync),
+) -> Result<RateDistortion, Error> {
+    let spaces: &[Space] = if o.families.contains(&Family::Global) {
+        &o.spaces
+    } else {
+        &[]
+    };
+    let components = &o.components;
     let quiet = |_: usize, _: usize| {};
     let lossless = Classic::open(input)?;
     progress("the lossless file's own rebuild error");
@@ -112,6 +190,8 @@ pub fn rate_distortion(
             raw8 = rep.raw8_classic_bytes;
             let rec: Reconstruction = reconstruction(reference, &Classic::open(&out)?, &quiet)?;
             points.push(Point {
+                family: Family::Global,
+                clusters: None,
                 space,
                 components: rep.components.clone(),
                 bytes: rep.output_bytes,
@@ -126,6 +206,71 @@ pub fn rate_distortion(
             let _ = std::fs::remove_file(&out);
         }
     }
+    if o.families.contains(&Family::LocalPca) {
+        let carrier = tmp.path().join("carrier.fbtf");
+        progress("local PCA: the VDIM, masks and other layers (a first-family file, zero factors)");
+        let c = local_pca::write_carrier(input, &carrier, Options::default().zstd_level)?;
+        raw8 = c.raw8_classic_bytes;
+        let cr = crate::source::open_fbtf(&carrier)?;
+        let r = crate::source::open_fbtf(input)?;
+        let encoding = cr.meta().samples.encoding;
+        let m = cr.meta();
+        let size = (m.reference.width as usize, m.reference.height as usize);
+        for &k in &o.clusters {
+            for &n in components {
+                progress(&format!("local PCA, {k} clusters, {n} components"));
+                let t = Instant::now();
+                let opts = LocalPcaOptions::default()
+                    .with_clusters(k)
+                    .with_components(n)
+                    .with_reassignments(o.reassignments);
+                let fit = local_pca::fit(&r, &opts, &|what, done, total| {
+                    if done == 0 || done == total {
+                        progress(&format!("  {what} {done}/{total}"));
+                    }
+                })?;
+                let (_, stored) = fit.encode(r.meta(), Options::default().zstd_level)?;
+                let secs = t.elapsed().as_secs_f64();
+                let dec = fit.decoder();
+                let e = |err: fbtf::Error| Error::in_file(&carrier, err);
+                let read_view = |v: usize| -> Result<Vec<Vec<f32>>, Error> {
+                    let view = cr.classic_view(v as u64, 0).map_err(e)?;
+                    Ok(dec
+                        .view_linear(v, encoding)
+                        .par_iter()
+                        .map(|f| view.rebuild(f))
+                        .collect())
+                };
+                let rec = reconstruction_of(
+                    reference,
+                    &Rebuilt {
+                        views: m.views.directions.clone(),
+                        lights: m.lights.directions.clone(),
+                        size,
+                        read_view: &read_view,
+                    },
+                    &|_, _| {},
+                )?;
+                let bytes = c.output_bytes - c.factor_bytes + stored.total();
+                points.push(Point {
+                    family: Family::LocalPca,
+                    clusters: Some(k),
+                    space: Space::Flat,
+                    components: fit.model.components.clone(),
+                    bytes,
+                    factor_bytes: stored.total(),
+                    vdim_bytes: c.vdim_bytes,
+                    mask_bytes: c.mask_bytes,
+                    ratio_raw8: raw8 as f64 / bytes.max(1) as f64,
+                    mean: rec.samples.mean,
+                    p95: rec.samples.p95,
+                    compress_seconds: secs,
+                });
+            }
+        }
+        drop(cr);
+        let _ = std::fs::remove_file(&carrier);
+    }
     let targets = targets(&points, base.samples.mean);
     Ok(RateDistortion {
         lossless_bytes,
@@ -138,10 +283,14 @@ pub fn rate_distortion(
 }
 
 fn targets(points: &[Point], lossless_mean: f64) -> Targets {
-    let classic32 = points
-        .iter()
-        .find(|p| p.space == Space::Classic && p.components.first() == Some(&32));
-    let flat = || points.iter().filter(|p| p.space == Space::Flat);
+    let classic32 = points.iter().find(|p| {
+        p.family == Family::Global && p.space == Space::Classic && p.components.first() == Some(&32)
+    });
+    let flat = || {
+        points
+            .iter()
+            .filter(|p| p.family == Family::Global && p.space == Space::Flat)
+    };
     let flat_at = classic32.and_then(|c| {
         flat()
             .filter(|p| p.mean <= c.mean)
@@ -175,11 +324,15 @@ impl RateDistortion {
             self.lossless_p95,
             mib(self.raw8_bytes)
         );
-        s += "| space | components (Y, Co, Cg) | file MiB | factors | VDIM | masks | ratio | mean ΔE76 | p95 | s |\n";
-        s += "|---|---|---|---|---|---|---|---|---|---|\n";
+        s += "| family | space | components (Y, Co, Cg) | file MiB | factors | VDIM | masks | ratio | mean ΔE76 | p95 | s |\n";
+        s += "|---|---|---|---|---|---|---|---|---|---|---|\n";
         for p in &self.points {
+            let family = match p.clusters {
+                Some(k) => format!("{}, {k} clusters", p.family.name()),
+                None => p.family.name().to_string(),
+            };
             s += &format!(
-                "| {:?} | {:?} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}:1 | {:.3} | {:.2} | {:.1} |\n",
+                "| {family} | {:?} | {:?} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}:1 | {:.3} | {:.2} | {:.1} |\n",
                 p.space,
                 p.components,
                 mib(p.bytes),
@@ -216,13 +369,25 @@ impl RateDistortion {
             "FILE SIZE (MIB)",
             "DELTA E76",
         );
-        for (k, space) in [Space::Flat, Space::Classic].into_iter().enumerate() {
-            let pts: Vec<&Point> = self.points.iter().filter(|q| q.space == space).collect();
-            if pts.is_empty() {
-                continue;
+        // One curve per (family, space, clusters), in the order the points were measured.
+        let mut curves: Vec<(Family, Space, Option<usize>)> = Vec::new();
+        for q in &self.points {
+            if !curves.contains(&(q.family, q.space, q.clusters)) {
+                curves.push((q.family, q.space, q.clusters));
             }
+        }
+        for (k, (family, space, clusters)) in curves.into_iter().enumerate() {
+            let pts: Vec<&Point> = self
+                .points
+                .iter()
+                .filter(|q| q.family == family && q.space == space && q.clusters == clusters)
+                .collect();
+            let k = if k >= 2 { k + 1 } else { k };
             let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
-            let name = format!("{space:?}").to_uppercase();
+            let name = match clusters {
+                Some(c) => format!("LOCAL PCA K{c}"),
+                None => format!("{space:?}").to_uppercase(),
+            };
             p.series.push(Series::new(
                 format!("{name} MEAN"),
                 palette(k),

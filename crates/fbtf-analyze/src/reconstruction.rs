@@ -174,24 +174,55 @@ pub fn reconstruction(
     rebuilt: &Classic,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Reconstruction, Error> {
-    if reference.size() != rebuilt.size() {
+    reconstruction_of(
+        reference,
+        &Rebuilt {
+            views: rebuilt.views(),
+            lights: rebuilt.lights(),
+            size: rebuilt.size(),
+            read_view: &|v| rebuilt.read_view(v),
+        },
+        progress,
+    )
+}
+
+/// Classic images to compare with a reference, from any source (e.g. decoded from a model that
+/// is not stored in a file, and rebuilt through a file's VDIM).
+pub struct Rebuilt<'a> {
+    /// View directions, in the order `read_view` takes.
+    pub views: Vec<Dir>,
+    /// Light directions, in the order of `read_view`'s images.
+    pub lights: Vec<Dir>,
+    /// Image size `(W, H)`.
+    pub size: (usize, usize),
+    /// The images of view `v` for every light, linear RGB `[H][W][3]`.
+    pub read_view: &'a (dyn Fn(usize) -> Result<Vec<Vec<f32>>, Error> + Sync),
+}
+
+/// [`reconstruction`] of images from any source.
+pub fn reconstruction_of(
+    reference: &Classic,
+    rebuilt: &Rebuilt<'_>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Reconstruction, Error> {
+    if reference.size() != rebuilt.size {
         return Err(Error::input(format!(
             "the reference images are {}x{}, the rebuilt ones {}x{}",
             reference.size().0,
             reference.size().1,
-            rebuilt.size().0,
-            rebuilt.size().1
+            rebuilt.size.0,
+            rebuilt.size.1
         )));
     }
-    let (views, lights): (Vec<Dir>, Vec<Dir>) = (rebuilt.views(), rebuilt.lights());
-    let vmap = match_dirs(&views, &reference.views(), "view")?;
-    let lmap = match_dirs(&lights, &reference.lights(), "light")?;
+    let (views, lights): (&[Dir], &[Dir]) = (&rebuilt.views, &rebuilt.lights);
+    let vmap = match_dirs(views, &reference.views(), "view")?;
+    let lmap = match_dirs(lights, &reference.lights(), "light")?;
     let mut all = Running::default();
     let mut image_means = Vec::new();
     let mut per_view = Vec::new();
     for (v, &Dir { theta, phi }) in views.iter().enumerate() {
         progress(v, views.len());
-        let got = rebuilt.read_view(v)?;
+        let got = (rebuilt.read_view)(v)?;
         let want = reference.read_view(vmap[v])?;
         let stats: Vec<Running> = got
             .par_iter()

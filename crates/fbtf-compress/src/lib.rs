@@ -807,16 +807,7 @@ pub fn compress_file(
     let output_bytes = size(output)?;
     let m = out.meta();
     let raw8 = raw8_classic_bytes(m);
-    let (mut factor, mut vdim, mut mask, mut other) = (0, 0, 0, 0);
-    for (_, a) in out.arrays() {
-        let b = a.stored_bytes;
-        match a.spec.name.as_str() {
-            layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => factor += b,
-            layers::VDIM_REF | layers::VDIM_OFFSET | layers::VDIM_GRID => vdim += b,
-            layers::MASK => mask += b,
-            _ => other += b,
-        }
-    }
+    let [factor, vdim, mask, other] = stored_by_kind(&out);
     Ok(Report {
         components: f.model.components.clone(),
         input_bytes,
@@ -829,4 +820,20 @@ pub fn compress_file(
         rms: f.rms,
         seconds: Stages { read, fit, write },
     })
+}
+
+/// Stored bytes of a file's arrays by kind: factors, VDIM (`vdim_ref`, `vdim_offset`,
+/// `vdim_grid`), masks, every other array.
+pub(crate) fn stored_by_kind<S: ReadAt>(r: &Reader<S>) -> [u64; 4] {
+    let mut k = [0u64; 4];
+    for (_, a) in r.arrays() {
+        let b = a.stored_bytes;
+        match a.spec.name.as_str() {
+            layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => k[0] += b,
+            layers::VDIM_REF | layers::VDIM_OFFSET | layers::VDIM_GRID => k[1] += b,
+            layers::MASK => k[2] += b,
+            _ => k[3] += b,
+        }
+    }
+    k
 }

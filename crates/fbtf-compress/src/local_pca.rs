@@ -721,3 +721,63 @@ impl Decoder<'_> {
             .collect()
     }
 }
+
+/// What a file of another family carries besides its reflectance model: a file of the first
+/// family (spec §9.11) written from `input` with every factor zero (one component per channel,
+/// stored as empty tiles) and everything else as [`crate::compress_file`] writes it — the VDIM
+/// offsets on their grid, the masks, the other layers. The bytes of a local-PCA file are this
+/// file's, less its factors, plus [`LocalPca::encode`]'s; its classic images are rebuilt through
+/// this file's VDIM.
+pub fn write_carrier(
+    input: &std::path::Path,
+    output: &std::path::Path,
+    zstd_level: i32,
+) -> Result<crate::Report, Error> {
+    let r: Reader<fbtf::FileSource> = Reader::open(input)?;
+    let [v, l, h, w, c] = r.reflectance_shape(0)?.map(|x| x as usize);
+    let model = FactorModel {
+        components: vec![1; c],
+        colour: if c == 3 {
+            fbtf::factor::FactorColour::YCoCg
+        } else {
+            fbtf::factor::FactorColour::Identity
+        },
+        transfer: FactorTransfer::Srgb,
+    };
+    let f = crate::Factorized {
+        space: crate::Space::Flat,
+        render_layers_only: false,
+        model: model.clone(),
+        n: 1,
+        angular: vec![f16::ZERO; c * v * l],
+        spatial: vec![(0, vec![f16::ZERO; c * h * w])],
+        rms: vec![0.0; c],
+    };
+    let meta = crate::output_meta(&r, &f);
+    let mut wr = Writer::create_with(output, meta, fbtf::WriterOptions::default())?;
+    crate::write_factorized(&r, &f, &mut wr, zstd_level)?;
+    wr.finish()?;
+    let out = Reader::open(output)?;
+    let size = |p: &std::path::Path| {
+        std::fs::metadata(p)
+            .map(|m| m.len())
+            .map_err(|source| Error::Io {
+                path: p.to_path_buf(),
+                source,
+            })
+    };
+    let (input_bytes, output_bytes) = (size(input)?, size(output)?);
+    let [factor, vdim, mask, other] = crate::stored_by_kind(&out);
+    Ok(crate::Report {
+        components: model.components,
+        input_bytes,
+        output_bytes,
+        raw8_classic_bytes: crate::raw8_classic_bytes(out.meta()),
+        factor_bytes: factor,
+        vdim_bytes: vdim,
+        mask_bytes: mask,
+        other_bytes: other,
+        rms: Vec::new(),
+        seconds: crate::Stages::default(),
+    })
+}

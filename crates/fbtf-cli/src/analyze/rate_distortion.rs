@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use fbtf_analyze::rate_distortion::rate_distortion;
+use fbtf_analyze::rate_distortion::{Family, RdOptions, rate_distortion_with};
 use fbtf_analyze::source::Classic;
 use fbtf_compress::Space;
 
@@ -32,6 +32,15 @@ pub struct Args {
     /// Spaces: flat, classic or both
     #[arg(long, value_delimiter = ',', default_value = "flat,classic")]
     space: Vec<String>,
+    /// Families: global (the format's factorization, spec §9.11), local-pca, or both
+    #[arg(long, value_delimiter = ',', default_value = "global")]
+    family: Vec<String>,
+    /// Cluster counts of the local-pca family (one curve each)
+    #[arg(long, value_delimiter = ',', default_value = "4")]
+    clusters: Vec<usize>,
+    /// Reassignments of the texels to their best cluster in the local-pca fit
+    #[arg(long, default_value_t = 1)]
+    reassignments: usize,
     /// Write the curve as a PNG
     #[arg(long)]
     plot: Option<PathBuf>,
@@ -51,9 +60,25 @@ pub fn run(a: Args) -> CliResult {
             s => Err(format!("--space {s:?}: expected flat or classic")),
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let families = a
+        .family
+        .iter()
+        .map(|s| match s.as_str() {
+            "global" => Ok(Family::Global),
+            "local-pca" => Ok(Family::LocalPca),
+            s => Err(format!("--family {s:?}: expected global or local-pca")),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     let reference = Classic::open(&reference_path)?;
     let quiet = a.json;
-    let rd = rate_distortion(&a.file, &reference, &spaces, &a.components, &|what| {
+    let opts = RdOptions {
+        spaces,
+        components: a.components.clone(),
+        families,
+        clusters: a.clusters.clone(),
+        reassignments: a.reassignments,
+    };
+    let rd = rate_distortion_with(&a.file, &reference, &opts, &|what| {
         if !quiet {
             eprintln!("  {what}");
         }
