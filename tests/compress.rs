@@ -217,4 +217,57 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
         assert!(pair[1]["bytes"].as_u64() > pair[0]["bytes"].as_u64(), "{v}");
         assert!(pair[1]["mean"].as_f64() < pair[0]["mean"].as_f64(), "{v}");
     }
+
+    // The local-PCA family against the global one, in the same run.
+    let o = fbtf(&[
+        "analyze",
+        "rate-distortion",
+        s(&input),
+        "--family",
+        "global,local-pca",
+        "--clusters",
+        "2",
+        "--space",
+        "flat",
+        "--components",
+        "2,8",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let points = v["points"].as_array().unwrap();
+    let family: Vec<&str> = points
+        .iter()
+        .map(|p| p["family"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        family,
+        ["global", "global", "local-pca", "local-pca"],
+        "{v}"
+    );
+    assert!(points[2]["clusters"].as_u64() == Some(2), "{v}");
+    let u = |p: &serde_json::Value, k: &str| p[k].as_u64().unwrap();
+    for p in &points[2..] {
+        // the same VDIM and masks as the global family's files; the rest within what the two
+        // families' arrays add besides their stored tiles (alignment padding of each tile,
+        // tile indexes, descriptors: at most 256 bytes per tile and a few hundred)
+        assert_eq!(u(p, "vdim_bytes"), u(&points[0], "vdim_bytes"), "{v}");
+        assert_eq!(u(p, "mask_bytes"), u(&points[0], "mask_bytes"), "{v}");
+        let rest = |q: &serde_json::Value| u(q, "bytes") as i64 - u(q, "factor_bytes") as i64;
+        assert!((rest(p) - rest(&points[0])).abs() < 4096, "{v}");
+        let e = p["mean"].as_f64().unwrap();
+        assert!(e > 0.0 && e < 30.0, "{v}");
+    }
+    assert!(
+        u(&points[3], "factor_bytes") > u(&points[2], "factor_bytes"),
+        "{v}"
+    );
+    let o = fbtf(&[
+        "analyze",
+        "rate-distortion",
+        s(&input),
+        "--family",
+        "per-texel",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 }

@@ -60,6 +60,8 @@ pub struct RdOptions {
     pub families: Vec<Family>,
     /// Cluster counts of the local-PCA family.
     pub clusters: Vec<usize>,
+    /// Luminance component counts per cluster of the local-PCA family (`None`: `components`).
+    pub local_components: Option<Vec<usize>>,
     /// Reassignments of the local-PCA fit.
     pub reassignments: usize,
 }
@@ -143,6 +145,7 @@ pub fn rate_distortion(
             components: components.to_vec(),
             families: vec![Family::Global],
             clusters: Vec::new(),
+            local_components: None,
             reassignments: 1,
         },
         progress,
@@ -217,7 +220,7 @@ pub fn rate_distortion_with(
         let m = cr.meta();
         let size = (m.reference.width as usize, m.reference.height as usize);
         for &k in &o.clusters {
-            for &n in components {
+            for &n in o.local_components.as_ref().unwrap_or(components) {
                 progress(&format!("local PCA, {k} clusters, {n} components"));
                 let t = Instant::now();
                 let opts = LocalPcaOptions::default()
@@ -251,7 +254,7 @@ pub fn rate_distortion_with(
                     },
                     &|_, _| {},
                 )?;
-                let bytes = c.output_bytes - c.factor_bytes + stored.total();
+                let bytes = c.output_bytes - c.factor_bytes + stored.in_file;
                 points.push(Point {
                     family: Family::LocalPca,
                     clusters: Some(k),
@@ -384,8 +387,10 @@ impl RateDistortion {
                 .collect();
             let k = if k >= 2 { k + 1 } else { k };
             let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+            let several = self.points.iter().any(|q| q.family != Family::Global);
             let name = match clusters {
                 Some(c) => format!("LOCAL PCA K{c}"),
+                None if several => format!("GLOBAL {space:?}").to_uppercase(),
                 None => format!("{space:?}").to_uppercase(),
             };
             p.series.push(Series::new(

@@ -180,6 +180,9 @@ pub struct StoredBytes {
     pub coefficients: u64,
     /// The labels.
     pub labels: u64,
+    /// The bytes the three arrays add to a file: their stored tiles, each tile's alignment
+    /// padding (spec §8), their tile indexes and descriptors.
+    pub in_file: u64,
 }
 
 impl StoredBytes {
@@ -589,22 +592,27 @@ impl LocalPca {
         let codecs = vec![Codec::Shuffle, Codec::Zstd { level: zstd_level }];
         // The writer wants a reflectance in every file: one is declared and left without
         // tiles (it stores nothing and is not counted).
-        let mut wr = Writer::in_memory(
-            meta.clone(),
-            fbtf::WriterOptions::default().with_allow_missing_tiles(true),
-        )?;
         let dtype = match meta.samples.encoding {
             SampleEncoding::U8Srgb => DType::U8,
             SampleEncoding::F16Linear => DType::F16,
             SampleEncoding::F32Linear => DType::F32,
         };
-        wr.add_array(ArraySpec::new(
-            fbtf::layers::REFLECTANCE,
-            0,
-            dtype,
-            &[v, l, h, w, c],
-            &[1, 1, h, w, c],
-        ))?;
+        let start = || -> Result<_, Error> {
+            let mut wr = Writer::in_memory(
+                meta.clone(),
+                fbtf::WriterOptions::default().with_allow_missing_tiles(true),
+            )?;
+            wr.add_array(ArraySpec::new(
+                fbtf::layers::REFLECTANCE,
+                0,
+                dtype,
+                &[v, l, h, w, c],
+                &[1, 1, h, w, c],
+            ))?;
+            Ok(wr)
+        };
+        let empty = start()?.finish()?.len() as u64;
+        let mut wr = start()?;
         // Not layers of the spec: non-critical, so that any reader may skip them.
         let extra = |mut spec: ArraySpec| {
             spec.critical = false;
@@ -641,7 +649,10 @@ impl LocalPca {
         // A reader skips these arrays (unknown, non-critical names) but keeps their tile
         // indexes: the stored bytes are the sum of their tiles' stored lengths.
         let r = Reader::from_bytes(bytes.clone())?;
-        let mut stored = StoredBytes::default();
+        let mut stored = StoredBytes {
+            in_file: bytes.len() as u64 - empty,
+            ..StoredBytes::default()
+        };
         for a in r.skipped_arrays() {
             let b: u64 = a.tiles.iter().map(|t| t.stored_length).sum();
             match a.descriptor.name.as_str() {

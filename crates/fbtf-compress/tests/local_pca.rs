@@ -258,6 +258,12 @@ fn the_stored_bytes_are_those_of_the_encoded_arrays() {
         .flat_map(|a| a.tiles.iter().map(|t| t.stored_length))
         .sum();
     assert_eq!(sum, stored.total());
+    // in a file they also take tile padding, tile indexes and descriptors
+    assert!(stored.in_file > stored.total(), "{stored:?}");
+    assert!(
+        stored.in_file < stored.total() + 4 * 256 + 4096,
+        "{stored:?}"
+    );
     // The stored tiles are the encoded arrays: the file holds their zstd frames, and a model
     // whose coefficients are all zero stores them as empty tiles (0 bytes).
     for a in skipped {

@@ -38,6 +38,9 @@ pub struct Args {
     /// Cluster counts of the local-pca family (one curve each)
     #[arg(long, value_delimiter = ',', default_value = "4")]
     clusters: Vec<usize>,
+    /// Luminance component counts per cluster of the local-pca family (default: --components)
+    #[arg(long, value_delimiter = ',')]
+    local_components: Option<Vec<usize>>,
     /// Reassignments of the texels to their best cluster in the local-pca fit
     #[arg(long, default_value_t = 1)]
     reassignments: usize,
@@ -76,6 +79,7 @@ pub fn run(a: Args) -> CliResult {
         components: a.components.clone(),
         families,
         clusters: a.clusters.clone(),
+        local_components: a.local_components.clone(),
         reassignments: a.reassignments,
     };
     let rd = rate_distortion_with(&a.file, &reference, &opts, &|what| {
