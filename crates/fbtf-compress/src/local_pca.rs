@@ -10,7 +10,7 @@
 //! y_c(v, l, t) = Σ_{n < n_c} A[c, k(t), n, v, l] · S[c, n, t]
 //! ```
 //!
-//! The fit is the masked alternating least squares of the global family ([`crate::als`]), run on
+//! The fit is the masked alternating least squares of the global family (annex FZ.5), run on
 //! each cluster's texels: undefined samples (mask 0) take no part in it either. The clusters
 //! start from k-means on the coefficients of a small global fit, scaled by their singular values,
 //! so that the distance of two texels is the distance of their ABRDFs' projections on that fit's
