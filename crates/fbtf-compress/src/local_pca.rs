@@ -397,13 +397,17 @@ fn fit_clusters(
         .collect()
 }
 
+/// One channel of one cluster: the `n × n` Gram matrix of each view's angular rows, and their
+/// sum.
+type Grams = (Vec<Vec<f64>>, Vec<f64>);
+
 /// Each texel to the cluster whose basis fits its defined samples best: the least squared
 /// residual `Σx² − bᵀH⁻¹b` (`b = Aᵀx`, `H = AᵀA`, both over the views that define the texel),
 /// i.e. the largest `bᵀH⁻¹b` summed over the channels.
 fn reassign(s: &Samples, hidden: &Hidden, bases: &[Basis], labels: &[u8], block: usize) -> Vec<u8> {
     let rows = s.rows();
     // Per cluster and channel: the Gram matrix of each view and their sum.
-    let grams: Vec<Vec<(Vec<Vec<f64>>, Vec<f64>)>> = bases
+    let grams: Vec<Vec<Grams>> = bases
         .iter()
         .map(|b| {
             (0..s.channels)
