@@ -1618,10 +1618,6 @@ impl UboBtf {
             })
             .collect::<Result<Vec<_>, UboError>>()?;
         let na = na as usize;
-        let model = self.info.color_model;
-        let t = self.info.color_transform;
-        let drr = self.info.dynamic_range_reduction != 0;
-        let plain = model == ColorModel::Rgb && !drr && cosines.is_empty();
         // output rows grouped by image row j: rows[j] holds row j of every image
         let mut by_row: Vec<Vec<&mut [f32]>> = (0..h).map(|_| Vec::with_capacity(na)).collect();
         for (r, row) in out.chunks_mut(w * nc).enumerate() {
@@ -1697,16 +1693,7 @@ impl UboBtf {
                             px[c] = v;
                         }
                     }
-                    if plain {
-                        continue;
-                    }
-                    undecorrelate_all(model, &t, orow, nc);
-                    if drr {
-                        orow.iter_mut().for_each(|v| *v = v.exp() - DRR_EPS);
-                    }
-                    if let Some(&cs) = cosines.get(a) {
-                        orow.iter_mut().for_each(|v| *v /= cs);
-                    }
+                    self.finish_values(orow, cosines.get(a).copied());
                 }
                 Ok(())
             },
@@ -1829,35 +1816,43 @@ impl UboBtf {
                     let local = g - self.light_offset[view];
                     let n = (self.info.lights[view].len() as u64 - local).min(end - g);
                     let planes = self.eval(view, local, n, sel)?;
-                    out.extend(interleave(&planes, n as usize * ns, rows));
+                    out.extend(interleave(&planes, n as usize * ns));
                     g += n;
                 }
                 out
             }
-            _ => interleave(&self.eval(0, global0, na, sel)?, na as usize * ns, rows),
+            _ => interleave(&self.eval(0, global0, na, sel)?, na as usize * ns),
         };
         // per value vector: colour model, dynamic range, cosine (§6)
-        let model = self.info.color_model;
-        let t = self.info.color_transform;
-        let drr = self.info.dynamic_range_reduction != 0;
-        if model != ColorModel::Rgb || drr || cosine {
+        {
             use rayon::prelude::*;
             let row_px = rows.map_or(1, |r| r.0);
             vals.par_chunks_mut(nc * row_px)
                 .enumerate()
                 .for_each(|(r, row)| {
                     let a = r * row_px / ns;
-                    undecorrelate_all(model, &t, row, nc);
-                    if drr {
-                        row.iter_mut().for_each(|x| *x = x.exp() - DRR_EPS);
-                    }
-                    if cosine {
-                        let c = cosines[a];
-                        row.iter_mut().for_each(|x| *x /= c);
-                    }
+                    self.finish_values(row, cosines.get(a).copied());
                 });
         }
         Ok(vals)
+    }
+
+    /// The colour model, dynamic range and cosine of §6 applied, in that order, to `vals`
+    /// (whole texels of the file's channels); `cosine` the divisor (`None` without the cosine
+    /// flag).
+    fn finish_values(&self, vals: &mut [f32], cosine: Option<f32>) {
+        let model = self.info.color_model;
+        let drr = self.info.dynamic_range_reduction != 0;
+        if model == ColorModel::Rgb && !drr && cosine.is_none() {
+            return;
+        }
+        undecorrelate_all(model, &self.info.color_transform, vals, self.info.channels);
+        if drr {
+            vals.iter_mut().for_each(|v| *v = v.exp() - DRR_EPS);
+        }
+        if let Some(c) = cosine {
+            vals.iter_mut().for_each(|v| *v /= c);
+        }
     }
 
     fn check_view_light(&self, v: usize, l: Option<usize>) -> Result<(), UboError> {
@@ -1925,22 +1920,15 @@ impl UboBtf {
     }
 }
 
-/// `[c][n]` planes to `[n][c]`; with `rows = (w, h)` the `n` values are whole images in file
-/// order and come out in texel order (row `y` of each image at `j = h − 1 − y`).
-fn interleave(planes: &[Vec<f32>], n: usize, rows: Option<(usize, usize)>) -> Vec<f32> {
-    use rayon::prelude::*;
+/// `[c][n]` planes to `[n][c]` (whole images go through [`UboBtf::images_into`] instead).
+fn interleave(planes: &[Vec<f32>], n: usize) -> Vec<f32> {
     let nc = planes.len();
     let mut out = vec![0.0f32; n * nc];
-    let (w, h) = rows.unwrap_or((n.max(1), 1));
-    out.par_chunks_mut(w * nc).enumerate().for_each(|(r, row)| {
-        let (img, j) = (r / h, r % h);
-        let src = (img * h + (h - 1 - j)) * w;
-        for (c, p) in planes.iter().enumerate() {
-            for (px, &x) in row.chunks_exact_mut(nc).zip(&p[src..src + w]) {
-                px[c] = x;
-            }
+    for (c, p) in planes.iter().enumerate() {
+        for (s, &x) in p[..n].iter().enumerate() {
+            out[s * nc + c] = x;
         }
-    });
+    }
     out
 }
 
