@@ -219,7 +219,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
         Format::Jpeg => {
             // Straight to texel order: one pass from the decoder's 8-bit rows.
             let rgb8 = decode_jpeg_rgb8(bytes, w, h)?;
-            return Ok((f, srgb8_rows_to_texels(&rgb8, w, h)));
+            return Ok((f, srgb8_rows_to_texels(&rgb8, w, h)?));
         }
         Format::Png => {
             let img = reader(bytes, f)
@@ -239,12 +239,7 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
                     .map(|v| fbtf::colour::srgb_to_linear_f32(f32::from(v) / 65535.0))
                     .collect()
             } else {
-                let t = fbtf::colour::srgb8_table();
-                img.into_rgb8()
-                    .into_raw()
-                    .into_iter()
-                    .map(|v| t[usize::from(v)])
-                    .collect()
+                return Ok((f, srgb8_rows_to_texels(&img.into_rgb8().into_raw(), w, h)?));
             }
         }
     };
@@ -315,19 +310,27 @@ pub fn decode_jpeg_rgb8(bytes: &[u8], w: usize, h: usize) -> Result<Vec<u8>, Ima
     })
 }
 
-/// 8-bit sRGB RGB rows, top first, to a linear image in texel order (rows flipped, spec §2.3).
-fn srgb8_rows_to_texels(rgb8: &[u8], w: usize, h: usize) -> Image {
+/// 8-bit sRGB RGB rows, top first, to a linear image in texel order (rows flipped, spec §2.3), in
+/// one pass.
+fn srgb8_rows_to_texels(rgb8: &[u8], w: usize, h: usize) -> Result<Image, ImageError> {
+    if rgb8.len() != w * h * 3 {
+        return Err(ImageError::Content(format!(
+            "decoded {} values, expected {}",
+            rgb8.len(),
+            w * h * 3
+        )));
+    }
     let t = fbtf::colour::srgb8_table();
     let stride = w * 3;
     let mut rgb = Vec::with_capacity(rgb8.len());
     for row in rgb8.chunks_exact(stride).rev() {
         rgb.extend(row.iter().map(|&v| t[usize::from(v)]));
     }
-    Image {
+    Ok(Image {
         width: w,
         height: h,
         rgb,
-    }
+    })
 }
 
 /// The size and channel names of an EXR's first layer, from its header, within the size limits.
