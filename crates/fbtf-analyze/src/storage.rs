@@ -113,7 +113,7 @@ pub fn storage(
         for &cvw in &vmap[v0..v1] {
             let imgs = classic.read_view(cvw)?;
             for &l in &lmap {
-                buf.extend(encode(encoding, &imgs[l]));
+                buf.extend(encoding.encode_linear(&imgs[l]));
             }
         }
         let tiles: Vec<(Vec<u64>, Vec<u8>)> = tile_coords(&counts, g as u64)
@@ -160,22 +160,6 @@ pub fn storage(
         chunks: cs,
         codecs: spec.codecs.iter().map(|c| format!("{c:?}")).collect(),
     })
-}
-
-/// Linear RGB values in a sample encoding's little-endian bytes.
-fn encode(encoding: fbtf::SampleEncoding, rgb: &[f32]) -> Vec<u8> {
-    use fbtf::SampleEncoding::*;
-    match encoding {
-        U8Srgb => rgb
-            .iter()
-            .map(|&x| fbtf::colour::linear_f32_to_srgb8(x))
-            .collect(),
-        F16Linear => rgb
-            .iter()
-            .flat_map(|&x| half::f16::from_f32(x).to_le_bytes())
-            .collect(),
-        F32Linear => rgb.iter().flat_map(|x| x.to_le_bytes()).collect(),
-    }
 }
 
 /// The tile coordinates of view group `g` (all tiles whose first coordinate is `g`).

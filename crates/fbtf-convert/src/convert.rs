@@ -298,22 +298,6 @@ fn c64(n: usize) -> u64 {
     n.min(64) as u64
 }
 
-/// One image's samples in the sample encoding, in the same order (spec §9.1).
-fn encode_samples(img: &[f32], enc: SampleEncoding) -> Vec<u8> {
-    match enc {
-        SampleEncoding::U8Srgb => {
-            let mut out = Vec::with_capacity(img.len());
-            fbtf::colour::linear_f32_slice_to_srgb8(img, &mut out);
-            out
-        }
-        SampleEncoding::F16Linear => img
-            .iter()
-            .flat_map(|&x| half::f16::from_f32(x).to_le_bytes())
-            .collect(),
-        SampleEncoding::F32Linear => img.iter().flat_map(|&x| x.to_le_bytes()).collect(),
-    }
-}
-
 /// Writes the tiles of one view of a `[V, L, Hf, Wf, C]` reflectance array from per-light images.
 fn write_reflectance_view(
     w: &mut Writer,
@@ -328,10 +312,7 @@ fn write_reflectance_view(
     let (cl, cb, ca) = (ch[1] as usize, ch[2] as usize, ch[3] as usize);
     let nl = imgs.len();
     // Each image encoded once, then tiles gathered row by row.
-    let encoded: Vec<Vec<u8>> = imgs
-        .par_iter()
-        .map(|img| encode_samples(img, enc))
-        .collect();
+    let encoded: Vec<Vec<u8>> = imgs.par_iter().map(|img| enc.encode_linear(img)).collect();
     let texel = 3 * enc.dtype().size();
     let tiles: Vec<(Vec<u64>, Vec<u8>)> = (0..nl.div_ceil(cl))
         .into_par_iter()

@@ -252,6 +252,24 @@ impl SampleEncoding {
             SampleEncoding::F32Linear => "f32_linear",
         }
     }
+
+    /// Linear values as samples of this encoding, little-endian, in the same order (§7.4): the
+    /// exact 8-bit sRGB code ([`crate::colour::linear_f32_to_srgb8`]), or the value rounded to
+    /// `f16` or kept as `f32`.
+    pub fn encode_linear(self, linear: &[f32]) -> Vec<u8> {
+        match self {
+            SampleEncoding::U8Srgb => {
+                let mut out = Vec::with_capacity(linear.len());
+                crate::colour::linear_f32_slice_to_srgb8(linear, &mut out);
+                out
+            }
+            SampleEncoding::F16Linear => linear
+                .iter()
+                .flat_map(|&x| half::f16::from_f32(x).to_le_bytes())
+                .collect(),
+            SampleEncoding::F32Linear => linear.iter().flat_map(|&x| x.to_le_bytes()).collect(),
+        }
+    }
 }
 
 /// Colour space (spec §7.4).
