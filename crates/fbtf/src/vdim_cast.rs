@@ -1,6 +1,11 @@
 //! The VDIM offsets cast from a stored heightfield (spec §9.3, §9.5): one algorithm, fixed to the
 //! last step, so that a reader can recompute the offsets a writer left out.
 //!
+//! Not yet normative: no layer of the container says "cast" (the design for a minor version 2 is
+//! proposed in `docs/compression.md`), so files still store their offsets, and this module is
+//! what that version's spec text would pin down. Note that §9.5 still calls the heightfield
+//! bilinear, where this module (and every tool of the project) uses the two triangles of step 1.
+//!
 //! [`cast_offsets`] computes `Δ_v(i, j)` of §9.3 for one view as follows.
 //!
 //! 1. **Surface.** The heightfield `meso_height` (`Wm × Hm` samples, §9.5), periodic, read as
@@ -34,8 +39,8 @@
 //! multiply-add, another form of the plane equation) give means that differ by a few ulps; after
 //! step 6 the offsets are the same except where a mean lies within those ulps of a rounding tie
 //! (a half step of the grid), or where a ray grazes an edge of an occlusion, so that a rounding
-//! difference changes the surface it hits. The spec states both cases; a reader's results are
-//! exact otherwise.
+//! difference changes the surface it hits. A spec text for the cast must state both cases; a
+//! reader's results are exact otherwise.
 //!
 //! The tracer walks a min/max hierarchy of the cells (blocks of `2^k × 2^k` cells). It skips
 //! blocks the ray's height range over the block misses, and visits cells in ray order, so the
