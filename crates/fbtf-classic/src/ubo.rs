@@ -254,6 +254,24 @@ impl Scalar {
         }
     }
 
+    /// Values of `bytes` (little-endian) into `out` (`bytes.len() / size` values).
+    fn decode_into(self, bytes: &[u8], out: &mut [f32]) {
+        match self {
+            Scalar::Half => decode_halves(bytes, out),
+            Scalar::Single => {
+                for (d, b) in out.iter_mut().zip(bytes.chunks_exact(4)) {
+                    *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            }
+            Scalar::Double => {
+                for (d, b) in out.iter_mut().zip(bytes.chunks_exact(8)) {
+                    *d =
+                        f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f32;
+                }
+            }
+        }
+    }
+
     fn decode(self, bytes: &[u8], out: &mut Vec<f32>) {
         match self {
             Scalar::Half => {
@@ -274,11 +292,11 @@ impl Scalar {
 }
 
 /// Little-endian halves to `f32`, through `half`'s slice conversion (F16C where the processor
-/// has it) in blocks of 1024 values.
+/// has it) in blocks of 256 values.
 fn decode_halves(bytes: &[u8], out: &mut [f32]) {
     use half::slice::HalfFloatSliceExt;
-    let mut buf = [half::f16::ZERO; 1024];
-    for (src, dst) in bytes.chunks(2048).zip(out.chunks_mut(1024)) {
+    let mut buf = [half::f16::ZERO; 256];
+    for (src, dst) in bytes.chunks(512).zip(out.chunks_mut(256)) {
         let n = dst.len();
         for (h, b) in buf[..n].iter_mut().zip(src.chunks_exact(2)) {
             *h = half::f16::from_bits(u16::from_le_bytes([b[0], b[1]]));
@@ -412,8 +430,37 @@ enum Body {
     },
 }
 
-/// A cached spatial factor: its matrix's offset and the row map's stride and offset.
-type PlanesKey = (u64, u64, u64);
+/// A spatial factor matrix kept by the factor cache, whole, in file order: halves as halves
+/// (the file's own size), single and double as `f32`.
+enum Kept {
+    Half(Vec<half::f16>),
+    Float(Vec<f32>),
+}
+
+impl Kept {
+    fn bytes(&self) -> u64 {
+        match self {
+            Kept::Half(v) => v.len() as u64 * 2,
+            Kept::Float(v) => v.len() as u64 * 4,
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Kept::Half(v) => v.len(),
+            Kept::Float(v) => v.len(),
+        }
+    }
+
+    /// Values `start..start + out.len()` as `f32`.
+    fn decode_into(&self, start: usize, out: &mut [f32]) {
+        use half::slice::HalfFloatSliceExt;
+        match self {
+            Kept::Half(v) => v[start..start + out.len()].convert_to_f32_slice(out),
+            Kept::Float(v) => out.copy_from_slice(&v[start..start + out.len()]),
+        }
+    }
+}
 
 /// An open `.btf` file.
 pub struct UboBtf {
@@ -427,9 +474,8 @@ pub struct UboBtf {
     body: Body,
     /// Factor matrices decoded whole, by offset.
     cache: Mutex<Vec<(u64, Arc<Vec<f32>>)>>,
-    /// Spatial factors decoded whole and transposed per file row ([`UboBtf::planes`]), by
-    /// matrix offset and row map.
-    planes: Mutex<Vec<(PlanesKey, Arc<Vec<f32>>)>>,
+    /// Spatial factor matrices kept whole, in file order ([`UboBtf::spatial`]), by offset.
+    spatial: Mutex<Vec<(u64, Arc<Kept>)>>,
     /// Whether decoded factors are kept ([`UboBtf::set_factor_cache`]).
     keep_factors: AtomicBool,
 }
@@ -860,7 +906,7 @@ impl UboBtf {
             light_offset,
             body,
             cache: Mutex::new(Vec::new()),
-            planes: Mutex::new(Vec::new()),
+            spatial: Mutex::new(Vec::new()),
             keep_factors: AtomicBool::new(true),
         })
     }
@@ -1336,7 +1382,7 @@ impl UboBtf {
         }
         let values = m.rows * m.k;
         let all = Arc::new(self.decode_whole(m)?);
-        if self.may_keep(values)
+        if self.may_keep(values.saturating_mul(4))
             && let Ok(mut c) = self.cache.lock()
         {
             c.push((m.offset, all.clone()));
@@ -1355,28 +1401,27 @@ impl UboBtf {
         Ok(all)
     }
 
-    /// Whether `values` more `f32` may be kept: the cache is on and all it holds stays within
-    /// half of `max_alloc_bytes`.
-    fn may_keep(&self, values: u64) -> bool {
+    /// Whether `bytes` more may be kept: the cache is on and all it holds stays within half of
+    /// `max_alloc_bytes`.
+    fn may_keep(&self, bytes: u64) -> bool {
         self.keep_factors.load(Ordering::Relaxed)
-            && self
-                .factor_cache_bytes()
-                .saturating_add(values.saturating_mul(4))
-                <= self.limits.max_alloc_bytes / 2
+            && self.factor_cache_bytes().saturating_add(bytes) <= self.limits.max_alloc_bytes / 2
     }
 
     /// Keeps (`true`, the default) or stops keeping and drops (`false`) the decoded factor
     /// matrices.
     ///
-    /// Every image needs every texel's spatial factors: with the cache on, the first image
-    /// decodes them once, as `f32` in the component-major order the image kernel reads, and later
-    /// images and views only read the small angular rows from the file. The cache holds at most
-    /// `4 · k · W · H` bytes per channel for the spatial factors plus `4 · k · pairs` per channel
-    /// for the angular ones (twice the file's own half-float factors: 64 MB for a 151 × 151 × 400²
-    /// DFMF with 32 components), never more than half of `Limits::max_alloc_bytes` in all (what
-    /// does not fit is decoded per request). PVF's spatial factors are per view, so a cache of
-    /// every view grows to twice the file. With the cache off, each image reads and decodes its
-    /// spatial factors from the file again, row by row (bounded memory, slower).
+    /// Every image needs every texel's spatial factors: with the cache on, the first image reads
+    /// them once (sequential reads of 1 MiB, on all threads) and keeps them as stored: half
+    /// floats as half floats, single and double as `f32`. Each image then decodes the rows it
+    /// needs from memory, and only reads the small angular rows from the file. The cache holds
+    /// `2 · k · W · H` bytes per channel for half-float spatial factors (the file's own size:
+    /// 32 MB for a 151 × 151 × 400² DFMF with 32 components), `4 · k · W · H` for single or
+    /// double ones, plus `4 · k · pairs` per channel for angular factors read whole, never more
+    /// than half of `Limits::max_alloc_bytes` in all (what does not fit is read per request).
+    /// PVF's spatial factors are per view, so a cache of every view grows to the file's size.
+    /// With the cache off, each image reads its spatial factors from the file again, row by row
+    /// (bounded memory, slower).
     pub fn set_factor_cache(&self, keep: bool) {
         self.keep_factors.store(keep, Ordering::Relaxed);
         if !keep {
@@ -1390,7 +1435,7 @@ impl UboBtf {
         if let Ok(mut c) = self.cache.lock() {
             c.clear();
         }
-        if let Ok(mut c) = self.planes.lock() {
+        if let Ok(mut c) = self.spatial.lock() {
             c.clear();
         }
     }
@@ -1400,55 +1445,142 @@ impl UboBtf {
         let cache = self.cache.lock().map_or(0, |c| {
             c.iter().map(|(_, a)| a.len() as u64 * 4).sum::<u64>()
         });
-        let planes = self.planes.lock().map_or(0, |c| {
-            c.iter().map(|(_, a)| a.len() as u64 * 4).sum::<u64>()
-        });
-        cache + planes
+        let spatial = self
+            .spatial
+            .lock()
+            .map_or(0, |c| c.iter().map(|(_, a)| a.bytes()).sum::<u64>());
+        cache + spatial
     }
 
-    /// Spatial factor `m` (rows `map(s)` for the `n = W·H` texels `s`) decoded whole and, file
-    /// row by file row, transposed to component-major (row `y` is `k` runs of `W` values,
-    /// contiguous, at `y·k·W`), from the cache or read and kept if [`UboBtf::may_keep`].
-    fn planes(&self, m: &Mat, map: RowMap, n: u64) -> Result<Arc<Vec<f32>>, UboError> {
-        let key = (m.offset, map.stride, map.off);
-        if let Ok(c) = self.planes.lock()
-            && let Some((_, v)) = c.iter().find(|(o, _)| *o == key)
+    /// Spatial factor matrix `m` whole (file order, [`Kept`]), from the factor cache, or read
+    /// (blocks of 1 MiB, in parallel) and kept; `None` when the cache is off or has no room for
+    /// it (the caller reads rows from the file).
+    fn spatial(&self, m: &Mat) -> Result<Option<Arc<Kept>>, UboError> {
+        use rayon::prelude::*;
+        if !self.keep_factors.load(Ordering::Relaxed) {
+            return Ok(None);
+        }
+        if let Ok(c) = self.spatial.lock()
+            && let Some((_, v)) = c.iter().find(|(o, _)| *o == m.offset)
         {
-            return Ok(v.clone());
+            return Ok(Some(v.clone()));
         }
-        let k = m.k as usize;
-        let values = n.saturating_mul(m.k);
-        let span = n.saturating_sub(1).saturating_mul(map.stride) + 1;
-        if n == 0 || map.off + span > m.rows {
-            return Err(UboError::Request(format!(
-                "{}: {n} texels with row map {map:?} outside its {} rows",
-                m.name, m.rows
-            )));
+        let values = m.rows.saturating_mul(m.k);
+        let half = m.scalar == Scalar::Half;
+        if !self.may_keep(values.saturating_mul(if half { 2 } else { 4 })) {
+            return Ok(None);
         }
-        self.check_alloc(values.saturating_add(m.rows * m.k), &m.name)?;
-        // the whole matrix, then each file row's `W × k` block transposed to `k` runs of `W`
-        let rows = self.decode_whole(m)?;
-        let (n, stride, off) = (n as usize, map.stride as usize, map.off as usize);
-        let w = self.info.width.max(1);
-        let mut out = vec![0.0f32; n * k];
-        for (y, blk) in out.chunks_mut(k * w).enumerate() {
-            for x0 in (0..w).step_by(64) {
-                let x1 = (x0 + 64).min(w);
-                for i in 0..k {
-                    for x in x0..x1 {
-                        blk[i * w + x] = rows[((y * w + x) * stride + off) * k + i];
+        self.check_alloc(values, &m.name)?;
+        let sz = m.scalar.size();
+        let block = ((1u64 << 20) / sz) as usize;
+        let read = |bytes: &mut Vec<u8>, b: usize, n: usize| -> Result<(), UboError> {
+            let offset = m.offset + (b * block) as u64 * sz;
+            bytes.resize(n * sz as usize, 0);
+            read_at(self.file.as_ref(), bytes, offset).map_err(|source| UboError::Io {
+                what: m.name.clone(),
+                offset,
+                source,
+            })
+        };
+        let kept = if half {
+            let mut all = vec![half::f16::ZERO; values as usize];
+            all.par_chunks_mut(block).enumerate().try_for_each_init(
+                Vec::new,
+                |bytes, (b, dst)| -> Result<(), UboError> {
+                    read(bytes, b, dst.len())?;
+                    for (d, x) in dst.iter_mut().zip(bytes.chunks_exact(2)) {
+                        *d = half::f16::from_bits(u16::from_le_bytes([x[0], x[1]]));
                     }
-                }
+                    Ok(())
+                },
+            )?;
+            Kept::Half(all)
+        } else {
+            let mut all = vec![0.0f32; values as usize];
+            all.par_chunks_mut(block).enumerate().try_for_each_init(
+                Vec::new,
+                |bytes, (b, dst)| -> Result<(), UboError> {
+                    read(bytes, b, dst.len())?;
+                    m.scalar.decode_into(bytes, dst);
+                    Ok(())
+                },
+            )?;
+            Kept::Float(all)
+        };
+        let kept = Arc::new(kept);
+        if let Ok(mut c) = self.spatial.lock() {
+            match c.iter().find(|(o, _)| *o == m.offset) {
+                // another request kept it meanwhile
+                Some((_, v)) => return Ok(Some(v.clone())),
+                None => c.push((m.offset, kept.clone())),
             }
         }
-        drop(rows);
-        let out = Arc::new(out);
-        if self.may_keep(values)
-            && let Ok(mut c) = self.planes.lock()
-        {
-            c.push((key, out.clone()));
+        Ok(Some(kept))
+    }
+
+    /// The `W` spatial factor rows of file row `y` (rows `map(y·W + x)` of `m`, `x < W`),
+    /// decoded into `vals` texel-major (`vals[x·k + i]`): from `kept` (the whole matrix,
+    /// [`UboBtf::spatial`]), or read from the file into the reused buffer `bytes`.
+    #[allow(clippy::too_many_arguments)]
+    fn row_values(
+        &self,
+        m: &Mat,
+        map: RowMap,
+        y: usize,
+        w: usize,
+        kept: Option<&Kept>,
+        bytes: &mut Vec<u8>,
+        vals: &mut Vec<f32>,
+    ) -> Result<(), UboError> {
+        let k = m.k as usize;
+        let r0 = (y * w) as u64 * map.stride + map.off;
+        let span = (w as u64 - 1) * map.stride + 1;
+        if r0 + span > m.rows {
+            return Err(UboError::Request(format!(
+                "{}: rows {r0}..{} outside its {} rows",
+                m.name,
+                r0 + span,
+                m.rows
+            )));
         }
-        Ok(out)
+        vals.resize(w * k, 0.0);
+        let (r0, stride) = (r0 as usize, map.stride as usize);
+        if let Some(kept) = kept {
+            if (r0 + span as usize) * k > kept.len() {
+                return Err(UboError::Request(format!(
+                    "{}: kept values too short",
+                    m.name
+                )));
+            }
+            if stride == 1 {
+                kept.decode_into(r0 * k, vals);
+            } else {
+                for (x, dst) in vals.chunks_exact_mut(k).enumerate() {
+                    kept.decode_into((r0 + x * stride) * k, dst);
+                }
+            }
+            return Ok(());
+        }
+        self.check_alloc(span * m.k, &m.name)?;
+        let sz = m.scalar.size() as usize;
+        let offset = m.offset + (r0 * k * sz) as u64;
+        let n = span as usize * k * sz;
+        bytes.resize(n, 0);
+        read_at(self.file.as_ref(), &mut bytes[..n], offset).map_err(|source| UboError::Io {
+            what: m.name.clone(),
+            offset,
+            source,
+        })?;
+        if stride == 1 {
+            m.scalar.decode_into(&bytes[..n], vals);
+        } else {
+            let row = k * sz;
+            for (x, dst) in vals.chunks_exact_mut(k).enumerate() {
+                let b = x * stride * row;
+                m.scalar.decode_into(&bytes[b..b + row], dst);
+            }
+        }
+        Ok(())
     }
 
     /// The factors of channel `c` (for PVF: of view slot `slot`): (angular matrix and rows,
@@ -1583,27 +1715,19 @@ impl UboBtf {
         if na == 0 || texels == 0 {
             return Ok(());
         }
-        enum Spatial<'a> {
-            Planes(Arc<Vec<f32>>),
-            File(&'a Mat, RowMap),
-        }
         struct Chan<'a> {
             k: usize,
             angular: Rows,
-            spatial: Spatial<'a>,
+            /// The spatial factors: matrix and rows, and the matrix whole if the cache keeps it.
+            spatial: (&'a Mat, RowMap, Option<Arc<Kept>>),
             /// The mean (PVF): per pair, or its matrix and rows per texel.
             mean: Option<(&'a Mat, RowMap, bool)>,
             angular_mean: Option<Rows>,
         }
-        let keep = self.keep_factors.load(Ordering::Relaxed);
         let chans = (0..nc)
             .map(|c| {
                 let ((am, amap), (sm, smap), mean) = self.factors(c, slot);
-                let spatial = if keep {
-                    Spatial::Planes(self.planes(sm, smap, texels)?)
-                } else {
-                    Spatial::File(sm, smap)
-                };
+                let spatial = (sm, smap, self.spatial(sm)?);
                 let angular_mean = match mean {
                     Some((mm, mmap, true)) => Some(self.rows(mm, mmap, a0, na)?),
                     _ => None,
@@ -1624,8 +1748,8 @@ impl UboBtf {
             by_row[r % h].push(row);
         }
         by_row.into_par_iter().enumerate().try_for_each_init(
-            || (vec![0.0f32; nc * w * na], Vec::new()),
-            |(block, tmp), (j, rows)| -> Result<(), UboError> {
+            || (vec![0.0f32; nc * w * na], Vec::new(), Vec::new()),
+            |(block, bytes, vals), (j, rows)| -> Result<(), UboError> {
                 let y = h - 1 - j;
                 let s0 = y * w;
                 for (c, ch) in chans.iter().enumerate() {
@@ -1634,41 +1758,35 @@ impl UboBtf {
                         block[c * w * na..(c + 1) * w * na].fill(0.0);
                         continue;
                     }
-                    // the row's spatial factors: `k` runs of `W` values, `stride` apart
-                    let (src, stride): (&[f32], usize) = match &ch.spatial {
-                        Spatial::Planes(p) => (&p[y * k * w..(y + 1) * k * w], w),
-                        Spatial::File(m, map) => {
-                            let b = self.rows(m, *map, s0 as u64, w as u64)?;
-                            tmp.clear();
-                            tmp.resize(w * k, 0.0);
-                            for x in 0..w {
-                                for i in 0..k {
-                                    tmp[i * w + x] = b[x * k + i];
-                                }
-                            }
-                            (&tmp[..], w)
+                    // the row's spatial factors, `W × k` texel-major, times the angular rows
+                    let (m, map, kept) = &ch.spatial;
+                    let src: &[f32] = match kept.as_deref() {
+                        Some(Kept::Float(all)) if map.stride == 1 => {
+                            let r0 = (s0 as u64 + map.off) as usize * k;
+                            all.get(r0..r0 + w * k).ok_or_else(|| {
+                                UboError::Request(format!(
+                                    "{}: row {y} outside its {} rows",
+                                    m.name, m.rows
+                                ))
+                            })?
+                        }
+                        kept => {
+                            self.row_values(m, *map, y, w, kept, bytes, vals)?;
+                            &vals[..]
                         }
                     };
+                    let plane = &mut block[c * w * na..(c + 1) * w * na];
                     if na <= SMALL_PRODUCT {
-                        // a few images: one multiply-add per component along the row
-                        let plane = &mut block[c * w * na..(c + 1) * w * na];
+                        // a few images: one dot product per texel and image
                         for (a, col) in plane.chunks_exact_mut(w).enumerate() {
                             let coef = &ch.angular[a * k..(a + 1) * k];
-                            col.fill(0.0);
-                            for (i, &ai) in coef.iter().enumerate() {
-                                let run = &src[i * stride..i * stride + w];
-                                for (d, &sv) in col.iter_mut().zip(run) {
-                                    *d += ai * sv;
-                                }
+                            for (d, sv) in col.iter_mut().zip(src.chunks_exact(k)) {
+                                *d = dot(coef, sv);
                             }
                         }
                     } else {
-                        let dst = MatMut::from_column_major_slice_mut(
-                            &mut block[c * w * na..(c + 1) * w * na],
-                            w,
-                            na,
-                        );
-                        let lhs = MatRef::from_column_major_slice_with_stride(src, w, k, stride);
+                        let dst = MatMut::from_column_major_slice_mut(plane, w, na);
+                        let lhs = MatRef::from_row_major_slice(src, w, k);
                         let rhs = MatRef::from_row_major_slice(&ch.angular[..], na, k).transpose();
                         matmul(dst, Accum::Replace, lhs, rhs, 1.0f32, Par::Seq);
                     }
@@ -1918,6 +2036,20 @@ impl UboBtf {
     pub fn pair_index(&self, v: usize, l: usize) -> usize {
         self.light_offset[v] as usize + l
     }
+}
+
+/// `Σ a[i]·b[i]`, in eight running sums (so that it vectorizes), then their sum.
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let (ac, at) = a.as_chunks::<8>();
+    let (bc, bt) = b.as_chunks::<8>();
+    let mut acc = [0.0f32; 8];
+    for (x, y) in ac.iter().zip(bc) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let tail: f32 = at.iter().zip(bt).map(|(x, y)| x * y).sum();
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// `[c][n]` planes to `[n][c]` (whole images go through [`UboBtf::images_into`] instead).

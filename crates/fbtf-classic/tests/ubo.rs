@@ -280,6 +280,20 @@ fn check_all(
         assert_eq!(btf.factor_cache_bytes(), 0);
     }
     btf.set_factor_cache(true);
+    // a fresh reader: its first image keeps the spatial factors as it decodes them, and the
+    // images after it, read from the cache, are the same bits
+    let fresh = UboBtf::open(btf.path()).unwrap();
+    let last = g.views.len() - 1;
+    let size = w * h * nc;
+    let nl = g.lights[last].len();
+    for l in [nl - 1, 0] {
+        assert_eq!(
+            fresh.read_image(last, l).unwrap(),
+            &cached[last][l * size..(l + 1) * size],
+            "fresh reader, view {last} light {l}"
+        );
+        assert_eq!(fresh.factor_cache_bytes() > 0, btf.info.format != "BDI");
+    }
     for j in 0..h {
         for i in 0..w {
             let ab = btf.read_abrdf(i, j).unwrap();
