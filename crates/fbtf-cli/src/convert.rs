@@ -224,46 +224,21 @@ fn stored_height(
     args: &Args,
     catalog: &fbtf_classic::Catalog,
 ) -> Result<Relief, Box<dyn std::error::Error>> {
-    let input = &args.input;
-    let name = input.file_name().map_or_else(
-        || input.display().to_string(),
-        |n| n.to_string_lossy().to_string(),
-    );
-    let btf = fbtf_classic::ubo::UboBtf::open(input)?;
-    let Some(map) = btf
-        .info
-        .height_map
-        .as_ref()
-        .filter(|m| m.width * m.height > 0)
-    else {
-        return Err(format!(
-            "--stored-height: {name} ({}) stores no height map (only !FMF12FCER files of header \
-             version 2 with a non-empty map do)",
-            btf.info.signature.text()
-        )
-        .into());
-    };
-    let Some(scale) = args.height_scale else {
-        return Err(format!(
-            "--stored-height needs --height-scale: {name} stores its {}×{} height map without a \
-             unit (btflib defines none); height in tile widths = value × scale",
-            map.width, map.height
-        )
-        .into());
-    };
-    if (map.width, map.height) != (catalog.width, catalog.height) {
+    let relief = Relief::stored_in(
+        &args.input,
+        args.height_scale,
+        "--stored-height",
+        "--height-scale",
+    )?;
+    if let Relief::Heights { width, height, .. } = &relief
+        && (*width, *height) != (catalog.width, catalog.height)
+    {
         eprintln!(
-            "warning: the stored height map is {}×{}, the images {}×{}",
-            map.width, map.height, catalog.width, catalog.height
+            "warning: the stored height map is {width}×{height}, the images {}×{}",
+            catalog.width, catalog.height
         );
     }
-    Ok(Relief::Heights {
-        width: map.width,
-        height: map.height,
-        values: map.values.iter().map(|&v| f64::from(v)).collect(),
-        scale,
-        source: format!("stored in {name}"),
-    })
+    Ok(relief)
 }
 
 pub fn run(args: Args) -> CliResult {

@@ -91,6 +91,56 @@ fn read(path: &Path) -> Result<Vec<u8>, Error> {
 }
 
 impl Relief {
+    /// The height map stored in the UBO `.btf` file `input` (an FMF12 file's, docs/ubo2014.md
+    /// §7.2) as [`Relief::Heights`], height in tile widths = value × `scale`. The file stores
+    /// the map without a unit, so `scale` is required. `flag` and `scale_flag` name the options
+    /// in the messages (e.g. `--stored-height`, `--height-scale`).
+    pub fn stored_in(
+        input: &Path,
+        scale: Option<f64>,
+        flag: &str,
+        scale_flag: &str,
+    ) -> Result<Relief, String> {
+        let name = input.file_name().map_or_else(
+            || input.display().to_string(),
+            |n| n.to_string_lossy().to_string(),
+        );
+        if !fbtf_classic::ubo::is_btf_path(input) {
+            return Err(format!(
+                "{flag}: {} is not a .btf file (only UBO FMF12 .btf files store a height map; \
+                 give an image as the height map instead)",
+                input.display()
+            ));
+        }
+        let btf = fbtf_classic::ubo::UboBtf::open(input).map_err(|e| format!("{flag}: {e}"))?;
+        let Some(map) = btf
+            .info
+            .height_map
+            .as_ref()
+            .filter(|m| m.width * m.height > 0)
+        else {
+            return Err(format!(
+                "{flag}: {name} ({}) stores no height map (only !FMF12FCER files of header \
+                 version 2 with a non-empty map do)",
+                btf.info.signature.text()
+            ));
+        };
+        let Some(scale) = scale else {
+            return Err(format!(
+                "{flag} needs {scale_flag}: {name} stores its {}×{} height map without a unit \
+                 (btflib defines none); height in tile widths = value × scale",
+                map.width, map.height
+            ));
+        };
+        Ok(Relief::Heights {
+            width: map.width,
+            height: map.height,
+            values: map.values.iter().map(|&v| f64::from(v)).collect(),
+            scale,
+            source: format!("stored in {name}"),
+        })
+    }
+
     /// Builds the mesostructure for `catalog`: reads the height map or mesh, or estimates the
     /// relief from the zenith view's images (read here), or makes a flat one of the catalogue's
     /// size. Errors name the file. The catalogue is taken to be in the spec's frame

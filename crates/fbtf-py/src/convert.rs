@@ -23,7 +23,7 @@ pub(crate) fn to_python<'py>(
 /// Converts a classic BTF (folder, zip or manifest of Bonn-style images) to a `.fbtf` file, as
 /// `fbtf convert` does, and returns its summary (stage timings, masked fraction per view).
 #[pyfunction]
-#[pyo3(signature = (input, output, *, height = None, height_scale = None, mesh = None, estimate_height = None, encoding = None, allow_missing = false, levels = 0, rays = 2, reference_plane = 0.0, name = None, compress = None))]
+#[pyo3(signature = (input, output, *, height = None, height_scale = None, stored_height = false, mesh = None, estimate_height = None, encoding = None, allow_missing = false, levels = 0, rays = 2, reference_plane = 0.0, name = None, compress = None))]
 #[allow(clippy::too_many_arguments)] // the options of `fbtf convert`
 pub fn convert<'py>(
     py: Python<'py>,
@@ -31,6 +31,7 @@ pub fn convert<'py>(
     output: PathBuf,
     height: Option<PathBuf>,
     height_scale: Option<f64>,
+    stored_height: bool,
     mesh: Option<PathBuf>,
     estimate_height: Option<String>,
     encoding: Option<String>,
@@ -42,6 +43,17 @@ pub fn convert<'py>(
     compress: Option<usize>,
 ) -> PyResult<Bound<'py, PyAny>> {
     let relief = match (height, mesh, estimate_height.as_deref()) {
+        (None, None, None) if stored_height => {
+            Relief::stored_in(&input, height_scale, "stored_height", "height_scale")
+                .map_err(|e| usage(py, e))?
+        }
+        _ if stored_height => {
+            return Err(usage(
+                py,
+                "stored_height: give none of height, mesh and estimate_height with it (the \
+                 relief is the map the .btf file stores)",
+            ));
+        }
         (Some(path), None, None) => Relief::HeightMap {
             path,
             scale: height_scale,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import fbtf
-from conftest import DIRECTIONS, parse_name, read_png
+from conftest import DIRECTIONS, FIXTURES, parse_name, read_png
 
 
 def sources(synth, tmp_path):
@@ -95,3 +95,22 @@ def test_problems_are_reported_by_file_name(synth, tmp_path):
         s.image(0, 99)
     with pytest.raises(fbtf.FbtfError):
         fbtf.open_classic(tmp_path / "nothing-here")
+
+
+def test_convert_a_btf_with_its_stored_height_map(tmp_path):
+    """`fbtf.convert(x.btf, stored_height=True)` takes the relief from an FMF12 file's own map
+    (`fbtf convert --stored-height`); without a scale, without a map or with a second relief it
+    is refused by name."""
+    ubo = FIXTURES.parent / "ubo"
+    out = tmp_path / "fmf12.fbtf"
+    s = fbtf.convert(ubo / "fmf12.btf", out, stored_height=True, height_scale=0.1)
+    assert "stored in fmf12.btf" in str(s["mesostructure"]), s
+    f = fbtf.open(out)
+    assert f.views.shape[0] == s["convert"]["views"]
+    with pytest.raises(fbtf.FbtfError, match="stored_height needs height_scale"):
+        fbtf.convert(ubo / "fmf12.btf", tmp_path / "a.fbtf", stored_height=True)
+    with pytest.raises(fbtf.FbtfError, match="stores no height map"):
+        fbtf.convert(ubo / "dfmf.btf", tmp_path / "b.fbtf", stored_height=True, height_scale=0.1)
+    with pytest.raises(fbtf.FbtfError, match="give none of height, mesh and estimate_height"):
+        fbtf.convert(ubo / "fmf12.btf", tmp_path / "c.fbtf", stored_height=True, height_scale=0.1, estimate_height="ao")
+    assert not (tmp_path / "a.fbtf").exists() and not (tmp_path / "b.fbtf").exists()

@@ -64,6 +64,7 @@ def convert(
     *,
     height: Optional[_Path] = None,
     height_scale: Optional[float] = None,
+    stored_height: bool = False,
     mesh: Optional[_Path] = None,
     estimate_height: Optional[Literal["ao", "photometric"]] = None,
     encoding: Optional[Literal["u8_srgb", "f16_linear", "u8", "f16"]] = None,
@@ -78,6 +79,9 @@ def convert(
 
     >>> fbtf.convert("classic/", "out.fbtf", height="height.png", height_scale=0.08)["convert"]["views"]
     81
+
+    ``input`` may be a UBO ``.btf`` file; ``stored_height=True`` takes the relief from the height
+    map an FMF12 ``.btf`` stores (``fbtf convert --stored-height``; ``height_scale`` required).
     """
 
 def compress(
