@@ -271,3 +271,97 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 }
+
+/// `--vdim cast` (spec §9.12, annex VC): the offsets are left out, every reader casts them from
+/// `meso_height`, and the file rebuilds the same classic images as the one storing them.
+#[test]
+fn vdim_cast_leaves_the_offsets_out_and_rebuilds_the_same_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t");
+    let o = fbtf(&[
+        "synth",
+        "tricot",
+        "-o",
+        s(&t),
+        "--size",
+        "16",
+        "--vdim-grid",
+        "none",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let input = t.join("tricot.fbtf");
+    let compress = |out: &std::path::Path, extra: &[&str]| {
+        let mut a = vec!["compress", s(&input), "-o", s(out), "--components", "4"];
+        a.extend_from_slice(extra);
+        fbtf(&a)
+    };
+    let stored = dir.path().join("stored.fbtf");
+    let o = compress(&stored, &["--no-check"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let cast = dir.path().join("cast.fbtf");
+    let o = compress(&cast, &["--vdim", "cast", "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let c = &v["vdim_cast"][0];
+    // synth traces 1 ray per texel through the heightfield's mesh: the cast finds both
+    assert_eq!(c["rays"], 1, "{v}");
+    assert_eq!(c["flat_map"], "meso_uv", "{v}");
+    assert!(
+        c["max_difference"].as_f64().unwrap() <= 1.0 / 32.0 + 1e-6,
+        "{v}"
+    );
+    assert_eq!(c["beyond_half_step"], 0, "{v}");
+    assert!(std::fs::metadata(&cast).unwrap().len() < std::fs::metadata(&stored).unwrap().len());
+    let o = fbtf(&["validate", "--deep", s(&cast)]);
+    assert!(o.status.success(), "{}", text(&o));
+
+    let rc = fbtf::Reader::open(&cast).unwrap();
+    let rs = fbtf::Reader::open(&stored).unwrap();
+    assert_eq!(rc.header().minor_version, 2);
+    assert!(rc.array("vdim_offset", 0).is_none() && rc.array("vdim_cast", 0).is_some());
+    assert!(rc.has_vdim_offsets(0));
+    let fw = rc.meta().flat.width as f32;
+    for view in 0..rc.meta().views.len() as u64 {
+        let a = rc.read_vdim_offset(view, 0).unwrap();
+        let b = rs.read_vdim_offset(view, 0).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            // half a grid step, plus the f16 rounding of the stored offsets
+            assert!(
+                (x - y).abs() * fw <= 1.0 / 32.0 + 2e-3,
+                "view {view}: {x} vs {y}"
+            );
+        }
+    }
+    // the same rebuilt classic images, near enough
+    let classic = t.join("classic");
+    let (ec, es) = (
+        analyze_mean(&cast, &classic),
+        analyze_mean(&stored, &classic),
+    );
+    assert!((ec - es).abs() < 0.02, "cast {ec} vs stored {es}");
+    // a 1.1 reader refuses the layer by name
+    let e = fbtf::Reader::open_with(&cast, fbtf::ReadOptions::default().with_reader_minor(1))
+        .unwrap_err();
+    assert_eq!(e.code(), Some("FB4004"), "{e}");
+
+    // nothing to cast from: refused, nothing written
+    let bare = dir.path().join("bare.fbtf");
+    let o = compress(&bare, &["--no-check", "--render-layers-only"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let out = dir.path().join("bare-cast.fbtf");
+    let o = fbtf(&[
+        "compress",
+        s(&bare),
+        "-o",
+        s(&out),
+        "--components",
+        "4",
+        "--vdim",
+        "cast",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("meso_height"), "{}", text(&o));
+    assert!(!out.exists());
+    let o = compress(&out, &["--vdim", "cast", "--space", "classic"]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+}

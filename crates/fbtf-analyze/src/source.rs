@@ -79,9 +79,7 @@ impl Classic {
     /// The classic BTF rebuilt from an open `.fbtf` (which must have a VDIM).
     pub fn rebuilt(reader: Reader<FileSource>, path: &Path) -> Result<Self, Error> {
         need_rgb(&reader, path)?;
-        if reader.array(layers::VDIM_REF, 0).is_none()
-            || reader.array(layers::VDIM_OFFSET, 0).is_none()
-        {
+        if reader.array(layers::VDIM_REF, 0).is_none() || !reader.has_vdim_offsets(0) {
             return Err(Error::input(format!(
                 "{}: no VDIM (vdim_ref, vdim_offset) to rebuild the classic BTF from; name the \
                  classic images with --classic",

@@ -16,11 +16,14 @@ use crate::CliResult;
 #[command(after_help = "Examples:\n  \
   fbtf compress corduroy.fbtf -o corduroy-c16.fbtf\n  \
   fbtf compress corduroy.fbtf -o corduroy-c32.fbtf --components 32 --chroma-components 8 --json\n  \
-  fbtf compress corduroy.fbtf -o corduroy-small.fbtf --components 64 --max-error 3\n\n\
+  fbtf compress corduroy.fbtf -o corduroy-small.fbtf --components 64 --max-error 3\n  \
+  fbtf compress tricot.fbtf -o tricot-cast.fbtf --components 32 --vdim cast --render-layers-only\n\n\
 The reflectance of every level becomes angular and spatial factors per channel of YCoCg (masked\n\
 alternating least squares: undefined samples are not fitted); masks, VDIM (offsets as f16),\n\
 mesostructure and other layers are kept. The output declares version 1.1; a 1.0 reader refuses it\n\
-(FB4004). Unless --no-check, the rebuilt classic images of the output are compared with those of\n\
+(FB4004). With --vdim cast the offsets are left out and cast from the heightfield by every reader\n\
+(spec §9.12, annex VC; version 1.2, which a 1.1 reader refuses): checked first against the stored\n\
+offsets, refused for a file without meso_height or whose offsets the cast does not reproduce. Unless --no-check, the rebuilt classic images of the output are compared with those of\n\
 the input (mean and 95th percentile ΔE76).")]
 pub struct Args {
     /// The .fbtf file (stored or factorized reflectance).
@@ -55,6 +58,10 @@ pub struct Args {
     /// measured by bisection. If even --components does not reach it, nothing is written.
     #[arg(long, value_name = "DELTA_E")]
     max_error: Option<f64>,
+    /// The VDIM offsets: stored (the default) or cast (left out; every reader casts them from
+    /// meso_height, spec §9.12).
+    #[arg(long, default_value = "stored", value_name = "stored|cast")]
+    vdim: String,
     /// Do not compare the output's rebuilt classic images with the input's.
     #[arg(long)]
     no_check: bool,
@@ -74,7 +81,20 @@ pub fn run(args: Args) -> CliResult {
         "classic" => fbtf_compress::Space::Classic,
         s => return Err(format!("--space {s:?}: expected flat or classic").into()),
     };
+    let vdim_cast = match args.vdim.as_str() {
+        "stored" => false,
+        "cast" => true,
+        v => return Err(format!("--vdim {v:?}: expected stored or cast").into()),
+    };
+    if vdim_cast && space == fbtf_compress::Space::Classic {
+        return Err(
+            "--vdim cast with --space classic: a classic-space file has an identity VDIM \
+                    and nothing to cast"
+                .into(),
+        );
+    }
     let opts = Options::default()
+        .with_vdim_cast(vdim_cast)
         .with_space(space)
         .with_components(args.components)
         .with_chroma_components(args.chroma_components)
@@ -155,6 +175,22 @@ pub fn run(args: Args) -> CliResult {
             "  read {:.1} s, fit {:.1} s, write {:.1} s",
             report.seconds.read, report.seconds.fit, report.seconds.write
         );
+        for c in &report.vdim_cast {
+            println!(
+                "  vdim_offset@{} cast ({} rays per axis, {}): {:.2} MiB left out; against the \
+                 stored offsets mean {:.4}, max {:.4} flat texels, {} of {} components beyond \
+                 half a grid step ({:.1} s)",
+                c.level,
+                c.rays,
+                c.flat_map,
+                mib(c.stored_bytes),
+                c.mean_difference,
+                c.max_difference,
+                c.beyond_half_step,
+                c.components,
+                c.seconds
+            );
+        }
         if let Some((rec, secs)) = &check {
             println!(
                 "  rebuilt classic images vs the input's: mean ΔE76 {:.3}, 95th percentile {:.3}, \
@@ -179,7 +215,10 @@ fn max_error(
         return Err(format!("--max-error {target}: expected a positive ΔE76").into());
     }
     let r = fbtf::Reader::open(&args.input)?;
-    let f = fbtf_compress::factorize(&r, opts, progress)?;
+    let mut f = fbtf_compress::factorize(&r, opts, progress)?;
+    if opts.vdim_cast {
+        f.vdim_cast = fbtf_compress::cast::check_cast(&r)?;
+    }
     let reference = Classic::open(&args.input)?;
     let dir = args
         .output

@@ -26,6 +26,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod als;
+pub mod cast;
 mod data;
 pub mod local_pca;
 
@@ -93,6 +94,9 @@ pub struct Options {
     /// classic BTF rebuilt through the VDIM, as `fbtf export` writes it; the output then has an
     /// identity VDIM and no masks).
     pub space: Space,
+    /// Leave the offsets out and store `vdim_cast` instead (spec §9.12, annex VC): a reader
+    /// casts them from `meso_height`. Checked first ([`cast::check_cast`]).
+    pub vdim_cast: bool,
 }
 
 /// The space the reflectance is factorized in.
@@ -118,6 +122,7 @@ impl Default for Options {
             fit_fill: false,
             render_layers_only: false,
             space: Space::Flat,
+            vdim_cast: false,
         }
     }
 }
@@ -141,6 +146,11 @@ impl Options {
     /// In this space.
     pub fn with_space(mut self, space: Space) -> Self {
         self.space = space;
+        self
+    }
+    /// Whether the offsets are cast at read time instead of stored (spec §9.12).
+    pub fn with_vdim_cast(mut self, on: bool) -> Self {
+        self.vdim_cast = on;
         self
     }
     /// Whether the mesostructure and geometry images are left out.
@@ -196,6 +206,9 @@ pub struct Report {
     pub rms: Vec<f64>,
     /// Seconds reading the samples, fitting, writing.
     pub seconds: Stages,
+    /// Per level whose offsets are cast (`--vdim cast`), how the cast compares with the stored
+    /// offsets; empty where they are stored.
+    pub vdim_cast: Vec<cast::CastCheck>,
 }
 
 /// Stage times in seconds.
@@ -222,6 +235,9 @@ pub struct Factorized {
     pub space: Space,
     /// Whether [`write_factorized`] leaves out the mesostructure and geometry images.
     pub render_layers_only: bool,
+    /// The levels whose offsets [`write_factorized`] replaces by `vdim_cast` (from
+    /// [`cast::check_cast`]); empty: stored.
+    pub vdim_cast: Vec<cast::CastCheck>,
     /// The model (attributes of `factor_angular`).
     pub model: FactorModel,
     /// The component axis `N` (the largest count of a channel).
@@ -472,6 +488,7 @@ fn fit_samples<S: ReadAt>(
     Ok(Factorized {
         space: opts.space,
         render_layers_only: opts.render_layers_only,
+        vdim_cast: Vec::new(),
         model: s.model.clone(),
         n: nmax,
         angular,
@@ -516,6 +533,7 @@ impl Factorized {
         Ok(Factorized {
             space: self.space,
             render_layers_only: self.render_layers_only,
+            vdim_cast: self.vdim_cast.clone(),
             model: FactorModel {
                 components: comps.to_vec(),
                 ..self.model.clone()
@@ -679,6 +697,17 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
     for (id, a) in r.arrays() {
         match a.spec.name.as_str() {
             layers::REFLECTANCE | layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => {}
+            layers::VDIM_OFFSET
+                if let Some(c) = f.vdim_cast.iter().find(|c| c.level == a.spec.level) =>
+            {
+                // spec §9.12: the offsets are cast by the reader; each element 1 (annex VC.1.1)
+                let spec = c
+                    .attrs()
+                    .spec(a.spec.level, v)
+                    .with_codecs(vec![fbtf::Codec::Zstd { level: zstd_level }]);
+                let nid = w.add_array(spec)?;
+                w.write_array(nid, &vec![1u8; v as usize])?;
+            }
             layers::VDIM_OFFSET => {
                 // Rounded to a grid of 1/VDIM_STEPS flat texel per axis, then to f16 (§9.3
                 // allows f16): the grid zeroes low significand bits, which zstd then removes.
@@ -702,6 +731,15 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
                 spec.codecs = codecs.clone();
                 let nid = w.add_array(spec)?;
                 w.write_array(nid, bytemuck_f16(&halves))?;
+            }
+            // a cast needs the heightfield, and its mesh for "meso_uv" (annex VC.1.4)
+            layers::MESO_HEIGHT if !f.vdim_cast.is_empty() => {
+                w.copy_array(r, id)?;
+            }
+            layers::MESO_VERTICES | layers::MESO_UV | layers::MESO_TRIANGLES
+                if f.vdim_cast.iter().any(|c| c.flat_map == "meso_uv") =>
+            {
+                w.copy_array(r, id)?;
             }
             name if drop_geometry && (name.starts_with("meso_") || name.starts_with("geom_")) => {}
             _ => {
@@ -793,9 +831,19 @@ pub fn compress_file(
     let samples = load(&r, opts, progress)?;
     let read = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let f = fit_samples(&r, &samples, opts, progress)?;
+    let mut f = fit_samples(&r, &samples, opts, progress)?;
     drop(samples);
     let fit = t.elapsed().as_secs_f64();
+    if opts.vdim_cast {
+        if f.space == Space::Classic {
+            return Err(Error::Options(
+                "--vdim cast: a classic-space file has an identity VDIM and nothing to cast".into(),
+            ));
+        }
+        progress("cast", 0, 1);
+        f.vdim_cast = cast::check_cast(&r)?;
+        progress("cast", 1, 1);
+    }
     let t = Instant::now();
     let mut meta = output_meta(&r, &f);
     edit_meta(&mut meta);
@@ -819,6 +867,7 @@ pub fn compress_file(
         other_bytes: other,
         rms: f.rms,
         seconds: Stages { read, fit, write },
+        vdim_cast: f.vdim_cast,
     })
 }
 

@@ -762,6 +762,7 @@ pub fn write_carrier(
     let f = crate::Factorized {
         space: crate::Space::Flat,
         render_layers_only: false,
+        vdim_cast: Vec::new(),
         model: model.clone(),
         n: 1,
         angular: vec![f16::ZERO; c * v * l],
@@ -794,5 +795,6 @@ pub fn write_carrier(
         other_bytes: other,
         rms: Vec::new(),
         seconds: crate::Stages::default(),
+        vdim_cast: Vec::new(),
     })
 }

@@ -170,8 +170,7 @@ pub fn export(file: &Path, out: &Path, opts: &ExportOptions) -> Result<ExportSum
     };
     let views = pick(&opts.views, &meta.views.directions, nv)?;
     let lights = pick(&opts.lights, &meta.lights.directions, nl)?;
-    let has_vdim =
-        r.array(layers::VDIM_REF, 0).is_some() && r.array(layers::VDIM_OFFSET, 0).is_some();
+    let has_vdim = r.array(layers::VDIM_REF, 0).is_some() && r.has_vdim_offsets(0);
     if !opts.flat && !has_vdim {
         return Err(Error::Request(
             "the file has no VDIM (vdim_ref, vdim_offset): use --flat".into(),

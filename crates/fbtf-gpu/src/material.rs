@@ -356,8 +356,7 @@ impl Material {
                 }
             }
         }
-        let has_vdim = r.array(layers::VDIM_REF, level).is_some()
-            && r.array(layers::VDIM_OFFSET, level).is_some();
+        let has_vdim = r.array(layers::VDIM_REF, level).is_some() && r.has_vdim_offsets(level);
         let (vdim_ref, vdim_offset) = if has_vdim {
             let rf = r.read_vdim_ref(level)?;
             let mut off = Vec::with_capacity(view_indices.len() * w * h * 2);

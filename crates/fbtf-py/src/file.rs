@@ -330,11 +330,10 @@ impl File {
         self.r.reflectance_levels()
     }
 
-    /// Whether the file has a VDIM (`vdim_ref` and `vdim_offset`) at `level`.
+    /// Whether the file has a VDIM (`vdim_ref` and offsets, stored or cast) at `level`.
     #[pyo3(signature = (level = 0))]
     fn has_vdim(&self, level: u64) -> bool {
-        self.r.array(layers::VDIM_REF, level).is_some()
-            && self.r.array(layers::VDIM_OFFSET, level).is_some()
+        self.r.array(layers::VDIM_REF, level).is_some() && self.r.has_vdim_offsets(level)
     }
 
     /// Whether the reflectance at `level` is stored as factors (spec §9.11).
@@ -518,13 +517,19 @@ impl File {
         view: u64,
         level: u64,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let id = self
-            .r
-            .array(layers::VDIM_OFFSET, level)
-            .ok_or_else(|| usage(py, format!("no vdim_offset array at level {level}")))?;
-        let s = self.r.info(id).spec.shape.clone();
+        if !self.r.has_vdim_offsets(level) {
+            return Err(usage(
+                py,
+                format!("no vdim_offset (stored or cast) at level {level}"),
+            ));
+        }
         let v = py.detach(|| self.r.read_vdim_offset(view, level)).py(py)?;
-        ndarray(py, v, &[s[1] as usize, s[2] as usize, 2])
+        let m = self.r.meta();
+        let (w, h) = (
+            layers::level_size(m.reference.width, level) as usize,
+            layers::level_size(m.reference.height, level) as usize,
+        );
+        ndarray(py, v, &[h, w, 2])
     }
 
     /// `vdim_grid` (spec §9.4) as `(values float32 [Gθ, Gφ, H, W, 3], theta_max_deg)`, or None.

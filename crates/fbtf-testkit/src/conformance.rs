@@ -531,6 +531,7 @@ pub fn all() -> Vec<Case> {
     );
     out.extend(spec_1_0_1());
     out.extend(spec_1_1_0());
+    out.extend(spec_1_2_0());
     // Over the format's metadata cap: 16 MiB, so generated at test time only.
     let mut big = base.clone();
     let k = big.find(b"META");
@@ -642,10 +643,10 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-unknown-codec-newer",
         Some("FB4005"),
-        "codec lz5 on the optional meso_height of a version 1.2 file: skipped",
+        "codec lz5 on the optional meso_height of a version 1.3 file: skipped",
         {
             let mut m = meso_height_with_codecs(&base, json!([{"id": "lz5"}]));
-            m.minor = 2;
+            m.minor = 3;
             m.assemble()
         },
     );
@@ -983,7 +984,7 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-appearance-scheme-newer",
         Some("FB4005"),
-        "appearance_q with scheme hex18-rgb555-rep in a version 1.2 file: skipped",
+        "appearance_q with scheme hex18-rgb555-rep in a version 1.3 file: skipped",
         with_minor(
             &with_arrays(|w| {
                 let id = w.add_array(
@@ -992,7 +993,7 @@ fn spec_1_0_1() -> Vec<Case> {
                 )?;
                 w.write_array(id, &[0x10u8, 0x42, 0, 0].repeat(16))
             }),
-            2,
+            3,
         ),
     );
     // 16. Codec parameters (spec §8.4).
@@ -1219,6 +1220,107 @@ fn spec_1_1_0() -> Vec<Case> {
         Some("FB4010"),
         "factor_spatial with 3 components, factor_angular with 2",
         beside_reflectance(3),
+    );
+    out
+}
+
+/// A 4×4, 2-view file whose offsets are cast (spec §9.12, annex VC): `vdim_ref`, a 4×4
+/// `meso_height` (a ridge along x) unless `height` is false, and `vdim_cast` with 1 ray, 16 grid
+/// steps and the identity flat map under the name `cast_name` (a placeholder the writer takes
+/// as an optional extension, for the files it refuses), beside stored offsets if `offsets`.
+fn cast_file(height: bool, offsets: bool, cast_name: &str) -> Vec<u8> {
+    with_arrays(|w| {
+        if offsets {
+            vdim(w, [0.01, 0.0], None)?;
+        } else {
+            vdim_ref(w)?;
+        }
+        if height {
+            let values = (0..16)
+                .map(|k| if k % 4 == 1 { 0.05 } else { 0.0 })
+                .collect();
+            w.write_height(
+                0,
+                &layers::Heightfield {
+                    width: 4,
+                    height: 4,
+                    values,
+                },
+            )?;
+        }
+        let attrs = fbtf::vdim_cast::CastAttrs {
+            rays: 1,
+            grid_steps: 16,
+            meso_uv: false,
+        };
+        let mut spec = attrs.spec(0, 2).with_codecs(vec![]);
+        spec.name = cast_name.into();
+        if cast_name != layers::VDIM_CAST {
+            spec.critical = false;
+        }
+        let id = w.add_array(spec)?;
+        w.write_array(id, &[1, 1])
+    })
+}
+
+/// The files of spec revision 1.2.0: the cast offsets of annex VC.
+fn spec_1_2_0() -> Vec<Case> {
+    let mut out = Vec::new();
+    let mut add = |name: &str, code: Option<&'static str>, what: &str, bytes: Vec<u8>| {
+        out.push(Case {
+            name: format!("{name}.fbtf"),
+            code,
+            what: what.to_string(),
+            bytes,
+            generated_only: false,
+        })
+    };
+    let valid = cast_file(true, false, layers::VDIM_CAST);
+    add(
+        "valid-vdim-cast",
+        None,
+        "version 1.2: vdim_ref, meso_height 4x4 and vdim_cast [2] (1 ray, 16 grid steps, identity flat map) instead of vdim_offset",
+        valid.clone(),
+    );
+    add(
+        "FB4014-vdim-cast-minor-1",
+        Some("FB4014"),
+        "valid-vdim-cast declaring minor version 1",
+        with_minor(&valid, 1),
+    );
+    let relabel = |f: Vec<u8>| {
+        let mut f = relabelled(f, &[("x_cast", layers::VDIM_CAST, 0)]);
+        with_minor_in_place(&mut f, 2);
+        f
+    };
+    add(
+        "FB4016-vdim-cast-and-offset",
+        Some("FB4016"),
+        "vdim_cast and vdim_offset at level 0",
+        relabel(cast_file(true, true, "x_cast")),
+    );
+    add(
+        "FB4013-vdim-cast-without-height",
+        Some("FB4013"),
+        "vdim_cast without meso_height",
+        relabel(cast_file(false, false, "x_cast")),
+    );
+    add(
+        "FB6016-vdim-cast-rays",
+        Some("FB6016"),
+        "vdim_cast attrs.rays 0",
+        {
+            let mut m = Model::parse(&valid);
+            let mut v = m.meta();
+            let arrays = v["arrays"].as_array_mut().expect("arrays");
+            let a = arrays
+                .iter_mut()
+                .find(|a| a["name"] == layers::VDIM_CAST)
+                .expect("the vdim_cast descriptor");
+            a["attrs"]["rays"] = json!(0);
+            m.set_meta(&v);
+            m.assemble()
+        },
     );
     out
 }

@@ -121,7 +121,7 @@ pub(crate) fn check<S: ReadAt>(
 ) -> Result<()> {
     let meta = r.meta();
     // Attribute rules need no decoding.
-    for (_, a) in r.arrays() {
+    for (id, a) in r.arrays() {
         let label = a.spec.label();
         let loc = || Location::array(label.clone());
         match a.spec.name.as_str() {
@@ -194,6 +194,12 @@ pub(crate) fn check<S: ReadAt>(
                         e => e.to_string(),
                     };
                     chk.note(finding("FB6014", Severity::Error, loc(), message));
+                }
+            }
+            layers::VDIM_CAST => {
+                // Annex VC.1.1, VC.1.2: the attributes, the mesh "meso_uv" needs, the elements.
+                if let Some(message) = cast_problem(r, id, clean)? {
+                    chk.note(finding("FB6016", Severity::Error, loc(), message));
                 }
             }
             _ => {}
@@ -341,11 +347,22 @@ pub(crate) fn check<S: ReadAt>(
         let (Some(m), Some(rf), Some(of)) = (
             r.array(layers::MASK, lv),
             r.array(layers::VDIM_REF, lv),
-            r.array(layers::VDIM_OFFSET, lv),
+            r.array(layers::VDIM_OFFSET, lv)
+                .or(r.array(layers::VDIM_CAST, lv)),
         ) else {
             continue;
         };
         if ![m, rf, of].iter().all(|id| clean.contains(id)) {
+            continue;
+        }
+        // cast offsets (annex VC): only where the cast is well defined (else FB6016 said why)
+        if r.info(of).spec.name == layers::VDIM_CAST
+            && r.array(layers::MESO_HEIGHT, 0)
+                .is_none_or(|h| !clean.contains(&h))
+        {
+            continue;
+        }
+        if r.info(of).spec.name == layers::VDIM_CAST && cast_problem(r, of, clean)?.is_some() {
             continue;
         }
         let ms = r.info(m).grid.shape().to_vec();
@@ -386,4 +403,40 @@ pub(crate) fn check<S: ReadAt>(
         }
     }
     Ok(())
+}
+
+/// What is wrong with `vdim_cast` array `id` (annex VC.1.1, VC.1.2), if anything: its
+/// attributes, the mesh of `"meso_uv"` (`(Wm + 1)·(Hm + 1)` vertices), an element other than 1.
+fn cast_problem<S: ReadAt>(
+    r: &Reader<S>,
+    id: ArrayId,
+    clean: &[ArrayId],
+) -> Result<Option<String>> {
+    let a = r.info(id);
+    let attrs = match fbtf::vdim_cast::CastAttrs::from_spec(&a.spec) {
+        Ok(x) => x,
+        Err(fbtf::Error::Format { message, .. }) => return Ok(Some(message)),
+        Err(e) => return Ok(Some(e.to_string())),
+    };
+    if attrs.meso_uv {
+        let want = r.array(layers::MESO_HEIGHT, 0).map(|k| {
+            let s = &r.info(k).spec.shape;
+            (s[0] + 1) * (s[1] + 1)
+        });
+        let has = r.array(layers::MESO_UV, 0).map(|k| r.info(k).spec.shape[0]);
+        if want.is_none() || has != want {
+            return Ok(Some(format!(
+                "flat_map \"meso_uv\" needs mesh layers of (Wm + 1)·(Hm + 1) = {} vertices, the file has {}",
+                want.map_or("?".to_string(), |w| w.to_string()),
+                has.map_or("none".to_string(), |n| n.to_string())
+            )));
+        }
+    }
+    if clean.contains(&id) {
+        let marks = r.read_array(id)?;
+        if let Some(k) = marks.iter().position(|&b| b != 1) {
+            return Ok(Some(format!("element {k} is {}, expected 1", marks[k])));
+        }
+    }
+    Ok(None)
 }

@@ -108,7 +108,7 @@ fn meta_json(r: &Reader<FileSource>, name: &str, len: u64) -> Result<Vec<u8>, St
             "flat_width": s[3],
             "flat_height": s[2],
             "factorized": r.is_factorized(l),
-            "vdim": has(layers::VDIM_REF) && has(layers::VDIM_OFFSET),
+            "vdim": has(layers::VDIM_REF) && r.has_vdim_offsets(l),
             "mask": has(layers::MASK),
         }));
     }
@@ -246,7 +246,7 @@ fn level(r: &Arc<Reader<FileSource>>, l: u64, what: &[&str]) -> Result<Reply, Re
         ["vdim_offset", v] => {
             let v = num(Some(v), "view")?;
             below(v, nv, "view")?;
-            if r.array(layers::VDIM_OFFSET, l).is_none() {
+            if !r.has_vdim_offsets(l) {
                 return Err(Reply::error(404, format!("no vdim_offset at level {l}")));
             }
             let o = r.read_vdim_offset(v, l).map_err(refused)?;

@@ -151,6 +151,10 @@ pub enum FormatKind {
     LaterLayer,
     /// FB4015: `reflectance` and `factor_spatial` at one level (annex FZ.1.4).
     TwoReflectances,
+    /// FB4016: `vdim_offset` and `vdim_cast` at one level (annex VC.1.4).
+    TwoOffsets,
+    /// FB6016: `vdim_cast` values or attributes wrong (annex VC.1.1, VC.1.2).
+    CastAttrs,
     /// FB6014: `factor_angular` attributes missing or out of range (annex FZ.1.5).
     FactorAttrs,
     /// FB6015: a factor value not finite (annex FZ.1.6).
@@ -220,6 +224,8 @@ impl FormatKind {
             LayerDependency => "FB4013",
             LaterLayer => "FB4014",
             TwoReflectances => "FB4015",
+            TwoOffsets => "FB4016",
+            CastAttrs => "FB6016",
             FactorAttrs => "FB6014",
             FactorValue => "FB6015",
             TileOutOfBounds => "FB5001",

@@ -34,9 +34,12 @@ pub const APPEARANCE_Q: &str = "appearance_q";
 pub const FACTOR_ANGULAR: &str = "factor_angular";
 /// Spatial factors `[C, N, Hf, Wf]` (spec §9.11, annex FZ; minor version 1).
 pub const FACTOR_SPATIAL: &str = "factor_spatial";
+/// Offsets cast from the heightfield instead of stored, `u8 [V]` (spec §9.12, annex VC; minor
+/// version 2).
+pub const VDIM_CAST: &str = "vdim_cast";
 
 /// Every layer name of this version with its criticality (spec §9 table).
-pub const KNOWN: [(&str, bool); 15] = [
+pub const KNOWN: [(&str, bool); 16] = [
     (REFLECTANCE, true),
     (MASK, true),
     (VDIM_REF, true),
@@ -52,6 +55,7 @@ pub const KNOWN: [(&str, bool); 15] = [
     (APPEARANCE_Q, false),
     (FACTOR_ANGULAR, true),
     (FACTOR_SPATIAL, true),
+    (VDIM_CAST, true),
 ];
 
 /// Criticality of a known layer, `None` for unknown names.
@@ -59,11 +63,12 @@ pub fn known_critical(name: &str) -> Option<bool> {
     KNOWN.iter().find(|(n, _)| *n == name).map(|(_, c)| *c)
 }
 
-/// The minor version that defines a known layer (annex FZ.1.2): 1 for the factor layers, 0 for
-/// the others.
+/// The minor version that defines a known layer (annex FZ.1.2, VC.1.3): 1 for the factor
+/// layers, 2 for `vdim_cast`, 0 for the others.
 pub fn since_minor(name: &str) -> u16 {
     match name {
         FACTOR_ANGULAR | FACTOR_SPATIAL => 1,
+        VDIM_CAST => 2,
         _ => 0,
     }
 }
@@ -142,6 +147,11 @@ pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
         VDIM_OFFSET => {
             if !matches!(dt, DType::F32 | DType::F16) || s != [v, rh, rw, 2] {
                 return Err(bad(format!("f32 or f16 [{v}, {rh}, {rw}, 2]")));
+            }
+        }
+        VDIM_CAST => {
+            if dt != DType::U8 || s != [v] {
+                return Err(bad(format!("u8 [{v}] (views)")));
             }
         }
         VDIM_GRID => {
@@ -331,20 +341,22 @@ pub(crate) fn level_and_dependency_errors(
         }
         // The angular factor is level 0 only: every level's spatial factor needs it there.
         let at = if d.name == FACTOR_SPATIAL { 0 } else { d.level };
+        let at_of = |need: &str| if need == MESO_HEIGHT { 0 } else { at };
         let needs: &[&str] = match d.name.as_str() {
             FACTOR_SPATIAL => &[FACTOR_ANGULAR],
             FACTOR_ANGULAR => &[FACTOR_SPATIAL],
             VDIM_OFFSET | VDIM_GRID => &[VDIM_REF],
+            VDIM_CAST => &[VDIM_REF, MESO_HEIGHT],
             MESO_VERTICES => &[MESO_UV, MESO_TRIANGLES],
             MESO_UV => &[MESO_VERTICES, MESO_TRIANGLES],
             MESO_TRIANGLES => &[MESO_VERTICES, MESO_UV],
             _ => &[],
         };
-        for need in needs.iter().filter(|n| !present(n, at)) {
+        for need in needs.iter().filter(|n| !present(n, at_of(n))) {
             out.push(Error::format(
                 FormatKind::LayerDependency,
                 loc(),
-                format!("{}@{} requires {need}@{at}", d.name, d.level),
+                format!("{}@{} requires {need}@{}", d.name, d.level, at_of(need)),
             ));
         }
         // The component axis N is one for both factor layers (annex FZ.1.1).
@@ -381,6 +393,22 @@ pub(crate) fn level_and_dependency_errors(
             FormatKind::TwoReflectances,
             Location::array(format!("{FACTOR_SPATIAL}@{l}")),
             format!("reflectance@{l} and factor_spatial@{l}: one representation per level"),
+        ));
+    }
+    // Annex VC.1.4: stored or cast offsets per level, never both.
+    let mut levels: Vec<u64> = meta
+        .arrays
+        .iter()
+        .filter(|a| a.name == VDIM_CAST && present(VDIM_OFFSET, a.level))
+        .map(|a| a.level)
+        .collect();
+    levels.sort_unstable();
+    levels.dedup();
+    for l in levels {
+        out.push(Error::format(
+            FormatKind::TwoOffsets,
+            Location::array(format!("{VDIM_CAST}@{l}")),
+            format!("vdim_offset@{l} and vdim_cast@{l}: the offsets are stored or cast, not both"),
         ));
     }
     out

@@ -83,6 +83,18 @@ pub struct Reader<S: ReadAt = FileSource> {
     pub(crate) notices: Vec<Finding>,
     /// The factors of each level decoded so far (annex FZ): as large as the stored factors.
     pub(crate) factors: Mutex<Vec<(u64, Arc<Factors>)>>,
+    /// The cast surfaces of each level prepared so far (annex VC).
+    pub(crate) casts: Mutex<Vec<(u64, Arc<Cast>)>>,
+}
+
+/// What casting a level's offsets needs (annex VC.2), prepared once per level.
+pub(crate) struct Cast {
+    surface: crate::vdim_cast::CastSurface,
+    grid: crate::vdim_cast::CastGrid,
+    /// `Z` of step 6: the zenith view's mean flat coordinates.
+    zenith: Vec<[f64; 2]>,
+    /// Each view's offsets once cast, kept while they fit half of `Limits::max_alloc_bytes`.
+    views: Mutex<Vec<Option<Arc<Vec<f32>>>>>,
 }
 
 impl<S: ReadAt> std::fmt::Debug for Reader<S> {
@@ -171,6 +183,7 @@ impl<S: ReadAt> Reader<S> {
             unknown_sections: o.unknown_sections,
             notices,
             factors: Mutex::new(Vec::new()),
+            casts: Mutex::new(Vec::new()),
         }
     }
 
@@ -907,24 +920,149 @@ impl<S: ReadAt> Reader<S> {
         Ok(to_f32(DType::F32, &self.read_array(id)?))
     }
 
-    /// `vdim_offset` of one view at a level as `[H, W, 2]` floats.
+    /// Whether a level has VDIM offsets: stored (`vdim_offset`) or cast (`vdim_cast`, spec
+    /// §9.12). [`Reader::read_vdim_offset`] reads either.
+    pub fn has_vdim_offsets(&self, level: u64) -> bool {
+        self.array(layers::VDIM_OFFSET, level).is_some()
+            || self.array(layers::VDIM_CAST, level).is_some()
+    }
+
+    /// The attributes of a level's `vdim_cast` (annex VC.1.2), `None` where its offsets are
+    /// stored or absent; FB6016 for attributes out of range.
+    pub fn vdim_cast(&self, level: u64) -> Result<Option<crate::vdim_cast::CastAttrs>> {
+        self.array(layers::VDIM_CAST, level)
+            .map(|id| crate::vdim_cast::CastAttrs::from_spec(&self.arrays[id.0].spec))
+            .transpose()
+    }
+
+    /// The offsets `Δ_v` of one view at a level as `[H, W, 2]` floats: `vdim_offset` as stored,
+    /// or, where the level has `vdim_cast`, cast from `meso_height` (annex VC; the surface and
+    /// zenith view are prepared once per level, each view is cast per call: 10–300 ms for 128²
+    /// to 256² reference texels).
     pub fn read_vdim_offset(&self, view: u64, level: u64) -> Result<Vec<f32>> {
-        let id = self.need(layers::VDIM_OFFSET, level)?;
-        let s = self.arrays[id.0].grid.shape().to_vec();
-        let mut out = vec![
-            0f32;
-            self.region_bytes(id, &[view, 0, 0, 0], &[1, s[1], s[2], 2])?
-                / self.arrays[id.0].spec.dtype.size()
-        ];
+        let (w, h) = self.reference_size(level);
+        let mut out = vec![0f32; w as usize * h as usize * 2];
         self.read_vdim_offset_into(view, level, &mut out)?;
         Ok(out)
     }
 
     /// [`Reader::read_vdim_offset`] into the caller's `H·W·2` floats (`f16` offsets widened).
     pub fn read_vdim_offset_into(&self, view: u64, level: u64, out: &mut [f32]) -> Result<()> {
+        if self.array(layers::VDIM_OFFSET, level).is_none()
+            && self.array(layers::VDIM_CAST, level).is_some()
+        {
+            let views = self.meta.views.len() as u64;
+            if view >= views {
+                return Err(Error::usage(format!(
+                    "view {view} outside the {views} views"
+                )));
+            }
+            let cast = self.cast(level)?;
+            if out.len() != cast.zenith.len() * 2 {
+                return Err(Error::usage(format!(
+                    "vdim_offset@{level}: {} floats for {} texels × 2",
+                    out.len(),
+                    cast.zenith.len()
+                )));
+            }
+            let kept = cast
+                .views
+                .lock()
+                .ok()
+                .and_then(|v| v.get(view as usize).cloned().flatten());
+            if let Some(d) = kept {
+                out.copy_from_slice(&d);
+                return Ok(());
+            }
+            let dir = self.meta.views.directions[view as usize];
+            let d = crate::vdim_cast::cast_offsets(&cast.surface, dir, &cast.zenith, &cast.grid)?;
+            out.copy_from_slice(&d);
+            if let Ok(mut v) = cast.views.lock() {
+                let held = v.iter().flatten().count() as u64;
+                let bytes = (d.len() as u64 * 4).saturating_mul(held + 1);
+                if bytes <= self.opts.limits.max_alloc_bytes / 2
+                    && let Some(slot) = v.get_mut(view as usize)
+                {
+                    *slot = Some(Arc::new(d));
+                }
+            }
+            return Ok(());
+        }
         let id = self.need(layers::VDIM_OFFSET, level)?;
         let s = self.arrays[id.0].grid.shape().to_vec();
         self.read_region_f32_into(id, &[view, 0, 0, 0], &[1, s[1], s[2], 2], out)
+    }
+
+    /// The reference grid `(W_l, H_l)` of a level (spec §9.8).
+    fn reference_size(&self, level: u64) -> (u64, u64) {
+        (
+            layers::level_size(self.meta.reference.width, level),
+            layers::level_size(self.meta.reference.height, level),
+        )
+    }
+
+    /// The cast of a level (annex VC.2), prepared once: its attributes (FB6016), the values of
+    /// `vdim_cast` (each 1, FB6016), `meso_height`, the mesh for `"meso_uv"` (FB6016 without
+    /// `(Wm + 1)·(Hm + 1)` vertices) and the zenith view.
+    fn cast(&self, level: u64) -> Result<Arc<Cast>> {
+        if let Some((_, c)) = self
+            .casts
+            .lock()
+            .map_err(|_| Error::usage("a thread panicked while preparing a VDIM cast"))?
+            .iter()
+            .find(|(l, _)| *l == level)
+        {
+            return Ok(c.clone());
+        }
+        let id = self.need(layers::VDIM_CAST, level)?;
+        let spec = &self.arrays[id.0].spec;
+        let bad =
+            |m: String| Error::format(FormatKind::CastAttrs, Location::array(spec.label()), m);
+        let attrs = crate::vdim_cast::CastAttrs::from_spec(spec)?;
+        let marks = self.read_array(id)?;
+        if let Some(k) = marks.iter().position(|&b| b != 1) {
+            return Err(bad(format!("element {k} is {}, expected 1", marks[k])));
+        }
+        let hf = self
+            .read_height(0)?
+            .ok_or_else(|| bad("the file has no meso_height@0 (annex VC.1.4)".into()))?;
+        let mesh = if attrs.meso_uv {
+            let m = self.read_mesh()?;
+            let want = (hf.width + 1) * (hf.height + 1);
+            match m {
+                Some(m) if m.uv.len() == want => Some(m),
+                other => {
+                    return Err(bad(format!(
+                        "flat_map \"meso_uv\" needs a mesh of ({}+1)·({}+1) = {want} vertices, \
+                         the file has {}",
+                        hf.width,
+                        hf.height,
+                        other.map_or("none".to_string(), |m| m.uv.len().to_string())
+                    )));
+                }
+            }
+        } else {
+            None
+        };
+        let surface =
+            crate::vdim_cast::CastSurface::new(&hf, mesh.as_ref().map(|m| m.uv.as_slice()))?;
+        let grid = crate::vdim_cast::CastGrid::for_level_steps(
+            &self.meta,
+            level,
+            attrs.rays,
+            attrs.grid_steps,
+        );
+        let zenith = crate::vdim_cast::cast_map(&surface, crate::Direction::new(0.0, 0.0), &grid)?;
+        let c = Arc::new(Cast {
+            surface,
+            grid,
+            zenith,
+            views: Mutex::new(vec![None; self.meta.views.len()]),
+        });
+        if let Ok(mut casts) = self.casts.lock() {
+            casts.push((level, c.clone()));
+        }
+        Ok(c)
     }
 
     /// The tile mesh (`meso_vertices`, `meso_uv`, `meso_triangles`, spec §9.5) as

@@ -262,9 +262,9 @@ impl<S: ReadAt> Reader<S> {
         let vid = self
             .array(layers::VDIM_REF, level)
             .ok_or_else(|| missing(layers::VDIM_REF))?;
-        let oid = self
-            .array(layers::VDIM_OFFSET, level)
-            .ok_or_else(|| missing(layers::VDIM_OFFSET))?;
+        if !self.has_vdim_offsets(level) {
+            return Err(missing(layers::VDIM_OFFSET));
+        }
         let vs = &self.info(vid).spec.shape;
         let (h, w) = (vs[0], vs[1]);
         if i >= w || j >= h {
@@ -275,7 +275,17 @@ impl<S: ReadAt> Reader<S> {
         let mut r = [0f32; 2];
         self.read_region_f32_into(vid, &[j, i, 0], &[1, 1, 2], &mut r)?;
         let mut d = vec![0f32; (nv * 2) as usize];
-        self.read_region_f32_into(oid, &[0, j, i, 0], &[nv, 1, 1, 2], &mut d)?;
+        match self.array(layers::VDIM_OFFSET, level) {
+            Some(oid) => self.read_region_f32_into(oid, &[0, j, i, 0], &[nv, 1, 1, 2], &mut d)?,
+            None => {
+                // cast offsets (spec §9.12): each view's map, kept by the reader once cast
+                let t = (j * w + i) as usize;
+                for v in 0..nv {
+                    let o = self.read_vdim_offset(v, level)?;
+                    d[2 * v as usize..2 * v as usize + 2].copy_from_slice(&o[2 * t..2 * t + 2]);
+                }
+            }
+        }
         let per_view = (nl * c) as usize;
         let mut out = vec![0f32; nv as usize * per_view];
         let (wfu, hfu) = (wf as usize, hf as usize);

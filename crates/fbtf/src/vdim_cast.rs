@@ -1,12 +1,9 @@
-//! The VDIM offsets cast from a stored heightfield (spec §9.3, §9.5): one algorithm, fixed to the
-//! last step, so that a reader can recompute the offsets a writer left out.
+//! The VDIM offsets cast from a stored heightfield (spec §9.12, annex VC): one algorithm, fixed to
+//! the last step, so that a reader computes the offsets a writer left out. A level whose
+//! offsets are cast stores the layer `vdim_cast` ([`CastAttrs`]) instead of `vdim_offset`;
+//! [`crate::Reader::read_vdim_offset`] casts them.
 //!
-//! Not yet normative: no layer of the container says "cast" (the design for a minor version 2 is
-//! proposed in `docs/compression.md`), so files still store their offsets, and this module is
-//! what that version's spec text would pin down. Note that §9.5 still calls the heightfield
-//! bilinear, where this module (and every tool of the project) uses the two triangles of step 1.
-//!
-//! [`cast_offsets`] computes `Δ_v(i, j)` of §9.3 for one view as follows.
+//! [`cast_offsets`] computes `Δ_v(i, j)` of §9.3 for one view as annex VC.2 says:
 //!
 //! 1. **Surface.** The heightfield `meso_height` (`Wm × Hm` samples, §9.5), periodic, read as
 //!    binary64. Cell `(ci, cj)` is the square between the texel centres `(ci, cj)`, `(ci+1, cj)`,
@@ -49,8 +46,11 @@
 
 use rayon::prelude::*;
 
+use serde_json::{Value, json};
+
 use crate::Direction;
-use crate::error::{Error, Result};
+use crate::array::{ArraySpec, DType};
+use crate::error::{Error, FormatKind, Location, Result};
 use crate::layers;
 
 /// Most rays per texel axis the cast accepts.
@@ -58,6 +58,70 @@ pub const MAX_RAYS: u32 = 16;
 
 /// Grid steps per flat texel of the compressed offsets (annex FZ.5), and of the cast's rounding.
 pub const GRID_STEPS: u32 = 16;
+
+/// Most grid steps per flat texel `attrs.grid_steps` may give (annex VC.1.2).
+pub const MAX_GRID_STEPS: u32 = 1024;
+
+/// The attributes of a `vdim_cast` layer (annex VC.1.2).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CastAttrs {
+    /// Rays per reference-texel axis, `1..=16`.
+    pub rays: u32,
+    /// Rounding steps per flat texel, `1..=1024`.
+    pub grid_steps: u32,
+    /// `flat_map = "meso_uv"` (`false`: `"identity"`).
+    pub meso_uv: bool,
+}
+
+impl CastAttrs {
+    /// The attributes of a `vdim_cast` array: FB6016 when one is missing, mistyped or out of
+    /// range (annex VC.1.2).
+    pub fn from_spec(spec: &ArraySpec) -> Result<Self> {
+        let bad =
+            |m: String| Error::format(FormatKind::CastAttrs, Location::array(spec.label()), m);
+        let int = |key: &str, max: u32| -> Result<u32> {
+            let v = spec.attrs.get(key);
+            match v.and_then(Value::as_u64) {
+                Some(x) if (1..=u64::from(max)).contains(&x) && !v.is_some_and(Value::is_f64) => {
+                    Ok(x as u32)
+                }
+                _ => Err(bad(format!(
+                    "attrs.{key} is {}, expected an integer in 1..={max}",
+                    v.map_or("missing".to_string(), Value::to_string)
+                ))),
+            }
+        };
+        let rays = int("rays", MAX_RAYS)?;
+        let grid_steps = int("grid_steps", MAX_GRID_STEPS)?;
+        let meso_uv = match spec.attrs.get("flat_map").and_then(Value::as_str) {
+            Some("identity") => false,
+            Some("meso_uv") => true,
+            other => {
+                return Err(bad(format!(
+                    "attrs.flat_map is {other:?}, expected \"identity\" or \"meso_uv\""
+                )));
+            }
+        };
+        Ok(CastAttrs {
+            rays,
+            grid_steps,
+            meso_uv,
+        })
+    }
+
+    /// The `vdim_cast` array of `views` views at `level` with these attributes.
+    pub fn spec(&self, level: u64, views: u64) -> ArraySpec {
+        let mut spec = ArraySpec::new(layers::VDIM_CAST, level, DType::U8, &[views], &[views]);
+        spec.attrs.insert("rays".into(), json!(self.rays));
+        spec.attrs
+            .insert("grid_steps".into(), json!(self.grid_steps));
+        spec.attrs.insert(
+            "flat_map".into(),
+            json!(if self.meso_uv { "meso_uv" } else { "identity" }),
+        );
+        spec
+    }
+}
 
 /// How a hit on the heightfield maps to flat space (step 2 of the [module](self) text).
 #[derive(Clone, Debug, PartialEq)]
@@ -475,6 +539,12 @@ pub struct CastGrid {
 impl CastGrid {
     /// The grid of level `level` of `meta`, `k` rays per axis, [`GRID_STEPS`] per flat texel.
     pub fn for_level(meta: &crate::Metadata, level: u64, rays: u32) -> Self {
+        Self::for_level_steps(meta, level, rays, GRID_STEPS)
+    }
+
+    /// The grid of level `level` of `meta`, `k` rays per axis, `g` rounding steps per flat
+    /// texel (annex VC.2, step 6).
+    pub fn for_level_steps(meta: &crate::Metadata, level: u64, rays: u32, g: u32) -> Self {
         let ls = |n: u64| layers::level_size(n, level);
         Self {
             width: ls(meta.reference.width) as usize,
@@ -486,8 +556,8 @@ impl CastGrid {
                 .and_then(|m| m.reference_plane)
                 .unwrap_or(0.0),
             steps: [
-                (u64::from(GRID_STEPS) * ls(meta.flat.width)) as f64,
-                (u64::from(GRID_STEPS) * ls(meta.flat.height)) as f64,
+                (u64::from(g) * ls(meta.flat.width)) as f64,
+                (u64::from(g) * ls(meta.flat.height)) as f64,
             ],
         }
     }

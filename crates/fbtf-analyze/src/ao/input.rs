@@ -32,8 +32,7 @@ impl AoInput {
             .is_some_and(|e| e.eq_ignore_ascii_case("fbtf"));
         if is_fbtf {
             let reader = Reader::open(path).map_err(|e| Error::in_file(path, e))?;
-            let vdim = reader.array(layers::VDIM_REF, 0).is_some()
-                && reader.array(layers::VDIM_OFFSET, 0).is_some();
+            let vdim = reader.array(layers::VDIM_REF, 0).is_some() && reader.has_vdim_offsets(0);
             if reader.reflectance_shape(0).is_err() {
                 return Err(Error::input(format!(
                     "{}: no reflectance array at level 0",
