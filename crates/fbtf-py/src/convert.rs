@@ -159,19 +159,31 @@ pub fn convert<'py>(
 }
 
 /// Compresses a `.fbtf` file with the factorized codec (spec §9.11), as `fbtf compress
-/// --components N` does; returns the codec's report.
+/// --components N [--vdim cast]` does; returns the codec's report.
 #[pyfunction]
-#[pyo3(signature = (input, output, *, components = 32, chroma_components = None))]
+#[pyo3(signature = (input, output, *, components = 32, chroma_components = None, vdim = "stored"))]
 pub fn compress<'py>(
     py: Python<'py>,
     input: PathBuf,
     output: PathBuf,
     components: usize,
     chroma_components: Option<usize>,
+    vdim: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let cast = match vdim {
+        "stored" => false,
+        "cast" => true,
+        v => {
+            return Err(usage(
+                py,
+                format!("vdim {v:?}: expected \"stored\" or \"cast\""),
+            ));
+        }
+    };
     let opts = fbtf_compress::Options::default()
         .with_components(components)
-        .with_chroma_components(chroma_components);
+        .with_chroma_components(chroma_components)
+        .with_vdim_cast(cast);
     let rep = py
         .detach(|| {
             fbtf_compress::compress_file(

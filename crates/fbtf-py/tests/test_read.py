@@ -78,6 +78,23 @@ def test_compressed_file_reads_through_the_same_calls(compressed, tmp_path):
     np.testing.assert_array_equal(fbtf.linear_to_srgb8(f.flat_image(0, 0)), img)
 
 
+def test_cast_offsets_read_through_the_same_calls(material, tmp_path):
+    """`fbtf.compress(vdim="cast")` (spec §9.12): the offsets are left out of the file and cast
+    from its heightfield on read; `vdim_offset` and the rebuilt images match the stored ones'."""
+    stored, cast = tmp_path / "stored.fbtf", tmp_path / "cast.fbtf"
+    fbtf.compress(material, stored, components=4)
+    rep = fbtf.compress(material, cast, components=4, vdim="cast")
+    assert rep["vdim_cast"][0]["rays"] == 1 and rep["vdim_cast"][0]["max_difference"] <= 1 / 32 + 1e-6
+    fs, fc = fbtf.open(stored), fbtf.open(cast)
+    assert fc.version == (1, 2) and fc.has_vdim()
+    assert "vdim_offset" not in {a["name"] for a in fc.arrays}
+    Wf = fc.reflectance_shape()[3]
+    for v in range(fc.view_count):
+        np.testing.assert_allclose(fc.vdim_offset(v), fs.vdim_offset(v), atol=(1 / 32 + 2e-3) / Wf)
+    with pytest.raises(fbtf.FbtfError, match="vdim"):
+        fbtf.compress(material, tmp_path / "x.fbtf", vdim="guess")
+
+
 def test_flat_reads_equal_export_flat(material, tmp_path):
     f = fbtf.open(material)
     files = export(material, tmp_path / "flat", "--flat")

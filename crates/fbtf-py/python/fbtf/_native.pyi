@@ -85,9 +85,16 @@ def convert(
     """
 
 def compress(
-    input: _Path, output: _Path, *, components: int = 32, chroma_components: Optional[int] = None
+    input: _Path,
+    output: _Path,
+    *,
+    components: int = 32,
+    chroma_components: Optional[int] = None,
+    vdim: Literal["stored", "cast"] = "stored",
 ) -> Dict[str, Any]:
     """Compress with the factorized codec (``fbtf compress --components N``); returns its report.
+    ``vdim="cast"`` leaves the offsets out, cast from the heightfield by every reader (spec §9.12,
+    version 1.2; ``report["vdim_cast"]`` compares the cast with the stored offsets).
 
     >>> fbtf.compress("m.fbtf", "m-c32.fbtf", components=32)["output_bytes"]
     """
