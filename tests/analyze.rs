@@ -287,8 +287,10 @@ fn report_on_small_materials() {
     assert!(m["converted"]["coherence"]["flat_filled"]["mean"].is_number());
     assert_eq!(m["thesis"]["coherence_mean"][0], 39.82);
     assert_eq!(j["claims"].as_array().unwrap().len(), 4 * 6);
-    // every material: the Flat-BTF with undefined samples ignored is at least as coherent as
-    // the filled one, and both more than the classic BTF
+    // every material: both Flat-BTFs are more coherent than the classic BTF, and the filled one
+    // at least as coherent as the one with undefined samples ignored (the filler writes each
+    // hidden sample as the texel's mean over the views that see it, which adds no spread; up to
+    // the 8-bit rounding of the stored fill)
     for m in j["materials"].as_array().unwrap() {
         let c = &m["coherence"];
         let (cl, fi, ig) = (
@@ -296,7 +298,11 @@ fn report_on_small_materials() {
             c["flat_filled"]["mean"].as_f64().unwrap(),
             c["flat_ignored"]["mean"].as_f64().unwrap(),
         );
-        assert!(ig <= fi && fi < cl, "{}: {cl} {fi} {ig}", m["material"]);
+        assert!(
+            fi <= ig + 0.05 && ig < cl && fi < cl,
+            "{}: {cl} {fi} {ig}",
+            m["material"]
+        );
     }
     let report = std::fs::read_to_string(&md).unwrap();
     assert!(report.contains("### Table 7.1"), "{report}");

@@ -37,7 +37,8 @@ pub struct Args {
     /// Seed of the procedural content and of Monte-Carlo sampling.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Fill undefined Flat-BTF samples by push-pull (masks are written either way).
+    /// Fill undefined Flat-BTF samples (the texel's mean over the views that see it, push-pull
+    /// where none does; masks are written either way).
     #[arg(long)]
     push_pull: bool,
     /// Rays per shading point for one bounce of Monte-Carlo indirect light (0: direct only).

@@ -50,6 +50,19 @@ pub struct ConvertOptions {
     pub rays_per_axis: u32,
     /// Accumulated splat weight from which a flat texel counts as defined.
     pub defined_weight: f32,
+    /// Classic pixels resampled into a flat texel (each pixel's splat counted as one pixel
+    /// spread over its footprint) from which the flat texel counts as defined: excludes samples
+    /// seen so obliquely that a flat texel holds a fraction of a pixel. 0 disables the test.
+    /// The default, 0.15, is chosen in docs/masks.md (about 81° from the surface normal on a
+    /// flat surface).
+    pub min_pixels: f32,
+    /// A reference pixel whose VDIM jumps to one of its four neighbours by more than this many
+    /// times its own footprint (in flat texels) lies across a depth discontinuity (its colour
+    /// mixes two surfaces): it is not resampled. `f64::INFINITY` (the default) disables the
+    /// test, which measured worse (docs/masks.md).
+    pub edge_jump: f64,
+    /// How undefined samples are filled.
+    pub fill: Fill,
     /// Material name.
     pub material: String,
     /// The command line, for the provenance.
@@ -75,6 +88,9 @@ impl Default for ConvertOptions {
             levels: 0,
             rays_per_axis: 2,
             defined_weight: 0.3,
+            min_pixels: 0.15,
+            edge_jump: f64::INFINITY,
+            fill: Fill::Views,
             material: "material".into(),
             command: String::new(),
             meso_note: String::new(),
@@ -83,6 +99,16 @@ impl Default for ConvertOptions {
             frame_note: None,
         }
     }
+}
+
+/// The filler of undefined samples.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Fill {
+    /// [`fbtf::fill::ViewFill`]: the texel's mean over the views that define it (a second pass
+    /// over the views), push-pull where no view does.
+    Views,
+    /// [`fbtf::fill::push_pull`] per view from the neighbouring texels of the same view.
+    PushPull,
 }
 
 /// Seconds spent per stage, summed over views.
@@ -94,7 +120,7 @@ pub struct StageTimes {
     pub vdim_s: f64,
     /// Scattering reference texels into flat space.
     pub scatter_s: f64,
-    /// Push-pull filling.
+    /// Filling undefined samples (both passes of the view filler, or push-pull).
     pub pushpull_s: f64,
     /// Resolution levels.
     pub levels_s: f64,
@@ -188,6 +214,7 @@ fn splats(
     wf: usize,
     hf: usize,
     r_max: f64,
+    edge_jump: f64,
 ) -> Vec<Vec<(u32, f32)>> {
     let at = |i: i64, j: i64| -> DVec2 {
         let (wi, hi) = (w as i64, h as i64);
@@ -205,8 +232,24 @@ fn splats(
                 let dy = minmod(at(i, j + 1).x - c.x, c.x - at(i, j - 1).x);
                 let ex = minmod(at(i + 1, j).y - c.y, c.y - at(i - 1, j).y);
                 let ey = minmod(at(i, j + 1).y - c.y, c.y - at(i, j - 1).y);
-                let rx = (dx.abs().max(dy.abs()) * wf as f64).clamp(1.0, r_max);
-                let ry = (ex.abs().max(ey.abs()) * hf as f64).clamp(1.0, r_max);
+                let sx = dx.abs().max(dy.abs()) * wf as f64;
+                let sy = ex.abs().max(ey.abs()) * hf as f64;
+                if edge_jump.is_finite() {
+                    // The longest step to a neighbour against the local footprint: a pixel at a
+                    // depth discontinuity has one neighbour on the other surface.
+                    let step = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                        .iter()
+                        .map(|&(a, b)| {
+                            let d = at(i + a, j + b) - c;
+                            (d.x * wf as f64).hypot(d.y * hf as f64)
+                        })
+                        .fold(0.0, f64::max);
+                    if step > edge_jump * sx.max(sy).max(1.0) {
+                        return Vec::new();
+                    }
+                }
+                let rx = sx.clamp(1.0, r_max);
+                let ry = sy.clamp(1.0, r_max);
                 let fx = c.x * wf as f64 - 0.5;
                 let fy = c.y * hf as f64 - 0.5;
                 let mut out = Vec::with_capacity(((2.0 * rx + 1.0) * (2.0 * ry + 1.0)) as usize);
@@ -410,7 +453,8 @@ fn wrap01(x: f64) -> f32 {
 }
 
 /// Progress of a conversion: a stage name, steps done and steps in all. [`convert`] reports
-/// stage `"views"` with `(0, V)` before the first view and `(v, V)` after each; a caller draws
+/// stage `"views"` with `(0, V)` before the first view and `(v, V)` after each (with
+/// [`Fill::Views`] first the same for stage `"gathering views for the fill"`); a caller draws
 /// it (the `fbtf` tool as a progress bar) or ignores it (`&|_, _, _| {}`).
 pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
 
@@ -430,9 +474,13 @@ struct Setup {
 /// texel, spec §9.3); scatter every reference texel's values for all lights into flat space with
 /// the footprint filter of `splats` (growing up to `1/cos θ` flat texels at grazing views);
 /// normalize by the accumulated weights; flat texels with weight below
-/// [`ConvertOptions::defined_weight`] are undefined (mask 0) and filled by push-pull; write the
-/// view's tiles. Only one view's images are held at a time. The flat grid equals the reference
-/// grid. The file is committed atomically at the end. Progress goes to `progress`.
+/// [`ConvertOptions::defined_weight`] or resampled from fewer than
+/// [`ConvertOptions::min_pixels`] classic pixels are undefined (mask 0) and filled
+/// ([`ConvertOptions::fill`]); write the view's tiles. With [`Fill::Views`] (the default) the
+/// views are read twice: a first pass gathers every view's defined samples into
+/// [`fbtf::fill::ViewFill`], the second fills and writes. Only one view's images are held at a
+/// time. The flat grid equals the reference grid. The file is committed atomically at the end.
+/// Progress goes to `progress` (stage `"gathering views for the fill"`, then `"views"`).
 pub fn convert(
     catalog: &Catalog,
     meso: &Meso,
@@ -446,9 +494,36 @@ pub fn convert(
     let mut times = StageTimes::default();
     let (mut wr, setup) = create(catalog, meso, out, opts, &mut times)?;
     let mut per_view = Vec::with_capacity(nv);
+    let filler = match opts.fill {
+        Fill::Views => {
+            // First pass: every view's defined samples into the filler.
+            let mut f = fbtf::fill::ViewFill::new(w * h, catalog.light_count(), 3);
+            progress("gathering views for the fill", 0, nv);
+            for v in 0..nv {
+                let (_, _, flat, defined) = scatter_view(catalog, &setup, v, opts, &mut times)?;
+                let t = Instant::now();
+                f.add_view(&flat, &mask_bytes(&defined));
+                times.pushpull_s += t.elapsed().as_secs_f64();
+                progress("gathering views for the fill", v + 1, nv);
+            }
+            let t = Instant::now();
+            f.finish(w, h);
+            times.pushpull_s += t.elapsed().as_secs_f64();
+            Some(f)
+        }
+        Fill::PushPull => None,
+    };
     progress("views", 0, nv);
     for v in 0..nv {
-        per_view.push(convert_view(catalog, &mut wr, &setup, v, opts, &mut times)?);
+        per_view.push(convert_view(
+            catalog,
+            &mut wr,
+            &setup,
+            v,
+            opts,
+            filler.as_ref(),
+            &mut times,
+        )?);
         progress("views", v + 1, nv);
     }
     let t = Instant::now();
@@ -664,22 +739,45 @@ fn view_maps(setup: &Setup, vd: Direction) -> Vec<Vec<DVec2>> {
         .collect()
 }
 
+/// The defined test of a flat sample (see [`ConvertOptions`]).
+#[derive(Clone, Copy, Debug)]
+struct MaskRule {
+    defined_weight: f32,
+    min_pixels: f32,
+    edge_jump: f64,
+}
+
+impl MaskRule {
+    fn of(opts: &ConvertOptions) -> MaskRule {
+        MaskRule {
+            defined_weight: opts.defined_weight,
+            min_pixels: opts.min_pixels,
+            edge_jump: opts.edge_jump,
+        }
+    }
+}
+
 /// Scatters one view's images into flat space along `map` (level 0): per light the normalized
-/// flat image, and which flat texels are defined (accumulated weight ≥ `defined_weight`).
+/// flat image, and which flat texels are defined: accumulated weight ≥ `defined_weight` and at
+/// least `min_pixels` classic pixels resampled into the texel, pixels across a depth
+/// discontinuity (`edge_jump`) left out.
 fn scatter(
     images: &[Image],
     map: &[DVec2],
     (w, h): (usize, usize),
     theta: f64,
-    defined_weight: f32,
+    rule: MaskRule,
 ) -> (Vec<Vec<f32>>, Vec<bool>) {
     let (wf, hf) = (w, h);
     let r_max = (1.0 / theta.to_radians().cos()).clamp(1.0, 4.0);
-    let sp = splats(map, w, h, wf, hf, r_max);
+    let sp = splats(map, w, h, wf, hf, r_max, rule.edge_jump);
     let mut weight = vec![0f32; wf * hf];
+    let mut pixels = vec![0f32; wf * hf];
     for list in &sp {
+        let total: f32 = list.iter().map(|x| x.1).sum();
         for &(k, x) in list {
             weight[k as usize] += x;
+            pixels[k as usize] += x / total;
         }
     }
     let flat: Vec<Vec<f32>> = images
@@ -705,7 +803,11 @@ fn scatter(
             acc
         })
         .collect();
-    let defined: Vec<bool> = weight.iter().map(|&x| x >= defined_weight).collect();
+    let defined: Vec<bool> = weight
+        .iter()
+        .zip(&pixels)
+        .map(|(&x, &p)| x >= rule.defined_weight && p >= rule.min_pixels)
+        .collect();
     (flat, defined)
 }
 
@@ -715,7 +817,7 @@ fn scatter(
 pub struct FlatSampler {
     tracer: Tracer,
     vopts: VdimOptions,
-    defined_weight: f32,
+    rule: MaskRule,
 }
 
 impl FlatSampler {
@@ -730,7 +832,7 @@ impl FlatSampler {
                 samples: SubTexel::Stratified(opts.rays_per_axis.clamp(1, 8)),
                 reference_z: opts.reference_plane,
             },
-            defined_weight: opts.defined_weight,
+            rule: MaskRule::of(opts),
         }
     }
 
@@ -745,7 +847,7 @@ impl FlatSampler {
             &map,
             (self.vopts.width, self.vopts.height),
             view.theta,
-            self.defined_weight,
+            self.rule,
         )
     }
 }
@@ -815,15 +917,20 @@ fn write_levels(
     Ok(())
 }
 
-/// One view, phase by phase: decode, VDIM, scatter, push-pull, write, coarser levels.
-fn convert_view(
+fn mask_bytes(defined: &[bool]) -> Vec<u8> {
+    defined.iter().map(|&d| u8::from(d)).collect()
+}
+
+/// View `v` decoded, its VDIM cast, and scattered into flat space: its direction (spec frame),
+/// its maps per level, its flat images and defined texels (level 0, unfilled).
+#[allow(clippy::type_complexity)]
+fn scatter_view(
     catalog: &Catalog,
-    wr: &mut Writer,
     setup: &Setup,
     v: usize,
     opts: &ConvertOptions,
     times: &mut StageTimes,
-) -> Result<ViewSummary, Error> {
+) -> Result<(Direction, Vec<Vec<DVec2>>, Vec<Vec<f32>>, Vec<bool>), Error> {
     let size = (catalog.width, catalog.height);
     let vd = opts.frame.direction(catalog.views[v]);
     let t = Instant::now();
@@ -836,19 +943,45 @@ fn convert_view(
     times.vdim_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let (flat, defined) = scatter(&images, &maps[0], size, vd.theta, opts.defined_weight);
+    let (flat, defined) = scatter(&images, &maps[0], size, vd.theta, MaskRule::of(opts));
     drop(images);
     times.scatter_s += t.elapsed().as_secs_f64();
+    Ok((vd, maps, flat, defined))
+}
+
+/// One view, phase by phase: decode, VDIM, scatter, fill (from `filler`, else push-pull),
+/// write, coarser levels.
+fn convert_view(
+    catalog: &Catalog,
+    wr: &mut Writer,
+    setup: &Setup,
+    v: usize,
+    opts: &ConvertOptions,
+    filler: Option<&fbtf::fill::ViewFill>,
+    times: &mut StageTimes,
+) -> Result<ViewSummary, Error> {
+    let size = (catalog.width, catalog.height);
+    let (vd, maps, flat, defined) = scatter_view(catalog, setup, v, opts, times)?;
 
     let t = Instant::now();
-    let mask: Vec<u8> = defined.iter().map(|&d| u8::from(d)).collect();
-    let flat: Vec<Vec<f32>> = flat
-        .into_par_iter()
-        .map(|mut img| {
-            fbtf::fill::push_pull(&mut img, &mask, size.0, size.1, 3);
-            img
-        })
-        .collect();
+    let mask = mask_bytes(&defined);
+    let flat: Vec<Vec<f32>> = match filler {
+        Some(f) => flat
+            .into_par_iter()
+            .enumerate()
+            .map(|(l, mut img)| {
+                f.fill_image(l, &mut img, &mask);
+                img
+            })
+            .collect(),
+        None => flat
+            .into_par_iter()
+            .map(|mut img| {
+                fbtf::fill::push_pull(&mut img, &mask, size.0, size.1, 3);
+                img
+            })
+            .collect(),
+    };
     times.pushpull_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
@@ -880,7 +1013,7 @@ mod tests {
                 })
             })
             .collect();
-        let sp = splats(&map, w, h, w, h, 3.0);
+        let sp = splats(&map, w, h, w, h, 3.0, f64::INFINITY);
         for (r, list) in sp.iter().enumerate() {
             assert_eq!(list.len(), 1, "texel {r}: {list:?}");
             assert_eq!(list[0].0 as usize, r);
@@ -902,10 +1035,104 @@ mod tests {
                 DVec2::new(x, 0.5)
             })
             .collect();
-        let sp = splats(&map, w, h, 16, 1, 3.0);
+        let sp = splats(&map, w, h, 16, 1, 3.0, f64::INFINITY);
         // Inside the stretched part the tent has radius 2: 3 flat texels.
         assert_eq!(sp[1].len(), 3, "{:?}", sp[1]);
         // At the jump the one-sided slope keeps the radius at 1 texel.
         assert!(sp[4].len() <= 2, "{:?}", sp[4]);
+    }
+    /// A row map `x(i)` in flat texels (unwrapped), `h` identical rows.
+    fn row_map(xs: &[f64], h: usize) -> Vec<DVec2> {
+        let w = xs.len();
+        (0..h)
+            .flat_map(|j| {
+                xs.iter()
+                    .map(move |&x| DVec2::new(x / w as f64, (j as f64 + 0.5) / h as f64))
+            })
+            .collect()
+    }
+
+    fn grey(w: usize, h: usize) -> Vec<Image> {
+        vec![Image {
+            width: w,
+            height: h,
+            rgb: vec![0.5; w * h * 3],
+        }]
+    }
+
+    const OLD: MaskRule = MaskRule {
+        defined_weight: 0.3,
+        min_pixels: 0.0,
+        edge_jump: f64::INFINITY,
+    };
+    const NEW: MaskRule = MaskRule {
+        defined_weight: 0.3,
+        min_pixels: 0.25,
+        edge_jump: 3.0,
+    };
+
+    #[test]
+    fn frontal_samples_stay_defined() {
+        let (w, h) = (16, 4);
+        let xs: Vec<f64> = (0..w).map(|i| i as f64 + 0.5).collect();
+        let (_, defined) = scatter(&grey(w, h), &row_map(&xs, h), (w, h), 0.0, NEW);
+        assert!(defined.iter().all(|&d| d));
+    }
+
+    #[test]
+    fn grazing_samples_resampled_from_a_fraction_of_a_pixel_are_undefined() {
+        // A wall seen at 80°: reference pixels 0..4 spread over flat texels 0..24 (6 texels a
+        // pixel), pixels 4..32 squeezed onto texels 24..32 (the top, seen frontally and denser).
+        let (w, h) = (32, 4);
+        let xs: Vec<f64> = (0..w)
+            .map(|i| {
+                if i < 4 {
+                    6.0 * i as f64 + 0.5
+                } else {
+                    24.0 + (i - 4) as f64 * 8.0 / 28.0 + 0.1
+                }
+            })
+            .collect();
+        let map = row_map(&xs, h);
+        let (_, old) = scatter(&grey(w, h), &map, (w, h), 80.0, OLD);
+        let (_, new) = scatter(&grey(w, h), &map, (w, h), 80.0, NEW);
+        // The weight test takes the whole wall between the pixels' centres (6, 12, 18): their
+        // 4-texel tents overlap to a weight ≥ 0.5 …
+        assert!((6..19).all(|a| old[a]), "{old:?}");
+        // … the pixel count keeps only the texels within 1.6 texels of a centre (a quarter of a
+        // pixel there, an eighth half-way) and the dense top.
+        for a in [8, 9, 10, 14, 15, 16] {
+            assert!(!new[a], "texel {a}: {new:?}");
+        }
+        assert!(new[6] && new[12], "{new:?}");
+        assert!((25..31).all(|a| new[a]), "{new:?}");
+    }
+
+    #[test]
+    fn pixels_across_a_depth_discontinuity_are_not_resampled() {
+        // Pixels 16.. see a surface 8 texels further on (an occluding edge between pixels 15
+        // and 16): those two pixels straddle it and mix both surfaces' colours.
+        let (w, h) = (32, 4);
+        let xs: Vec<f64> = (0..w)
+            .map(|i| i as f64 + 0.5 + if i >= 16 { 8.0 } else { 0.0 })
+            .collect();
+        let map = row_map(&xs, h);
+        let mut img = grey(w, h);
+        for j in 0..h {
+            for i in 16..w {
+                img[0].rgb[(j * w + i) * 3] = 1.0;
+            }
+        }
+        let (_, old) = scatter(&img, &map, (w, h), 30.0, OLD);
+        let (flat, new) = scatter(&img, &map, (w, h), 30.0, NEW);
+        assert!(old[15] && old[24], "{old:?}");
+        assert!(!new[15] && !new[24], "{new:?}");
+        // Texels inside either surface stay defined with their own colour (texels 0..8 see
+        // both surfaces: the far one wraps around the tile).
+        for a in [10, 12, 14, 26, 28, 30] {
+            assert!(new[a], "texel {a}: {new:?}");
+            let want = if a >= 24 { 1.0 } else { 0.5 };
+            assert!((flat[0][a * 3] - want).abs() < 1e-6, "texel {a}");
+        }
     }
 }

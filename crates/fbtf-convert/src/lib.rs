@@ -5,7 +5,8 @@
 //!   a height estimated from the BTF itself, see [`meso`]; [`Relief::build`] makes one from
 //!   what the user gave) into a `.fbtf` file: per view the VDIM by ray casting, a scatter of
 //!   every reference texel into flat space with a footprint that grows at grazing views,
-//!   per-view masks and push-pull filling (thesis §5.4, §6.5.3). Progress is reported to a
+//!   per-view masks (splat weight and classic pixels per flat texel) and the view-consistent
+//!   filler [`fbtf::fill::ViewFill`] (thesis §5.4, §6.5.3). Progress is reported to a
 //!   [`Progress`] observer.
 //! * [`export`] rebuilds classic BTF images from a `.fbtf` (thesis eq. 5.1) with UBO2003 names
 //!   ([`fbtf_classic::ubo_name`]), or dumps the Flat-BTF slices and masks.
@@ -25,7 +26,8 @@ pub mod parallax;
 mod relief;
 
 pub use convert::{
-    ConvertOptions, ConvertSummary, FlatSampler, Meso, Progress, StageTimes, ViewSummary, convert,
+    ConvertOptions, ConvertSummary, Fill, FlatSampler, Meso, Progress, StageTimes, ViewSummary,
+    convert,
 };
 pub use export::{ExportOptions, ExportSummary, Select, export};
 pub use meso::MesoError;

@@ -11,7 +11,8 @@
 //! - the Flat-BTF (§6.5): geometry images of the mean value parameterization at `s×` resolution;
 //!   per fine flat sample and view, a ray towards the viewer — blocked or facing away: undefined
 //!   (mask 0) — else shading per light, filtered down ([`Scene::render_flat`]); undefined samples
-//!   optionally filled by push-pull ([`fbtf::fill::push_pull`]);
+//!   optionally filled by the toolchain's filler ([`fbtf::fill::ViewFill`], from the texel's
+//!   other views);
 //! - the VDIM per view (and on a θ×φ grid), the mesostructure and the geometry images,
 //!
 //! all in one `.fbtf`, next to the classic images (UBO2003 names, [`ubo_name`]) and a height map.

@@ -470,14 +470,28 @@ fn render_views(
     let (mut misses, mut shadow_tests, mut shadow_rays) = (0, 0, 0);
     let cv = chunks[0] as usize;
     let ext = format.extension();
+    // The filler (`fbtf::fill::ViewFill`) needs every view's defined samples first: a pass that
+    // renders the flat images only.
+    let filler = if opts.push_pull {
+        let mut f = fbtf::fill::ViewFill::new(n * n, nl, 3);
+        for (k, view) in opts.views.iter().enumerate() {
+            let (flat, mask) = scene.render_flat(*view, &points, &prep, n);
+            f.add_view(flat.chunks(n * n * 3), &mask);
+            progress("gathering views for the fill", k + 1, nv);
+        }
+        f.finish(n, n);
+        Some(f)
+    } else {
+        None
+    };
     let mut done = 0;
     for v0 in (0..nv).step_by(cv) {
         let v1 = (v0 + cv).min(nv);
         let mut batch = Vec::with_capacity((v1 - v0) * nl * n * n * 3);
         for view in &opts.views[v0..v1] {
             let (mut flat, mask) = scene.render_flat(*view, &points, &prep, n);
-            if opts.push_pull {
-                fbtf::fill::push_pull(&mut flat, &mask, n, n, 3);
+            if let Some(f) = &filler {
+                f.fill_view(flat.chunks_mut(n * n * 3), &mask);
             }
             batch.par_extend(flat.par_iter().map(|&x| linear_to_srgb8(f64::from(x))));
             masks.extend_from_slice(&mask);
@@ -699,7 +713,7 @@ fn readme_text(
          \x20             Inspect it with 'fbtf info {}'.\n",
         file(&r.fbtf),
         if opts.push_pull {
-            " filled by push-pull"
+            " filled from the texel's other views"
         } else {
             " black"
         },

@@ -31,7 +31,8 @@ pub struct SynthOptions {
     /// Cosine-weighted rays per shading point for one bounce of indirect light (0: direct light
     /// only, as the thesis's data set).
     pub indirect_samples: u32,
-    /// Fill undefined Flat-BTF samples by push-pull ([`fbtf::fill::push_pull`]; otherwise they
+    /// Fill undefined Flat-BTF samples with the toolchain's filler ([`fbtf::fill::ViewFill`]:
+    /// the texel's mean over the views that define it, push-pull where none does; otherwise they
     /// are black). Masks are written either way.
     pub push_pull: bool,
     /// The VDIM view grid to write besides the per-view VDIM (`None`: none).

@@ -1,7 +1,14 @@
 //! Filling undefined samples (spec §9.1, §9.2): where `mask` marks a flat texel undefined, its
-//! reflectance carries no measurement and holds a fill. [`push_pull`] is the fill that the
-//! toolchain writes (thesis §6.5.3; Gortler et al. 1996, "The Lumigraph", §3.3.2), and the one an
-//! engine can apply to a file read without its fill.
+//! reflectance carries no measurement and holds a fill.
+//!
+//! The toolchain's one filler is [`ViewFill`]: a flat texel undefined in one view takes, per
+//! light, the mean of the same texel's defined samples in the other views (in flat space a texel
+//! is one surface point, so this is a prediction of the hidden sample from its own measurements,
+//! the same in every view that hides it); texels defined in no view take the [`push_pull`]
+//! (thesis §6.5.3; Gortler et al. 1996, "The Lumigraph", §3.3.2) of these per-light mean images,
+//! so every filled sample is the same in every view. It needs two passes over the views (one to
+//! accumulate, one to fill) and holds one value per texel and light. [`push_pull`] alone is also what an engine can apply to a file read without
+//! its fill.
 
 /// Fills the undefined texels of periodic `width × height` images of `channels` interleaved
 /// channels by push-pull, and keeps the defined ones bit for bit.
@@ -35,6 +42,146 @@ pub fn push_pull(images: &mut [f32], mask: &[u8], width: usize, height: usize, c
     }
     for img in images.chunks_mut(per) {
         fill_one(img, mask, width, height, channels);
+    }
+}
+
+/// The view-consistent filler: per texel and light, the mean of the texel's defined samples over
+/// the views fed to it ([`ViewFill::add_view`]); [`ViewFill::finish`] fills the texels no view
+/// defines in these mean images by [`push_pull`]; then [`ViewFill::fill_image`] writes the mean
+/// image into the undefined samples of each view. Filled samples are therefore the same in every
+/// view.
+///
+/// Memory: `texels · lights · channels` `f32` and one count per texel.
+#[derive(Clone, Debug)]
+pub struct ViewFill {
+    texels: usize,
+    lights: usize,
+    channels: usize,
+    /// `Σ_views` of the defined samples, `[lights][texels][channels]`.
+    sum: Vec<f32>,
+    /// Views defining each texel.
+    count: Vec<u32>,
+    /// Whether `sum` holds the filled mean images ([`ViewFill::finish`]).
+    finished: bool,
+}
+
+impl ViewFill {
+    /// An empty filler for images of `texels` texels of `channels` channels, `lights` images
+    /// per view.
+    pub fn new(texels: usize, lights: usize, channels: usize) -> ViewFill {
+        let n = texels
+            .checked_mul(lights)
+            .and_then(|x| x.checked_mul(channels))
+            .expect("ViewFill: size overflows usize");
+        ViewFill {
+            texels,
+            lights,
+            channels,
+            sum: vec![0.0; n],
+            count: vec![0; texels],
+            finished: false,
+        }
+    }
+
+    /// Adds one view's samples: its `lights` images, each `[texels][channels]`, and `mask`, its
+    /// defined texels (non-zero: defined).
+    ///
+    /// # Panics
+    ///
+    /// If the sizes differ from the filler's.
+    pub fn add_view<I, S>(&mut self, images: I, mask: &[u8])
+    where
+        I: IntoIterator<Item = S>,
+        S: AsRef<[f32]>,
+    {
+        let (t, c) = (self.texels, self.channels);
+        assert!(!self.finished, "ViewFill: add_view after finish");
+        assert_eq!(mask.len(), t, "ViewFill: mask size");
+        for (k, &m) in mask.iter().enumerate() {
+            if m != 0 {
+                self.count[k] = self.count[k].saturating_add(1);
+            }
+        }
+        let mut n = 0;
+        for (sum, img) in self.sum.chunks_mut(t * c).zip(images) {
+            let img = img.as_ref();
+            assert_eq!(img.len(), t * c, "ViewFill: image size");
+            n += 1;
+            for (k, &m) in mask.iter().enumerate() {
+                if m != 0 {
+                    for q in 0..c {
+                        sum[k * c + q] += img[k * c + q];
+                    }
+                }
+            }
+        }
+        assert_eq!(n, self.lights, "ViewFill: light count");
+    }
+
+    /// How many of the views added define texel `t`.
+    pub fn views_defining(&self, t: usize) -> u32 {
+        self.count[t]
+    }
+
+    /// Ends the accumulation: the sums become per-light mean images of `width × height` texels
+    /// (`width · height` = the filler's texels), their texels that no view defines filled by
+    /// [`push_pull`] from the texels around them.
+    ///
+    /// # Panics
+    ///
+    /// If `width · height` is not the filler's texel count.
+    pub fn finish(&mut self, width: usize, height: usize) {
+        let (t, c) = (self.texels, self.channels);
+        assert_eq!(width * height, t, "ViewFill: image shape");
+        if self.finished || t == 0 {
+            self.finished = true;
+            return;
+        }
+        let known: Vec<u8> = self.count.iter().map(|&n| u8::from(n > 0)).collect();
+        for mean in self.sum.chunks_mut(t * c) {
+            for k in 0..t {
+                if self.count[k] > 0 {
+                    let n = self.count[k] as f32;
+                    for q in 0..c {
+                        mean[k * c + q] /= n;
+                    }
+                }
+            }
+        }
+        push_pull(&mut self.sum, &known, width, height, c);
+        self.finished = true;
+    }
+
+    /// Fills the undefined samples (`mask` 0) of the image of light `light` of one view with
+    /// the filled mean image of that light. Defined samples are kept bit for bit.
+    ///
+    /// # Panics
+    ///
+    /// Before [`ViewFill::finish`], or if the sizes differ from the filler's.
+    pub fn fill_image(&self, light: usize, image: &mut [f32], mask: &[u8]) {
+        let (t, c) = (self.texels, self.channels);
+        assert!(self.finished, "ViewFill: fill_image before finish");
+        assert!(light < self.lights, "ViewFill: light index");
+        assert_eq!(mask.len(), t, "ViewFill: mask size");
+        assert_eq!(image.len(), t * c, "ViewFill: image size");
+        let mean = &self.sum[light * t * c..(light + 1) * t * c];
+        for k in 0..t {
+            if mask[k] == 0 {
+                image[k * c..(k + 1) * c].copy_from_slice(&mean[k * c..(k + 1) * c]);
+            }
+        }
+    }
+
+    /// [`ViewFill::fill_image`] for every light of one view, `images` as in
+    /// [`ViewFill::add_view`].
+    pub fn fill_view<I, S>(&self, images: I, mask: &[u8])
+    where
+        I: IntoIterator<Item = S>,
+        S: AsMut<[f32]>,
+    {
+        for (l, mut img) in images.into_iter().enumerate() {
+            self.fill_image(l, img.as_mut(), mask);
+        }
     }
 }
 
@@ -242,5 +389,76 @@ mod tests {
         push_pull(&mut img, &vec![1; w * h], w, h, 1);
         assert!(img.iter().all(|&v| v == 0.5));
         push_pull(&mut [], &[], 0, 0, 3);
+    }
+    #[test]
+    fn view_fill_predicts_a_hidden_sample_from_its_other_views() {
+        // Three views of a 6 × 4 texture, two lights, one channel. Every texel reads 1 in every
+        // view except texel 9, which reads 0.2 and 0.4 (lights 0 and 1) in view 0 and 0.4 and
+        // 0.8 in view 1, and is hidden in view 2. Texel 14 is hidden in every view.
+        let (w, h, nl) = (6, 4, 2);
+        let t = w * h;
+        let mut views: Vec<Vec<Vec<f32>>> = vec![vec![vec![1.0; t]; nl]; 3];
+        let mut masks = vec![vec![1u8; t]; 3];
+        views[0][0][9] = 0.2;
+        views[0][1][9] = 0.4;
+        views[1][0][9] = 0.4;
+        views[1][1][9] = 0.8;
+        masks[2][9] = 0;
+        views[2][0][9] = f32::NAN;
+        views[2][1][9] = f32::NAN;
+        for (v, m) in views.iter_mut().zip(masks.iter_mut()) {
+            m[14] = 0;
+            v[0][14] = f32::NAN;
+            v[1][14] = f32::NAN;
+        }
+        let mut f = ViewFill::new(t, nl, 1);
+        for (v, m) in views.iter().zip(&masks) {
+            f.add_view(v, m);
+        }
+        assert_eq!((f.views_defining(9), f.views_defining(14)), (2, 0));
+        f.finish(w, h);
+        let before = views.clone();
+        for (v, m) in views.iter_mut().zip(&masks) {
+            f.fill_view(v.iter_mut(), m);
+        }
+        // The hidden sample is its own mean over the views that see it, per light, not the
+        // average of its neighbours (which is 1).
+        assert!((views[2][0][9] - 0.3).abs() < 1e-6, "{}", views[2][0][9]);
+        assert!((views[2][1][9] - 0.6).abs() < 1e-6, "{}", views[2][1][9]);
+        // The texel no view defines comes from its neighbourhood (all 1 around it) by
+        // push-pull of the mean images; the same value in every view.
+        for v in &views {
+            for (l, img) in v.iter().enumerate() {
+                assert!((img[14] - 1.0).abs() < 0.35, "{}", img[14]);
+                assert_eq!(img[14].to_bits(), views[0][l][14].to_bits());
+            }
+        }
+        // Defined samples are kept bit for bit.
+        for ((v, b), m) in views.iter().zip(&before).zip(&masks) {
+            for (img, orig) in v.iter().zip(b) {
+                for k in 0..t {
+                    if m[k] != 0 {
+                        assert_eq!(img[k].to_bits(), orig[k].to_bits());
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn view_fill_of_one_view_is_its_push_pull() {
+        // One view: its mean image is itself, so the fill is that view's push-pull.
+        let (w, h) = (8, 8);
+        let mut mask = vec![1u8; w * h];
+        mask[20] = 0;
+        mask[21] = 0;
+        let img: Vec<f32> = (0..w * h).map(|k| (k % 7) as f32 / 7.0).collect();
+        let mut f = ViewFill::new(w * h, 1, 1);
+        f.add_view([&img[..]], &mask);
+        f.finish(w, h);
+        let (mut a, mut b) = (img.clone(), img);
+        f.fill_view([&mut a[..]], &mask);
+        push_pull(&mut b, &mask, w, h, 1);
+        assert_eq!(a, b);
     }
 }

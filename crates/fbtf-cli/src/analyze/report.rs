@@ -13,7 +13,7 @@ use crate::CliResult;
   fbtf analyze report --size 32\n  \
   fbtf analyze report --dir report-256 -o report-256/REPORT.md\n  \
   fbtf analyze report --size 64 --material tricot --material eponge --json\n\n\
-Synthesizes each material (81x81 directions, push-pull filling; the thesis used 256x256), then\n\
+Synthesizes each material (81x81 directions, undefined samples filled from their other views; the thesis used 256x256), then\n\
 measures coherence, reconstruction error, ABRDF image sizes and whole-material storage of the\n\
 ground-truth Flat-BTF, and (unless --no-convert) of the Flat-BTF converted from the classic\n\
 images through the material's mesh. Prints Markdown tables of our numbers beside the thesis's\n\
