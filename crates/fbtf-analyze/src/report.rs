@@ -1,8 +1,8 @@
 //! The thesis's Chapter 7 on our synthetic materials: synthesize each material (ground-truth
-//! Flat-BTF + classic images, undefined samples filled from their other views), measure coherence, reconstruction error, ABRDF
-//! image sizes and whole-material storage, optionally convert the classic images back to a
-//! Flat-BTF through the material's own mesh (what a user gets from measured images), and set our
-//! numbers beside the thesis's (digest §6).
+//! Flat-BTF + classic images, undefined samples filled from their other views), measure
+//! coherence, reconstruction error, ABRDF image sizes and whole-material storage, optionally
+//! convert the classic images back to a Flat-BTF through the material's own mesh (what a user
+//! gets from measured images), and set our numbers beside the thesis's (digest §6).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -423,8 +423,8 @@ pub fn markdown(reports: &[MaterialReport]) -> String {
     if let Some(r) = reports.first() {
         let _ = writeln!(
             s,
-            "Materials synthesized at {}x{} texels, {}x{} directions, undefined samples filled from their other views. \
-             Each cell: ours / thesis.\n",
+            "Materials synthesized at {}x{} texels, {}x{} directions, undefined samples filled \
+             from their other views. Each cell: ours / thesis.\n",
             r.size, r.size, r.directions.0, r.directions.1
         );
     }

@@ -7,8 +7,8 @@
 //! the same in every view that hides it); texels defined in no view take the [`push_pull`]
 //! (thesis §6.5.3; Gortler et al. 1996, "The Lumigraph", §3.3.2) of these per-light mean images,
 //! so every filled sample is the same in every view. It needs two passes over the views (one to
-//! accumulate, one to fill) and holds one value per texel and light. [`push_pull`] alone is also what an engine can apply to a file read without
-//! its fill.
+//! accumulate, one to fill) and holds one value per texel and light. [`push_pull`] alone is also
+//! what an engine can apply to a file read without its fill.
 
 /// Fills the undefined texels of periodic `width × height` images of `channels` interleaved
 /// channels by push-pull, and keeps the defined ones bit for bit.

@@ -13,11 +13,12 @@ use crate::CliResult;
   fbtf analyze report --size 32\n  \
   fbtf analyze report --dir report-256 -o report-256/REPORT.md\n  \
   fbtf analyze report --size 64 --material tricot --material eponge --json\n\n\
-Synthesizes each material (81x81 directions, undefined samples filled from their other views; the thesis used 256x256), then\n\
-measures coherence, reconstruction error, ABRDF image sizes and whole-material storage of the\n\
-ground-truth Flat-BTF, and (unless --no-convert) of the Flat-BTF converted from the classic\n\
-images through the material's mesh. Prints Markdown tables of our numbers beside the thesis's\n\
-and whether its claims hold. At 256x256 expect several minutes per material.")]
+Synthesizes each material (81x81 directions, undefined samples filled from their other views;\n\
+the thesis used 256x256), then measures coherence, reconstruction error, ABRDF image sizes and\n\
+whole-material storage of the ground-truth Flat-BTF, and (unless --no-convert) of the Flat-BTF\n\
+converted from the classic images through the material's mesh. Prints Markdown tables of our\n\
+numbers beside the thesis's and whether its claims hold. At 256x256 expect several minutes per\n\
+material.")]
 pub struct Args {
     /// Texels per side
     #[arg(long, default_value_t = 256)]
