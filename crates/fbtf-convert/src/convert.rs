@@ -52,8 +52,8 @@ pub struct ConvertOptions {
     /// Classic pixels resampled into a flat texel (each pixel's splat counted as one pixel
     /// spread over its footprint) from which the flat texel counts as defined: excludes samples
     /// seen so obliquely that a flat texel holds a fraction of a pixel. 0 disables the test.
-    /// The default, 0.15, is chosen in docs/masks.md (about 81° from the surface normal on a
-    /// flat surface).
+    /// The default, 0.13, is chosen in docs/masks.md (the largest tried that keeps bouton's
+    /// defined samples within 5 points of the former weight-only test at 256²).
     pub min_pixels: f32,
     /// A reference pixel whose VDIM jumps to one of its four neighbours by more than this many
     /// times its own footprint (in flat texels) lies across a depth discontinuity (its colour
@@ -87,7 +87,7 @@ impl Default for ConvertOptions {
             levels: 0,
             rays_per_axis: 2,
             defined_weight: 0.3,
-            min_pixels: 0.15,
+            min_pixels: 0.13,
             edge_jump: f64::INFINITY,
             fill: Fill::Views,
             material: "material".into(),
@@ -1163,8 +1163,8 @@ mod tests {
         // The weight test takes the whole wall between the pixels' centres (6, 12, 18): their
         // 4-texel tents overlap to a weight ≥ 0.5 …
         assert!((6..19).all(|a| old[a]), "{old:?}");
-        // … the pixel count keeps only the texels within 1.6 texels of a centre (a quarter of a
-        // pixel there, an eighth half-way) and the dense top.
+        // … the pixel count (≥ 0.25 here) keeps only the texels at a centre (a quarter of a pixel
+        // there, less beside it, an eighth half-way) and the dense top.
         for a in [8, 9, 10, 14, 15, 16] {
             assert!(!new[a], "texel {a}: {new:?}");
         }
