@@ -339,6 +339,14 @@ fn vdim_cast_leaves_the_offsets_out_and_rebuilds_the_same_images() {
         analyze_mean(&stored, &classic),
     );
     assert!((ec - es).abs() < 0.02, "cast {ec} vs stored {es}");
+    // the work a cast may ask for is bounded by the reader's limits (FB9001)
+    let mut limits = fbtf::Limits::default();
+    limits.max_cast_rays = 255; // a 16 × 16 grid with 1 ray per texel is 256
+    let tight =
+        fbtf::Reader::open_with(&cast, fbtf::ReadOptions::default().with_limits(limits)).unwrap();
+    let e = tight.read_vdim_offset(1, 0).unwrap_err();
+    assert_eq!(e.code(), Some("FB9001"), "{e}");
+    assert!(e.to_string().contains("max_cast_rays"), "{e}");
     // a 1.1 reader refuses the layer by name
     let e = fbtf::Reader::open_with(&cast, fbtf::ReadOptions::default().with_reader_minor(1))
         .unwrap_err();

@@ -371,7 +371,21 @@ pub(crate) fn check<S: ReadAt>(
         let texels = reference.len() / 2;
         for v in 0..ms[0] {
             let mask = r.read_mask(v, lv)?;
-            let off = r.read_vdim_offset(v, lv)?;
+            let off = match r.read_vdim_offset(v, lv) {
+                Ok(o) => o,
+                // a cast over this reader's limits (FB9001 is the reader's, not a rule of the
+                // file): no FB6005 check for the level
+                Err(e) if r.info(of).spec.name == layers::VDIM_CAST => {
+                    chk.note(finding(
+                        "FB9001",
+                        Severity::Error,
+                        Location::array(r.info(of).spec.label()),
+                        e.to_string(),
+                    ));
+                    break;
+                }
+                Err(e) => return Err(e),
+            };
             let mut hidden = 0usize;
             for t in 0..texels {
                 let (u, w) = (

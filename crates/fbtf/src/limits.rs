@@ -23,6 +23,9 @@ pub struct Limits {
     pub max_alloc_bytes: u64,
     /// Largest size of one array axis.
     pub max_dimension: u64,
+    /// Most rays one view's cast may trace, `W·H·k²` (spec §9.12, annex VC): a file that casts
+    /// its offsets stores no data for them, so this bounds the work such a file can ask for.
+    pub max_cast_rays: u64,
 }
 
 impl Default for Limits {
@@ -35,6 +38,7 @@ impl Default for Limits {
             max_tile_bytes: 256 << 20,
             max_alloc_bytes: 4 << 30,
             max_dimension: 1 << 24,
+            max_cast_rays: 1 << 28,
         }
     }
 }
@@ -50,6 +54,7 @@ impl Limits {
             max_tile_bytes: u64::MAX,
             max_alloc_bytes: u64::MAX,
             max_dimension: u64::MAX,
+            max_cast_rays: u64::MAX,
         }
     }
 
@@ -63,6 +68,7 @@ impl Limits {
             max_tile_bytes: 1 << 22,
             max_alloc_bytes: 1 << 24,
             max_dimension: 1 << 16,
+            max_cast_rays: 1 << 20,
         }
     }
 

@@ -1019,6 +1019,17 @@ impl<S: ReadAt> Reader<S> {
         let bad =
             |m: String| Error::format(FormatKind::CastAttrs, Location::array(spec.label()), m);
         let attrs = crate::vdim_cast::CastAttrs::from_spec(spec)?;
+        let (w, h) = self.reference_size(level);
+        let rays = w
+            .checked_mul(h)
+            .and_then(|n| n.checked_mul(u64::from(attrs.rays) * u64::from(attrs.rays)))
+            .unwrap_or(u64::MAX);
+        Limits::check(
+            rays,
+            self.opts.limits.max_cast_rays,
+            "max_cast_rays",
+            || Location::array(spec.label()),
+        )?;
         let marks = self.read_array(id)?;
         if let Some(k) = marks.iter().position(|&b| b != 1) {
             return Err(bad(format!("element {k} is {}, expected 1", marks[k])));
