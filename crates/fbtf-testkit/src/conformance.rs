@@ -1322,6 +1322,18 @@ fn spec_1_2_0() -> Vec<Case> {
             m.assemble()
         },
     );
+    add(
+        "FB6016-vdim-cast-grazing-view",
+        Some("FB6016"),
+        "valid-vdim-cast with its second view at θ = 90°",
+        {
+            let mut m = Model::parse(&valid);
+            let mut v = m.meta();
+            v["views"]["directions"][1] = json!([90.0, 0.0]);
+            m.set_meta(&v);
+            m.assemble()
+        },
+    );
     out
 }
 

@@ -446,6 +446,18 @@ fn cast_problem<S: ReadAt>(
             )));
         }
     }
+    if let Some(v) = r
+        .meta()
+        .views
+        .directions
+        .iter()
+        .position(|d| d.theta >= 90.0)
+    {
+        return Ok(Some(format!(
+            "view {v} has θ = {}°: a cast needs every view below 90° (annex VC.1.2)",
+            r.meta().views.directions[v].theta
+        )));
+    }
     if clean.contains(&id) {
         let marks = r.read_array(id)?;
         if let Some(k) = marks.iter().position(|&b| b != 1) {

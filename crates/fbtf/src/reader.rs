@@ -1030,6 +1030,18 @@ impl<S: ReadAt> Reader<S> {
             "max_cast_rays",
             || Location::array(spec.label()),
         )?;
+        if let Some(v) = self
+            .meta
+            .views
+            .directions
+            .iter()
+            .position(|d| d.theta >= 90.0)
+        {
+            return Err(bad(format!(
+                "view {v} has θ = {}°: a cast needs every view below 90° (annex VC.1.2)",
+                self.meta.views.directions[v].theta
+            )));
+        }
         let marks = self.read_array(id)?;
         if let Some(k) = marks.iter().position(|&b| b != 1) {
             return Err(bad(format!("element {k} is {}, expected 1", marks[k])));
