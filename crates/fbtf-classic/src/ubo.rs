@@ -272,22 +272,11 @@ impl Scalar {
         }
     }
 
+    /// Values of `bytes` appended to `out` ([`Scalar::decode_into`]).
     fn decode(self, bytes: &[u8], out: &mut Vec<f32>) {
-        match self {
-            Scalar::Half => {
-                let start = out.len();
-                out.resize(start + bytes.len() / 2, 0.0);
-                decode_halves(bytes, &mut out[start..]);
-            }
-            Scalar::Single => out.extend(
-                bytes
-                    .chunks_exact(4)
-                    .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
-            ),
-            Scalar::Double => out.extend(bytes.chunks_exact(8).map(|b| {
-                f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]) as f32
-            })),
-        }
+        let start = out.len();
+        out.resize(start + bytes.len() / self.size() as usize, 0.0);
+        self.decode_into(bytes, &mut out[start..]);
     }
 }
 

@@ -121,7 +121,7 @@ pub fn check_cast<S: ReadAt>(r: &Reader<S>) -> Result<Vec<CastCheck>, Error> {
                 }
                 Ok((max, sum, beyond))
             };
-        let mut best: Option<(f64, u32)> = None;
+        let mut best: Option<(f64, CastGrid, Vec<[f64; 2]>)> = None;
         for rays in RAY_CANDIDATES {
             let grid = CastGrid::for_level(meta, level, rays);
             let zenith = cast_map(&surface, Direction::new(0.0, 0.0), &grid)?;
@@ -129,13 +129,13 @@ pub fn check_cast<S: ReadAt>(r: &Reader<S>) -> Result<Vec<CastCheck>, Error> {
             for &v in &probe {
                 sum += diff(&grid, &zenith, v)?.1;
             }
-            if best.is_none_or(|(b, _)| sum < b) {
-                best = Some((sum, rays));
+            if best.as_ref().is_none_or(|(b, _, _)| sum < *b) {
+                best = Some((sum, grid, zenith));
             }
         }
-        let rays = best.map_or(1, |b| b.1);
-        let grid = CastGrid::for_level(meta, level, rays);
-        let zenith = cast_map(&surface, Direction::new(0.0, 0.0), &grid)?;
+        let (_, grid, zenith) =
+            best.ok_or_else(|| Error::Options("--vdim cast: no ray count to try".into()))?;
+        let rays = grid.rays;
         let (mut max, mut sum, mut beyond) = (0.0f64, 0.0f64, 0u64);
         for v in 0..views.len() {
             let (m, s, b) = diff(&grid, &zenith, v)?;

@@ -419,50 +419,16 @@ pub(crate) fn check<S: ReadAt>(
     Ok(())
 }
 
-/// What is wrong with `vdim_cast` array `id` (annex VC.1.1, VC.1.2), if anything: its
-/// attributes, the mesh of `"meso_uv"` (`(Wm + 1)·(Hm + 1)` vertices), an element other than 1.
+/// What is wrong with `vdim_cast` array `id` (annex VC.1.1, VC.1.2), if anything
+/// ([`Reader::check_vdim_cast`]; its elements only if its tiles decoded).
 fn cast_problem<S: ReadAt>(
     r: &Reader<S>,
     id: ArrayId,
     clean: &[ArrayId],
 ) -> Result<Option<String>> {
-    let a = r.info(id);
-    let attrs = match fbtf::vdim_cast::CastAttrs::from_spec(&a.spec) {
-        Ok(x) => x,
-        Err(fbtf::Error::Format { message, .. }) => return Ok(Some(message)),
-        Err(e) => return Ok(Some(e.to_string())),
-    };
-    if attrs.meso_uv {
-        let want = r.array(layers::MESO_HEIGHT, 0).map(|k| {
-            let s = &r.info(k).spec.shape;
-            (s[0] + 1) * (s[1] + 1)
-        });
-        let has = r.array(layers::MESO_UV, 0).map(|k| r.info(k).spec.shape[0]);
-        if want.is_none() || has != want {
-            return Ok(Some(format!(
-                "flat_map \"meso_uv\" needs mesh layers of (Wm + 1)·(Hm + 1) = {} vertices, the file has {}",
-                want.map_or("?".to_string(), |w| w.to_string()),
-                has.map_or("none".to_string(), |n| n.to_string())
-            )));
-        }
+    match r.check_vdim_cast(r.info(id).spec.level, clean.contains(&id)) {
+        Ok(_) => Ok(None),
+        Err(fbtf::Error::Format { message, .. }) => Ok(Some(message)),
+        Err(e) => Err(e),
     }
-    if let Some(v) = r
-        .meta()
-        .views
-        .directions
-        .iter()
-        .position(|d| d.theta >= 90.0)
-    {
-        return Ok(Some(format!(
-            "view {v} has θ = {}°: a cast needs every view below 90° (annex VC.1.2)",
-            r.meta().views.directions[v].theta
-        )));
-    }
-    if clean.contains(&id) {
-        let marks = r.read_array(id)?;
-        if let Some(k) = marks.iter().position(|&b| b != 1) {
-            return Ok(Some(format!("element {k} is {}, expected 1", marks[k])));
-        }
-    }
-    Ok(None)
 }

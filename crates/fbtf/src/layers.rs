@@ -379,37 +379,37 @@ pub(crate) fn level_and_dependency_errors(
             ));
         }
     }
-    // Annex FZ.1.4: one representation of the reflectance per level, in increasing level.
-    let mut levels: Vec<u64> = meta
-        .arrays
-        .iter()
-        .filter(|a| a.name == FACTOR_SPATIAL && present(REFLECTANCE, a.level))
-        .map(|a| a.level)
-        .collect();
-    levels.sort_unstable();
-    levels.dedup();
-    for l in levels {
-        out.push(Error::format(
+    // Two representations of one quantity at a level, in increasing level: the reflectance
+    // (annex FZ.1.4) and the offsets (annex VC.1.4).
+    for (layer, other, kind, what) in [
+        (
+            FACTOR_SPATIAL,
+            REFLECTANCE,
             FormatKind::TwoReflectances,
-            Location::array(format!("{FACTOR_SPATIAL}@{l}")),
-            format!("reflectance@{l} and factor_spatial@{l}: one representation per level"),
-        ));
-    }
-    // Annex VC.1.4: stored or cast offsets per level, never both.
-    let mut levels: Vec<u64> = meta
-        .arrays
-        .iter()
-        .filter(|a| a.name == VDIM_CAST && present(VDIM_OFFSET, a.level))
-        .map(|a| a.level)
-        .collect();
-    levels.sort_unstable();
-    levels.dedup();
-    for l in levels {
-        out.push(Error::format(
+            "one representation per level",
+        ),
+        (
+            VDIM_CAST,
+            VDIM_OFFSET,
             FormatKind::TwoOffsets,
-            Location::array(format!("{VDIM_CAST}@{l}")),
-            format!("vdim_offset@{l} and vdim_cast@{l}: the offsets are stored or cast, not both"),
-        ));
+            "the offsets are stored or cast, not both",
+        ),
+    ] {
+        let mut levels: Vec<u64> = meta
+            .arrays
+            .iter()
+            .filter(|a| a.name == layer && present(other, a.level))
+            .map(|a| a.level)
+            .collect();
+        levels.sort_unstable();
+        levels.dedup();
+        for l in levels {
+            out.push(Error::format(
+                kind,
+                Location::array(format!("{layer}@{l}")),
+                format!("{other}@{l} and {layer}@{l}: {what}"),
+            ));
+        }
     }
     out
 }

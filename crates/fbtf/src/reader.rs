@@ -941,7 +941,14 @@ impl<S: ReadAt> Reader<S> {
     /// to 256² reference texels).
     pub fn read_vdim_offset(&self, view: u64, level: u64) -> Result<Vec<f32>> {
         let (w, h) = self.reference_size(level);
-        let mut out = vec![0f32; w as usize * h as usize * 2];
+        let n = self
+            .opts
+            .limits
+            .alloc(w.saturating_mul(h).saturating_mul(8), || {
+                Location::array(format!("{}@{level}", layers::VDIM_OFFSET))
+            })?
+            / 4;
+        let mut out = vec![0f32; n];
         self.read_vdim_offset_into(view, level, &mut out)?;
         Ok(out)
     }
@@ -1001,9 +1008,56 @@ impl<S: ReadAt> Reader<S> {
         )
     }
 
-    /// The cast of a level (annex VC.2), prepared once: its attributes (FB6016), the values of
-    /// `vdim_cast` (each 1, FB6016), `meso_height`, the mesh for `"meso_uv"` (FB6016 without
-    /// `(Wm + 1)·(Hm + 1)` vertices) and the zenith view.
+    /// The rules of a level's `vdim_cast` that need no cast (annex VC.1.1, VC.1.2; FB6016): its
+    /// attributes, every view below 90°, the mesh `"meso_uv"` needs (`(Wm + 1)·(Hm + 1)`
+    /// vertices, from the shapes) and, if `read_values`, each element 1. Shared by the reader
+    /// (before a cast) and the validator.
+    pub fn check_vdim_cast(
+        &self,
+        level: u64,
+        read_values: bool,
+    ) -> Result<crate::vdim_cast::CastAttrs> {
+        let id = self.need(layers::VDIM_CAST, level)?;
+        let spec = &self.arrays[id.0].spec;
+        let bad =
+            |m: String| Error::format(FormatKind::CastAttrs, Location::array(spec.label()), m);
+        let attrs = crate::vdim_cast::CastAttrs::from_spec(spec)?;
+        if attrs.meso_uv {
+            let want = self.array(layers::MESO_HEIGHT, 0).map(|k| {
+                let s = self.arrays[k.0].grid.shape();
+                (s[0] + 1).saturating_mul(s[1] + 1)
+            });
+            let has = self
+                .array(layers::MESO_UV, 0)
+                .map(|k| self.arrays[k.0].grid.shape()[0]);
+            if want.is_none() || has != want {
+                return Err(bad(format!(
+                    "flat_map \"meso_uv\" needs mesh layers of (Wm + 1)·(Hm + 1) = {} vertices, \
+                     the file has {}",
+                    want.map_or("?".to_string(), |w| w.to_string()),
+                    has.map_or("none".to_string(), |n| n.to_string())
+                )));
+            }
+        }
+        let views = &self.meta.views.directions;
+        if let Some(v) = views.iter().position(|d| d.theta >= 90.0) {
+            return Err(bad(format!(
+                "view {v} has θ = {}°: a cast needs every view below 90° (annex VC.1.2)",
+                views[v].theta
+            )));
+        }
+        if read_values {
+            let marks = self.read_array(id)?;
+            if let Some(k) = marks.iter().position(|&b| b != 1) {
+                return Err(bad(format!("element {k} is {}, expected 1", marks[k])));
+            }
+        }
+        Ok(attrs)
+    }
+
+    /// The cast of a level (annex VC.2), prepared once: the rules of
+    /// [`Reader::check_vdim_cast`], the work within `Limits::max_cast_rays` (FB9001), then
+    /// `meso_height`, the mesh for `"meso_uv"` and the zenith view.
     fn cast(&self, level: u64) -> Result<Arc<Cast>> {
         if let Some((_, c)) = self
             .casts
@@ -1014,11 +1068,8 @@ impl<S: ReadAt> Reader<S> {
         {
             return Ok(c.clone());
         }
-        let id = self.need(layers::VDIM_CAST, level)?;
-        let spec = &self.arrays[id.0].spec;
-        let bad =
-            |m: String| Error::format(FormatKind::CastAttrs, Location::array(spec.label()), m);
-        let attrs = crate::vdim_cast::CastAttrs::from_spec(spec)?;
+        let attrs = self.check_vdim_cast(level, true)?;
+        let spec = &self.arrays[self.need(layers::VDIM_CAST, level)?.0].spec;
         let (w, h) = self.reference_size(level);
         let rays = w
             .checked_mul(h)
@@ -1030,40 +1081,22 @@ impl<S: ReadAt> Reader<S> {
             "max_cast_rays",
             || Location::array(spec.label()),
         )?;
-        if let Some(v) = self
-            .meta
-            .views
-            .directions
-            .iter()
-            .position(|d| d.theta >= 90.0)
-        {
-            return Err(bad(format!(
-                "view {v} has θ = {}°: a cast needs every view below 90° (annex VC.1.2)",
-                self.meta.views.directions[v].theta
-            )));
-        }
-        let marks = self.read_array(id)?;
-        if let Some(k) = marks.iter().position(|&b| b != 1) {
-            return Err(bad(format!("element {k} is {}, expected 1", marks[k])));
-        }
-        let hf = self
-            .read_height(0)?
-            .ok_or_else(|| bad("the file has no meso_height@0 (annex VC.1.4)".into()))?;
+        // the zenith map: two f64 per reference texel
+        self.opts
+            .limits
+            .alloc(w.saturating_mul(h).saturating_mul(16), || {
+                Location::array(spec.label())
+            })?;
+        let missing = || {
+            Error::format(
+                FormatKind::LayerDependency,
+                Location::array(spec.label()),
+                "vdim_cast requires meso_height@0 (annex VC.1.4)",
+            )
+        };
+        let hf = self.read_height(0)?.ok_or_else(missing)?;
         let mesh = if attrs.meso_uv {
-            let m = self.read_mesh()?;
-            let want = (hf.width + 1) * (hf.height + 1);
-            match m {
-                Some(m) if m.uv.len() == want => Some(m),
-                other => {
-                    return Err(bad(format!(
-                        "flat_map \"meso_uv\" needs a mesh of ({}+1)·({}+1) = {want} vertices, \
-                         the file has {}",
-                        hf.width,
-                        hf.height,
-                        other.map_or("none".to_string(), |m| m.uv.len().to_string())
-                    )));
-                }
-            }
+            self.read_mesh()?
         } else {
             None
         };
