@@ -20,7 +20,7 @@ use crate::CliResult;
   fbtf compress tricot.fbtf -o tricot-cast.fbtf --components 32 --vdim cast --render-layers-only\n\n\
 The reflectance of every level becomes angular and spatial factors per channel of YCoCg (masked\n\
 alternating least squares: undefined samples are not fitted); masks, VDIM (offsets as f16),\n\
-mesostructure and other layers are kept. The output declares version 1.1; a 1.0 reader refuses it\n\
+mesostructure and other layers are kept, but vdim_grid (unless --keep-vdim-grid). The output declares version 1.1; a 1.0 reader refuses it\n\
 (FB4004). With --vdim cast the offsets are left out and cast from the heightfield by every reader\n\
 (spec §9.12, annex VC; version 1.2, which a 1.1 reader refuses): checked first against the stored\n\
 offsets, refused for a file without meso_height or whose offsets the cast does not reproduce. Unless --no-check, the rebuilt classic images of the output are compared with those of\n\
@@ -50,6 +50,10 @@ pub struct Args {
     /// Leave out the mesostructure and geometry images (layers a BTF renderer does not read).
     #[arg(long)]
     render_layers_only: bool,
+    /// Keep vdim_grid, the VDIM on a view grid for interpolation between views (spec §9.4). Left
+    /// out by default: as f32 it outweighs every other layer of a compressed file together.
+    #[arg(long)]
+    keep_vdim_grid: bool,
     /// Fit the fill of undefined samples too (by default only defined samples are fitted).
     #[arg(long)]
     fit_fill: bool,
@@ -101,7 +105,8 @@ pub fn run(args: Args) -> CliResult {
         .with_iterations(args.iterations)
         .with_transfer(transfer)
         .with_fit_fill(args.fit_fill)
-        .with_render_layers_only(args.render_layers_only);
+        .with_render_layers_only(args.render_layers_only)
+        .with_keep_vdim_grid(args.keep_vdim_grid);
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let quiet = args.json;
     let progress = move |stage: &str, done: usize, all: usize| {

@@ -1,5 +1,6 @@
-//! `--vdim cast`: the offsets left out and cast from the heightfield at read time (spec §9.12,
-//! annex VC), after checking that the cast reproduces the stored ones.
+//! `--vdim cast`: the offsets left out and cast from the heightfield (`vdim_cast`) or the tile
+//! mesh (`vdim_cast_mesh`) at read time (spec §9.12, annex VC), after checking that the cast
+//! reproduces the stored ones.
 
 use fbtf::vdim_cast::{CastAttrs, CastGrid, CastSurface, GRID_STEPS, cast_map, cast_offsets};
 use fbtf::{Direction, ReadAt, Reader, layers};
@@ -18,6 +19,8 @@ pub const MAX_MEAN_DIFFERENCE: f64 = 0.25;
 pub struct CastCheck {
     /// The level.
     pub level: u64,
+    /// The surface cast: `"heightfield"` (layer `vdim_cast`) or `"mesh"` (`vdim_cast_mesh`).
+    pub surface: &'static str,
     /// The attributes written on `vdim_cast` (rays, grid steps, flat map).
     pub rays: u32,
     /// Rounding steps per flat texel.
@@ -39,6 +42,20 @@ pub struct CastCheck {
 }
 
 impl CastCheck {
+    /// The layer that replaces the offsets: `vdim_cast` or `vdim_cast_mesh`.
+    pub fn layer(&self) -> &'static str {
+        if self.surface == "mesh" {
+            layers::VDIM_CAST_MESH
+        } else {
+            layers::VDIM_CAST
+        }
+    }
+
+    /// Whether the output must keep the mesh layers (the mesh cast, or `"meso_uv"`).
+    pub fn needs_mesh(&self) -> bool {
+        self.surface == "mesh" || self.flat_map == "meso_uv"
+    }
+
     /// The attributes of the layer.
     pub fn attrs(&self) -> CastAttrs {
         CastAttrs {
@@ -50,33 +67,32 @@ impl CastCheck {
 }
 
 /// Casts the offsets of every level of `r` that stores `vdim_offset` and compares them with the
-/// stored ones: per level, the rays per axis (of 1 and 2) that reproduce them best. Refused
-/// (naming the reason) without `meso_height`, or where the cast does not reproduce the stored
-/// offsets (a mean difference above [`MAX_MEAN_DIFFERENCE`] flat texels: a relief that is not
-/// the file's heightfield, a mesh that folds, another parameterization).
+/// stored ones: per level, the rays per axis (of 1 and 2) that reproduce them best. The surface
+/// is the heightfield (`meso_height`, with `meso_uv` where the file's mesh is the heightfield's)
+/// or, where the file has a mesh that is not the heightfield's (one that folds over), the tile
+/// mesh with its `meso_uv`. Refused (naming the reason) without either, or where the cast does
+/// not reproduce the stored offsets (a mean difference above [`MAX_MEAN_DIFFERENCE`] flat
+/// texels: a relief that is not the file's, another parameterization).
 pub fn check_cast<S: ReadAt>(r: &Reader<S>) -> Result<Vec<CastCheck>, Error> {
     let t = std::time::Instant::now();
-    let hf = r.read_height(0)?.ok_or_else(|| {
-        Error::Options(
-            "--vdim cast needs a heightfield (meso_height): this file has none, keep --vdim \
-             stored"
-                .into(),
-        )
-    })?;
+    let hf = r.read_height(0)?;
     let mesh = r.read_mesh()?;
-    let want = (hf.width + 1) * (hf.height + 1);
-    let uv = mesh
-        .as_ref()
-        .filter(|m| m.uv.len() == want)
-        .map(|m| m.uv.as_slice());
-    if mesh.is_some() && uv.is_none() {
-        return Err(Error::Options(format!(
-            "--vdim cast: the file's mesh is not the heightfield's ({}×{} samples need {want} \
-             vertices), so its parameterization cannot be cast; keep --vdim stored",
-            hf.width, hf.height
-        )));
-    }
-    let surface = CastSurface::new(&hf, uv)?;
+    let heightfield_mesh =
+        |hf: &layers::Heightfield, m: &layers::Mesh| m.uv.len() == (hf.width + 1) * (hf.height + 1);
+    let (surface, kind, meso_uv) = match (&hf, &mesh) {
+        (Some(hf), Some(m)) if heightfield_mesh(hf, m) => {
+            (CastSurface::new(hf, Some(&m.uv))?, "heightfield", true)
+        }
+        (Some(hf), None) => (CastSurface::new(hf, None)?, "heightfield", false),
+        (_, Some(m)) => (CastSurface::mesh(m, true)?, "mesh", true),
+        (None, None) => {
+            return Err(Error::Options(
+                "--vdim cast needs the mesostructure (meso_height or the mesh layers): this \
+                 file has neither, keep --vdim stored"
+                    .into(),
+            ));
+        }
+    };
     let meta = r.meta();
     let views = &meta.views.directions;
     let mut out = Vec::new();
@@ -147,17 +163,18 @@ pub fn check_cast<S: ReadAt>(r: &Reader<S>) -> Result<Vec<CastCheck>, Error> {
         let mean = sum / components.max(1) as f64;
         if mean > MAX_MEAN_DIFFERENCE {
             return Err(Error::Options(format!(
-                "--vdim cast: the offsets cast from the heightfield differ from the stored \
+                "--vdim cast: the offsets cast from the {kind} differ from the stored \
                  vdim_offset@{level} by {mean:.3} flat texels on average (largest {max:.2}, \
                  best of {RAY_CANDIDATES:?} rays per axis), above {MAX_MEAN_DIFFERENCE}: the \
-                 stored offsets do not come from this heightfield; keep --vdim stored"
+                 stored offsets do not come from this {kind}; keep --vdim stored"
             )));
         }
         out.push(CastCheck {
             level,
+            surface: kind,
             rays,
             grid_steps: GRID_STEPS,
-            flat_map: if uv.is_some() { "meso_uv" } else { "identity" },
+            flat_map: if meso_uv { "meso_uv" } else { "identity" },
             max_difference: max,
             mean_difference: mean,
             beyond_half_step: beyond,

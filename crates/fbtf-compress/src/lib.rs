@@ -97,6 +97,10 @@ pub struct Options {
     /// Leave the offsets out and store `vdim_cast` instead (spec §9.12, annex VC): a reader
     /// casts them from `meso_height`. Checked first ([`cast::check_cast`]).
     pub vdim_cast: bool,
+    /// Keep `vdim_grid` (§9.4), the indirection on a view grid for interpolation between views.
+    /// Left out by default: as `f32` it is larger than every other layer of a compressed file
+    /// together (130 MiB at 256² on an 8 × 32 grid), and the VDIM of the file's own views stays.
+    pub keep_vdim_grid: bool,
 }
 
 /// The space the reflectance is factorized in.
@@ -123,6 +127,7 @@ impl Default for Options {
             render_layers_only: false,
             space: Space::Flat,
             vdim_cast: false,
+            keep_vdim_grid: false,
         }
     }
 }
@@ -151,6 +156,11 @@ impl Options {
     /// Whether the offsets are cast at read time instead of stored (spec §9.12).
     pub fn with_vdim_cast(mut self, on: bool) -> Self {
         self.vdim_cast = on;
+        self
+    }
+    /// Whether `vdim_grid` is kept (left out by default).
+    pub fn with_keep_vdim_grid(mut self, on: bool) -> Self {
+        self.keep_vdim_grid = on;
         self
     }
     /// Whether the mesostructure and geometry images are left out.
@@ -235,6 +245,8 @@ pub struct Factorized {
     pub space: Space,
     /// Whether [`write_factorized`] leaves out the mesostructure and geometry images.
     pub render_layers_only: bool,
+    /// Whether [`write_factorized`] keeps `vdim_grid`.
+    pub keep_vdim_grid: bool,
     /// The levels whose offsets [`write_factorized`] replaces by `vdim_cast` (from
     /// [`cast::check_cast`]); empty: stored.
     pub vdim_cast: Vec<cast::CastCheck>,
@@ -488,6 +500,7 @@ fn fit_samples<S: ReadAt>(
     Ok(Factorized {
         space: opts.space,
         render_layers_only: opts.render_layers_only,
+        keep_vdim_grid: opts.keep_vdim_grid,
         vdim_cast: Vec::new(),
         model: s.model.clone(),
         n: nmax,
@@ -533,6 +546,7 @@ impl Factorized {
         Ok(Factorized {
             space: self.space,
             render_layers_only: self.render_layers_only,
+            keep_vdim_grid: self.keep_vdim_grid,
             vdim_cast: self.vdim_cast.clone(),
             model: FactorModel {
                 components: comps.to_vec(),
@@ -697,14 +711,16 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
     for (id, a) in r.arrays() {
         match a.spec.name.as_str() {
             layers::REFLECTANCE | layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => {}
+            layers::VDIM_GRID if !f.keep_vdim_grid => {}
             layers::VDIM_OFFSET
                 if let Some(c) = f.vdim_cast.iter().find(|c| c.level == a.spec.level) =>
             {
                 // spec §9.12: the offsets are cast by the reader; each element 1 (annex VC.1.1)
-                let spec = c
+                let mut spec = c
                     .attrs()
                     .spec(a.spec.level, v)
                     .with_codecs(vec![fbtf::Codec::Zstd { level: zstd_level }]);
+                spec.name = c.layer().to_string();
                 let nid = w.add_array(spec)?;
                 w.write_array(nid, &vec![1u8; v as usize])?;
             }
@@ -732,12 +748,13 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
                 let nid = w.add_array(spec)?;
                 w.write_array(nid, bytemuck_f16(&halves))?;
             }
-            // a cast needs the heightfield, and its mesh for "meso_uv" (annex VC.1.4)
-            layers::MESO_HEIGHT if !f.vdim_cast.is_empty() => {
+            // a cast needs the heightfield, and its mesh for "meso_uv" or the mesh cast (annex
+            // VC.1.4)
+            layers::MESO_HEIGHT if f.vdim_cast.iter().any(|c| c.surface == "heightfield") => {
                 w.copy_array(r, id)?;
             }
             layers::MESO_VERTICES | layers::MESO_UV | layers::MESO_TRIANGLES
-                if f.vdim_cast.iter().any(|c| c.flat_map == "meso_uv") =>
+                if f.vdim_cast.iter().any(|c| c.needs_mesh()) =>
             {
                 w.copy_array(r, id)?;
             }

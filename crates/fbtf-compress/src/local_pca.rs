@@ -762,6 +762,7 @@ pub fn write_carrier(
     let f = crate::Factorized {
         space: crate::Space::Flat,
         render_layers_only: false,
+        keep_vdim_grid: false,
         vdim_cast: Vec::new(),
         model: model.clone(),
         n: 1,

@@ -196,7 +196,7 @@ pub(crate) fn check<S: ReadAt>(
                     chk.note(finding("FB6014", Severity::Error, loc(), message));
                 }
             }
-            layers::VDIM_CAST => {
+            layers::VDIM_CAST | layers::VDIM_CAST_MESH => {
                 // Annex VC.1.1, VC.1.2: the attributes, the mesh "meso_uv" needs, the elements.
                 if let Some(message) = cast_problem(r, id, clean)? {
                     chk.note(finding("FB6016", Severity::Error, loc(), message));
@@ -348,21 +348,33 @@ pub(crate) fn check<S: ReadAt>(
             r.array(layers::MASK, lv),
             r.array(layers::VDIM_REF, lv),
             r.array(layers::VDIM_OFFSET, lv)
-                .or(r.array(layers::VDIM_CAST, lv)),
+                .or(r.array(layers::VDIM_CAST, lv))
+                .or(r.array(layers::VDIM_CAST_MESH, lv)),
         ) else {
             continue;
         };
         if ![m, rf, of].iter().all(|id| clean.contains(id)) {
             continue;
         }
-        // cast offsets (annex VC): only where the cast is well defined (else FB6016 said why)
-        if r.info(of).spec.name == layers::VDIM_CAST
-            && r.array(layers::MESO_HEIGHT, 0)
-                .is_none_or(|h| !clean.contains(&h))
+        // cast offsets (annex VC): only where the cast is well defined (else FB6016, FB4013 or
+        // FB6009 said why)
+        let cast = r.info(of).spec.name != layers::VDIM_OFFSET;
+        let surface: &[&str] = match r.info(of).spec.name.as_str() {
+            layers::VDIM_CAST => &[layers::MESO_HEIGHT],
+            layers::VDIM_CAST_MESH => &[
+                layers::MESO_VERTICES,
+                layers::MESO_UV,
+                layers::MESO_TRIANGLES,
+            ],
+            _ => &[],
+        };
+        if surface
+            .iter()
+            .any(|n| r.array(n, 0).is_none_or(|h| !clean.contains(&h)))
         {
             continue;
         }
-        if r.info(of).spec.name == layers::VDIM_CAST && cast_problem(r, of, clean)?.is_some() {
+        if cast && cast_problem(r, of, clean)?.is_some() {
             continue;
         }
         let ms = r.info(m).grid.shape().to_vec();
@@ -375,7 +387,7 @@ pub(crate) fn check<S: ReadAt>(
                 Ok(o) => o,
                 // a cast over this reader's limits (FB9001 is the reader's, not a rule of the
                 // file): no FB6005 check for the level
-                Err(e) if r.info(of).spec.name == layers::VDIM_CAST => {
+                Err(e @ fbtf::Error::LimitExceeded { .. }) if cast => {
                     chk.note(finding(
                         "FB9001",
                         Severity::Error,
@@ -384,6 +396,9 @@ pub(crate) fn check<S: ReadAt>(
                     ));
                     break;
                 }
+                // a surface the cast cannot use (a mesh with non-finite values or indices out of
+                // range): FB6009 reports it
+                Err(_) if cast => break,
                 Err(e) => return Err(e),
             };
             let mut hidden = 0usize;

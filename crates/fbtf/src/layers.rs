@@ -37,9 +37,12 @@ pub const FACTOR_SPATIAL: &str = "factor_spatial";
 /// Offsets cast from the heightfield instead of stored, `u8 [V]` (spec §9.12, annex VC; minor
 /// version 2).
 pub const VDIM_CAST: &str = "vdim_cast";
+/// Offsets cast from the tile mesh instead of stored, `u8 [V]` (spec §9.12, annex VC; minor
+/// version 3).
+pub const VDIM_CAST_MESH: &str = "vdim_cast_mesh";
 
 /// Every layer name of this version with its criticality (spec §9 table).
-pub const KNOWN: [(&str, bool); 16] = [
+pub const KNOWN: [(&str, bool); 17] = [
     (REFLECTANCE, true),
     (MASK, true),
     (VDIM_REF, true),
@@ -56,6 +59,7 @@ pub const KNOWN: [(&str, bool); 16] = [
     (FACTOR_ANGULAR, true),
     (FACTOR_SPATIAL, true),
     (VDIM_CAST, true),
+    (VDIM_CAST_MESH, true),
 ];
 
 /// Criticality of a known layer, `None` for unknown names.
@@ -64,11 +68,12 @@ pub fn known_critical(name: &str) -> Option<bool> {
 }
 
 /// The minor version that defines a known layer (annex FZ.1.2, VC.1.3): 1 for the factor
-/// layers, 2 for `vdim_cast`, 0 for the others.
+/// layers, 2 for `vdim_cast`, 3 for `vdim_cast_mesh`, 0 for the others.
 pub fn since_minor(name: &str) -> u16 {
     match name {
         FACTOR_ANGULAR | FACTOR_SPATIAL => 1,
         VDIM_CAST => 2,
+        VDIM_CAST_MESH => 3,
         _ => 0,
     }
 }
@@ -149,7 +154,7 @@ pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
                 return Err(bad(format!("f32 or f16 [{v}, {rh}, {rw}, 2]")));
             }
         }
-        VDIM_CAST => {
+        VDIM_CAST | VDIM_CAST_MESH => {
             if dt != DType::U8 || s != [v] {
                 return Err(bad(format!("u8 [{v}] (views)")));
             }
@@ -341,12 +346,19 @@ pub(crate) fn level_and_dependency_errors(
         }
         // The angular factor is level 0 only: every level's spatial factor needs it there.
         let at = if d.name == FACTOR_SPATIAL { 0 } else { d.level };
-        let at_of = |need: &str| if need == MESO_HEIGHT { 0 } else { at };
+        let at_of = |need: &str| {
+            if matches!(need, MESO_HEIGHT | MESO_VERTICES | MESO_UV | MESO_TRIANGLES) {
+                0
+            } else {
+                at
+            }
+        };
         let needs: &[&str] = match d.name.as_str() {
             FACTOR_SPATIAL => &[FACTOR_ANGULAR],
             FACTOR_ANGULAR => &[FACTOR_SPATIAL],
             VDIM_OFFSET | VDIM_GRID => &[VDIM_REF],
             VDIM_CAST => &[VDIM_REF, MESO_HEIGHT],
+            VDIM_CAST_MESH => &[VDIM_REF, MESO_VERTICES, MESO_UV, MESO_TRIANGLES],
             MESO_VERTICES => &[MESO_UV, MESO_TRIANGLES],
             MESO_UV => &[MESO_VERTICES, MESO_TRIANGLES],
             MESO_TRIANGLES => &[MESO_VERTICES, MESO_UV],
@@ -393,6 +405,18 @@ pub(crate) fn level_and_dependency_errors(
             VDIM_OFFSET,
             FormatKind::TwoOffsets,
             "the offsets are stored or cast, not both",
+        ),
+        (
+            VDIM_CAST_MESH,
+            VDIM_OFFSET,
+            FormatKind::TwoOffsets,
+            "the offsets are stored or cast, not both",
+        ),
+        (
+            VDIM_CAST_MESH,
+            VDIM_CAST,
+            FormatKind::TwoOffsets,
+            "the offsets are cast from one surface, not two",
         ),
     ] {
         let mut levels: Vec<u64> = meta

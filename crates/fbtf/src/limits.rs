@@ -23,8 +23,9 @@ pub struct Limits {
     pub max_alloc_bytes: u64,
     /// Largest size of one array axis.
     pub max_dimension: u64,
-    /// Most rays one view's cast may trace, `W·H·k²` (spec §9.12, annex VC): a file that casts
-    /// its offsets stores no data for them, so this bounds the work such a file can ask for.
+    /// Most ray–period tests one view's cast may make, `W·H·k²` rays times the periods one ray
+    /// may meet (spec §11.2, annex VC.2.2): a file that casts its offsets stores no data for
+    /// them, so this bounds the work such a file can ask for.
     pub max_cast_rays: u64,
 }
 

@@ -923,16 +923,27 @@ impl<S: ReadAt> Reader<S> {
     /// Whether a level has VDIM offsets: stored (`vdim_offset`) or cast (`vdim_cast`, spec
     /// §9.12). [`Reader::read_vdim_offset`] reads either.
     pub fn has_vdim_offsets(&self, level: u64) -> bool {
-        self.array(layers::VDIM_OFFSET, level).is_some()
-            || self.array(layers::VDIM_CAST, level).is_some()
+        self.array(layers::VDIM_OFFSET, level).is_some() || self.cast_layer(level).is_some()
     }
 
-    /// The attributes of a level's `vdim_cast` (annex VC.1.2), `None` where its offsets are
-    /// stored or absent; FB6016 for attributes out of range.
-    pub fn vdim_cast(&self, level: u64) -> Result<Option<crate::vdim_cast::CastAttrs>> {
+    /// A level's cast layer, `vdim_cast` or `vdim_cast_mesh` (annex VC.1.1), if it has one.
+    fn cast_layer(&self, level: u64) -> Option<ArrayId> {
         self.array(layers::VDIM_CAST, level)
+            .or_else(|| self.array(layers::VDIM_CAST_MESH, level))
+    }
+
+    /// The attributes of a level's `vdim_cast` or `vdim_cast_mesh` (annex VC.1.2), `None` where
+    /// its offsets are stored or absent; FB6016 for attributes out of range.
+    pub fn vdim_cast(&self, level: u64) -> Result<Option<crate::vdim_cast::CastAttrs>> {
+        self.cast_layer(level)
             .map(|id| crate::vdim_cast::CastAttrs::from_spec(&self.arrays[id.0].spec))
             .transpose()
+    }
+
+    /// Whether a level's offsets are cast from the tile mesh (`vdim_cast_mesh`, annex VC).
+    pub fn vdim_cast_is_mesh(&self, level: u64) -> bool {
+        self.array(layers::VDIM_CAST, level).is_none()
+            && self.array(layers::VDIM_CAST_MESH, level).is_some()
     }
 
     /// The offsets `Δ_v` of one view at a level as `[H, W, 2]` floats: `vdim_offset` as stored,
@@ -955,9 +966,7 @@ impl<S: ReadAt> Reader<S> {
 
     /// [`Reader::read_vdim_offset`] into the caller's `H·W·2` floats (`f16` offsets widened).
     pub fn read_vdim_offset_into(&self, view: u64, level: u64, out: &mut [f32]) -> Result<()> {
-        if self.array(layers::VDIM_OFFSET, level).is_none()
-            && self.array(layers::VDIM_CAST, level).is_some()
-        {
+        if self.array(layers::VDIM_OFFSET, level).is_none() && self.cast_layer(level).is_some() {
             let views = self.meta.views.len() as u64;
             if view >= views {
                 return Err(Error::usage(format!(
@@ -1017,12 +1026,14 @@ impl<S: ReadAt> Reader<S> {
         level: u64,
         read_values: bool,
     ) -> Result<crate::vdim_cast::CastAttrs> {
-        let id = self.need(layers::VDIM_CAST, level)?;
+        let id = self
+            .cast_layer(level)
+            .map_or_else(|| self.need(layers::VDIM_CAST, level), Ok)?;
         let spec = &self.arrays[id.0].spec;
         let bad =
             |m: String| Error::format(FormatKind::CastAttrs, Location::array(spec.label()), m);
         let attrs = crate::vdim_cast::CastAttrs::from_spec(spec)?;
-        if attrs.meso_uv {
+        if attrs.meso_uv && spec.name == layers::VDIM_CAST {
             let want = self.array(layers::MESO_HEIGHT, 0).map(|k| {
                 let s = self.arrays[k.0].grid.shape();
                 (s[0] + 1).saturating_mul(s[1] + 1)
@@ -1069,7 +1080,11 @@ impl<S: ReadAt> Reader<S> {
             return Ok(c.clone());
         }
         let attrs = self.check_vdim_cast(level, true)?;
-        let spec = &self.arrays[self.need(layers::VDIM_CAST, level)?.0].spec;
+        let id = self
+            .cast_layer(level)
+            .map_or_else(|| self.need(layers::VDIM_CAST, level), Ok)?;
+        let spec = &self.arrays[id.0].spec;
+        let is_mesh = spec.name == layers::VDIM_CAST_MESH;
         let (w, h) = self.reference_size(level);
         let rays = w
             .checked_mul(h)
@@ -1087,21 +1102,44 @@ impl<S: ReadAt> Reader<S> {
             .alloc(w.saturating_mul(h).saturating_mul(16), || {
                 Location::array(spec.label())
             })?;
-        let missing = || {
+        let missing = |what: &str| {
             Error::format(
                 FormatKind::LayerDependency,
                 Location::array(spec.label()),
-                "vdim_cast requires meso_height@0 (annex VC.1.4)",
+                format!("{} requires {what} (annex VC.1.4)", spec.name),
             )
         };
-        let hf = self.read_height(0)?.ok_or_else(missing)?;
-        let mesh = if attrs.meso_uv {
-            self.read_mesh()?
+        let surface = if is_mesh {
+            let mesh = self
+                .read_mesh()?
+                .ok_or_else(|| missing("the mesh at level 0"))?;
+            crate::vdim_cast::CastSurface::mesh(&mesh, attrs.meso_uv)?
         } else {
-            None
+            let hf = self
+                .read_height(0)?
+                .ok_or_else(|| missing("meso_height@0"))?;
+            let mesh = if attrs.meso_uv {
+                self.read_mesh()?
+            } else {
+                None
+            };
+            crate::vdim_cast::CastSurface::new(&hf, mesh.as_ref().map(|m| m.uv.as_slice()))?
         };
-        let surface =
-            crate::vdim_cast::CastSurface::new(&hf, mesh.as_ref().map(|m| m.uv.as_slice()))?;
+        // the work of the view whose rays meet the most periods (annex VC.2.2)
+        let periods = self
+            .meta
+            .views
+            .directions
+            .iter()
+            .map(|d| surface.periods_per_ray(*d))
+            .max()
+            .unwrap_or(1);
+        Limits::check(
+            rays.saturating_mul(periods),
+            self.opts.limits.max_cast_rays,
+            "max_cast_rays",
+            || Location::array(spec.label()),
+        )?;
         let grid = crate::vdim_cast::CastGrid::for_level_steps(
             &self.meta,
             level,

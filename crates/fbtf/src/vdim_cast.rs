@@ -142,9 +142,492 @@ struct Level {
     range: Vec<(f64, f64)>,
 }
 
-/// A periodic heightfield with its flat map and min/max hierarchy, ready for [`cast_map`].
+/// A surface ready for [`cast_map`] (step 1 of the [module](self) text): the periodic
+/// heightfield of `vdim_cast` or the periodic tile mesh of `vdim_cast_mesh`, with its flat map.
 #[derive(Clone, Debug)]
-pub struct CastSurface {
+pub struct CastSurface(Surface);
+
+#[derive(Clone, Debug)]
+enum Surface {
+    Height(HeightSurface),
+    Mesh(MeshSurface),
+}
+
+impl CastSurface {
+    /// The heightfield `hf` with flat coordinates `uv` (`None`: the identity map), for
+    /// `vdim_cast`.
+    ///
+    /// Errors (naming the array) when the heightfield is empty, its values are not `w·h` finite
+    /// numbers, or `uv` does not hold `(w+1)·(h+1)` finite pairs.
+    pub fn new(hf: &layers::Heightfield, uv: Option<&[[f32; 2]]>) -> Result<Self> {
+        HeightSurface::new(hf, uv).map(|s| Self(Surface::Height(s)))
+    }
+
+    /// The tile mesh `mesh` (one period, repeated with period 1 in `x` and `y`), for
+    /// `vdim_cast_mesh` (annex VC.2, step 1b); with `meso_uv` its flat coordinates are the
+    /// mesh's `uv` (plus the periods crossed), otherwise the hit's `(x, y)`.
+    ///
+    /// Errors when the mesh has no triangles, a vertex count that differs from its UVs, a
+    /// triangle index out of range or a value that is not finite (spec §9.5, FB6009).
+    pub fn mesh(mesh: &layers::Mesh, meso_uv: bool) -> Result<Self> {
+        MeshSurface::new(mesh, meso_uv).map(|s| Self(Surface::Mesh(s)))
+    }
+
+    /// Lowest and highest point of the surface.
+    pub fn z_range(&self) -> (f64, f64) {
+        match &self.0 {
+            Surface::Height(s) => s.z_range(),
+            Surface::Mesh(s) => (s.lo[2], s.hi[2]),
+        }
+    }
+
+    /// Whether this is a tile mesh (`vdim_cast_mesh`).
+    pub fn is_mesh(&self) -> bool {
+        matches!(self.0, Surface::Mesh(_))
+    }
+
+    /// Unwrapped flat coordinates of the first hit of the ray `o + t·d`, `t ≥ 0`, `d.z < 0`, or
+    /// `None`.
+    pub fn first_hit(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
+        match &self.0 {
+            Surface::Height(s) => s.first_hit(o, d),
+            Surface::Mesh(s) => s.first_hit(o, d),
+        }
+    }
+
+    /// An upper bound on the periods (copies of the tile) one ray of `view` tests: the tile
+    /// copies whose bounds the ray's stretch between the lowest and highest point of the surface
+    /// overlaps, at least 1. The work of a view's cast is its rays times this (annex VC.2.2).
+    pub fn periods_per_ray(&self, view: Direction) -> u64 {
+        let (zlo, zhi) = self.z_range();
+        let (ex, ey) = match &self.0 {
+            Surface::Height(_) => (1.0, 1.0),
+            Surface::Mesh(s) => (s.hi[0] - s.lo[0], s.hi[1] - s.lo[1]),
+        };
+        let v = view.to_vector();
+        let dz = (zhi - zlo).max(0.0);
+        let (sx, sy) = if v[2] > 0.0 {
+            (dz * v[0].abs() / v[2], dz * v[1].abs() / v[2])
+        } else {
+            (f64::INFINITY, f64::INFINITY)
+        };
+        let n = ((sx + ex).ceil() + 1.0) * ((sy + ey).ceil() + 1.0);
+        if n.is_finite() && n < 1.8e19 {
+            (n as u64).max(1)
+        } else {
+            u64::MAX
+        }
+    }
+
+    #[cfg(test)]
+    fn first_hit_exhaustive(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
+        match &self.0 {
+            Surface::Height(s) => s.first_hit_exhaustive(o, d),
+            Surface::Mesh(s) => s.first_hit_exhaustive(o, d),
+        }
+    }
+}
+
+/// One triangle of the mesh: a corner and two edges.
+#[derive(Clone, Copy, Debug)]
+struct MeshTri {
+    v0: [f64; 3],
+    e1: [f64; 3],
+    e2: [f64; 3],
+}
+
+/// A node of the mesh's bounding volume hierarchy.
+#[derive(Clone, Copy, Debug)]
+struct MeshNode {
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// First child (inner node, the second at `start + 1`) or first slot of `order` (leaf).
+    start: u32,
+    /// Triangles of a leaf; 0 for an inner node.
+    count: u32,
+}
+
+/// A periodic tile mesh with a bounding volume hierarchy over one period (annex VC.2, step 1b).
+/// The hierarchy only makes the search fast: [`MeshSurface::first_hit`] finds the hit nearest the
+/// viewer over every copy of every triangle the ray can meet, as testing every triangle does
+/// (tested).
+#[derive(Clone, Debug)]
+struct MeshSurface {
+    tris: Vec<MeshTri>,
+    /// Flat coordinates of each triangle's corners (`meso_uv`), or `None` for the identity.
+    uv: Option<Vec<[[f64; 2]; 3]>>,
+    nodes: Vec<MeshNode>,
+    order: Vec<u32>,
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
+
+const MESH_LEAF: usize = 4;
+/// Tolerance of the barycentric tests: a ray through an edge shared by two triangles must not
+/// pass between them through rounding.
+const MESH_EPS: f64 = 1e-12;
+
+fn sub3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross3(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn dot3(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl MeshSurface {
+    fn new(mesh: &layers::Mesh, meso_uv: bool) -> Result<Self> {
+        let n = mesh.positions.len();
+        if mesh.triangles.is_empty() || n == 0 {
+            return Err(Error::usage(
+                "meso_triangles: a mesh cast needs at least one triangle (annex VC.2, step 1b)",
+            ));
+        }
+        if mesh.uv.len() != n {
+            return Err(Error::usage(format!(
+                "meso_uv: {} pairs for {n} vertices of meso_vertices (spec §9.5)",
+                mesh.uv.len()
+            )));
+        }
+        if let Some(k) = mesh
+            .positions
+            .iter()
+            .position(|p| !p.iter().all(|x| x.is_finite()))
+        {
+            return Err(Error::usage(format!(
+                "meso_vertices: vertex {k} is not finite (spec §9.5)"
+            )));
+        }
+        if let Some(k) = mesh
+            .uv
+            .iter()
+            .position(|p| !p.iter().all(|x| x.is_finite()))
+        {
+            return Err(Error::usage(format!(
+                "meso_uv: vertex {k} is not finite (spec §9.5)"
+            )));
+        }
+        if let Some((f, t)) = mesh
+            .triangles
+            .iter()
+            .enumerate()
+            .find(|(_, t)| t.iter().any(|&v| v as usize >= n))
+        {
+            return Err(Error::usage(format!(
+                "meso_triangles: triangle {f} is {t:?}, expected vertex indices below {n} (spec                  §9.5)"
+            )));
+        }
+        let pos = |v: u32| mesh.positions[v as usize].map(f64::from);
+        let tris: Vec<MeshTri> = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let (a, b, c) = (pos(t[0]), pos(t[1]), pos(t[2]));
+                MeshTri {
+                    v0: a,
+                    e1: sub3(b, a),
+                    e2: sub3(c, a),
+                }
+            })
+            .collect();
+        let uv = meso_uv.then(|| {
+            mesh.triangles
+                .iter()
+                .map(|t| t.map(|v| mesh.uv[v as usize].map(f64::from)))
+                .collect()
+        });
+        let bounds = |t: &MeshTri| {
+            let b = [t.v0[0] + t.e1[0], t.v0[1] + t.e1[1], t.v0[2] + t.e1[2]];
+            let c = [t.v0[0] + t.e2[0], t.v0[1] + t.e2[1], t.v0[2] + t.e2[2]];
+            let lo = [0, 1, 2].map(|k| t.v0[k].min(b[k]).min(c[k]));
+            let hi = [0, 1, 2].map(|k| t.v0[k].max(b[k]).max(c[k]));
+            (lo, hi)
+        };
+        let boxes: Vec<([f64; 3], [f64; 3])> = tris.iter().map(bounds).collect();
+        let centroid: Vec<[f64; 3]> = boxes
+            .iter()
+            .map(|(lo, hi)| [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k])))
+            .collect();
+        let mut order: Vec<u32> = (0..tris.len() as u32).collect();
+        let mut nodes = vec![MeshNode {
+            lo: [0.0; 3],
+            hi: [0.0; 3],
+            start: 0,
+            count: 0,
+        }];
+        // (node, first slot, end slot): median splits on the longest axis of the centroids
+        let mut todo = vec![(0usize, 0usize, tris.len())];
+        while let Some((node, a, b)) = todo.pop() {
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            let (mut clo, mut chi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            for &f in &order[a..b] {
+                let (l, h) = boxes[f as usize];
+                let c = centroid[f as usize];
+                for k in 0..3 {
+                    lo[k] = lo[k].min(l[k]);
+                    hi[k] = hi[k].max(h[k]);
+                    clo[k] = clo[k].min(c[k]);
+                    chi[k] = chi[k].max(c[k]);
+                }
+            }
+            nodes[node].lo = lo;
+            nodes[node].hi = hi;
+            if b - a <= MESH_LEAF {
+                nodes[node].start = a as u32;
+                nodes[node].count = (b - a) as u32;
+                continue;
+            }
+            let axis = (0..3)
+                .max_by(|&x, &y| (chi[x] - clo[x]).total_cmp(&(chi[y] - clo[y])))
+                .unwrap_or(0);
+            let mid = a + (b - a) / 2;
+            order[a..b].select_nth_unstable_by(mid - a, |&x, &y| {
+                centroid[x as usize][axis].total_cmp(&centroid[y as usize][axis])
+            });
+            let first = nodes.len();
+            for _ in 0..2 {
+                nodes.push(MeshNode {
+                    lo: [0.0; 3],
+                    hi: [0.0; 3],
+                    start: 0,
+                    count: 0,
+                });
+            }
+            nodes[node].start = first as u32;
+            nodes[node].count = 0;
+            todo.push((first, a, mid));
+            todo.push((first + 1, mid, b));
+        }
+        let (lo, hi) = (nodes[0].lo, nodes[0].hi);
+        Ok(Self {
+            tris,
+            uv,
+            nodes,
+            order,
+            lo,
+            hi,
+        })
+    }
+
+    /// Two-sided ray–triangle test (Möller–Trumbore): `(t, β, γ)` with the barycentric
+    /// coordinates clamped into the triangle.
+    #[inline]
+    fn hit_tri(tri: &MeshTri, o: [f64; 3], d: [f64; 3]) -> Option<(f64, f64, f64)> {
+        let p = cross3(d, tri.e2);
+        let det = dot3(tri.e1, p);
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let tv = sub3(o, tri.v0);
+        let beta = dot3(tv, p) * inv;
+        if !(-MESH_EPS..=1.0 + MESH_EPS).contains(&beta) {
+            return None;
+        }
+        let q = cross3(tv, tri.e1);
+        let gamma = dot3(d, q) * inv;
+        if gamma < -MESH_EPS || beta + gamma > 1.0 + MESH_EPS {
+            return None;
+        }
+        let t = dot3(tri.e2, q) * inv;
+        let (beta, gamma) = (beta.clamp(0.0, 1.0), gamma.clamp(0.0, 1.0));
+        let s = beta + gamma;
+        let (beta, gamma) = if s > 1.0 {
+            (beta / s, gamma / s)
+        } else {
+            (beta, gamma)
+        };
+        Some((t, beta, gamma))
+    }
+
+    /// Entry of the ray into a node's box (padded by 1e-9) within `[t0, t1]`.
+    #[inline]
+    fn box_entry(n: &MeshNode, o: [f64; 3], d: [f64; 3], t0: f64, t1: f64) -> Option<f64> {
+        let (mut a, mut b) = (t0, t1);
+        for k in 0..3 {
+            let pad = 1e-9 * (1.0 + n.lo[k].abs().max(n.hi[k].abs()));
+            let (lo, hi) = (n.lo[k] - pad, n.hi[k] + pad);
+            if d[k] == 0.0 {
+                if o[k] < lo || o[k] > hi {
+                    return None;
+                }
+                continue;
+            }
+            let (x, y) = ((lo - o[k]) / d[k], (hi - o[k]) / d[k]);
+            a = a.max(x.min(y));
+            b = b.min(x.max(y));
+            if a > b {
+                return None;
+            }
+        }
+        Some(a)
+    }
+
+    /// The nearest hit `(t, triangle, β, γ)` with `t ∈ [t0, t1]` in the copy at the origin.
+    fn nearest(
+        &self,
+        o: [f64; 3],
+        d: [f64; 3],
+        t0: f64,
+        mut t1: f64,
+    ) -> Option<(f64, u32, f64, f64)> {
+        let mut best = None;
+        let mut stack = [0u32; 96];
+        let mut sp = 0usize;
+        if Self::box_entry(&self.nodes[0], o, d, t0, t1).is_some() {
+            sp = 1;
+        }
+        while sp > 0 {
+            sp -= 1;
+            let node = self.nodes[stack[sp] as usize];
+            if node.count > 0 {
+                for slot in node.start..node.start + node.count {
+                    let f = self.order[slot as usize];
+                    if let Some((t, b, g)) = Self::hit_tri(&self.tris[f as usize], o, d)
+                        && t >= t0
+                        && t <= t1
+                        && best.is_none_or(|(bt, bf, _, _): (f64, u32, f64, f64)| {
+                            t < bt || (t == bt && f < bf)
+                        })
+                    {
+                        t1 = t;
+                        best = Some((t, f, b, g));
+                    }
+                }
+                continue;
+            }
+            let (a, b) = (node.start, node.start + 1);
+            let ta = Self::box_entry(&self.nodes[a as usize], o, d, t0, t1);
+            let tb = Self::box_entry(&self.nodes[b as usize], o, d, t0, t1);
+            // the far child first, so that the near one is searched first
+            let mut push = |n: u32| {
+                if sp < stack.len() {
+                    stack[sp] = n;
+                    sp += 1;
+                }
+            };
+            match (ta, tb) {
+                (Some(x), Some(y)) if x <= y => {
+                    push(b);
+                    push(a);
+                }
+                (Some(_), Some(_)) => {
+                    push(a);
+                    push(b);
+                }
+                (Some(_), None) => push(a),
+                (None, Some(_)) => push(b),
+                (None, None) => {}
+            }
+        }
+        best
+    }
+
+    /// The copies `(P, Q)` the ray can meet and its stretch `[t0, t1]` through the surface's
+    /// height range, or `None` when it misses the slab.
+    #[allow(clippy::type_complexity)]
+    fn copies(&self, o: [f64; 3], d: [f64; 3]) -> Option<((f64, f64), [i64; 4])> {
+        if d[2] >= 0.0 {
+            return None;
+        }
+        let pad = 1e-9 * (1.0 + self.lo[2].abs().max(self.hi[2].abs()));
+        let t0 = ((self.hi[2] + pad - o[2]) / d[2]).max(0.0);
+        let t1 = (self.lo[2] - pad - o[2]) / d[2];
+        if !(t0 <= t1) {
+            return None;
+        }
+        let (pa, pb) = (
+            [o[0] + d[0] * t0, o[1] + d[1] * t0],
+            [o[0] + d[0] * t1, o[1] + d[1] * t1],
+        );
+        let mut r = [0i64; 4];
+        for k in 0..2 {
+            let (lo, hi) = (pa[k].min(pb[k]), pa[k].max(pb[k]));
+            // copy P spans [lo_k + P, hi_k + P]
+            let first = (lo - self.hi[k] - 1e-9).ceil();
+            let last = (hi - self.lo[k] + 1e-9).floor();
+            if !(first.is_finite() && last.is_finite()) || first.abs() > 4e15 || last.abs() > 4e15 {
+                return None;
+            }
+            r[2 * k] = first as i64;
+            r[2 * k + 1] = last as i64;
+        }
+        Some(((t0, t1), r))
+    }
+
+    fn flat(
+        &self,
+        o: [f64; 3],
+        d: [f64; 3],
+        hit: (f64, u32, f64, f64),
+        copy: [f64; 2],
+    ) -> [f64; 2] {
+        let (t, f, b, g) = hit;
+        match &self.uv {
+            None => [o[0] + d[0] * t, o[1] + d[1] * t],
+            Some(uv) => {
+                let [ua, ub, uc] = uv[f as usize];
+                let a = 1.0 - b - g;
+                [
+                    ua[0] * a + ub[0] * b + uc[0] * g + copy[0],
+                    ua[1] * a + ub[1] * b + uc[1] * g + copy[1],
+                ]
+            }
+        }
+    }
+
+    fn first_hit(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
+        let ((t0, mut t1), [x0, x1, y0, y1]) = self.copies(o, d)?;
+        let mut best: Option<((f64, u32, f64, f64), [f64; 2])> = None;
+        for q in y0..=y1 {
+            for p in x0..=x1 {
+                let copy = [p as f64, q as f64];
+                let oc = [o[0] - copy[0], o[1] - copy[1], o[2]];
+                if let Some(h) = self.nearest(oc, d, t0, t1)
+                    && best.is_none_or(|(b, _)| h.0 < b.0)
+                {
+                    t1 = h.0;
+                    best = Some((h, copy));
+                }
+            }
+        }
+        best.map(|(h, copy)| self.flat(o, d, h, copy))
+    }
+
+    /// The same by testing every triangle of every copy, without the hierarchy.
+    #[cfg(test)]
+    fn first_hit_exhaustive(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
+        let ((t0, t1), [x0, x1, y0, y1]) = self.copies(o, d)?;
+        let mut best: Option<((f64, u32, f64, f64), [f64; 2])> = None;
+        for q in y0..=y1 {
+            for p in x0..=x1 {
+                let copy = [p as f64, q as f64];
+                let oc = [o[0] - copy[0], o[1] - copy[1], o[2]];
+                for (f, tri) in self.tris.iter().enumerate() {
+                    if let Some((t, b, g)) = Self::hit_tri(tri, oc, d)
+                        && t >= t0
+                        && t <= t1
+                        && best.is_none_or(|(bh, _)| t < bh.0)
+                    {
+                        best = Some(((t, f as u32, b, g), copy));
+                    }
+                }
+            }
+        }
+        best.map(|(h, copy)| self.flat(o, d, h, copy))
+    }
+}
+
+/// A periodic heightfield with its flat map and min/max hierarchy (annex VC.2, step 1a).
+#[derive(Clone, Debug)]
+struct HeightSurface {
     w: usize,
     h: usize,
     /// Corner heights `[h(i,j), h(i+1,j), h(i,j+1), h(i+1,j+1)]` of each cell.
@@ -153,7 +636,7 @@ pub struct CastSurface {
     flat: FlatMap,
 }
 
-impl CastSurface {
+impl HeightSurface {
     /// The surface of `hf` with flat coordinates `uv` (`None`: the identity map).
     ///
     /// Errors (naming the array) when the heightfield is empty, its values are not `w·h` finite
@@ -241,11 +724,6 @@ impl CastSurface {
     /// Lowest and highest sample.
     pub fn z_range(&self) -> (f64, f64) {
         self.levels[self.levels.len() - 1].range[0]
-    }
-
-    /// The flat map.
-    pub fn flat_map(&self) -> &FlatMap {
-        &self.flat
     }
 
     /// Unwrapped flat coordinates of the first hit of the ray `o + t·d`, `t ≥ 0`, `d.z < 0`, or
