@@ -373,3 +373,85 @@ fn vdim_cast_leaves_the_offsets_out_and_rebuilds_the_same_images() {
     let o = compress(&out, &["--vdim", "cast", "--space", "classic"]);
     assert_eq!(o.status.code(), Some(2), "{}", text(&o));
 }
+
+/// `--vdim cast` on a mesh that folds over (`isba`, no heightfield): the offsets are cast from
+/// the tile mesh (`vdim_cast_mesh`, minor version 3), which a 1.2 reader refuses; `vdim_grid`
+/// is left out unless `--keep-vdim-grid`.
+#[test]
+fn vdim_cast_mesh_casts_a_folding_mesh_and_vdim_grid_is_left_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t");
+    let o = fbtf(&["synth", "isba", "-o", s(&t), "--size", "16"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let input = t.join("isba.fbtf");
+    let ri = fbtf::Reader::open(&input).unwrap();
+    assert!(ri.array("meso_height", 0).is_none() && ri.array("meso_triangles", 0).is_some());
+    assert!(
+        ri.array("vdim_grid", 0).is_some(),
+        "synth writes a view grid"
+    );
+    let compress = |out: &std::path::Path, extra: &[&str]| {
+        let mut a = vec!["compress", s(&input), "-o", s(out), "--components", "4"];
+        a.extend_from_slice(extra);
+        fbtf(&a)
+    };
+    let stored = dir.path().join("stored.fbtf");
+    let o = compress(&stored, &["--no-check"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let kept = dir.path().join("kept.fbtf");
+    let o = compress(&kept, &["--no-check", "--keep-vdim-grid"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let (rs, rk) = (
+        fbtf::Reader::open(&stored).unwrap(),
+        fbtf::Reader::open(&kept).unwrap(),
+    );
+    assert!(rs.array("vdim_grid", 0).is_none());
+    assert!(rk.array("vdim_grid", 0).is_some());
+
+    let cast = dir.path().join("cast.fbtf");
+    let o = compress(&cast, &["--vdim", "cast", "--render-layers-only", "--json"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let c = &v["vdim_cast"][0];
+    assert_eq!(c["surface"], "mesh", "{v}");
+    assert_eq!(c["flat_map"], "meso_uv", "{v}");
+    assert_eq!(c["rays"], 1, "{v}");
+    assert!(
+        c["mean_difference"].as_f64().unwrap() < 0.05,
+        "the mesh cast reproduces the stored offsets: {v}"
+    );
+    let o = fbtf(&["validate", "--deep", s(&cast)]);
+    assert!(o.status.success(), "{}", text(&o));
+    let rc = fbtf::Reader::open(&cast).unwrap();
+    assert_eq!(rc.header().minor_version, 3);
+    assert!(rc.array("vdim_offset", 0).is_none() && rc.array("vdim_cast_mesh", 0).is_some());
+    assert!(rc.vdim_cast_is_mesh(0) && rc.has_vdim_offsets(0));
+    // the cast needs the mesh, which --render-layers-only keeps; the geometry images go
+    for name in ["meso_vertices", "meso_uv", "meso_triangles"] {
+        assert!(rc.array(name, 0).is_some(), "{name}");
+    }
+    assert!(rc.array("geom_position", 0).is_none());
+    let fw = rc.meta().flat.width as f32;
+    let mut beyond = 0;
+    for view in 0..rc.meta().views.len() as u64 {
+        let a = rc.read_vdim_offset(view, 0).unwrap();
+        let b = rs.read_vdim_offset(view, 0).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            if (x - y).abs() * fw > 1.0 / 32.0 + 2e-3 {
+                beyond += 1;
+            }
+        }
+    }
+    // rays that graze a fold's edge may hit another sheet (annex VC.2.1): a handful at most
+    assert!(beyond <= 16, "{beyond} components beyond half a grid step");
+    let classic = t.join("classic");
+    let (ec, es) = (
+        analyze_mean(&cast, &classic),
+        analyze_mean(&stored, &classic),
+    );
+    assert!((ec - es).abs() < 0.05, "cast {ec} vs stored {es}");
+    // a 1.2 reader does not know the layer, which is critical: FB4004
+    let e = fbtf::Reader::open_with(&cast, fbtf::ReadOptions::default().with_reader_minor(2))
+        .unwrap_err();
+    assert_eq!(e.code(), Some("FB4004"), "{e}");
+}

@@ -92,3 +92,88 @@ fn build_vdim_agrees_with_the_normative_cast_on_the_grid() {
         }
     }
 }
+
+/// A sheared sheet that folds over, with its mean value parameterization, as `f32` (as a file
+/// stores them).
+fn stored_folded_mesh(n: usize) -> (fbtf_meso::TileMesh, Vec<[f32; 2]>) {
+    let mesh = fbtf_meso::TileMesh::sheared_heightfield(n, n, 2.5, |x, y| {
+        0.08 * (1.0
+            + (std::f64::consts::TAU * x).sin()
+            + 0.4 * (std::f64::consts::TAU * (x + 2.0 * y)).cos())
+    });
+    let mesh = fbtf_meso::TileMesh {
+        positions: mesh
+            .positions
+            .iter()
+            .map(|p| glam::DVec3::new(p.x as f32 as f64, p.y as f32 as f64, p.z as f32 as f64))
+            .collect(),
+        ..mesh
+    };
+    let uv: Vec<[f32; 2]> = fbtf_meso::mvc_parameterize(&mesh, &MvcOptions::default())
+        .expect("a tile mesh parameterizes")
+        .uvs
+        .iter()
+        .map(|p| [p.x as f32, p.y as f32])
+        .collect();
+    (mesh, uv)
+}
+
+#[test]
+fn build_vdim_on_a_folded_mesh_agrees_with_the_normative_mesh_cast() {
+    let views = fbtf::preset_directions("ubo2003-81").expect("the Bonn preset");
+    let (mesh, uv) = stored_folded_mesh(20);
+    let file_mesh = fbtf::layers::Mesh {
+        positions: mesh
+            .positions
+            .iter()
+            .map(|p| [p.x as f32, p.y as f32, p.z as f32])
+            .collect(),
+        uv: uv.clone(),
+        triangles: mesh.triangles.clone(),
+    };
+    let uv64: Vec<glam::DVec2> = uv
+        .iter()
+        .map(|p| glam::DVec2::new(f64::from(p[0]), f64::from(p[1])))
+        .collect();
+    let tracer = fbtf_meso::MeshTracer::new(mesh, Some(uv64));
+    let surface = CastSurface::mesh(&file_mesh, true).expect("a valid mesh");
+    for k in [1u32, 2] {
+        let opts = VdimOptions {
+            samples: SubTexel::Stratified(k),
+            ..VdimOptions::new(24, 18)
+        };
+        let vdim = build_vdim(&tracer, &views, &opts);
+        assert_eq!(vdim.misses, 0, "the tile covers the plane");
+        let grid = CastGrid {
+            width: 24,
+            height: 18,
+            rays: k,
+            reference_z: 0.0,
+            steps: [16.0 * 24.0, 16.0 * 18.0],
+        };
+        let zenith = cast_map(&surface, fbtf::Direction::new(0.0, 0.0), &grid).unwrap();
+        let (mut differ, mut total, mut nonzero) = (0usize, 0usize, 0usize);
+        for (v, dir) in views.iter().enumerate() {
+            let cast = cast_offsets(&surface, *dir, &zenith, &grid).unwrap();
+            let n = 24 * 18;
+            for (q, c) in cast.iter().enumerate() {
+                let m = f64::from(vdim.offsets[v * n + q / 2][q % 2]);
+                let want = round_to_grid(m, grid.steps[q % 2]) as f32;
+                total += 1;
+                nonzero += usize::from(*c != 0.0);
+                if *c != want {
+                    differ += 1;
+                    assert!(
+                        (f64::from(*c) - f64::from(want)).abs() * grid.steps[q % 2] <= 1.0 + 1e-9,
+                        "{k}² rays, view {dir:?}, component {q}: cast {c} against {want} (meso {m})"
+                    );
+                }
+            }
+        }
+        assert!(nonzero > total / 2, "the relief moves most offsets");
+        assert!(
+            differ * 10_000 <= total,
+            "{k}² rays: {differ} of {total} components differ"
+        );
+    }
+}

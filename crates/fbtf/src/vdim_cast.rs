@@ -1208,6 +1208,154 @@ mod tests {
         }
     }
 
+    /// A periodic sheet over an `n × n` grid, `z = h(x, y)` sheared along `x` by `shear·z`: it
+    /// folds over where `shear·∂h/∂x < −1`. Flat coordinates: the unsheared `(x, y)`.
+    fn folded_sheet(n: usize, shear: f64, amp: f64) -> layers::Mesh {
+        let h = |x: f64, y: f64| {
+            amp * (0.5
+                + 0.4 * (std::f64::consts::TAU * x).sin()
+                + 0.1 * (std::f64::consts::TAU * 2.0 * y).cos())
+        };
+        let (mut positions, mut uv, mut triangles) = (Vec::new(), Vec::new(), Vec::new());
+        for b in 0..=n {
+            for a in 0..=n {
+                let (x, y) = (a as f64 / n as f64, b as f64 / n as f64);
+                let z = h(x, y);
+                positions.push([(x + shear * z) as f32, y as f32, z as f32]);
+                uv.push([x as f32, y as f32]);
+            }
+        }
+        let v = |a: usize, b: usize| (b * (n + 1) + a) as u32;
+        for b in 0..n {
+            for a in 0..n {
+                triangles.push([v(a, b), v(a + 1, b), v(a + 1, b + 1)]);
+                triangles.push([v(a, b), v(a + 1, b + 1), v(a, b + 1)]);
+            }
+        }
+        layers::Mesh {
+            positions,
+            uv,
+            triangles,
+        }
+    }
+
+    #[test]
+    fn the_mesh_hierarchy_does_not_change_the_hits() {
+        // shear·amp·0.4·2π ≈ 1.5 > 1: the sheet folds over (some vertical lines cross it 3 times)
+        let mesh = folded_sheet(24, 3.0, 0.2);
+        for meso_uv in [false, true] {
+            let s = CastSurface::mesh(&mesh, meso_uv).unwrap();
+            assert!(s.is_mesh());
+            let mut n = 0;
+            for view in [(0.0, 0.0), (30.0, 10.0), (60.0, 200.0), (75.0, 95.0)] {
+                let v = Direction::new(view.0, view.1).to_vector();
+                let dir = [-v[0], -v[1], -v[2]];
+                for q in 0..300 {
+                    let (x, y) = (q as f64 * 0.6180339 % 1.0, q as f64 * 0.4142135 % 1.0);
+                    let o = [x + v[0] * 1.0 / v[2], y + v[1] * 1.0 / v[2], 1.0];
+                    let (a, b) = (s.first_hit(o, dir), s.first_hit_exhaustive(o, dir));
+                    let (a, b) = (a.expect("the sheet covers the plane"), b.unwrap());
+                    assert!(
+                        (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
+                        "{view:?} ray {q}: {a:?} vs {b:?}"
+                    );
+                    n += 1;
+                }
+            }
+            assert_eq!(n, 1200);
+        }
+    }
+
+    #[test]
+    fn a_flat_mesh_shifts_by_its_height_and_its_periods() {
+        // The flat sheet z = 0.125 as a mesh, seen from 45° along +y: the same offsets as the
+        // flat heightfield, across the periods its rays cross.
+        let mut mesh = folded_sheet(3, 0.0, 0.0);
+        for p in &mut mesh.positions {
+            p[2] = 0.125;
+        }
+        let g = CastGrid {
+            width: 8,
+            height: 8,
+            rays: 2,
+            reference_z: 0.0,
+            steps: [128.0, 128.0],
+        };
+        for meso_uv in [false, true] {
+            let s = CastSurface::mesh(&mesh, meso_uv).unwrap();
+            let zen = cast_map(&s, Direction::new(0.0, 0.0), &g).unwrap();
+            for (k, p) in zen.iter().enumerate() {
+                let (i, j) = (k % 8, k / 8);
+                assert!((p[0] - (i as f64 + 0.5) / 8.0).abs() < 1e-12, "{k}: {p:?}");
+                assert!((p[1] - (j as f64 + 0.5) / 8.0).abs() < 1e-12, "{k}: {p:?}");
+            }
+            let off = cast_offsets(&s, Direction::new(45.0, 90.0), &zen, &g).unwrap();
+            for o in off.chunks_exact(2) {
+                assert_eq!(o[0], 0.0);
+                assert_eq!(o[1], 0.125, "z·tan 45° along +y");
+            }
+            assert_eq!(s.periods_per_ray(Direction::new(0.0, 0.0)), 4);
+        }
+    }
+
+    #[test]
+    fn a_mesh_with_a_gap_leaves_its_rays_out() {
+        // One triangle covering half of the period: rays through the other half have no hit,
+        // and a texel whose rays all miss takes its own centre (annex VC.2, step 5).
+        let mesh = layers::Mesh {
+            positions: vec![[0.0, 0.0, 0.1], [1.0, 0.0, 0.1], [1.0, 1.0, 0.1]],
+            uv: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
+            triangles: vec![[0, 1, 2]],
+        };
+        let s = CastSurface::mesh(&mesh, true).unwrap();
+        let g = CastGrid {
+            width: 4,
+            height: 4,
+            rays: 1,
+            reference_z: 0.0,
+            steps: [64.0, 64.0],
+        };
+        let zen = cast_map(&s, Direction::new(0.0, 0.0), &g).unwrap();
+        for (k, p) in zen.iter().enumerate() {
+            let (i, j) = (k % 4, k / 4);
+            assert_eq!(*p, [(i as f64 + 0.5) / 4.0, (j as f64 + 0.5) / 4.0]);
+        }
+        let bad = layers::Mesh {
+            triangles: vec![[0, 1, 3]],
+            ..mesh.clone()
+        };
+        assert!(CastSurface::mesh(&bad, true).is_err(), "index out of range");
+        let nan = layers::Mesh {
+            positions: vec![[0.0, 0.0, f32::NAN], [1.0, 0.0, 0.1], [1.0, 1.0, 0.1]],
+            ..mesh.clone()
+        };
+        assert!(CastSurface::mesh(&nan, true).is_err(), "not finite");
+        let short = layers::Mesh {
+            uv: vec![[0.0, 0.0]],
+            ..mesh
+        };
+        assert!(CastSurface::mesh(&short, true).is_err(), "uv count");
+    }
+
+    #[test]
+    fn the_work_bound_counts_the_periods_a_ray_crosses() {
+        // A tall field seen at 80°: its rays cross many periods, and the bound says so.
+        let hf = layers::Heightfield {
+            width: 2,
+            height: 2,
+            values: vec![0.0, 10.0, 0.0, 10.0],
+        };
+        let s = CastSurface::new(&hf, None).unwrap();
+        let n = s.periods_per_ray(Direction::new(80.0, 0.0));
+        // 10·tan 80° ≈ 56.7 periods along x
+        assert_eq!(
+            n,
+            (57 + 1 + 1) * (1 + 1),
+            "⌈56.7 + 1⌉ + 1 along x, ⌈0 + 1⌉ + 1 along y"
+        );
+        assert_eq!(s.periods_per_ray(Direction::new(0.0, 0.0)), 4);
+    }
+
     #[test]
     fn a_flat_field_shifts_by_its_height() {
         // A flat field at height z is seen from (θ, φ) displaced by z·tan θ·(cos φ, sin φ).
