@@ -182,8 +182,8 @@ pub fn all() -> Vec<Case> {
     add(
         "FB1007-newer-minor.fbtf".into(),
         Some("FB1007"),
-        "minor version 3, nothing else new",
-        info_model(&|m| m.minor = 3),
+        "minor version 4, nothing else new",
+        info_model(&|m| m.minor = 4),
     );
     add(
         "FB2007-unknown-optional-section.fbtf".into(),
@@ -532,6 +532,7 @@ pub fn all() -> Vec<Case> {
     out.extend(spec_1_0_1());
     out.extend(spec_1_1_0());
     out.extend(spec_1_2_0());
+    out.extend(spec_1_3_0());
     // Over the format's metadata cap: 16 MiB, so generated at test time only.
     let mut big = base.clone();
     let k = big.find(b"META");
@@ -643,10 +644,10 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-unknown-codec-newer",
         Some("FB4005"),
-        "codec lz5 on the optional meso_height of a version 1.3 file: skipped",
+        "codec lz5 on the optional meso_height of a version 1.4 file: skipped",
         {
             let mut m = meso_height_with_codecs(&base, json!([{"id": "lz5"}]));
-            m.minor = 3;
+            m.minor = 4;
             m.assemble()
         },
     );
@@ -984,7 +985,7 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-appearance-scheme-newer",
         Some("FB4005"),
-        "appearance_q with scheme hex18-rgb555-rep in a version 1.3 file: skipped",
+        "appearance_q with scheme hex18-rgb555-rep in a version 1.4 file: skipped",
         with_minor(
             &with_arrays(|w| {
                 let id = w.add_array(
@@ -993,7 +994,7 @@ fn spec_1_0_1() -> Vec<Case> {
                 )?;
                 w.write_array(id, &[0x10u8, 0x42, 0, 0].repeat(16))
             }),
-            3,
+            4,
         ),
     );
     // 16. Codec parameters (spec §8.4).
@@ -1333,6 +1334,127 @@ fn spec_1_2_0() -> Vec<Case> {
             m.set_meta(&v);
             m.assemble()
         },
+    );
+    out
+}
+
+/// A 4×4, 2-view file whose offsets are cast from the tile mesh (annex VC, step 1b): `vdim_ref`,
+/// a 2 × 2-cell mesh of one period (a ridge at `x = ½`, flat coordinates `(x, y)`) unless `mesh`
+/// is false, and `vdim_cast_mesh` with 1 ray, 16 grid steps and `"meso_uv"` under the name
+/// `cast_name` (a placeholder for the files the writer refuses); with `height_cast`, a
+/// heightfield and a `vdim_cast` under the placeholder `x_cast` as well.
+fn cast_mesh_file(mesh: bool, height_cast: bool, cast_name: &str) -> Vec<u8> {
+    with_arrays(|w| {
+        vdim_ref(w)?;
+        if mesh {
+            let mut positions = Vec::new();
+            let mut uv = Vec::new();
+            for b in 0..3 {
+                for a in 0..3 {
+                    let (x, y) = (a as f32 / 2.0, b as f32 / 2.0);
+                    positions.push([x, y, if a == 1 { 0.05 } else { 0.0 }]);
+                    uv.push([x, y]);
+                }
+            }
+            let v = |a: u32, b: u32| b * 3 + a;
+            let mut triangles = Vec::new();
+            for b in 0..2 {
+                for a in 0..2 {
+                    triangles.push([v(a, b), v(a + 1, b), v(a + 1, b + 1)]);
+                    triangles.push([v(a, b), v(a + 1, b + 1), v(a, b + 1)]);
+                }
+            }
+            w.write_mesh(&layers::Mesh {
+                positions,
+                uv,
+                triangles,
+            })?;
+        }
+        let attrs = fbtf::vdim_cast::CastAttrs {
+            rays: 1,
+            grid_steps: 16,
+            meso_uv: true,
+        };
+        if height_cast {
+            w.write_height(
+                0,
+                &layers::Heightfield {
+                    width: 2,
+                    height: 2,
+                    values: vec![0.0, 0.05, 0.0, 0.05],
+                },
+            )?;
+            let mut spec = identity_map(attrs).spec(0, 2).with_codecs(vec![]);
+            spec.name = "x_cast".into();
+            spec.critical = false;
+            let id = w.add_array(spec)?;
+            w.write_array(id, &[1, 1])?;
+        }
+        let mut spec = attrs.spec(0, 2).with_codecs(vec![]);
+        spec.name = cast_name.into();
+        if cast_name != layers::VDIM_CAST_MESH {
+            spec.critical = false;
+        }
+        let id = w.add_array(spec)?;
+        w.write_array(id, &[1, 1])
+    })
+}
+
+/// `attrs` with the identity flat map.
+fn identity_map(attrs: fbtf::vdim_cast::CastAttrs) -> fbtf::vdim_cast::CastAttrs {
+    fbtf::vdim_cast::CastAttrs {
+        meso_uv: false,
+        ..attrs
+    }
+}
+
+/// The files of spec revision 1.3.0: the offsets cast from the tile mesh (annex VC 1.1.0).
+fn spec_1_3_0() -> Vec<Case> {
+    let mut out = Vec::new();
+    let mut add = |name: &str, code: Option<&'static str>, what: &str, bytes: Vec<u8>| {
+        out.push(Case {
+            name: format!("{name}.fbtf"),
+            code,
+            what: what.to_string(),
+            bytes,
+            generated_only: false,
+        })
+    };
+    let valid = cast_mesh_file(true, false, layers::VDIM_CAST_MESH);
+    add(
+        "valid-vdim-cast-mesh",
+        None,
+        "version 1.3: vdim_ref, a 2x2-cell tile mesh (9 vertices, 8 triangles) and vdim_cast_mesh [2] (1 ray, 16 grid steps, meso_uv flat map) instead of vdim_offset",
+        valid.clone(),
+    );
+    add(
+        "FB4014-vdim-cast-mesh-minor-2",
+        Some("FB4014"),
+        "valid-vdim-cast-mesh declaring minor version 2",
+        with_minor(&valid, 2),
+    );
+    let relabel = |f: Vec<u8>| {
+        let mut f = relabelled(
+            f,
+            &[
+                ("x_castm", layers::VDIM_CAST_MESH, 0),
+                ("x_cast", layers::VDIM_CAST, 0),
+            ],
+        );
+        with_minor_in_place(&mut f, 3);
+        f
+    };
+    add(
+        "FB4016-vdim-cast-mesh-and-cast",
+        Some("FB4016"),
+        "vdim_cast_mesh and vdim_cast (with meso_height) at level 0",
+        relabel(cast_mesh_file(true, true, "x_castm")),
+    );
+    add(
+        "FB4013-vdim-cast-mesh-without-mesh",
+        Some("FB4013"),
+        "vdim_cast_mesh without the mesh layers",
+        relabel(cast_mesh_file(false, false, "x_castm")),
     );
     out
 }

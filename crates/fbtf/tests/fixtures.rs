@@ -106,3 +106,34 @@ fn metadata_over_the_format_cap() {
     assert_eq!(e.kind(), ErrorKind::LimitExceeded, "{e}");
     assert!(e.to_string().contains("max_metadata_bytes"), "{e}");
 }
+
+/// The valid cast files (annex VC) give offsets: zeros for the zenith-most view, and the ridge
+/// moves some texels in the other view (both files' second view is not at the zenith).
+#[test]
+fn the_valid_cast_files_cast_their_offsets() {
+    for (name, layer) in [
+        ("valid-vdim-cast.fbtf", "vdim_cast"),
+        ("valid-vdim-cast-mesh.fbtf", "vdim_cast_mesh"),
+    ] {
+        let r = Reader::from_bytes(fs::read(root().join(name)).unwrap()).unwrap();
+        assert!(r.array(layer, 0).is_some(), "{name}");
+        assert!(r.has_vdim_offsets(0) && r.array("vdim_offset", 0).is_none());
+        assert_eq!(r.vdim_cast_is_mesh(0), layer == "vdim_cast_mesh");
+        let dirs = r.meta().views.directions.clone();
+        let mut moved = 0;
+        for (v, d) in dirs.iter().enumerate() {
+            let off = r.read_vdim_offset(v as u64, 0).unwrap();
+            assert_eq!(off.len(), 4 * 4 * 2);
+            assert!(off.iter().all(|x| x.is_finite() && x.abs() <= 4.0));
+            if d.theta == 0.0 {
+                assert!(off.iter().all(|&x| x == 0.0), "{name}: the zenith view");
+            } else {
+                moved += off.iter().filter(|&&x| x != 0.0).count();
+            }
+        }
+        assert!(
+            moved > 0,
+            "{name}: the relief moves some offsets ({dirs:?})"
+        );
+    }
+}
