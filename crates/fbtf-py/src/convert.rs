@@ -159,9 +159,11 @@ pub fn convert<'py>(
 }
 
 /// Compresses a `.fbtf` file with the factorized codec (spec §9.11), as `fbtf compress
-/// --components N [--vdim cast]` does; returns the codec's report.
+/// --components N [--vdim cast] [--render-layers-only] [--keep-vdim-grid]` does; returns the
+/// codec's report.
 #[pyfunction]
-#[pyo3(signature = (input, output, *, components = 32, chroma_components = None, vdim = "stored"))]
+#[pyo3(signature = (input, output, *, components = 32, chroma_components = None, vdim = "stored", render_layers_only = false, keep_vdim_grid = false))]
+#[allow(clippy::too_many_arguments)]
 pub fn compress<'py>(
     py: Python<'py>,
     input: PathBuf,
@@ -169,6 +171,8 @@ pub fn compress<'py>(
     components: usize,
     chroma_components: Option<usize>,
     vdim: &str,
+    render_layers_only: bool,
+    keep_vdim_grid: bool,
 ) -> PyResult<Bound<'py, PyAny>> {
     let cast = match vdim {
         "stored" => false,
@@ -183,7 +187,9 @@ pub fn compress<'py>(
     let opts = fbtf_compress::Options::default()
         .with_components(components)
         .with_chroma_components(chroma_components)
-        .with_vdim_cast(cast);
+        .with_vdim_cast(cast)
+        .with_render_layers_only(render_layers_only)
+        .with_keep_vdim_grid(keep_vdim_grid);
     let rep = py
         .detach(|| {
             fbtf_compress::compress_file(

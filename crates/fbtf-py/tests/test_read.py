@@ -93,6 +93,12 @@ def test_cast_offsets_read_through_the_same_calls(material, tmp_path):
         np.testing.assert_allclose(fc.vdim_offset(v), fs.vdim_offset(v), atol=(1 / 32 + 2e-3) / Wf)
     with pytest.raises(fbtf.FbtfError, match="vdim"):
         fbtf.compress(material, tmp_path / "x.fbtf", vdim="guess")
+    # the renderer's layers only: the geometry images go, the mesh the cast reads stays
+    lean = tmp_path / "lean.fbtf"
+    rep = fbtf.compress(material, lean, components=4, vdim="cast", render_layers_only=True)
+    names = {a["name"] for a in fbtf.open(lean).arrays}
+    assert not any(n.startswith("geom_") for n in names) and "vdim_cast" in names
+    assert rep["output_bytes"] == lean.stat().st_size < cast.stat().st_size
 
 
 def test_flat_reads_equal_export_flat(material, tmp_path):

@@ -91,10 +91,16 @@ def compress(
     components: int = 32,
     chroma_components: Optional[int] = None,
     vdim: Literal["stored", "cast"] = "stored",
+    render_layers_only: bool = False,
+    keep_vdim_grid: bool = False,
 ) -> Dict[str, Any]:
     """Compress with the factorized codec (``fbtf compress --components N``); returns its report.
-    ``vdim="cast"`` leaves the offsets out, cast from the heightfield by every reader (spec §9.12,
-    version 1.2; ``report["vdim_cast"]`` compares the cast with the stored offsets).
+    ``vdim="cast"`` leaves the offsets out, cast by every reader from the heightfield (spec §9.12,
+    ``vdim_cast``, version 1.2) or, for a mesh that folds over, from the tile mesh
+    (``vdim_cast_mesh``, version 1.3); ``report["vdim_cast"]`` compares the cast with the stored
+    offsets. ``render_layers_only`` leaves out the layers a renderer does not read (geometry
+    images; the mesostructure unless the cast needs it); ``vdim_grid`` is left out unless
+    ``keep_vdim_grid``.
 
     >>> fbtf.compress("m.fbtf", "m-c32.fbtf", components=32)["output_bytes"]
     """
