@@ -20,10 +20,14 @@ use crate::CliResult;
   fbtf compress tricot.fbtf -o tricot-cast.fbtf --components 32 --vdim cast --render-layers-only\n\n\
 The reflectance of every level becomes angular and spatial factors per channel of YCoCg (masked\n\
 alternating least squares: undefined samples are not fitted); masks, VDIM (offsets as f16),\n\
-mesostructure and other layers are kept, but vdim_grid (unless --keep-vdim-grid). The output declares version 1.1; a 1.0 reader refuses it\n\
-(FB4004). With --vdim cast the offsets are left out and cast from the heightfield by every reader\n\
-(spec §9.12, annex VC; version 1.2, which a 1.1 reader refuses): checked first against the stored\n\
-offsets, refused for a file without meso_height or whose offsets the cast does not reproduce. Unless --no-check, the rebuilt classic images of the output are compared with those of\n\
+mesostructure and other layers are kept, except vdim_grid (unless --keep-vdim-grid). The output\n\
+declares version 1.1; a 1.0 reader refuses it (FB4004).\n\n\
+With --vdim cast the offsets are left out and every reader casts them (spec §9.12, annex VC):\n\
+from the heightfield (vdim_cast, version 1.2) or, for a mesh that folds over and no heightfield\n\
+of its own, from the tile mesh (vdim_cast_mesh, version 1.3); a reader of a lower version\n\
+refuses the file (FB4004). The cast is first checked against the stored offsets; a file without\n\
+a mesostructure, or whose offsets the cast does not reproduce, is refused.\n\n\
+Unless --no-check, the rebuilt classic images of the output are compared with those of\n\
 the input (mean and 95th percentile ΔE76).")]
 pub struct Args {
     /// The .fbtf file (stored or factorized reflectance).
@@ -63,7 +67,7 @@ pub struct Args {
     #[arg(long, value_name = "DELTA_E")]
     max_error: Option<f64>,
     /// The VDIM offsets: stored (the default) or cast (left out; every reader casts them from
-    /// meso_height, spec §9.12).
+    /// meso_height or, for a mesh that folds over, from the tile mesh, spec §9.12).
     #[arg(long, default_value = "stored", value_name = "stored|cast")]
     vdim: String,
     /// Do not compare the output's rebuilt classic images with the input's.
