@@ -247,6 +247,9 @@ struct MeshNode {
     count: u32,
 }
 
+/// A mesh hit `(t, triangle, β, γ)` and the copy `(P, Q)` it is in.
+type MeshHit = ((f64, u32, f64, f64), [f64; 2]);
+
 /// A periodic tile mesh with a bounding volume hierarchy over one period (annex VC.2, step 1b).
 /// The hierarchy only makes the search fast: [`MeshSurface::first_hit`] finds the hit nearest the
 /// viewer over every copy of every triangle the ray can meet, as testing every triangle does
@@ -540,7 +543,10 @@ impl MeshSurface {
         let pad = 1e-9 * (1.0 + self.lo[2].abs().max(self.hi[2].abs()));
         let t0 = ((self.hi[2] + pad - o[2]) / d[2]).max(0.0);
         let t1 = (self.lo[2] - pad - o[2]) / d[2];
-        if !(t0 <= t1) {
+        if t0
+            .partial_cmp(&t1)
+            .is_none_or(|o| o == std::cmp::Ordering::Greater)
+        {
             return None;
         }
         let (pa, pb) = (
@@ -585,7 +591,7 @@ impl MeshSurface {
 
     fn first_hit(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
         let ((t0, mut t1), [x0, x1, y0, y1]) = self.copies(o, d)?;
-        let mut best: Option<((f64, u32, f64, f64), [f64; 2])> = None;
+        let mut best: Option<MeshHit> = None;
         for q in y0..=y1 {
             for p in x0..=x1 {
                 let copy = [p as f64, q as f64];
@@ -605,7 +611,7 @@ impl MeshSurface {
     #[cfg(test)]
     fn first_hit_exhaustive(&self, o: [f64; 3], d: [f64; 3]) -> Option<[f64; 2]> {
         let ((t0, t1), [x0, x1, y0, y1]) = self.copies(o, d)?;
-        let mut best: Option<((f64, u32, f64, f64), [f64; 2])> = None;
+        let mut best: Option<MeshHit> = None;
         for q in y0..=y1 {
             for p in x0..=x1 {
                 let copy = [p as f64, q as f64];
