@@ -286,7 +286,19 @@ fn report_on_small_materials() {
     assert!(m["coherence"]["classic"]["mean"].as_f64().unwrap() > 0.0);
     assert!(m["converted"]["coherence"]["flat_filled"]["mean"].is_number());
     assert_eq!(m["thesis"]["coherence_mean"][0], 39.82);
-    assert_eq!(j["claims"].as_array().unwrap().len(), 4 * 6);
+    // six of the thesis's claims and the codec's two targets per material
+    assert_eq!(j["claims"].as_array().unwrap().len(), 4 * 8);
+    for m in j["materials"].as_array().unwrap() {
+        // flat space casts its offsets: from the heightfield, or from isba's folding mesh
+        for p in m["rate_distortion"]["points"].as_array().unwrap() {
+            let want = if p["space"] == "flat" {
+                "cast"
+            } else {
+                "stored"
+            };
+            assert_eq!(p["vdim"], want, "{}", m["material"]);
+        }
+    }
     // every material: both Flat-BTFs are more coherent than the classic BTF, and the filled one
     // at least as coherent as the one with undefined samples ignored (the filler writes each
     // hidden sample as the texel's mean over the views that see it, which adds no spread; up to

@@ -212,6 +212,16 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let points = v["points"].as_array().unwrap();
     assert_eq!(points.len(), 4);
+    // flat space casts its offsets from the heightfield; both spaces write the renderer's layers
+    for p in points {
+        let want = if p["space"] == "flat" {
+            "cast"
+        } else {
+            "stored"
+        };
+        assert_eq!(p["vdim"], want, "{v}");
+        assert_eq!(p["render_layers_only"], true, "{v}");
+    }
     // more components: more bytes, less error (each space)
     for pair in points.chunks(2) {
         assert!(pair[1]["bytes"].as_u64() > pair[0]["bytes"].as_u64(), "{v}");
@@ -231,6 +241,10 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
         "flat",
         "--components",
         "2,8",
+        // like for like: local PCA stores the offsets and keeps every layer
+        "--vdim",
+        "stored",
+        "--all-layers",
         "--json",
     ]);
     assert!(o.status.success(), "{}", text(&o));

@@ -64,6 +64,30 @@ pub struct RdOptions {
     pub local_components: Option<Vec<usize>>,
     /// Reassignments of the local-PCA fit.
     pub reassignments: usize,
+    /// Flat space of the global family: leave the VDIM offsets out and cast them (`fbtf compress
+    /// --vdim cast`, spec §9.12) where the file's mesostructure reproduces them; stored where it
+    /// does not (the point says which).
+    pub vdim_cast: bool,
+    /// Write only the layers a renderer reads (`--render-layers-only`): the geometry images
+    /// and, unless a cast needs it, the mesostructure are left out.
+    pub render_layers_only: bool,
+}
+
+impl Default for RdOptions {
+    /// The global family in both spaces at 8 and 32 components, offsets cast where they can be,
+    /// the renderer's layers only.
+    fn default() -> Self {
+        RdOptions {
+            spaces: vec![Space::Flat, Space::Classic],
+            components: vec![8, 32],
+            families: vec![Family::Global],
+            clusters: Vec::new(),
+            local_components: None,
+            reassignments: 1,
+            vdim_cast: true,
+            render_layers_only: true,
+        }
+    }
 }
 
 /// One compressed file of the curve.
@@ -77,6 +101,11 @@ pub struct Point {
     pub space: Space,
     /// Components per YCoCg channel.
     pub components: Vec<usize>,
+    /// How the file holds the VDIM offsets: `"stored"`, or `"cast"` (`vdim_cast` or
+    /// `vdim_cast_mesh`, spec §9.12).
+    pub vdim: &'static str,
+    /// Whether only the renderer's layers were written.
+    pub render_layers_only: bool,
     /// Bytes of the whole file.
     pub bytes: u64,
     /// Stored bytes of the factors.
@@ -143,10 +172,7 @@ pub fn rate_distortion(
         &RdOptions {
             spaces: spaces.to_vec(),
             components: components.to_vec(),
-            families: vec![Family::Global],
-            clusters: Vec::new(),
-            local_components: None,
-            reassignments: 1,
+            ..RdOptions::default()
         },
         progress,
     )
@@ -186,9 +212,27 @@ pub fn rate_distortion_with(
         for &n in components {
             progress(&format!("{space:?} space, {n} components"));
             let out = tmp.path().join(format!("{space:?}-{n}.fbtf"));
-            let opts = Options::default().with_components(n).with_space(space);
+            let opts = Options::default()
+                .with_components(n)
+                .with_space(space)
+                .with_render_layers_only(o.render_layers_only);
             let t = Instant::now();
-            let rep = fbtf_compress::compress_file(input, &out, &opts, |_| {}, &|_, _, _| {})?;
+            let cast = o.vdim_cast && space == Space::Flat;
+            let rep = match fbtf_compress::compress_file(
+                input,
+                &out,
+                &opts.clone().with_vdim_cast(cast),
+                |_| {},
+                &|_, _, _| {},
+            ) {
+                // the cast does not apply to this file (no mesostructure, or offsets it does
+                // not reproduce): the offsets stay stored
+                Err(fbtf_compress::Error::Options(why)) if cast => {
+                    progress(&format!("offsets stored: {why}"));
+                    fbtf_compress::compress_file(input, &out, &opts, |_| {}, &|_, _, _| {})?
+                }
+                r => r?,
+            };
             let secs = t.elapsed().as_secs_f64();
             raw8 = rep.raw8_classic_bytes;
             let rec: Reconstruction = reconstruction(reference, &Classic::open(&out)?, &quiet)?;
@@ -197,6 +241,12 @@ pub fn rate_distortion_with(
                 clusters: None,
                 space,
                 components: rep.components.clone(),
+                vdim: if rep.vdim_cast.is_empty() {
+                    "stored"
+                } else {
+                    "cast"
+                },
+                render_layers_only: o.render_layers_only,
                 bytes: rep.output_bytes,
                 factor_bytes: rep.factor_bytes,
                 vdim_bytes: rep.vdim_bytes,
@@ -260,6 +310,8 @@ pub fn rate_distortion_with(
                     clusters: Some(k),
                     space: Space::Flat,
                     components: fit.model.components.clone(),
+                    vdim: "stored",
+                    render_layers_only: false,
                     bytes,
                     factor_bytes: stored.total(),
                     vdim_bytes: c.vdim_bytes,
@@ -327,17 +379,23 @@ impl RateDistortion {
             self.lossless_p95,
             mib(self.raw8_bytes)
         );
-        s += "| family | space | components (Y, Co, Cg) | file MiB | factors | VDIM | masks | ratio | mean ΔE76 | p95 | s |\n";
-        s += "|---|---|---|---|---|---|---|---|---|---|---|\n";
+        s += "| family | space | components (Y, Co, Cg) | offsets | layers | file MiB | factors | VDIM | masks | ratio | mean ΔE76 | p95 | s |\n";
+        s += "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
         for p in &self.points {
             let family = match p.clusters {
                 Some(k) => format!("{}, {k} clusters", p.family.name()),
                 None => p.family.name().to_string(),
             };
             s += &format!(
-                "| {family} | {:?} | {:?} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}:1 | {:.3} | {:.2} | {:.1} |\n",
+                "| {family} | {:?} | {:?} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.1}:1 | {:.3} | {:.2} | {:.1} |\n",
                 p.space,
                 p.components,
+                p.vdim,
+                if p.render_layers_only {
+                    "render"
+                } else {
+                    "all"
+                },
                 mib(p.bytes),
                 mib(p.factor_bytes),
                 mib(p.vdim_bytes),

@@ -396,6 +396,25 @@ pub fn claims(r: &MaterialReport) -> Vec<(String, bool, String)> {
             ),
         ));
     }
+    // The codec's targets (issue 13), where the curve measured them.
+    if let Some(t) = r.rate_distortion.as_ref().map(|d| &d.targets) {
+        if t.classic32_mean.is_some() {
+            out.push((
+                "codec: flat space ≤ 0.5× classic space's bytes at classic-32's error".to_string(),
+                t.flat_over_classic_at_equal_error.is_some_and(|x| x <= 0.5),
+                t.flat_over_classic_at_equal_error
+                    .map_or("no flat point reaches that error".into(), |x| {
+                        format!("{x:.2}×")
+                    }),
+            ));
+        }
+        out.push((
+            "codec: ≥ 100:1 within 1.0 ΔE of the lossless rebuild".to_string(),
+            t.ratio_within_1_of_lossless.is_some_and(|x| x >= 100.0),
+            t.ratio_within_1_of_lossless
+                .map_or("no flat point within it".into(), |x| format!("{x:.0}:1")),
+        ));
+    }
     out
 }
 
@@ -616,8 +635,9 @@ pub fn markdown(reports: &[MaterialReport]) -> String {
         let _ = writeln!(
             s,
             "\n### Compression — the factorized codec in flat vs classic space (ground truth; \
-             mean ΔE76 of the rebuilt classic images against the rendered ones / file MiB; see \
-             `docs/compression.md`)\n"
+             mean ΔE76 of the rebuilt classic images against the rendered ones / file MiB of \
+             the layers a renderer reads, flat space's offsets cast from the mesostructure \
+             where they can be; see `docs/compression.md`)\n"
         );
         head(&mut s, "");
         let mib = |b: u64| b as f64 / (1024.0 * 1024.0);

@@ -16,7 +16,8 @@ use crate::CliResult;
   fbtf analyze rate-distortion bouton/bouton.fbtf --classic bouton/classic --components 8,16,32 \
 --plot rd.png --json\n\n\
 Each point is a file written by 'fbtf compress' (everything a renderer needs counts: factors,\n\
-VDIM, masks, the rest) and the mean and 95th percentile ΔE76 of all its rebuilt classic images\n\
+VDIM, masks, the mesostructure a cast reads; --all-layers keeps the geometry images too; flat\n\
+space casts its offsets where the file allows, see --vdim) and the mean and 95th percentile ΔE76 of all its rebuilt classic images\n\
 against the reference images. Flat space factorizes the Flat-BTF (masked); classic space the\n\
 classic BTF the lossless file rebuilds through its VDIM, with the same code and options. Without\n\
 --classic, a classic/ folder beside the file (the layout 'fbtf synth' writes) is the reference.")]
@@ -44,6 +45,13 @@ pub struct Args {
     /// Reassignments of the texels to their best cluster in the local-pca fit
     #[arg(long, default_value_t = 1)]
     reassignments: usize,
+    /// Flat space's VDIM offsets: cast (left out and cast by readers where the file's
+    /// mesostructure reproduces them, stored otherwise; spec §9.12) or stored
+    #[arg(long, default_value = "cast", value_name = "cast|stored")]
+    vdim: String,
+    /// Keep every layer (geometry images, mesostructure) instead of only those a renderer reads
+    #[arg(long)]
+    all_layers: bool,
     /// Write the curve as a PNG
     #[arg(long)]
     plot: Option<PathBuf>,
@@ -72,6 +80,11 @@ pub fn run(a: Args) -> CliResult {
             s => Err(format!("--family {s:?}: expected global or local-pca")),
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let vdim_cast = match a.vdim.as_str() {
+        "cast" => true,
+        "stored" => false,
+        v => return Err(format!("--vdim {v:?}: expected cast or stored").into()),
+    };
     let reference = Classic::open(&reference_path)?;
     let quiet = a.json;
     let opts = RdOptions {
@@ -81,6 +94,8 @@ pub fn run(a: Args) -> CliResult {
         clusters: a.clusters.clone(),
         local_components: a.local_components.clone(),
         reassignments: a.reassignments,
+        vdim_cast,
+        render_layers_only: !a.all_layers,
     };
     let rd = rate_distortion_with(&a.file, &reference, &opts, &|what| {
         if !quiet {
