@@ -41,7 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if args.len() < 2 {
         return Err(
             "usage: masks MATERIAL_DIR OUT.fbtf [--defined-weight W] [--min-pixels P] \
-                    [--edge-jump J] [--fill views|push-pull] [--no-measure]"
+                    [--edge-jump J] [--sharp-weight W] [--fill views|push-pull] [--no-measure]"
                 .into(),
         );
     }
@@ -69,6 +69,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--defined-weight" => opts.defined_weight = v.parse()?,
             "--min-pixels" => opts.min_pixels = v.parse()?,
             "--edge-jump" => opts.edge_jump = v.parse()?,
+            "--sharp-weight" => {
+                opts.sharp_weight = Some(if v == "off" {
+                    f32::INFINITY
+                } else {
+                    v.parse()?
+                })
+            }
             "--fill" => {
                 opts.fill = match v.as_str() {
                     "views" => Fill::Views,

@@ -98,6 +98,12 @@ pub struct Args {
     /// Rays per texel and axis for the VDIM.
     #[arg(long, default_value_t = 2)]
     rays: u32,
+    /// Resample a flat texel's values with one-texel tents where they gather at least this
+    /// weight, instead of tents as wide as the VDIM's stretch (which texels are defined does not
+    /// change): sharper, a lower rebuild error, slightly less coherent (docs/masks.md). 'off'
+    /// for the wide tents only. Default: 0.25 for a heightfield relief, off for a mesh.
+    #[arg(long, value_name = "WEIGHT|off")]
+    sharp_weight: Option<String>,
     /// Height (tile widths) of the plane the images are registered to: 0 is the sample's base
     /// (spec §2.2); e.g. the relief's top for data rectified at the surface.
     #[arg(long, default_value_t = 0.0)]
@@ -303,7 +309,20 @@ pub fn run(args: Args) -> CliResult {
         );
         Relief::Flat
     };
+    let sharp_weight = match args.sharp_weight.as_deref() {
+        None => None,
+        Some("off") => Some(f32::INFINITY),
+        Some(w) => match w.parse::<f32>() {
+            Ok(x) if x.is_finite() && x > 0.0 => Some(x),
+            _ => {
+                return Err(
+                    format!("--sharp-weight {w:?}: expected a weight above 0 or 'off'").into(),
+                );
+            }
+        },
+    };
     let probe = ConvertOptions {
+        sharp_weight,
         rays_per_axis: args.rays,
         reference_plane: args.reference_plane,
         ..ConvertOptions::default()
@@ -349,6 +368,7 @@ pub fn run(args: Args) -> CliResult {
         reference_plane: args.reference_plane,
         frame,
         frame_note: Some(frame_note),
+        sharp_weight,
         ..ConvertOptions::default()
     };
     let bar = ViewBar::new(!args.json);

@@ -60,6 +60,11 @@ pub struct ConvertOptions {
     /// mixes two surfaces): it is not resampled. `f64::INFINITY` (the default) disables the
     /// test, which measured worse (docs/masks.md).
     pub edge_jump: f64,
+    /// Where a flat texel gathers at least this weight from one-texel (bilinear) tents, its
+    /// values come from those tents instead of the footprint-wide ones; which texels are
+    /// defined does not change (the wide tents decide). `f32::INFINITY` disables it; `None`
+    /// chooses per relief: [`SHARP_WEIGHT`] for a heightfield, off for a mesh (docs/masks.md).
+    pub sharp_weight: Option<f32>,
     /// How undefined samples are filled.
     pub fill: Fill,
     /// Material name.
@@ -89,6 +94,7 @@ impl Default for ConvertOptions {
             defined_weight: 0.3,
             min_pixels: 0.13,
             edge_jump: f64::INFINITY,
+            sharp_weight: None,
             fill: Fill::Views,
             material: "material".into(),
             command: String::new(),
@@ -800,14 +806,25 @@ struct MaskRule {
     defined_weight: f32,
     min_pixels: f32,
     edge_jump: f64,
+    sharp_weight: f32,
 }
 
+/// The one-texel tents' weight from which a heightfield relief's values come from them (the
+/// default of [`ConvertOptions::sharp_weight`] for a heightfield): measured in docs/masks.md,
+/// where it brings the rebuild error to the plain splat baseline's.
+pub const SHARP_WEIGHT: f32 = 0.25;
+
 impl MaskRule {
-    fn of(opts: &ConvertOptions) -> MaskRule {
+    fn of(opts: &ConvertOptions, tracer: &Tracer) -> MaskRule {
+        let sharp_weight = opts.sharp_weight.unwrap_or(match tracer {
+            Tracer::H(_) => SHARP_WEIGHT,
+            Tracer::M(_) => f32::INFINITY,
+        });
         MaskRule {
             defined_weight: opts.defined_weight,
             min_pixels: opts.min_pixels,
             edge_jump: opts.edge_jump,
+            sharp_weight,
         }
     }
 }
@@ -826,6 +843,17 @@ fn scatter(
     let (wf, hf) = (w, h);
     let r_max = (1.0 / theta.to_radians().cos()).clamp(1.0, 4.0);
     let sp = splats(map, w, h, wf, hf, r_max, rule.edge_jump);
+    // one-texel tents for the values where they gather enough weight
+    let sharp = (rule.sharp_weight.is_finite() && r_max > 1.0).then(|| {
+        let sp1 = splats(map, w, h, wf, hf, 1.0, rule.edge_jump);
+        let mut wt = vec![0f32; wf * hf];
+        for list in &sp1 {
+            for &(k, x) in list {
+                wt[k as usize] += x;
+            }
+        }
+        (sp1, wt)
+    });
     let mut weight = vec![0f32; wf * hf];
     let mut pixels = vec![0f32; wf * hf];
     for list in &sp {
@@ -855,6 +883,25 @@ fn scatter(
                     }
                 }
             }
+            if let Some((sp1, wt1)) = &sharp {
+                let mut acc1 = vec![0f32; wf * hf * 3];
+                for (r, list) in sp1.iter().enumerate() {
+                    let px = &img.rgb[r * 3..r * 3 + 3];
+                    for &(k, x) in list {
+                        let o = k as usize * 3;
+                        acc1[o] += x * px[0];
+                        acc1[o + 1] += x * px[1];
+                        acc1[o + 2] += x * px[2];
+                    }
+                }
+                for (t, w1) in wt1.iter().enumerate() {
+                    if *w1 >= rule.sharp_weight && *w1 > 0.0 {
+                        for c in 0..3 {
+                            acc[t * 3 + c] = acc1[t * 3 + c] / w1;
+                        }
+                    }
+                }
+            }
             acc
         })
         .collect();
@@ -879,15 +926,17 @@ impl FlatSampler {
     /// A sampler of `meso` for `w × h` images, with the ray count, reference plane and defined
     /// weight of `opts`.
     pub fn new(meso: &Meso, (w, h): (usize, usize), opts: &ConvertOptions) -> FlatSampler {
+        let tracer = Tracer::new(meso);
+        let rule = MaskRule::of(opts, &tracer);
         FlatSampler {
-            tracer: Tracer::new(meso),
+            tracer,
             vopts: VdimOptions {
                 width: w,
                 height: h,
                 samples: SubTexel::Stratified(opts.rays_per_axis.clamp(1, 8)),
                 reference_z: opts.reference_plane,
             },
-            rule: MaskRule::of(opts),
+            rule,
         }
     }
 
@@ -1007,7 +1056,8 @@ fn scatter_view(
     times.vdim_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let (flat, defined) = scatter(&images, &maps[0], size, vd.theta, MaskRule::of(opts));
+    let rule = MaskRule::of(opts, &setup.tracer);
+    let (flat, defined) = scatter(&images, &maps[0], size, vd.theta, rule);
     drop(images);
     times.scatter_s += t.elapsed().as_secs_f64();
     Ok((vd, maps, flat, defined))
@@ -1128,12 +1178,61 @@ mod tests {
         defined_weight: 0.3,
         min_pixels: 0.0,
         edge_jump: f64::INFINITY,
+        sharp_weight: f32::INFINITY,
     };
     const NEW: MaskRule = MaskRule {
         defined_weight: 0.3,
         min_pixels: 0.25,
         edge_jump: 3.0,
+        sharp_weight: f32::INFINITY,
     };
+
+    #[test]
+    fn sharp_values_keep_the_defined_texels_and_sharpen_a_stretched_edge() {
+        // A view at 50° stretching the row by 1.5 (tents of radius 1.5; the row wraps around
+        // flat space, which sees the same values in both periods), over a pattern with steps:
+        // one-texel tents resample it closer to the pattern at the flat texel centres, and the
+        // defined texels are those of the wide tents.
+        let (w, h) = (16, 4);
+        let f = |x: f64| {
+            if x.rem_euclid(16.0) < 8.0 {
+                0.0f32
+            } else {
+                1.0
+            }
+        };
+        let xs: Vec<f64> = (0..w).map(|i| 1.5 * i as f64 + 0.5).collect();
+        let map = row_map(&xs, h);
+        let step = vec![Image {
+            width: w,
+            height: h,
+            rgb: (0..w * h).flat_map(|k| [f(xs[k % w]); 3]).collect(),
+        }];
+        let sharp = MaskRule {
+            sharp_weight: 0.25,
+            ..OLD
+        };
+        let (wide, dw) = scatter(&step, &map, (w, h), 50.0, OLD);
+        let (thin, dt) = scatter(&step, &map, (w, h), 50.0, sharp);
+        assert_eq!(dw, dt, "the defined test does not change");
+        let err = |img: &[f32]| -> f32 {
+            (0..w)
+                .map(|a| (img[(2 * w + a) * 3] - f(a as f64 + 0.5)).abs())
+                .sum()
+        };
+        assert!(
+            err(&thin[0]) < err(&wide[0]) - 0.1,
+            "{} vs {}",
+            err(&thin[0]),
+            err(&wide[0])
+        );
+        // a frontal view is untouched (the tents are one texel anyway)
+        let ys: Vec<f64> = (0..w).map(|i| i as f64 + 0.5).collect();
+        let m1 = row_map(&ys, h);
+        let (a, _) = scatter(&step, &m1, (w, h), 0.0, OLD);
+        let (b, _) = scatter(&step, &m1, (w, h), 0.0, sharp);
+        assert_eq!(a, b);
+    }
 
     #[test]
     fn frontal_samples_stay_defined() {
