@@ -110,7 +110,25 @@ pub fn run(a: Args) -> CliResult {
         views: None,
         max_bytes: gpu.as_ref().map(GpuContext::max_binding_bytes),
     };
-    let m = Material::load(&reader, &opts)?;
+    let mut m = Material::load(&reader, &opts)?;
+    // The VDIM grid (spec §9.4) is optional: where its packed buffer exceeds the device's
+    // limit, the views' own VDIMs are blended instead.
+    if let (Some(g), Some(gpu)) = (&m.vdim_grid, &gpu) {
+        let need = (m.width as u64)
+            .saturating_mul(m.height as u64)
+            .saturating_mul(g.n_theta as u64)
+            .saturating_mul(g.n_phi as u64 + 1)
+            .saturating_mul(16);
+        if need > gpu.max_binding_bytes() {
+            eprintln!(
+                "note: vdim_grid ({:.0} MiB packed) exceeds the device's buffer limit ({:.0} MiB): \
+                 the loaded views' VDIMs are blended instead",
+                need as f64 / 1048576.0,
+                gpu.max_binding_bytes() as f64 / 1048576.0
+            );
+            m.vdim_grid = None;
+        }
+    }
     let total_views = reader.meta().views.len();
     if m.views.len() < total_views {
         eprintln!(
