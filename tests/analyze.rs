@@ -392,3 +392,51 @@ fn hostile_and_odd_files_give_errors_not_panics() {
         }
     }
 }
+
+/// Issue 14's masks and filler in the report at the size the suite affords (64²; the 256²
+/// figures are in docs/analysis-256.md and docs/masks.md). The bounds are the values measured
+/// at 64² with the current masks (pixel count ≥ 0.13) and view filler, plus a margin of 0.03
+/// (coherence) or 5 % (reconstruction): a change that makes conversion's masks or fill worse
+/// fails here. At 64² bouton's "filled" ratio is 0.52 (0.32 at 256²): low resolution leaves
+/// fewer defined samples per texel.
+#[test]
+fn report_at_64_keeps_the_masks_and_filler_figures() {
+    let j = json(&[
+        "analyze",
+        "report",
+        "--size",
+        "64",
+        "--rate-distortion",
+        "none",
+        "--json",
+    ]);
+    // (material, converted filled ≤, converted ignored ≤, converted reconstruction ≤)
+    let bounds = [
+        ("bouton", 0.545, 0.582, 10.44),
+        ("isba", 0.501, 0.531, 3.46),
+        ("tricot", 0.297, 0.302, 2.96),
+        ("eponge", 0.361, 0.386, 5.70),
+    ];
+    let materials = j["materials"].as_array().unwrap();
+    assert_eq!(materials.len(), 4);
+    for (m, (name, filled, ignored, rec)) in materials.iter().zip(bounds) {
+        assert_eq!(m["material"], name);
+        let cv = &m["converted"];
+        let c = &cv["coherence"];
+        let f = c["ratio_mean_filled"].as_f64().unwrap();
+        let i = c["ratio_mean_ignored"].as_f64().unwrap();
+        let r = cv["reconstruction"]["per_image"]["mean"].as_f64().unwrap();
+        assert!(f <= filled, "{name}: filled {f} > {filled}");
+        assert!(i <= ignored, "{name}: ignored {i} > {ignored}");
+        assert!(r <= rec, "{name}: reconstruction {r} > {rec}");
+        // the view filler adds no spread across views: filled is at most ignored
+        assert!(f <= i + 0.01, "{name}: filled {f}, ignored {i}");
+        // the ground truth's filled samples are view-consistent too
+        let g = &m["coherence"];
+        assert!(
+            g["ratio_mean_filled"].as_f64().unwrap()
+                <= g["ratio_mean_ignored"].as_f64().unwrap() + 0.01,
+            "{name}: {g}"
+        );
+    }
+}
