@@ -866,16 +866,7 @@ fn scatter(
     let flat: Vec<Vec<f32>> = images
         .par_iter()
         .map(|img| {
-            let mut acc = vec![0f32; wf * hf * 3];
-            for (r, list) in sp.iter().enumerate() {
-                let px = &img.rgb[r * 3..r * 3 + 3];
-                for &(k, x) in list {
-                    let o = k as usize * 3;
-                    acc[o] += x * px[0];
-                    acc[o + 1] += x * px[1];
-                    acc[o + 2] += x * px[2];
-                }
-            }
+            let mut acc = splat_sums(img, &sp, wf * hf);
             for (t, wt) in weight.iter().enumerate() {
                 if *wt > 0.0 {
                     for c in 0..3 {
@@ -884,16 +875,7 @@ fn scatter(
                 }
             }
             if let Some((sp1, wt1)) = &sharp {
-                let mut acc1 = vec![0f32; wf * hf * 3];
-                for (r, list) in sp1.iter().enumerate() {
-                    let px = &img.rgb[r * 3..r * 3 + 3];
-                    for &(k, x) in list {
-                        let o = k as usize * 3;
-                        acc1[o] += x * px[0];
-                        acc1[o + 1] += x * px[1];
-                        acc1[o + 2] += x * px[2];
-                    }
-                }
+                let acc1 = splat_sums(img, sp1, wf * hf);
                 for (t, w1) in wt1.iter().enumerate() {
                     if *w1 >= rule.sharp_weight && *w1 > 0.0 {
                         for c in 0..3 {
@@ -911,6 +893,21 @@ fn scatter(
         .map(|(&x, &p)| x >= rule.defined_weight && p >= rule.min_pixels)
         .collect();
     (flat, defined)
+}
+
+/// The weighted RGB sums that the splat lists `sp` scatter from `img` into `texels` flat texels.
+fn splat_sums(img: &Image, sp: &[Vec<(u32, f32)>], texels: usize) -> Vec<f32> {
+    let mut acc = vec![0f32; texels * 3];
+    for (r, list) in sp.iter().enumerate() {
+        let px = &img.rgb[r * 3..r * 3 + 3];
+        for &(k, x) in list {
+            let o = k as usize * 3;
+            acc[o] += x * px[0];
+            acc[o + 1] += x * px[1];
+            acc[o + 2] += x * px[2];
+        }
+    }
+    acc
 }
 
 /// Flat-space images of single views, made as [`convert`] makes them (level 0: VDIM, scatter,

@@ -24,6 +24,57 @@ fn stored_surface(w: usize, h: usize, amp: f64) -> (Heightfield, Vec<[f32; 2]>) 
     (hf, uv)
 }
 
+/// `build_vdim`'s offsets against the normative cast of `surface` on the same 24 × 18 grid with
+/// `k` rays per axis: equal once rounded onto the grid, except at a rounding tie (one grid step,
+/// crossed by the `f32` of the meso offset), for at most 1 in 10 000 components; the relief
+/// moves most offsets.
+fn assert_cast_agrees(
+    what: &str,
+    surface: &CastSurface,
+    tracer: &impl fbtf_meso::Mesostructure,
+    views: &[fbtf::Direction],
+    k: u32,
+) {
+    let opts = VdimOptions {
+        samples: SubTexel::Stratified(k),
+        ..VdimOptions::new(24, 18)
+    };
+    let vdim = build_vdim(tracer, views, &opts);
+    assert_eq!(vdim.misses, 0, "{what}: the surface covers the plane");
+    let grid = CastGrid {
+        width: 24,
+        height: 18,
+        rays: k,
+        reference_z: 0.0,
+        steps: [16.0 * 24.0, 16.0 * 18.0],
+    };
+    let zenith = cast_map(surface, fbtf::Direction::new(0.0, 0.0), &grid).unwrap();
+    let (mut differ, mut total, mut nonzero) = (0usize, 0usize, 0usize);
+    for (v, dir) in views.iter().enumerate() {
+        let cast = cast_offsets(surface, *dir, &zenith, &grid).unwrap();
+        let n = 24 * 18;
+        for (q, c) in cast.iter().enumerate() {
+            let m = f64::from(vdim.offsets[v * n + q / 2][q % 2]);
+            let want = round_to_grid(m, grid.steps[q % 2]) as f32;
+            total += 1;
+            nonzero += usize::from(*c != 0.0);
+            if *c != want {
+                differ += 1;
+                assert!(
+                    (f64::from(*c) - f64::from(want)).abs() * grid.steps[q % 2] <= 1.0 + 1e-9,
+                    "{what}, {k}² rays, view {dir:?}, component {q}: cast {c} against {want} \
+                     (meso {m})"
+                );
+            }
+        }
+    }
+    assert!(nonzero > total / 2, "{what}: the relief moves most offsets");
+    assert!(
+        differ * 10_000 <= total,
+        "{what}, {k}² rays: {differ} of {total} components differ"
+    );
+}
+
 #[test]
 fn build_vdim_agrees_with_the_normative_cast_on_the_grid() {
     let views = fbtf::preset_directions("ubo2003-81").expect("the Bonn preset");
@@ -50,45 +101,7 @@ fn build_vdim_agrees_with_the_normative_cast_on_the_grid() {
         };
         let surface = CastSurface::new(&file_hf, uv_in).expect("a valid heightfield");
         for k in [1u32, 2] {
-            let opts = VdimOptions {
-                samples: SubTexel::Stratified(k),
-                ..VdimOptions::new(24, 18)
-            };
-            let vdim = build_vdim(&tracer, &views, &opts);
-            let grid = CastGrid {
-                width: 24,
-                height: 18,
-                rays: k,
-                reference_z: 0.0,
-                steps: [16.0 * 24.0, 16.0 * 18.0],
-            };
-            let zenith = cast_map(&surface, fbtf::Direction::new(0.0, 0.0), &grid).unwrap();
-            let (mut differ, mut total, mut nonzero) = (0usize, 0usize, 0usize);
-            for (v, dir) in views.iter().enumerate() {
-                let cast = cast_offsets(&surface, *dir, &zenith, &grid).unwrap();
-                let n = 24 * 18;
-                for (q, c) in cast.iter().enumerate() {
-                    let m = f64::from(vdim.offsets[v * n + q / 2][q % 2]);
-                    let want = round_to_grid(m, grid.steps[q % 2]) as f32;
-                    total += 1;
-                    nonzero += usize::from(*c != 0.0);
-                    if *c != want {
-                        differ += 1;
-                        // only a rounding tie, crossed by the f32 of the meso offset, may differ
-                        assert!(
-                            (f64::from(*c) - f64::from(want)).abs() * grid.steps[q % 2]
-                                <= 1.0 + 1e-9,
-                            "flat map {flat}, {k}² rays, view {dir:?}, component {q}: cast {c} \
-                             against {want} (meso {m})"
-                        );
-                    }
-                }
-            }
-            assert!(nonzero > total / 2, "the relief moves most offsets");
-            assert!(
-                differ * 10_000 <= total,
-                "flat map {flat}, {k}² rays: {differ} of {total} components differ"
-            );
+            assert_cast_agrees(&format!("flat map {flat}"), &surface, &tracer, &views, k);
         }
     }
 }
@@ -138,42 +151,6 @@ fn build_vdim_on_a_folded_mesh_agrees_with_the_normative_mesh_cast() {
     let tracer = fbtf_meso::MeshTracer::new(mesh, Some(uv64));
     let surface = CastSurface::mesh(&file_mesh, true).expect("a valid mesh");
     for k in [1u32, 2] {
-        let opts = VdimOptions {
-            samples: SubTexel::Stratified(k),
-            ..VdimOptions::new(24, 18)
-        };
-        let vdim = build_vdim(&tracer, &views, &opts);
-        assert_eq!(vdim.misses, 0, "the tile covers the plane");
-        let grid = CastGrid {
-            width: 24,
-            height: 18,
-            rays: k,
-            reference_z: 0.0,
-            steps: [16.0 * 24.0, 16.0 * 18.0],
-        };
-        let zenith = cast_map(&surface, fbtf::Direction::new(0.0, 0.0), &grid).unwrap();
-        let (mut differ, mut total, mut nonzero) = (0usize, 0usize, 0usize);
-        for (v, dir) in views.iter().enumerate() {
-            let cast = cast_offsets(&surface, *dir, &zenith, &grid).unwrap();
-            let n = 24 * 18;
-            for (q, c) in cast.iter().enumerate() {
-                let m = f64::from(vdim.offsets[v * n + q / 2][q % 2]);
-                let want = round_to_grid(m, grid.steps[q % 2]) as f32;
-                total += 1;
-                nonzero += usize::from(*c != 0.0);
-                if *c != want {
-                    differ += 1;
-                    assert!(
-                        (f64::from(*c) - f64::from(want)).abs() * grid.steps[q % 2] <= 1.0 + 1e-9,
-                        "{k}² rays, view {dir:?}, component {q}: cast {c} against {want} (meso {m})"
-                    );
-                }
-            }
-        }
-        assert!(nonzero > total / 2, "the relief moves most offsets");
-        assert!(
-            differ * 10_000 <= total,
-            "{k}² rays: {differ} of {total} components differ"
-        );
+        assert_cast_agrees("folded mesh", &surface, &tracer, &views, k);
     }
 }

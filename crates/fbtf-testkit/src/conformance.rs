@@ -1384,7 +1384,11 @@ fn cast_mesh_file(mesh: bool, height_cast: bool, cast_name: &str) -> Vec<u8> {
                     values: vec![0.0, 0.05, 0.0, 0.05],
                 },
             )?;
-            let mut spec = identity_map(attrs).spec(0, 2).with_codecs(vec![]);
+            let identity = fbtf::vdim_cast::CastAttrs {
+                meso_uv: false,
+                ..attrs
+            };
+            let mut spec = identity.spec(0, 2).with_codecs(vec![]);
             spec.name = "x_cast".into();
             spec.critical = false;
             let id = w.add_array(spec)?;
@@ -1398,14 +1402,6 @@ fn cast_mesh_file(mesh: bool, height_cast: bool, cast_name: &str) -> Vec<u8> {
         let id = w.add_array(spec)?;
         w.write_array(id, &[1, 1])
     })
-}
-
-/// `attrs` with the identity flat map.
-fn identity_map(attrs: fbtf::vdim_cast::CastAttrs) -> fbtf::vdim_cast::CastAttrs {
-    fbtf::vdim_cast::CastAttrs {
-        meso_uv: false,
-        ..attrs
-    }
 }
 
 /// The files of spec revision 1.3.0: the offsets cast from the tile mesh (annex VC 1.1.0).

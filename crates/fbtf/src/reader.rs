@@ -932,6 +932,14 @@ impl<S: ReadAt> Reader<S> {
             .or_else(|| self.array(layers::VDIM_CAST_MESH, level))
     }
 
+    /// [`Reader::cast_layer`], or the error of a level without one.
+    fn need_cast_layer(&self, level: u64) -> Result<ArrayId> {
+        match self.cast_layer(level) {
+            Some(id) => Ok(id),
+            None => self.need(layers::VDIM_CAST, level),
+        }
+    }
+
     /// The attributes of a level's `vdim_cast` or `vdim_cast_mesh` (annex VC.1.2), `None` where
     /// its offsets are stored or absent; FB6016 for attributes out of range.
     pub fn vdim_cast(&self, level: u64) -> Result<Option<crate::vdim_cast::CastAttrs>> {
@@ -1026,9 +1034,7 @@ impl<S: ReadAt> Reader<S> {
         level: u64,
         read_values: bool,
     ) -> Result<crate::vdim_cast::CastAttrs> {
-        let id = self
-            .cast_layer(level)
-            .map_or_else(|| self.need(layers::VDIM_CAST, level), Ok)?;
+        let id = self.need_cast_layer(level)?;
         let spec = &self.arrays[id.0].spec;
         let bad =
             |m: String| Error::format(FormatKind::CastAttrs, Location::array(spec.label()), m);
@@ -1080,9 +1086,7 @@ impl<S: ReadAt> Reader<S> {
             return Ok(c.clone());
         }
         let attrs = self.check_vdim_cast(level, true)?;
-        let id = self
-            .cast_layer(level)
-            .map_or_else(|| self.need(layers::VDIM_CAST, level), Ok)?;
+        let id = self.need_cast_layer(level)?;
         let spec = &self.arrays[id.0].spec;
         let is_mesh = spec.name == layers::VDIM_CAST_MESH;
         let (w, h) = self.reference_size(level);

@@ -1179,6 +1179,28 @@ mod tests {
         }
     }
 
+    /// `rays` rays per view of `views` (θ, φ) through the unit square: the accelerated and the
+    /// exhaustive search hit the same flat coordinates; the number of rays compared.
+    fn hits_agree(s: &CastSurface, views: &[(f64, f64)], rays: usize, always: &str) -> usize {
+        let mut n = 0;
+        for view in views {
+            let v = Direction::new(view.0, view.1).to_vector();
+            let dir = [-v[0], -v[1], -v[2]];
+            for q in 0..rays {
+                let (x, y) = (q as f64 * 0.6180339 % 1.0, q as f64 * 0.4142135 % 1.0);
+                let o = [x + v[0] * 1.0 / v[2], y + v[1] * 1.0 / v[2], 1.0];
+                let (a, b) = (s.first_hit(o, dir), s.first_hit_exhaustive(o, dir));
+                let (a, b) = (a.expect(always), b.unwrap());
+                assert!(
+                    (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
+                    "{view:?} ray {q}: {a:?} vs {b:?}"
+                );
+                n += 1;
+            }
+        }
+        n
+    }
+
     #[test]
     fn the_hierarchy_does_not_change_the_hits() {
         let hf = sines(13, 10, 0.2);
@@ -1194,23 +1216,11 @@ mod tests {
             CastSurface::new(&hf, None).unwrap(),
             CastSurface::new(&hf, Some(&uv)).unwrap(),
         ] {
-            let mut n = 0;
-            for view in [(30.0, 10.0), (60.0, 200.0), (75.0, 95.0), (85.0, 300.0)] {
-                let v = Direction::new(view.0, view.1).to_vector();
-                let dir = [-v[0], -v[1], -v[2]];
-                for q in 0..400 {
-                    let (x, y) = (q as f64 * 0.6180339 % 1.0, q as f64 * 0.4142135 % 1.0);
-                    let o = [x + v[0] * 1.0 / v[2], y + v[1] * 1.0 / v[2], 1.0];
-                    let (a, b) = (s.first_hit(o, dir), s.first_hit_exhaustive(o, dir));
-                    let (a, b) = (a.expect("a heightfield is always hit"), b.unwrap());
-                    assert!(
-                        (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
-                        "{view:?} ray {q}: {a:?} vs {b:?}"
-                    );
-                    n += 1;
-                }
-            }
-            assert_eq!(n, 1600);
+            let views = [(30.0, 10.0), (60.0, 200.0), (75.0, 95.0), (85.0, 300.0)];
+            assert_eq!(
+                hits_agree(&s, &views, 400, "a heightfield is always hit"),
+                1600
+            );
         }
     }
 
@@ -1252,23 +1262,11 @@ mod tests {
         for meso_uv in [false, true] {
             let s = CastSurface::mesh(&mesh, meso_uv).unwrap();
             assert!(s.is_mesh());
-            let mut n = 0;
-            for view in [(0.0, 0.0), (30.0, 10.0), (60.0, 200.0), (75.0, 95.0)] {
-                let v = Direction::new(view.0, view.1).to_vector();
-                let dir = [-v[0], -v[1], -v[2]];
-                for q in 0..300 {
-                    let (x, y) = (q as f64 * 0.6180339 % 1.0, q as f64 * 0.4142135 % 1.0);
-                    let o = [x + v[0] * 1.0 / v[2], y + v[1] * 1.0 / v[2], 1.0];
-                    let (a, b) = (s.first_hit(o, dir), s.first_hit_exhaustive(o, dir));
-                    let (a, b) = (a.expect("the sheet covers the plane"), b.unwrap());
-                    assert!(
-                        (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
-                        "{view:?} ray {q}: {a:?} vs {b:?}"
-                    );
-                    n += 1;
-                }
-            }
-            assert_eq!(n, 1200);
+            let views = [(0.0, 0.0), (30.0, 10.0), (60.0, 200.0), (75.0, 95.0)];
+            assert_eq!(
+                hits_agree(&s, &views, 300, "the sheet covers the plane"),
+                1200
+            );
         }
     }
 
