@@ -67,8 +67,8 @@ pub struct Detection {
 
 /// Finds the source frame of `catalog` among `candidates`, each with the relief to use under
 /// it (one relief for all when it is given; an estimate differs per frame). The subset's images
-/// are decoded once. `opts` gives the ray count, reference plane and defined weight of the
-/// conversion.
+/// are decoded once. `opts` gives the reference plane and mask rules of the conversion; the
+/// subset's VDIMs are cast with one ray per texel.
 ///
 /// Without evidence (fewer than two views in the subset, or constant images) the result is
 /// ambiguous and keeps the spec's frame; `note` says why.
@@ -97,8 +97,15 @@ pub fn detect(
     }
     let classic_sigma = classic.figures().mean;
     let mut scores = Vec::with_capacity(candidates.len());
+    // One ray per texel: the candidates differ by whole mirror images of the parallax, which
+    // one ray per texel shows as well as the conversion's stratified rays, at a quarter of the
+    // casting.
+    let probe = ConvertOptions {
+        rays_per_axis: 1,
+        ..opts.clone()
+    };
     for &(frame, meso) in candidates {
-        let sampler = FlatSampler::new(meso, size, opts);
+        let sampler = FlatSampler::new(meso, size, &probe);
         let mut acc = Accumulator::new(texels, ls.len());
         for (view, imgs) in &source {
             let imgs: Vec<Image> = imgs

@@ -347,22 +347,22 @@ fn c64(n: usize) -> u64 {
     n.min(64) as u64
 }
 
-/// Writes the tiles of one view of a `[V, L, Hf, Wf, C]` reflectance array from per-light images.
+/// Writes the tiles of one view of a `[V, L, Hf, Wf, C]` reflectance array from per-light
+/// images already encoded (`[Hf][Wf][3]` samples each), gathering tiles row by row.
 fn write_reflectance_view(
     w: &mut Writer,
     id: fbtf::ArrayId,
     v: usize,
-    imgs: &[Vec<f32>],
+    encoded: &[Vec<u8>],
     (wf, hf): (usize, usize),
-    enc: SampleEncoding,
 ) -> fbtf::Result<()> {
     let grid = w.grid(id).clone();
     let ch = grid.chunk_shape().to_vec();
     let (cl, cb, ca) = (ch[1] as usize, ch[2] as usize, ch[3] as usize);
-    let nl = imgs.len();
-    // Each image encoded once, then tiles gathered row by row.
-    let encoded: Vec<Vec<u8>> = imgs.par_iter().map(|img| enc.encode_linear(img)).collect();
-    let texel = 3 * enc.dtype().size();
+    let nl = encoded.len();
+    let texel = encoded
+        .first()
+        .map_or(0, |img| img.len() / (wf * hf).max(1));
     let tiles: Vec<(Vec<u64>, Vec<u8>)> = (0..nl.div_ceil(cl))
         .into_par_iter()
         .flat_map_iter(|tl| {
@@ -430,7 +430,7 @@ fn write_mask_view(
     w: &mut Writer,
     id: fbtf::ArrayId,
     v: usize,
-    mask: &[bool],
+    mask: &[u8],
     (wf, hf): (usize, usize),
 ) -> fbtf::Result<()> {
     let cs = w.grid(id).chunk_shape().to_vec();
@@ -440,7 +440,7 @@ fn write_mask_view(
             let mut bits = Vec::new();
             for b in tb * cb..((tb + 1) * cb).min(hf) {
                 for a in ta * ca..((ta + 1) * ca).min(wf) {
-                    bits.push(mask[b * wf + a]);
+                    bits.push(mask[b * wf + a] != 0);
                 }
             }
             w.write_tile(id, &[v as u64, tb as u64, ta as u64], &pack_bits(&bits))?;
@@ -500,30 +500,68 @@ pub fn convert(
     let nv = catalog.view_count();
     let mut times = StageTimes::default();
     let (wr, setup) = create(catalog, meso, out, opts, &mut times)?;
-    let filler = match opts.fill {
+    let spill_at = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let io_err = |source| Error::Io {
+        path: spill_at.to_path_buf(),
+        source,
+    };
+    let first = match opts.fill {
         Fill::Views => {
-            // First pass: every view's defined samples into the filler.
+            // First pass: every view scattered once; its defined samples go into the filler,
+            // its encoded level-0 samples, mask and map to a spill file that the second pass
+            // reads back instead of decoding and scattering the view again.
             let mut f = fbtf::fill::ViewFill::new(w * h, catalog.light_count(), 3);
+            let mut spill = Spill::new(spill_at).map_err(io_err)?;
             progress("gathering views for the fill", 0, nv);
             for v in 0..nv {
-                let (_, _, flat, defined) = scatter_view(catalog, &setup, v, opts, &mut times)?;
+                let (vd, map0, flat, defined) = scatter_view(catalog, &setup, v, opts, &mut times)?;
                 let t = Instant::now();
-                f.add_view(&flat, &mask_bytes(&defined));
+                let mask = mask_bytes(&defined);
+                f.add_view(&flat, &mask);
                 times.pushpull_s += t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                let encoded = encode_view(&flat, opts.encoding);
+                drop(flat);
+                spill
+                    .put(&View {
+                        vd,
+                        encoded,
+                        mask,
+                        map0,
+                    })
+                    .map_err(io_err)?;
+                times.write_s += t.elapsed().as_secs_f64();
                 progress("gathering views for the fill", v + 1, nv);
             }
             let t = Instant::now();
             f.finish(w, h);
+            // The filled mean image of each light, encoded: filling an encoded view copies its
+            // samples into the undefined texels (encoding is per sample, so this equals
+            // encoding the filled image).
+            let zero = vec![0u8; w * h];
+            let means: Vec<Vec<u8>> = (0..catalog.light_count())
+                .into_par_iter()
+                .map(|l| {
+                    let mut img = vec![0f32; w * h * 3];
+                    f.fill_image(l, &mut img, &zero);
+                    opts.encoding.encode_linear(&img)
+                })
+                .collect();
             times.pushpull_s += t.elapsed().as_secs_f64();
-            Some(f)
+            spill.rewind().map_err(io_err)?;
+            Some((spill, means))
         }
         Fill::PushPull => None,
     };
+    let mut first = first;
     progress("views", 0, nv);
-    // Two threads: this one decodes and scatters view v + 1 while the writer thread encodes,
-    // compresses and appends the finished view v. The writer takes the views in order, so the
-    // file is the same as written in one thread; the queue holds one finished view, which with
-    // the view being made and the one being written bounds the memory to three views.
+    // Two threads: this one makes view v + 1 while the writer thread compresses and appends the
+    // finished view v and its coarser levels. The writer takes the views in order, so the file
+    // is the same as written in one thread; the queue holds one finished view, which with the
+    // view being made and the one being written bounds the memory to three views.
     let (per_view, wr) = std::thread::scope(|s| -> Result<_, Error> {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Finished>(1);
         let setup = &setup;
@@ -536,10 +574,9 @@ pub fn convert(
                     &mut wr,
                     setup,
                     f.v,
-                    (&f.flat, &f.defined),
+                    (&f.view.encoded, &f.view.mask),
                     &f.maps,
                     (w, h),
-                    opts.encoding,
                 )?;
                 t_w.write_s += t.elapsed().as_secs_f64();
                 let t = Instant::now();
@@ -547,8 +584,8 @@ pub fn convert(
                     &mut wr,
                     setup,
                     f.v,
-                    f.flat,
-                    &f.defined,
+                    &f.view.encoded,
+                    &f.view.mask,
                     (w, h),
                     opts.encoding,
                 )?;
@@ -560,7 +597,25 @@ pub fn convert(
         let mut per_view = Vec::with_capacity(nv);
         let mut made: Result<(), Error> = Ok(());
         for v in 0..nv {
-            match convert_view(catalog, setup, v, opts, filler.as_ref(), &mut times) {
+            let view = match &mut first {
+                Some((spill, means)) => {
+                    let t = Instant::now();
+                    let got = spill.take((w, h), catalog.light_count(), opts.encoding);
+                    times.write_s += t.elapsed().as_secs_f64();
+                    match got {
+                        Ok(mut view) => {
+                            let t = Instant::now();
+                            fill_encoded(&mut view, means, opts.encoding);
+                            times.pushpull_s += t.elapsed().as_secs_f64();
+                            Ok(view)
+                        }
+                        Err(e) => Err(io_err(e)),
+                    }
+                }
+                None => convert_view(catalog, setup, v, opts, &mut times),
+            };
+            let finished = view.map(|view| finish_view(setup, v, view, &mut times));
+            match finished {
                 Ok((summary, finished)) => {
                     per_view.push(summary);
                     let t = Instant::now();
@@ -587,6 +642,7 @@ pub fn convert(
         times.levels_s += t_w.levels_s;
         Ok((per_view, wr))
     })?;
+    drop(first);
     let t = Instant::now();
     wr.finish()?;
     times.write_s += t.elapsed().as_secs_f64();
@@ -600,6 +656,143 @@ pub fn convert(
         per_view,
         filled_pairs: catalog.filled.len(),
     })
+}
+
+/// One view's level 0 as it will be stored: its direction (spec frame), its samples per light
+/// encoded (`[Hf][Wf][3]` each), its defined texels (1) and its level-0 map.
+struct View {
+    vd: Direction,
+    encoded: Vec<Vec<u8>>,
+    mask: Vec<u8>,
+    map0: Vec<DVec2>,
+}
+
+/// The first pass's views in an anonymous temporary file (deleted when dropped, also on a
+/// crash), written in view order and read back in the same order. Each record is the view's
+/// direction (2 × f64), encoded samples per light, mask bytes and map (2 × f64 per texel), all
+/// little-endian.
+struct Spill {
+    file: std::io::BufWriter<std::fs::File>,
+    reader: Option<std::io::BufReader<std::fs::File>>,
+}
+
+impl Spill {
+    fn new(dir: &Path) -> std::io::Result<Spill> {
+        let file = tempfile::tempfile_in(dir)?;
+        Ok(Spill {
+            file: std::io::BufWriter::with_capacity(1 << 20, file),
+            reader: None,
+        })
+    }
+
+    fn put(&mut self, view: &View) -> std::io::Result<()> {
+        use std::io::Write as _;
+        let f = &mut self.file;
+        f.write_all(&view.vd.theta.to_le_bytes())?;
+        f.write_all(&view.vd.phi.to_le_bytes())?;
+        for img in &view.encoded {
+            f.write_all(img)?;
+        }
+        f.write_all(&view.mask)?;
+        let map: Vec<u8> = view
+            .map0
+            .iter()
+            .flat_map(|p| p.x.to_le_bytes().into_iter().chain(p.y.to_le_bytes()))
+            .collect();
+        f.write_all(&map)
+    }
+
+    fn rewind(&mut self) -> std::io::Result<()> {
+        use std::io::{Seek as _, Write as _};
+        self.file.flush()?;
+        let mut file = self.file.get_ref().try_clone()?;
+        file.seek(std::io::SeekFrom::Start(0))?;
+        self.reader = Some(std::io::BufReader::with_capacity(1 << 20, file));
+        Ok(())
+    }
+
+    /// The next view, as [`Spill::put`] wrote it.
+    fn take(
+        &mut self,
+        (w, h): (usize, usize),
+        lights: usize,
+        enc: SampleEncoding,
+    ) -> std::io::Result<View> {
+        use std::io::Read as _;
+        let r = self
+            .reader
+            .as_mut()
+            .ok_or_else(|| std::io::Error::other("spill file read before it was rewound"))?;
+        let mut f8 = [0u8; 8];
+        r.read_exact(&mut f8)?;
+        let theta = f64::from_le_bytes(f8);
+        r.read_exact(&mut f8)?;
+        let phi = f64::from_le_bytes(f8);
+        let n = w * h * 3 * enc.dtype().size();
+        let mut encoded = Vec::with_capacity(lights);
+        for _ in 0..lights {
+            let mut img = vec![0u8; n];
+            r.read_exact(&mut img)?;
+            encoded.push(img);
+        }
+        let mut mask = vec![0u8; w * h];
+        r.read_exact(&mut mask)?;
+        let mut raw = vec![0u8; w * h * 16];
+        r.read_exact(&mut raw)?;
+        let map0 = raw
+            .chunks_exact(16)
+            .map(|c| {
+                let x = f64::from_le_bytes(c[..8].try_into().expect("8 bytes"));
+                let y = f64::from_le_bytes(c[8..].try_into().expect("8 bytes"));
+                DVec2::new(x, y)
+            })
+            .collect();
+        Ok(View {
+            vd: Direction { theta, phi },
+            encoded,
+            mask,
+            map0,
+        })
+    }
+}
+
+/// Each light's encoded samples, in parallel.
+fn encode_view(flat: &[Vec<f32>], enc: SampleEncoding) -> Vec<Vec<u8>> {
+    flat.par_iter().map(|img| enc.encode_linear(img)).collect()
+}
+
+/// The undefined texels of an encoded view filled with the encoded mean images `means`.
+fn fill_encoded(view: &mut View, means: &[Vec<u8>], enc: SampleEncoding) {
+    let tb = 3 * enc.dtype().size();
+    let mask = &view.mask;
+    view.encoded
+        .par_iter_mut()
+        .zip(means)
+        .for_each(|(img, mean)| {
+            for (t, &m) in mask.iter().enumerate() {
+                if m == 0 {
+                    img[t * tb..(t + 1) * tb].copy_from_slice(&mean[t * tb..(t + 1) * tb]);
+                }
+            }
+        });
+}
+
+/// The samples of `bytes` (encoded as `enc`) as linear `f32`.
+fn decode_linear(bytes: &[u8], enc: SampleEncoding) -> Vec<f32> {
+    match enc {
+        SampleEncoding::U8Srgb => {
+            let table = fbtf::colour::srgb8_table();
+            bytes.iter().map(|&c| table[c as usize]).collect()
+        }
+        SampleEncoding::F16Linear => bytes
+            .chunks_exact(2)
+            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
+            .collect(),
+        SampleEncoding::F32Linear => bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect(),
+    }
 }
 
 /// The file's metadata: directions from the catalogue, the provenance of the conversion, and
@@ -782,22 +975,16 @@ fn create(
     ))
 }
 
-/// The unwrapped flat coordinates of view `vd` per reference texel, per level (the zenith
-/// maps themselves for the zenith view).
-fn view_maps(setup: &Setup, vd: Direction) -> Vec<Vec<DVec2>> {
-    let mdir = MDir::new(vd.theta, vd.phi);
-    setup
-        .vopts
-        .iter()
-        .zip(&setup.zenith)
-        .map(|(o, z)| {
-            if vd.theta == 0.0 {
-                z.clone()
-            } else {
-                setup.tracer.map(mdir, o)
-            }
-        })
-        .collect()
+/// The unwrapped flat coordinates of view `vd` per reference texel at level `k` (the zenith
+/// map itself for the zenith view).
+fn view_map(setup: &Setup, vd: Direction, k: usize) -> Vec<DVec2> {
+    if vd.theta == 0.0 {
+        setup.zenith[k].clone()
+    } else {
+        setup
+            .tracer
+            .map(MDir::new(vd.theta, vd.phi), &setup.vopts[k])
+    }
 }
 
 /// The defined test of a flat sample (see [`ConvertOptions`]).
@@ -863,29 +1050,37 @@ fn scatter(
             pixels[k as usize] += x / total;
         }
     }
+    // Where a texel's value comes from (the wide tents, or the one-texel tents where they gather
+    // `sharp_weight`), its weights divided by their sum there: one list per reference texel.
+    let sharp_at = |t: usize| {
+        sharp
+            .as_ref()
+            .is_some_and(|(_, wt1)| wt1[t] >= rule.sharp_weight && wt1[t] > 0.0)
+    };
+    let mut plan = SplatPlan::default();
+    plan.start.reserve(sp.len() + 1);
+    plan.start.push(0);
+    for (r, list) in sp.iter().enumerate() {
+        for &(k, x) in list {
+            if !sharp_at(k as usize) {
+                plan.push(k, x / weight[k as usize]);
+            }
+        }
+        if let Some((sp1, wt1)) = &sharp {
+            for &(k, x) in &sp1[r] {
+                if sharp_at(k as usize) {
+                    plan.push(k, x / wt1[k as usize]);
+                }
+            }
+        }
+        plan.start.push(plan.dest.len() as u32);
+    }
+    drop(sp);
+    drop(sharp);
+    const GROUP: usize = 4;
     let flat: Vec<Vec<f32>> = images
-        .par_iter()
-        .map(|img| {
-            let mut acc = splat_sums(img, &sp, wf * hf);
-            for (t, wt) in weight.iter().enumerate() {
-                if *wt > 0.0 {
-                    for c in 0..3 {
-                        acc[t * 3 + c] /= wt;
-                    }
-                }
-            }
-            if let Some((sp1, wt1)) = &sharp {
-                let acc1 = splat_sums(img, sp1, wf * hf);
-                for (t, w1) in wt1.iter().enumerate() {
-                    if *w1 >= rule.sharp_weight && *w1 > 0.0 {
-                        for c in 0..3 {
-                            acc[t * 3 + c] = acc1[t * 3 + c] / w1;
-                        }
-                    }
-                }
-            }
-            acc
-        })
+        .par_chunks(GROUP)
+        .flat_map_iter(|group| plan.apply(group, wf * hf))
         .collect();
     let defined: Vec<bool> = weight
         .iter()
@@ -895,19 +1090,61 @@ fn scatter(
     (flat, defined)
 }
 
-/// The weighted RGB sums that the splat lists `sp` scatter from `img` into `texels` flat texels.
-fn splat_sums(img: &Image, sp: &[Vec<(u32, f32)>], texels: usize) -> Vec<f32> {
-    let mut acc = vec![0f32; texels * 3];
-    for (r, list) in sp.iter().enumerate() {
-        let px = &img.rgb[r * 3..r * 3 + 3];
-        for &(k, x) in list {
-            let o = k as usize * 3;
-            acc[o] += x * px[0];
-            acc[o + 1] += x * px[1];
-            acc[o + 2] += x * px[2];
-        }
+/// The splats of one view, flattened: reference texel `r` adds `weight[e] · pixel(r)` to flat
+/// texel `dest[e]` for `e` in `start[r]..start[r + 1]`.
+#[derive(Default)]
+struct SplatPlan {
+    start: Vec<u32>,
+    dest: Vec<u32>,
+    weight: Vec<f32>,
+}
+
+impl SplatPlan {
+    fn push(&mut self, dest: u32, weight: f32) {
+        self.dest.push(dest);
+        self.weight.push(weight);
     }
-    acc
+
+    /// The flat images (`texels` RGB texels each) of up to four images, in one pass over the
+    /// splats.
+    fn apply(&self, imgs: &[Image], texels: usize) -> Vec<Vec<f32>> {
+        let mut acc: Vec<Vec<f32>> = imgs.iter().map(|_| vec![0f32; texels * 3]).collect();
+        let n = self.start.len() - 1;
+        match (imgs, acc.as_mut_slice()) {
+            ([i0, i1, i2, i3], [a0, a1, a2, a3]) => {
+                for r in 0..n {
+                    let (s, e) = (self.start[r] as usize, self.start[r + 1] as usize);
+                    let q = r * 3;
+                    let (p0, p1) = (&i0.rgb[q..q + 3], &i1.rgb[q..q + 3]);
+                    let (p2, p3) = (&i2.rgb[q..q + 3], &i3.rgb[q..q + 3]);
+                    for (&k, &x) in self.dest[s..e].iter().zip(&self.weight[s..e]) {
+                        let o = k as usize * 3;
+                        for c in 0..3 {
+                            a0[o + c] += x * p0[c];
+                            a1[o + c] += x * p1[c];
+                            a2[o + c] += x * p2[c];
+                            a3[o + c] += x * p3[c];
+                        }
+                    }
+                }
+            }
+            _ => {
+                for (img, a) in imgs.iter().zip(acc.iter_mut()) {
+                    for r in 0..n {
+                        let (s, e) = (self.start[r] as usize, self.start[r + 1] as usize);
+                        let px = &img.rgb[r * 3..r * 3 + 3];
+                        for (&k, &x) in self.dest[s..e].iter().zip(&self.weight[s..e]) {
+                            let o = k as usize * 3;
+                            for c in 0..3 {
+                                a[o + c] += x * px[c];
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        acc
+    }
 }
 
 /// Flat-space images of single views, made as [`convert`] makes them (level 0: VDIM, scatter,
@@ -958,14 +1195,13 @@ fn write_view(
     wr: &mut Writer,
     setup: &Setup,
     v: usize,
-    (flat, defined): (&[Vec<f32>], &[bool]),
+    (encoded, mask): (&[Vec<u8>], &[u8]),
     maps: &[Vec<DVec2>],
     (wf, hf): (usize, usize),
-    enc: SampleEncoding,
 ) -> fbtf::Result<()> {
     let lv = &setup.levels;
-    write_reflectance_view(wr, lv[0].refl, v, flat, (wf, hf), enc)?;
-    write_mask_view(wr, lv[0].mask, v, defined, (wf, hf))?;
+    write_reflectance_view(wr, lv[0].refl, v, encoded, (wf, hf))?;
+    write_mask_view(wr, lv[0].mask, v, mask, (wf, hf))?;
     for (l, (map, z)) in lv.iter().zip(maps.iter().zip(&setup.zenith)) {
         let off: Vec<f32> = map
             .iter()
@@ -988,19 +1224,26 @@ fn max_offset(map: &[DVec2], zenith: &[DVec2], (wf, hf): (usize, usize)) -> f64 
         .fold(0.0, f64::max)
 }
 
-/// Writes the coarser levels of view `v` (spec §9.8): 2×2 box reductions of the level above; a
-/// coarse texel is defined when any of its children is.
+/// Writes the coarser levels of view `v` (spec §9.8): 2×2 box reductions of the level above,
+/// starting from the level-0 samples as stored (`encoded`, filled); a coarse texel is defined
+/// when any of its children is.
 fn write_levels(
     wr: &mut Writer,
     setup: &Setup,
     v: usize,
-    flat: Vec<Vec<f32>>,
-    defined: &[bool],
+    encoded: &[Vec<u8>],
+    mask: &[u8],
     (wf, hf): (usize, usize),
     enc: SampleEncoding,
 ) -> fbtf::Result<()> {
-    let mut cur: Vec<Vec<f32>> = flat;
-    let mut cur_mask: Vec<f32> = defined.iter().map(|&d| if d { 1.0 } else { 0.0 }).collect();
+    if setup.levels.len() < 2 {
+        return Ok(());
+    }
+    let mut cur: Vec<Vec<f32>> = encoded
+        .par_iter()
+        .map(|img| decode_linear(img, enc))
+        .collect();
+    let mut cur_mask: Vec<f32> = mask.iter().map(|&d| f32::from(d != 0)).collect();
     let (mut cw, mut chh) = (wf, hf);
     for l in setup.levels.iter().skip(1) {
         let next: Vec<(Vec<f32>, usize, usize)> =
@@ -1010,8 +1253,8 @@ fn write_levels(
         cur = next.into_iter().map(|x| x.0).collect();
         cur_mask = m.iter().map(|&x| if x > 0.0 { 1.0 } else { 0.0 }).collect();
         (cw, chh) = (nw, nh);
-        write_reflectance_view(wr, l.refl, v, &cur, (cw, chh), enc)?;
-        let bits: Vec<bool> = cur_mask.iter().map(|&x| x > 0.0).collect();
+        write_reflectance_view(wr, l.refl, v, &encode_view(&cur, enc), (cw, chh))?;
+        let bits: Vec<u8> = cur_mask.iter().map(|&x| u8::from(x > 0.0)).collect();
         write_mask_view(wr, l.mask, v, &bits, (cw, chh))?;
     }
     Ok(())
@@ -1021,18 +1264,17 @@ fn mask_bytes(defined: &[bool]) -> Vec<u8> {
     defined.iter().map(|&d| u8::from(d)).collect()
 }
 
-/// A view made by [`convert_view`], waiting for the writer thread.
+/// A view made by [`finish_view`], waiting for the writer thread.
 struct Finished {
     v: usize,
-    /// Per light, the filled flat image (level 0).
-    flat: Vec<Vec<f32>>,
-    defined: Vec<bool>,
+    /// Level 0, filled.
+    view: View,
     /// The view's map per level.
     maps: Vec<Vec<DVec2>>,
 }
 
-/// View `v` decoded, its VDIM cast, and scattered into flat space: its direction (spec frame),
-/// its maps per level, its flat images and defined texels (level 0, unfilled).
+/// View `v` decoded, its level-0 VDIM cast, and scattered into flat space: its direction (spec
+/// frame), its level-0 map, its flat images and defined texels (level 0, unfilled).
 #[allow(clippy::type_complexity)]
 fn scatter_view(
     catalog: &Catalog,
@@ -1040,7 +1282,7 @@ fn scatter_view(
     v: usize,
     opts: &ConvertOptions,
     times: &mut StageTimes,
-) -> Result<(Direction, Vec<Vec<DVec2>>, Vec<Vec<f32>>, Vec<bool>), Error> {
+) -> Result<(Direction, Vec<DVec2>, Vec<Vec<f32>>, Vec<bool>), Error> {
     let size = (catalog.width, catalog.height);
     let vd = opts.frame.direction(catalog.views[v]);
     let t = Instant::now();
@@ -1049,65 +1291,71 @@ fn scatter_view(
     times.decode_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let maps = view_maps(setup, vd);
+    let map0 = view_map(setup, vd, 0);
     times.vdim_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     let rule = MaskRule::of(opts, &setup.tracer);
-    let (flat, defined) = scatter(&images, &maps[0], size, vd.theta, rule);
+    let (flat, defined) = scatter(&images, &map0, size, vd.theta, rule);
     drop(images);
     times.scatter_s += t.elapsed().as_secs_f64();
-    Ok((vd, maps, flat, defined))
+    Ok((vd, map0, flat, defined))
 }
 
-/// One view, phase by phase: decode, VDIM, scatter, fill (from `filler`, else push-pull); what is
-/// left to write (the level-0 tiles and the coarser levels) goes to the writer thread.
+/// One view in a single pass ([`Fill::PushPull`]): decode, VDIM, scatter, push-pull fill,
+/// encode.
 fn convert_view(
     catalog: &Catalog,
     setup: &Setup,
     v: usize,
     opts: &ConvertOptions,
-    filler: Option<&fbtf::fill::ViewFill>,
     times: &mut StageTimes,
-) -> Result<(ViewSummary, Finished), Error> {
+) -> Result<View, Error> {
     let size = (catalog.width, catalog.height);
-    let (vd, maps, flat, defined) = scatter_view(catalog, setup, v, opts, times)?;
+    let (vd, map0, flat, defined) = scatter_view(catalog, setup, v, opts, times)?;
 
     let t = Instant::now();
     let mask = mask_bytes(&defined);
-    let flat: Vec<Vec<f32>> = match filler {
-        Some(f) => flat
-            .into_par_iter()
-            .enumerate()
-            .map(|(l, mut img)| {
-                f.fill_image(l, &mut img, &mask);
-                img
-            })
-            .collect(),
-        None => flat
-            .into_par_iter()
-            .map(|mut img| {
-                fbtf::fill::push_pull(&mut img, &mask, size.0, size.1, 3);
-                img
-            })
-            .collect(),
-    };
+    let flat: Vec<Vec<f32>> = flat
+        .into_par_iter()
+        .map(|mut img| {
+            fbtf::fill::push_pull(&mut img, &mask, size.0, size.1, 3);
+            img
+        })
+        .collect();
     times.pushpull_s += t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let encoded = encode_view(&flat, opts.encoding);
+    times.write_s += t.elapsed().as_secs_f64();
+    Ok(View {
+        vd,
+        encoded,
+        mask,
+        map0,
+    })
+}
 
+/// A filled view's maps at the coarser levels and its summary; what is left to write (the
+/// level-0 tiles and the coarser levels) goes to the writer thread.
+fn finish_view(
+    setup: &Setup,
+    v: usize,
+    view: View,
+    times: &mut StageTimes,
+) -> (ViewSummary, Finished) {
+    let t = Instant::now();
+    let mut maps = Vec::with_capacity(setup.levels.len());
+    maps.push(view.map0.clone());
+    maps.extend((1..setup.levels.len()).map(|k| view_map(setup, view.vd, k)));
+    times.vdim_s += t.elapsed().as_secs_f64();
+    let size = setup.levels[0].flat_size;
     let summary = ViewSummary {
-        view: [vd.theta, vd.phi],
-        masked_fraction: defined.iter().filter(|d| !**d).count() as f64 / defined.len() as f64,
-        max_offset_texels: max_offset(&maps[0], &setup.zenith[0], size),
+        view: [view.vd.theta, view.vd.phi],
+        masked_fraction: view.mask.iter().filter(|d| **d == 0).count() as f64
+            / view.mask.len().max(1) as f64,
+        max_offset_texels: max_offset(&view.map0, &setup.zenith[0], size),
     };
-    Ok((
-        summary,
-        Finished {
-            v,
-            flat,
-            defined,
-            maps,
-        },
-    ))
+    (summary, Finished { v, view, maps })
 }
 
 #[cfg(test)]

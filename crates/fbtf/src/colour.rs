@@ -79,10 +79,12 @@ pub fn linear_to_srgb8(v: f64) -> u8 {
     c as u8
 }
 
-/// [`linear_to_srgb8`] of an `f32`, the same code: a table indexed by the value's bit pattern
-/// (the exponent and 7 mantissa bits: buckets narrower than the gap between two thresholds,
-/// checked when the table is made) gives the code at the bucket's lower end, and one comparison
-/// with the next threshold (as the smallest `f32` that reaches it) finishes.
+/// [`linear_to_srgb8`] of an `f32`, the same code: a table indexed by the upper 16 bits of the
+/// value's bit pattern (sign, exponent and 7 mantissa bits: buckets narrower than the gap
+/// between two thresholds, checked when the table is made) gives, for every bucket, the code
+/// below and above the one threshold it may hold (the smallest `f32` that reaches it); one
+/// comparison of the bit pattern with that threshold picks. Negative values, NaN and the
+/// infinities are buckets like the others, so the loop has no branch.
 pub fn linear_f32_to_srgb8(v: f32) -> u8 {
     F32Encoder::get().encode(v)
 }
@@ -99,11 +101,10 @@ pub fn linear_f32_slice_to_srgb8(src: &[f32], dst: &mut Vec<u8>) {
 const F32_BUCKET_SHIFT: u32 = 16;
 
 struct F32Encoder {
-    /// For every bucket of positive `f32` values below 1 (bit pattern `>> F32_BUCKET_SHIFT`),
-    /// the code of its lowest value.
-    bucket: Vec<u8>,
-    /// `at[c]`: the smallest `f32` whose code is above `c`.
-    at: [f32; 255],
+    /// For each of the 65 536 buckets (bit pattern `>> F32_BUCKET_SHIFT`): the bit pattern of
+    /// its threshold (`u32::MAX` when it holds none) in the low 32 bits, the code below it in
+    /// bits 32–39 and the code from it on in bits 40–47.
+    bucket: Vec<u64>,
 }
 
 impl F32Encoder {
@@ -111,7 +112,8 @@ impl F32Encoder {
         static T: OnceLock<F32Encoder> = OnceLock::new();
         T.get_or_init(|| {
             let t = thresholds();
-            let at = std::array::from_fn(|c| {
+            // at[c]: the smallest f32 whose code is above c
+            let at: [f32; 255] = std::array::from_fn(|c| {
                 // the f32 nearest the f64 threshold, then up or down to the smallest that reaches it
                 let mut x = t.at[c] as f32;
                 while f64::from(x) < t.at[c] {
@@ -122,37 +124,47 @@ impl F32Encoder {
                 }
                 x
             });
-            let n = (1.0f32.to_bits() >> F32_BUCKET_SHIFT) as usize;
-            let bucket: Vec<u8> = (0..n)
-                .map(|k| linear_to_srgb8(f64::from(f32::from_bits((k as u32) << F32_BUCKET_SHIFT))))
+            let entry = |thr: u32, lo: u8, hi: u8| {
+                u64::from(thr) | u64::from(lo) << 32 | u64::from(hi) << 40
+            };
+            let inf = f32::INFINITY.to_bits();
+            let bucket: Vec<u64> = (0..1u32 << 16)
+                .map(|k| {
+                    let first = k << F32_BUCKET_SHIFT;
+                    let last = first | ((1 << F32_BUCKET_SHIFT) - 1);
+                    if first & 0x8000_0000 != 0 || first > inf {
+                        // negative values (and -0, negative NaN), positive NaN: 0
+                        entry(u32::MAX, 0, 0)
+                    } else if first == inf {
+                        // +inf, then NaN
+                        entry(inf + 1, 255, 0)
+                    } else if f32::from_bits(first) >= 1.0 {
+                        entry(u32::MAX, 255, 255)
+                    } else {
+                        let lo = linear_to_srgb8(f64::from(f32::from_bits(first)));
+                        let hi = linear_to_srgb8(f64::from(f32::from_bits(last)));
+                        assert!(
+                            hi <= lo.saturating_add(1),
+                            "sRGB bucket {k} holds two thresholds"
+                        );
+                        if hi > lo {
+                            entry(at[usize::from(lo)].to_bits(), lo, hi)
+                        } else {
+                            entry(u32::MAX, lo, lo)
+                        }
+                    }
+                })
                 .collect();
-            // a bucket's highest value is at most one code above its lowest one
-            for (k, &c) in bucket.iter().enumerate() {
-                let highest = f32::from_bits((((k + 1) as u32) << F32_BUCKET_SHIFT) - 1);
-                assert!(
-                    linear_to_srgb8(f64::from(highest)) <= c.saturating_add(1),
-                    "sRGB bucket {k} holds two thresholds"
-                );
-            }
-            F32Encoder { bucket, at }
+            F32Encoder { bucket }
         })
     }
 
     #[inline]
     fn encode(&self, v: f32) -> u8 {
-        // NaN and non-positive values are 0, as in `linear_to_srgb8`
-        if v.is_nan() || v <= 0.0 {
-            return 0;
-        }
-        if v >= 1.0 {
-            return 255;
-        }
-        let c = self.bucket[(v.to_bits() >> F32_BUCKET_SHIFT) as usize];
-        if c < 255 && v >= self.at[usize::from(c)] {
-            c + 1
-        } else {
-            c
-        }
+        let b = v.to_bits();
+        let e = self.bucket[(b >> F32_BUCKET_SHIFT) as usize];
+        let (thr, lo, hi) = (e as u32, (e >> 32) as u8, (e >> 40) as u8);
+        if b >= thr { hi } else { lo }
     }
 }
 
@@ -254,6 +266,11 @@ mod tests {
             for d in -3i32..=3 {
                 check(f32::from_bits(near.to_bits().wrapping_add_signed(d)));
             }
+        }
+        // both ends of every table bucket: negatives, NaNs and infinities included
+        for k in 0..1u32 << F32_BUCKET_SHIFT {
+            check(f32::from_bits(k << F32_BUCKET_SHIFT));
+            check(f32::from_bits((k << F32_BUCKET_SHIFT) | 0xffff));
         }
         // every 251st bit pattern of [0, 1], subnormals included, and the ends
         let one = 1.0f32.to_bits();

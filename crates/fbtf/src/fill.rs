@@ -92,7 +92,7 @@ impl ViewFill {
     pub fn add_view<I, S>(&mut self, images: I, mask: &[u8])
     where
         I: IntoIterator<Item = S>,
-        S: AsRef<[f32]>,
+        S: AsRef<[f32]> + Sync,
     {
         let (t, c) = (self.texels, self.channels);
         assert!(!self.finished, "ViewFill: add_view after finish");
@@ -102,20 +102,23 @@ impl ViewFill {
                 self.count[k] = self.count[k].saturating_add(1);
             }
         }
-        let mut n = 0;
-        for (sum, img) in self.sum.chunks_mut(t * c).zip(images) {
-            let img = img.as_ref();
-            assert_eq!(img.len(), t * c, "ViewFill: image size");
-            n += 1;
-            for (k, &m) in mask.iter().enumerate() {
-                if m != 0 {
-                    for q in 0..c {
-                        sum[k * c + q] += img[k * c + q];
+        let images: Vec<S> = images.into_iter().collect();
+        assert_eq!(images.len(), self.lights, "ViewFill: light count");
+        use rayon::prelude::*;
+        self.sum
+            .par_chunks_mut(t * c)
+            .zip(images.par_iter())
+            .for_each(|(sum, img)| {
+                let img = img.as_ref();
+                assert_eq!(img.len(), t * c, "ViewFill: image size");
+                for (k, &m) in mask.iter().enumerate() {
+                    if m != 0 {
+                        for q in 0..c {
+                            sum[k * c + q] += img[k * c + q];
+                        }
                     }
                 }
-            }
-        }
-        assert_eq!(n, self.lights, "ViewFill: light count");
+            });
     }
 
     /// How many of the views added define texel `t`.
