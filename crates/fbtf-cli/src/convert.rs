@@ -57,7 +57,9 @@ provenance.source_frame. With an estimated relief only the sense of φ can be to
 pub struct Args {
     /// A .btf file, or a folder, .zip, or manifest (.csv/.json) of the classic BTF images.
     input: PathBuf,
-    /// Output .fbtf file.
+    /// Output .fbtf file. Written to a temporary name and renamed when complete; the conversion
+    /// keeps its first pass in an anonymous temporary file in the same folder, about the raw size
+    /// of the output samples (1.3 GB for 256² × 81 × 81 in 8 bits).
     #[arg(short, long)]
     output: PathBuf,
     /// Height map (8/16-bit PNG, or EXR: its only channel, else Y, else R; pixels at texel

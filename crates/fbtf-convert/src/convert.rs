@@ -479,15 +479,18 @@ struct Setup {
 /// normalize by the accumulated weights; flat texels with weight below
 /// [`ConvertOptions::defined_weight`] or resampled from fewer than
 /// [`ConvertOptions::min_pixels`] classic pixels are undefined (mask 0) and filled
-/// ([`ConvertOptions::fill`]); write the view's tiles. With [`Fill::Views`] (the default) the
-/// views are read twice: a first pass gathers every view's defined samples into
-/// [`fbtf::fill::ViewFill`], the second fills and writes. Only one view's images are held at a
-/// time in the first pass. The tiles of a finished view are encoded, compressed and written on a
-/// writer thread while the next view is made, in view order (the file is the one a single thread
-/// would write); at most three views are held at a time (one being made, one queued, one being
-/// written). The flat grid equals the reference grid. The file is committed atomically at the
-/// end. Progress goes to `progress` (stage `"gathering views for the fill"`, then `"views"`, from
-/// the writer thread after each view is written).
+/// ([`ConvertOptions::fill`]); write the view's tiles. With [`Fill::Views`] (the default) there
+/// are two passes: the first makes every view once, adds its defined samples to
+/// [`fbtf::fill::ViewFill`] and keeps its encoded level-0 samples, mask and map in an anonymous
+/// temporary file beside `out` (about `V · L · W · H · 3` samples of the output encoding: 1.3 GB
+/// for a 256² × 81 × 81 material in `u8_srgb`; deleted when the conversion ends or crashes); the
+/// second reads the views back, fills their undefined samples and writes them. The coarser
+/// levels (§9.8) are reduced from the level-0 samples as stored. The tiles of a finished view
+/// are compressed and written on a writer thread while the next view is made, in view order (the
+/// file is the one a single thread would write); at most three views are held at a time (one
+/// being made, one queued, one being written). The flat grid equals the reference grid. The file
+/// is committed atomically at the end. Progress goes to `progress` (stage `"gathering views for
+/// the fill"`, then `"views"`, from the writer thread after each view is written).
 pub fn convert(
     catalog: &Catalog,
     meso: &Meso,

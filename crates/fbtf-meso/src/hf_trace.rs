@@ -305,7 +305,7 @@ impl Mesostructure for HeightfieldTracer {
 #[inline]
 fn wrap_axis(c: f64, n: usize) -> (usize, f64) {
     let n_f = n as f64;
-    let mut period = (c / n_f).floor();
+    let mut period = crate::mesh::floor(c / n_f);
     let mut local = c - period * n_f;
     if local < 0.0 {
         local += n_f;
@@ -331,6 +331,43 @@ fn block(local: usize, base: f64, n: usize, level: usize) -> (usize, f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_without_libm_equals_floor() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            1.0 - f64::EPSILON,
+            -1.0 + f64::EPSILON / 2.0,
+            4.0e15 - 0.5,
+            -4.0e15 + 0.5,
+            4.0e15,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut s = 0x2545_f491_4f6c_dd1du64;
+        for _ in 0..100_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            xs.push((s as f64 / u64::MAX as f64 - 0.5) * 2f64.powi((s % 60) as i32));
+        }
+        for x in xs {
+            assert_eq!(crate::mesh::floor(x), x.floor(), "{x:e}");
+            assert_eq!(
+                crate::mesh::floor(x.next_up()),
+                x.next_up().floor(),
+                "{x:e}"
+            );
+        }
+        assert!(crate::mesh::floor(f64::NAN).is_nan());
+    }
 
     #[test]
     fn blocks_wrap_and_clip() {

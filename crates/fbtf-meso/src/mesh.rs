@@ -450,11 +450,24 @@ fn intersect_tri(tri: &Tri, o: DVec3, d: DVec3, t0: f64, t1: f64) -> Option<(f64
 pub(crate) fn floor_biased(p: f64, d: f64) -> f64 {
     let bias = 1e-9 * p.abs().max(1.0);
     if d > 0.0 {
-        (p + bias).floor()
+        floor(p + bias)
     } else if d < 0.0 {
-        (p - bias).floor()
+        floor(p - bias)
     } else {
-        p.floor()
+        floor(p)
+    }
+}
+
+/// `x.floor()` without a call into the C library (the baseline x86-64 target has no rounding
+/// instruction): through an integer where `x` fits one exactly, the same value (a zero may lose
+/// its sign).
+#[inline]
+pub(crate) fn floor(x: f64) -> f64 {
+    if x.abs() < 4.0e15 {
+        let t = x as i64 as f64;
+        if t > x { t - 1.0 } else { t }
+    } else {
+        x.floor()
     }
 }
 
