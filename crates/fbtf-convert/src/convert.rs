@@ -136,6 +136,9 @@ pub struct StageTimes {
     /// The converting thread waiting for the writer thread to take a finished view (the part of
     /// the writing that is not overlapped).
     pub write_wait_s: f64,
+    /// Wall time of the view filler's first pass (every view made once, its defined samples
+    /// gathered), included in the stages above; 0 with push-pull.
+    pub first_pass_s: f64,
 }
 
 /// Per-view result.
@@ -516,6 +519,7 @@ pub fn convert(
             // First pass: every view scattered once; its defined samples go into the filler,
             // its encoded level-0 samples, mask and map to a spill file that the second pass
             // reads back instead of decoding and scattering the view again.
+            let pass = Instant::now();
             let mut f = fbtf::fill::ViewFill::new(w * h, catalog.light_count(), 3);
             let mut spill = Spill::new(spill_at).map_err(io_err)?;
             progress("gathering views for the fill", 0, nv);
@@ -555,6 +559,7 @@ pub fn convert(
                 .collect();
             times.pushpull_s += t.elapsed().as_secs_f64();
             spill.rewind().map_err(io_err)?;
+            times.first_pass_s = pass.elapsed().as_secs_f64();
             Some((spill, means))
         }
         Fill::PushPull => None,
