@@ -109,8 +109,8 @@ impl Default for ConvertOptions {
 /// The filler of undefined samples.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Fill {
-    /// [`fbtf::fill::ViewFill`]: the texel's mean over the views that define it (a second pass
-    /// over the views), push-pull where no view does.
+    /// [`fbtf::fill::ViewFill`]: the texel's mean over the views that define it, push-pull where
+    /// no view does (two passes: the first keeps the views it made in a temporary file).
     Views,
     /// [`fbtf::fill::push_pull`] per view from the neighbouring texels of the same view.
     PushPull,
