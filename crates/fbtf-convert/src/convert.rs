@@ -510,9 +510,12 @@ pub fn convert(
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
-    let io_err = |source| Error::Io {
+    let io_err = |e: std::io::Error| Error::Io {
         path: spill_at.to_path_buf(),
-        source,
+        source: std::io::Error::new(
+            e.kind(),
+            format!("the temporary file of the view filler's first pass in this folder: {e}"),
+        ),
     };
     let first = match opts.fill {
         Fill::Views => {
@@ -1065,24 +1068,40 @@ fn scatter(
             .as_ref()
             .is_some_and(|(_, wt1)| wt1[t] >= rule.sharp_weight && wt1[t] > 0.0)
     };
-    let mut plan = SplatPlan::default();
-    plan.start.reserve(sp.len() + 1);
-    plan.start.push(0);
-    for (r, list) in sp.iter().enumerate() {
-        for &(k, x) in list {
-            if !sharp_at(k as usize) {
-                plan.push(k, x / weight[k as usize]);
-            }
-        }
-        if let Some((sp1, wt1)) = &sharp {
-            for &(k, x) in &sp1[r] {
-                if sharp_at(k as usize) {
-                    plan.push(k, x / wt1[k as usize]);
+    // built in parallel blocks of reference texels, then joined
+    let blocks: Vec<SplatPlan> = sp
+        .par_chunks(1024)
+        .enumerate()
+        .map(|(b, lists)| {
+            let mut plan = SplatPlan::default();
+            plan.start.reserve(lists.len());
+            for (k, list) in lists.iter().enumerate() {
+                plan.start.push(plan.dest.len() as u32);
+                for &(t, x) in list {
+                    if !sharp_at(t as usize) {
+                        plan.push(t, x / weight[t as usize]);
+                    }
+                }
+                if let Some((sp1, wt1)) = &sharp {
+                    for &(t, x) in &sp1[b * 1024 + k] {
+                        if sharp_at(t as usize) {
+                            plan.push(t, x / wt1[t as usize]);
+                        }
+                    }
                 }
             }
-        }
-        plan.start.push(plan.dest.len() as u32);
+            plan
+        })
+        .collect();
+    let mut plan = SplatPlan::default();
+    plan.start.reserve(sp.len() + 1);
+    for b in blocks {
+        let base = plan.dest.len() as u32;
+        plan.start.extend(b.start.iter().map(|s| s + base));
+        plan.dest.extend_from_slice(&b.dest);
+        plan.weight.extend_from_slice(&b.weight);
     }
+    plan.start.push(plan.dest.len() as u32);
     drop(sp);
     drop(sharp);
     const GROUP: usize = 4;

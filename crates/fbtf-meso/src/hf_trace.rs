@@ -222,27 +222,30 @@ impl HeightfieldTracer {
         // grid space: texel centre (i, j) at integer (i, j); t is unchanged by this affine map
         let o = DVec3::new(ray.origin.x * w - 0.5, ray.origin.y * h - 0.5, ray.origin.z);
         let d = DVec3::new(ray.dir.x * w, ray.dir.y * h, ray.dir.z);
+        // reciprocals once per ray: the loop multiplies
+        let (inv_x, inv_y) = (1.0 / d.x, 1.0 / d.y);
+        let (inv_w, inv_h) = (1.0 / w, 1.0 / h);
         let mut level = top;
         loop {
             let p = o + d * t;
             let cx = floor_biased(p.x, d.x);
             let cy = floor_biased(p.y, d.y);
             let lv = &self.levels[level];
-            let (lx, basex) = wrap_axis(cx, nw);
-            let (ly, basey) = wrap_axis(cy, nh);
+            let (lx, basex) = wrap_axis(cx, nw, inv_w);
+            let (ly, basey) = wrap_axis(cy, nh, inv_h);
             let (bx, x0, x1) = block(lx, basex, nw, level);
             let (by, y0, y1) = block(ly, basey, nh, level);
             let tx = if d.x > 0.0 {
-                (x1 - o.x) / d.x
+                (x1 - o.x) * inv_x
             } else if d.x < 0.0 {
-                (x0 - o.x) / d.x
+                (x0 - o.x) * inv_x
             } else {
                 f64::INFINITY
             };
             let ty = if d.y > 0.0 {
-                (y1 - o.y) / d.y
+                (y1 - o.y) * inv_y
             } else if d.y < 0.0 {
-                (y0 - o.y) / d.y
+                (y0 - o.y) * inv_y
             } else {
                 f64::INFINITY
             };
@@ -303,9 +306,10 @@ impl Mesostructure for HeightfieldTracer {
 /// Unwrapped cell `c` of a periodic axis of `n` cells as its local index in `0..n` and the
 /// unwrapped index of local cell 0 of its period.
 #[inline]
-fn wrap_axis(c: f64, n: usize) -> (usize, f64) {
+fn wrap_axis(c: f64, n: usize, inv_n: f64) -> (usize, f64) {
     let n_f = n as f64;
-    let mut period = crate::mesh::floor(c / n_f);
+    // `c · (1/n)` may round across a multiple of n; the correction below takes it back
+    let mut period = crate::mesh::floor(c * inv_n);
     let mut local = c - period * n_f;
     if local < 0.0 {
         local += n_f;
@@ -372,7 +376,7 @@ mod tests {
     #[test]
     fn blocks_wrap_and_clip() {
         let b = |c: f64, n: usize, level: usize| {
-            let (l, base) = wrap_axis(c, n);
+            let (l, base) = wrap_axis(c, n, 1.0 / n as f64);
             block(l, base, n, level)
         };
         assert_eq!(b(5.0, 12, 0), (5, 5.0, 6.0));
@@ -381,6 +385,16 @@ mod tests {
         assert_eq!(b(-1.0, 12, 3), (1, -4.0, 0.0));
         assert_eq!(b(25.0, 12, 4), (0, 24.0, 36.0));
         assert_eq!(b(-36.0, 12, 0), (0, -36.0, -35.0));
-        assert_eq!(wrap_axis(-1.0, 7), (6, -7.0));
+        assert_eq!(wrap_axis(-1.0, 7, 1.0 / 7.0), (6, -7.0));
+        // multiples of n, where c · (1/n) may round to the wrong side
+        for n in [3usize, 7, 12, 255] {
+            for k in -1000i64..1000 {
+                for c in [k as f64 * n as f64, (k as f64 * n as f64).next_down()] {
+                    let (l, base) = wrap_axis(c.floor(), n, 1.0 / n as f64);
+                    let want = c.floor().rem_euclid(n as f64);
+                    assert_eq!((l as f64, base), (want, c.floor() - want), "c {c}, n {n}");
+                }
+            }
+        }
     }
 }
