@@ -202,6 +202,12 @@ impl HeightfieldTracer {
     }
 }
 
+/// The level of the min/max hierarchy a walk starts at (or the top, when lower). Starting at the
+/// top costs one descent per level for every ray, although a ray entering the slab overlaps the
+/// range of every coarse block; the walk climbs a level after each block it leaves, so a long ray
+/// still skips at the coarser levels.
+const START_LEVEL: usize = 2;
+
 impl HeightfieldTracer {
     /// The first cell hit along the ray: `(t, local cell, period offset, triangle, s, r)`.
     #[allow(clippy::type_complexity)]
@@ -225,7 +231,7 @@ impl HeightfieldTracer {
         // reciprocals once per ray: the loop multiplies
         let (inv_x, inv_y) = (1.0 / d.x, 1.0 / d.y);
         let (inv_w, inv_h) = (1.0 / w, 1.0 / h);
-        let mut level = top;
+        let mut level = top.min(START_LEVEL);
         loop {
             let p = o + d * t;
             let cx = floor_biased(p.x, d.x);
