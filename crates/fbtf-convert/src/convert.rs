@@ -517,7 +517,7 @@ pub fn convert(
             format!("the temporary file of the view filler's first pass in this folder: {e}"),
         ),
     };
-    let first = match opts.fill {
+    let mut first = match opts.fill {
         Fill::Views => {
             // First pass: every view scattered once; its defined samples go into the filler,
             // its encoded level-0 samples, mask and map to a spill file that the second pass
@@ -527,7 +527,7 @@ pub fn convert(
             let mut spill = Spill::new(spill_at).map_err(io_err)?;
             progress("gathering views for the fill", 0, nv);
             for v in 0..nv {
-                let (vd, map0, flat, defined) = scatter_view(catalog, &setup, v, opts, &mut times)?;
+                let (_, map0, flat, defined) = scatter_view(catalog, &setup, v, opts, &mut times)?;
                 let t = Instant::now();
                 let mask = mask_bytes(&defined);
                 f.add_view(&flat, &mask);
@@ -535,14 +535,7 @@ pub fn convert(
                 let t = Instant::now();
                 let encoded = encode_view(&flat, opts.encoding);
                 drop(flat);
-                spill
-                    .put(&View {
-                        vd,
-                        encoded,
-                        mask,
-                        map0,
-                    })
-                    .map_err(io_err)?;
+                spill.put(&encoded, &mask, &map0).map_err(io_err)?;
                 times.write_s += t.elapsed().as_secs_f64();
                 progress("gathering views for the fill", v + 1, nv);
             }
@@ -551,14 +544,9 @@ pub fn convert(
             // The filled mean image of each light, encoded: filling an encoded view copies its
             // samples into the undefined texels (encoding is per sample, so this equals
             // encoding the filled image).
-            let zero = vec![0u8; w * h];
             let means: Vec<Vec<u8>> = (0..catalog.light_count())
                 .into_par_iter()
-                .map(|l| {
-                    let mut img = vec![0f32; w * h * 3];
-                    f.fill_image(l, &mut img, &zero);
-                    opts.encoding.encode_linear(&img)
-                })
+                .map(|l| opts.encoding.encode_linear(f.mean_image(l)))
                 .collect();
             times.pushpull_s += t.elapsed().as_secs_f64();
             spill.rewind().map_err(io_err)?;
@@ -567,7 +555,6 @@ pub fn convert(
         }
         Fill::PushPull => None,
     };
-    let mut first = first;
     progress("views", 0, nv);
     // Two threads: this one makes view v + 1 while the writer thread compresses and appends the
     // finished view v and its coarser levels. The writer takes the views in order, so the file
@@ -581,22 +568,15 @@ pub fn convert(
             let mut t_w = StageTimes::default();
             for f in rx {
                 let t = Instant::now();
-                write_view(
-                    &mut wr,
-                    setup,
-                    f.v,
-                    (&f.view.encoded, &f.view.mask),
-                    &f.maps,
-                    (w, h),
-                )?;
+                write_view(&mut wr, setup, f.v, (&f.encoded, &f.mask), &f.maps, (w, h))?;
                 t_w.write_s += t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 write_levels(
                     &mut wr,
                     setup,
                     f.v,
-                    &f.view.encoded,
-                    &f.view.mask,
+                    &f.encoded,
+                    &f.mask,
                     (w, h),
                     opts.encoding,
                 )?;
@@ -611,17 +591,15 @@ pub fn convert(
             let view = match &mut first {
                 Some((spill, means)) => {
                     let t = Instant::now();
-                    let got = spill.take((w, h), catalog.light_count(), opts.encoding);
+                    let vd = opts.frame.direction(catalog.views[v]);
+                    let got = spill.take(vd, (w, h), catalog.light_count(), opts.encoding);
                     times.write_s += t.elapsed().as_secs_f64();
-                    match got {
-                        Ok(mut view) => {
-                            let t = Instant::now();
-                            fill_encoded(&mut view, means, opts.encoding);
-                            times.pushpull_s += t.elapsed().as_secs_f64();
-                            Ok(view)
-                        }
-                        Err(e) => Err(io_err(e)),
-                    }
+                    got.map_err(io_err).map(|mut view| {
+                        let t = Instant::now();
+                        fill_encoded(&mut view, means, opts.encoding);
+                        times.pushpull_s += t.elapsed().as_secs_f64();
+                        view
+                    })
                 }
                 None => convert_view(catalog, setup, v, opts, &mut times),
             };
@@ -680,8 +658,7 @@ struct View {
 
 /// The first pass's views in an anonymous temporary file (deleted when dropped, also on a
 /// crash), written in view order and read back in the same order. Each record is the view's
-/// direction (2 × f64), encoded samples per light, mask bytes and map (2 × f64 per texel), all
-/// little-endian.
+/// encoded samples per light, mask bytes and map (2 × f64 per texel, little-endian).
 struct Spill {
     file: std::io::BufWriter<std::fs::File>,
     reader: Option<std::io::BufReader<std::fs::File>>,
@@ -696,17 +673,14 @@ impl Spill {
         })
     }
 
-    fn put(&mut self, view: &View) -> std::io::Result<()> {
+    fn put(&mut self, encoded: &[Vec<u8>], mask: &[u8], map0: &[DVec2]) -> std::io::Result<()> {
         use std::io::Write as _;
         let f = &mut self.file;
-        f.write_all(&view.vd.theta.to_le_bytes())?;
-        f.write_all(&view.vd.phi.to_le_bytes())?;
-        for img in &view.encoded {
+        for img in encoded {
             f.write_all(img)?;
         }
-        f.write_all(&view.mask)?;
-        let map: Vec<u8> = view
-            .map0
+        f.write_all(mask)?;
+        let map: Vec<u8> = map0
             .iter()
             .flat_map(|p| p.x.to_le_bytes().into_iter().chain(p.y.to_le_bytes()))
             .collect();
@@ -722,9 +696,10 @@ impl Spill {
         Ok(())
     }
 
-    /// The next view, as [`Spill::put`] wrote it.
+    /// The next view, as [`Spill::put`] wrote it, which is view `vd`.
     fn take(
         &mut self,
+        vd: Direction,
         (w, h): (usize, usize),
         lights: usize,
         enc: SampleEncoding,
@@ -734,11 +709,6 @@ impl Spill {
             .reader
             .as_mut()
             .ok_or_else(|| std::io::Error::other("spill file read before it was rewound"))?;
-        let mut f8 = [0u8; 8];
-        r.read_exact(&mut f8)?;
-        let theta = f64::from_le_bytes(f8);
-        r.read_exact(&mut f8)?;
-        let phi = f64::from_le_bytes(f8);
         let n = w * h * 3 * enc.dtype().size();
         let mut encoded = Vec::with_capacity(lights);
         for _ in 0..lights {
@@ -759,7 +729,7 @@ impl Spill {
             })
             .collect();
         Ok(View {
-            vd: Direction { theta, phi },
+            vd,
             encoded,
             mask,
             map0,
@@ -786,24 +756,6 @@ fn fill_encoded(view: &mut View, means: &[Vec<u8>], enc: SampleEncoding) {
                 }
             }
         });
-}
-
-/// The samples of `bytes` (encoded as `enc`) as linear `f32`.
-fn decode_linear(bytes: &[u8], enc: SampleEncoding) -> Vec<f32> {
-    match enc {
-        SampleEncoding::U8Srgb => {
-            let table = fbtf::colour::srgb8_table();
-            bytes.iter().map(|&c| table[c as usize]).collect()
-        }
-        SampleEncoding::F16Linear => bytes
-            .chunks_exact(2)
-            .map(|c| half::f16::from_le_bytes([c[0], c[1]]).to_f32())
-            .collect(),
-        SampleEncoding::F32Linear => bytes
-            .chunks_exact(4)
-            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-            .collect(),
-    }
 }
 
 /// The file's metadata: directions from the catalogue, the provenance of the conversion, and
@@ -1069,8 +1021,9 @@ fn scatter(
             .is_some_and(|(_, wt1)| wt1[t] >= rule.sharp_weight && wt1[t] > 0.0)
     };
     // built in parallel blocks of reference texels, then joined
+    const BLOCK: usize = 1024;
     let blocks: Vec<SplatPlan> = sp
-        .par_chunks(1024)
+        .par_chunks(BLOCK)
         .enumerate()
         .map(|(b, lists)| {
             let mut plan = SplatPlan::default();
@@ -1083,7 +1036,7 @@ fn scatter(
                     }
                 }
                 if let Some((sp1, wt1)) = &sharp {
-                    for &(t, x) in &sp1[b * 1024 + k] {
+                    for &(t, x) in &sp1[b * BLOCK + k] {
                         if sharp_at(t as usize) {
                             plan.push(t, x / wt1[t as usize]);
                         }
@@ -1268,7 +1221,7 @@ fn write_levels(
     }
     let mut cur: Vec<Vec<f32>> = encoded
         .par_iter()
-        .map(|img| decode_linear(img, enc))
+        .map(|img| fbtf::rebuild::samples_to_linear(enc, img))
         .collect();
     let mut cur_mask: Vec<f32> = mask.iter().map(|&d| f32::from(d != 0)).collect();
     let (mut cw, mut chh) = (wf, hf);
@@ -1294,8 +1247,10 @@ fn mask_bytes(defined: &[bool]) -> Vec<u8> {
 /// A view made by [`finish_view`], waiting for the writer thread.
 struct Finished {
     v: usize,
-    /// Level 0, filled.
-    view: View,
+    /// Level 0's samples per light, encoded and filled.
+    encoded: Vec<Vec<u8>>,
+    /// Level 0's defined texels (1).
+    mask: Vec<u8>,
     /// The view's map per level.
     maps: Vec<Vec<DVec2>>,
 }
@@ -1370,11 +1325,6 @@ fn finish_view(
     view: View,
     times: &mut StageTimes,
 ) -> (ViewSummary, Finished) {
-    let t = Instant::now();
-    let mut maps = Vec::with_capacity(setup.levels.len());
-    maps.push(view.map0.clone());
-    maps.extend((1..setup.levels.len()).map(|k| view_map(setup, view.vd, k)));
-    times.vdim_s += t.elapsed().as_secs_f64();
     let size = setup.levels[0].flat_size;
     let summary = ViewSummary {
         view: [view.vd.theta, view.vd.phi],
@@ -1382,7 +1332,26 @@ fn finish_view(
             / view.mask.len().max(1) as f64,
         max_offset_texels: max_offset(&view.map0, &setup.zenith[0], size),
     };
-    (summary, Finished { v, view, maps })
+    let View {
+        vd,
+        encoded,
+        mask,
+        map0,
+    } = view;
+    let t = Instant::now();
+    let mut maps = Vec::with_capacity(setup.levels.len());
+    maps.push(map0);
+    maps.extend((1..setup.levels.len()).map(|k| view_map(setup, vd, k)));
+    times.vdim_s += t.elapsed().as_secs_f64();
+    (
+        summary,
+        Finished {
+            v,
+            encoded,
+            mask,
+            maps,
+        },
+    )
 }
 
 #[cfg(test)]

@@ -155,6 +155,18 @@ impl ViewFill {
         self.finished = true;
     }
 
+    /// The filled mean image of light `light` (`[texels][channels]`).
+    ///
+    /// # Panics
+    ///
+    /// Before [`ViewFill::finish`], or if `light` is not one of the filler's.
+    pub fn mean_image(&self, light: usize) -> &[f32] {
+        let n = self.texels * self.channels;
+        assert!(self.finished, "ViewFill: mean_image before finish");
+        assert!(light < self.lights, "ViewFill: light index");
+        &self.sum[light * n..(light + 1) * n]
+    }
+
     /// Fills the undefined samples (`mask` 0) of the image of light `light` of one view with
     /// the filled mean image of that light. Defined samples are kept bit for bit.
     ///
@@ -164,10 +176,9 @@ impl ViewFill {
     pub fn fill_image(&self, light: usize, image: &mut [f32], mask: &[u8]) {
         let (t, c) = (self.texels, self.channels);
         assert!(self.finished, "ViewFill: fill_image before finish");
-        assert!(light < self.lights, "ViewFill: light index");
         assert_eq!(mask.len(), t, "ViewFill: mask size");
         assert_eq!(image.len(), t * c, "ViewFill: image size");
-        let mean = &self.sum[light * t * c..(light + 1) * t * c];
+        let mean = self.mean_image(light);
         for k in 0..t {
             if mask[k] == 0 {
                 image[k * c..(k + 1) * c].copy_from_slice(&mean[k * c..(k + 1) * c]);
