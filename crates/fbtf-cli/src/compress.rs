@@ -70,6 +70,11 @@ pub struct Args {
     /// meso_height or, for a mesh that folds over, from the tile mesh, spec §9.12).
     #[arg(long, default_value = "stored", value_name = "stored|cast")]
     vdim: String,
+    /// Store factor_visibility (annex FZ.1.7, version 1.4; flat space only): which lights reach
+    /// each flat texel, found from the samples, so that the factors model the unshadowed
+    /// reflectance and decoding multiplies the cast shadows back in.
+    #[arg(long, default_value = "off", value_name = "on|off")]
+    shadows: String,
     /// Do not compare the output's rebuilt classic images with the input's.
     #[arg(long)]
     no_check: bool,
@@ -101,7 +106,18 @@ pub fn run(args: Args) -> CliResult {
                 .into(),
         );
     }
+    let shadows = match args.shadows.as_str() {
+        "on" => true,
+        "off" => false,
+        v => return Err(format!("--shadows {v:?}: expected on or off").into()),
+    };
+    if shadows && space == fbtf_compress::Space::Classic {
+        return Err("--shadows on with --space classic: in classic space a texel shows other \
+                    surface points from each view, so its shadows are not one map per light"
+            .into());
+    }
     let opts = Options::default()
+        .with_shadows(shadows)
         .with_vdim_cast(vdim_cast)
         .with_space(space)
         .with_components(args.components)

@@ -19,7 +19,7 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatMut, MatRef, Par};
 use rayon::prelude::*;
 
-use crate::data::Samples;
+use crate::data::{Impute, Samples};
 
 /// The factors of every channel.
 pub(crate) struct Fit {
@@ -72,15 +72,25 @@ pub(crate) fn fit(
     };
     step("start");
     let mut angular = start(s, hidden, comps, block, seed);
-    let mut spatial = Vec::new();
+    let mut spatial: Vec<Vec<f32>> = Vec::new();
     for it in 0..=iterations {
         step("spatial factors");
-        spatial = solve_spatial(s, hidden, &angular, comps, block, false).0;
+        // Samples in shadow (a visibility below its least share) take the current model's
+        // prediction: expectation–maximization, so that at convergence they take no part.
+        let imp = (it > 0).then_some(Impute {
+            angular: &angular,
+            spatial: &spatial,
+        });
+        spatial = solve_spatial(s, hidden, &angular, comps, block, false, imp).0;
         if it == iterations {
             break;
         }
         step("angular factors");
-        angular = solve_angular(s, hidden, &spatial, comps, block);
+        let imp = Some(Impute {
+            angular: &angular,
+            spatial: &spatial,
+        });
+        angular = solve_angular(s, hidden, &spatial, comps, block, imp);
     }
     progress("fitted", passes, passes);
     Fit { angular, spatial }
@@ -88,12 +98,17 @@ pub(crate) fn fit(
 
 /// One pass over the data: `f(t0, t1, blocks)` per block of texels, `blocks[c]` as
 /// [`Samples::block`] gives them.
-pub(crate) fn for_blocks(s: &Samples, block: usize, mut f: impl FnMut(usize, usize, &[Vec<f32>])) {
+pub(crate) fn for_blocks(
+    s: &Samples,
+    block: usize,
+    impute: Option<Impute<'_>>,
+    mut f: impl FnMut(usize, usize, &[Vec<f32>]),
+) {
     let mut bufs: Vec<Vec<f32>> = vec![Vec::new(); s.channels];
     let mut t0 = 0;
     while t0 < s.texels {
         let t1 = (t0 + block).min(s.texels);
-        s.block(t0, t1, &mut bufs);
+        s.block(t0, t1, &mut bufs, impute);
         f(t0, t1, &bufs);
         t0 = t1;
     }
@@ -117,7 +132,7 @@ fn start(s: &Samples, hidden: &Hidden, comps: &[usize], block: usize, seed: u64)
         .collect();
     let mut y: Vec<Vec<f32>> = comps.iter().map(|&n| vec![0f32; rows * n]).collect();
     let mut row_sum: Vec<Vec<f64>> = vec![vec![0f64; rows]; s.channels];
-    for_blocks(s, block, |t0, t1, x| {
+    for_blocks(s, block, None, |t0, t1, x| {
         let tb = t1 - t0;
         for c in 0..s.channels {
             let n = comps[c];
@@ -182,11 +197,12 @@ pub(crate) fn solve_spatial(
     comps: &[usize],
     block: usize,
     residual: bool,
+    impute: Option<Impute<'_>>,
 ) -> (Vec<Vec<f32>>, Vec<(f64, u64)>) {
     let rows = s.rows();
     let mut rhs: Vec<Vec<f32>> = comps.iter().map(|&n| vec![0f32; s.texels * n]).collect();
     let mut sum_sq = vec![0f64; s.channels];
-    for_blocks(s, block, |t0, t1, x| {
+    for_blocks(s, block, impute, |t0, t1, x| {
         let tb = t1 - t0;
         for c in 0..s.channels {
             let n = comps[c];
@@ -288,10 +304,11 @@ pub(crate) fn solve_angular(
     spatial: &[Vec<f32>],
     comps: &[usize],
     block: usize,
+    impute: Option<Impute<'_>>,
 ) -> Vec<Vec<f32>> {
     let rows = s.rows();
     let mut rhs: Vec<Vec<f32>> = comps.iter().map(|&n| vec![0f32; rows * n]).collect();
-    for_blocks(s, block, |t0, t1, x| {
+    for_blocks(s, block, impute, |t0, t1, x| {
         let tb = t1 - t0;
         for c in 0..s.channels {
             let n = comps[c];

@@ -24,6 +24,22 @@ pub(crate) struct Samples {
     /// `[V][T]`: 1 where the view defines the texel's samples (spec §9.2).
     pub mask: Vec<u8>,
     pub model: FactorModel,
+    /// `[L][T]`: the `factor_visibility` codes the decoded samples will be multiplied by (annex
+    /// FZ.1.7, FZ.2.2a), `None` without. The fit approximates the samples divided by the share;
+    /// a sample whose share is below [`MIN_SHARE`] (in shadow) carries nothing of the unshadowed
+    /// reflectance and is imputed by the model being fitted.
+    pub visibility: Option<Vec<u8>>,
+}
+
+/// The share under which a sample is imputed rather than divided by it.
+pub(crate) const MIN_SHARE: f32 = 0.25;
+
+/// The current model's predictions, which [`Samples::block`] gives for the samples in shadow:
+/// per channel the angular (`rows × n`) and spatial (`texels × n`) factors.
+#[derive(Clone, Copy)]
+pub(crate) struct Impute<'a> {
+    pub angular: &'a [Vec<f32>],
+    pub spatial: &'a [Vec<f32>],
 }
 
 impl Samples {
@@ -62,6 +78,13 @@ impl Samples {
         for v in 0..self.views {
             mask.extend(idx.iter().map(|&tt| self.mask[v * t + tt as usize]));
         }
+        let visibility = self.visibility.as_ref().map(|q| {
+            let mut out = Vec::with_capacity(self.lights * idx.len());
+            for l in 0..self.lights {
+                out.extend(idx.iter().map(|&tt| q[l * t + tt as usize]));
+            }
+            out
+        });
         Samples {
             store,
             views: self.views,
@@ -70,6 +93,7 @@ impl Samples {
             channels: c,
             mask,
             model: self.model.clone(),
+            visibility,
         }
     }
 
@@ -80,8 +104,9 @@ impl Samples {
     }
 
     /// The texels `t0..t1` of every row, per channel: `out[c]` is `rows × (t1 − t0)` row-major,
-    /// decorrelated transfer-domain values, 0 where undefined.
-    pub fn block(&self, t0: usize, t1: usize, out: &mut [Vec<f32>]) {
+    /// decorrelated transfer-domain values, 0 where undefined. With a visibility, each sample is
+    /// divided by its share, and a sample in shadow is `impute`'s prediction (0 without one).
+    pub fn block(&self, t0: usize, t1: usize, out: &mut [Vec<f32>], impute: Option<Impute<'_>>) {
         let (tb, c, t) = (t1 - t0, self.channels, self.texels);
         let rows = self.rows();
         for o in out.iter_mut() {
@@ -96,6 +121,7 @@ impl Samples {
         }
         per_row.par_iter_mut().enumerate().for_each(|(r, outs)| {
             let v = r / self.lights;
+            let l = r % self.lights;
             let mut px = vec![0f32; c];
             for j in 0..tb {
                 let tt = t0 + j;
@@ -119,6 +145,23 @@ impl Samples {
                     }
                 }
                 self.model.decorrelate(&mut px);
+                if let Some(q) = &self.visibility {
+                    let share = fbtf::factor::visibility_share(q[l * t + tt]);
+                    if share < MIN_SHARE {
+                        for (k, o) in outs.iter_mut().enumerate() {
+                            o[j] = impute.map_or(0.0, |m| {
+                                let n = m.angular[k].len() / self.rows();
+                                let a = &m.angular[k][r * n..(r + 1) * n];
+                                let sp = &m.spatial[k][tt * n..(tt + 1) * n];
+                                a.iter().zip(sp).map(|(x, y)| x * y).sum()
+                            });
+                        }
+                        continue;
+                    }
+                    if share < 1.0 {
+                        px.iter_mut().for_each(|p| *p /= share);
+                    }
+                }
                 for (o, &p) in outs.iter_mut().zip(&px) {
                     o[j] = p;
                 }

@@ -41,6 +41,7 @@ use fbtf::{
     layers,
 };
 use half::f16;
+use rayon::prelude::*;
 
 use crate::data::{Samples, Store};
 
@@ -101,6 +102,10 @@ pub struct Options {
     /// Left out by default: as `f32` it is larger than every other layer of a compressed file
     /// together (130 MiB at 256² on an 8 × 32 grid), and the VDIM of the file's own views stays.
     pub keep_vdim_grid: bool,
+    /// Store `factor_visibility` (annex FZ.1.7, flat space only): which lights reach each flat
+    /// texel, found from the samples ([`visibility_from_samples`]), so that the factors model the
+    /// unshadowed reflectance and the decoder multiplies the shadows back in.
+    pub shadows: bool,
 }
 
 /// The space the reflectance is factorized in.
@@ -128,6 +133,7 @@ impl Default for Options {
             space: Space::Flat,
             vdim_cast: false,
             keep_vdim_grid: false,
+            shadows: false,
         }
     }
 }
@@ -166,6 +172,11 @@ impl Options {
     /// Whether the mesostructure and geometry images are left out.
     pub fn with_render_layers_only(mut self, on: bool) -> Self {
         self.render_layers_only = on;
+        self
+    }
+    /// Whether `factor_visibility` is found and stored (flat space only).
+    pub fn with_shadows(mut self, on: bool) -> Self {
+        self.shadows = on;
         self
     }
     /// Whether the fill of undefined samples is fitted too.
@@ -258,6 +269,9 @@ pub struct Factorized {
     pub angular: Vec<f16>,
     /// `(level, [C, N, Hf_l, Wf_l])` for each level to write.
     pub spatial: Vec<(u64, Vec<f16>)>,
+    /// `(level, [L, Hf_l, Wf_l])`: the `factor_visibility` codes of each level (annex FZ.1.7),
+    /// empty without.
+    pub visibility: Vec<(u64, Vec<u8>)>,
     /// Per channel RMS of the residual over the defined samples.
     pub rms: Vec<f64>,
 }
@@ -336,14 +350,17 @@ fn load<S: ReadAt>(
     };
     progress("reading", v, v);
     let mut mask = Vec::with_capacity(v * h * w);
+    let mut seen = Vec::with_capacity(v * h * w);
     for k in 0..v {
+        let m = r.read_mask(k as u64, 0)?;
         if opts.fit_fill {
             mask.extend(std::iter::repeat_n(1u8, h * w));
         } else {
-            mask.extend(r.read_mask(k as u64, 0)?);
+            mask.extend_from_slice(&m);
         }
+        seen.extend(m);
     }
-    Ok(Samples {
+    let mut samples = Samples {
         store,
         views: v,
         lights: l,
@@ -351,7 +368,12 @@ fn load<S: ReadAt>(
         channels: c,
         mask,
         model,
-    })
+        visibility: None,
+    };
+    if opts.shadows {
+        samples.visibility = Some(visibility_from_samples(&samples, &seen));
+    }
+    Ok(samples)
 }
 
 /// The classic BTF of `r` (every image rebuilt through the VDIM, spec §9.3), as `fbtf export`
@@ -393,7 +415,50 @@ fn load_classic<S: ReadAt>(
         channels: c,
         mask: vec![1; v * w * h],
         model,
+        visibility: None,
     })
+}
+
+/// Luminance `(x_0 + 2x_1 + x_2)/4` of the transfer domain (8-bit codes over 255 for `"srgb"`)
+/// at or under which a sample counts as unlit: 1.5/255, between the codes 1 and 2.
+pub const SHADOW_THRESHOLD: f32 = 1.5 / 255.0;
+
+/// `factor_visibility` codes `[L][T]` found from the samples (annex FZ.5): 255 where some view
+/// that sees the texel (`seen`, `[V][T]`, the masks) shows it lit under the light — a luminance
+/// above [`SHADOW_THRESHOLD`] in the `"srgb"` transfer domain (its linear value in the
+/// `"linear"` one) — else 0 (in shadow, or facing away, in every view). One channel: its value.
+fn visibility_from_samples(s: &Samples, seen: &[u8]) -> Vec<u8> {
+    let (t, c, lights) = (s.texels, s.channels, s.lights);
+    let thr = match s.model.transfer {
+        FactorTransfer::Srgb => SHADOW_THRESHOLD,
+        FactorTransfer::Linear => fbtf::colour::srgb_to_linear_f32(SHADOW_THRESHOLD),
+    };
+    let value = |r: usize, tt: usize, k: usize| -> f32 {
+        let i = (r * t + tt) * c + k;
+        match &s.store {
+            Store::U8(codes, table) => table[usize::from(codes[i])],
+            Store::F16(vals) => vals[i].to_f32(),
+        }
+    };
+    let mut out = vec![0u8; lights * t];
+    out.par_chunks_exact_mut(t).enumerate().for_each(|(l, row)| {
+        for (tt, q) in row.iter_mut().enumerate() {
+            let lit = (0..s.views).any(|v| {
+                if seen[v * t + tt] == 0 {
+                    return false;
+                }
+                let r = v * lights + l;
+                let y = if c == 3 {
+                    0.25 * (value(r, tt, 0) + 2.0 * value(r, tt, 1) + value(r, tt, 2))
+                } else {
+                    value(r, tt, 0)
+                };
+                y > thr
+            });
+            *q = if lit { 255 } else { 0 };
+        }
+    });
+    out
 }
 
 /// The transfer-domain value of each 8-bit sRGB code (annex FZ.2.3: the code over 255 in the
@@ -441,7 +506,12 @@ fn fit_samples<S: ReadAt>(
         .map(|c| rounded_angular(&fit.angular[c], &fit.spatial[c], rows, texels, comps[c]))
         .collect();
     progress("rounding", 0, 1);
-    let (spatial, residual) = als::solve_spatial(s, &hidden, &angular_q, &comps, block, true);
+    let imp = data::Impute {
+        angular: &fit.angular,
+        spatial: &fit.spatial,
+    };
+    let (spatial, residual) =
+        als::solve_spatial(s, &hidden, &angular_q, &comps, block, true, Some(imp));
     progress("rounding", 1, 1);
     let rms = residual
         .iter()
@@ -485,17 +555,32 @@ fn fit_samples<S: ReadAt>(
             .max()
             .unwrap_or(0)
     };
+    let mut visibility = Vec::new();
+    if let Some(q) = &s.visibility {
+        visibility.push((0u64, q.clone()));
+    }
     let (mut cur, mut cw, mut ch) = (level0, w, h);
+    let mut vis: Option<Vec<f32>> = s
+        .visibility
+        .as_ref()
+        .map(|q| q.iter().map(|&x| f32::from(x)).collect());
     for lv in 1..=top {
         let (nw, nh) = (
             layers::level_size(w as u64, lv) as usize,
             layers::level_size(h as u64, lv) as usize,
         );
         let next = box_down(&cur, s.channels * nmax, (cw, ch), (nw, nh));
+        let next_vis = vis
+            .as_ref()
+            .map(|q| box_down(q, s.lights, (cw, ch), (nw, nh)));
         if r.reflectance_shape(lv).is_ok() {
             levels.push((lv, next.clone()));
+            if let Some(q) = &next_vis {
+                visibility.push((lv, q.iter().map(|&x| x.round() as u8).collect()));
+            }
         }
         (cur, cw, ch) = (next, nw, nh);
+        vis = next_vis;
     }
     Ok(Factorized {
         space: opts.space,
@@ -509,6 +594,7 @@ fn fit_samples<S: ReadAt>(
             .into_iter()
             .map(|(lv, v)| (lv, v.into_iter().map(to_f16_finite).collect()))
             .collect(),
+        visibility,
         rms,
     })
 }
@@ -559,6 +645,7 @@ impl Factorized {
                 .iter()
                 .map(|(lv, sp)| (*lv, cut(sp, sp.len() / (c * self.n))))
                 .collect(),
+            visibility: self.visibility.clone(),
             rms: self.rms.clone(),
         })
     }
@@ -705,12 +792,32 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
         )?;
         w.write_array(id, bytemuck_f16(sp))?;
     }
+    for (lv, q) in &f.visibility {
+        let (wd, h) = (
+            layers::level_size(meta.flat.width, *lv),
+            layers::level_size(meta.flat.height, *lv),
+        );
+        let id = w.add_array(
+            ArraySpec::new(
+                layers::FACTOR_VISIBILITY,
+                *lv,
+                DType::U8,
+                &[l, h, wd],
+                &[l, h.min(64), wd.min(64)],
+            )
+            .with_codecs(vec![fbtf::Codec::Zstd { level: zstd_level }]),
+        )?;
+        w.write_array(id, q)?;
+    }
     if f.space == Space::Classic {
         return write_identity_vdim(w, meta, &codecs);
     }
     for (id, a) in r.arrays() {
         match a.spec.name.as_str() {
-            layers::REFLECTANCE | layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => {}
+            layers::REFLECTANCE
+            | layers::FACTOR_ANGULAR
+            | layers::FACTOR_SPATIAL
+            | layers::FACTOR_VISIBILITY => {}
             layers::VDIM_GRID if !f.keep_vdim_grid => {}
             layers::VDIM_OFFSET
                 if let Some(c) = f.vdim_cast.iter().find(|c| c.level == a.spec.level) =>
@@ -895,7 +1002,9 @@ pub(crate) fn stored_by_kind<S: ReadAt>(r: &Reader<S>) -> [u64; 4] {
     for (_, a) in r.arrays() {
         let b = a.stored_bytes;
         match a.spec.name.as_str() {
-            layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL => k[0] += b,
+            layers::FACTOR_ANGULAR | layers::FACTOR_SPATIAL | layers::FACTOR_VISIBILITY => {
+                k[0] += b
+            }
             layers::VDIM_REF | layers::VDIM_OFFSET | layers::VDIM_GRID => k[1] += b,
             layers::MASK => k[2] += b,
             _ => k[3] += b,

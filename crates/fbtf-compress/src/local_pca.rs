@@ -300,7 +300,7 @@ pub fn fit<S: ReadAt>(
         progress("coefficients", k, k_count);
         let sub = s.subset(&idx);
         let hid = Hidden::new(&sub);
-        let (sp, res) = als::solve_spatial(&sub, &hid, &basis.angular, &basis.comps, block, true);
+        let (sp, res) = als::solve_spatial(&sub, &hid, &basis.angular, &basis.comps, block, true, None);
         for ch in 0..c {
             let n = basis.comps[ch];
             for (j, &tt) in idx.iter().enumerate() {
@@ -437,7 +437,7 @@ fn reassign(s: &Samples, hidden: &Hidden, bases: &[Basis], labels: &[u8], block:
         })
         .collect();
     let mut out = labels.to_vec();
-    als::for_blocks(s, block, |t0, t1, x| {
+    als::for_blocks(s, block, None, |t0, t1, x| {
         let tb = t1 - t0;
         // b[k][ch]: tb × n_k,ch
         let rhs: Vec<Vec<Vec<f32>>> = bases
@@ -768,6 +768,7 @@ pub fn write_carrier(
         n: 1,
         angular: vec![f16::ZERO; c * v * l],
         spatial: vec![(0, vec![f16::ZERO; c * h * w])],
+        visibility: Vec::new(),
         rms: vec![0.0; c],
     };
     let meta = crate::output_meta(&r, &f);

@@ -174,6 +174,13 @@ impl FactorModel {
     }
 }
 
+/// The share `q / 255` of a `factor_visibility` code (annex FZ.1.7), exact in `f32` up to its
+/// rounding.
+#[inline]
+pub fn visibility_share(q: u8) -> f32 {
+    f32::from(q) / 255.0
+}
+
 fn clamp01(x: f32) -> f32 {
     // NaN maps to 0 (FZ.2.3)
     if x > 0.0 { x.min(1.0) } else { 0.0 }
@@ -200,6 +207,9 @@ pub struct Factors {
     pub angular: Vec<f32>,
     /// `factor_spatial` `[C, N, Hf_l, Wf_l]` as `f32`.
     pub spatial: Vec<f32>,
+    /// `factor_visibility` `[L, Hf_l, Wf_l]` (annex FZ.1.7), `None` where the level has none
+    /// (every light reaches every texel).
+    pub visibility: Option<Vec<u8>>,
 }
 
 impl Factors {
@@ -217,7 +227,17 @@ impl Factors {
         &self.spatial[o..o + p]
     }
 
-    /// The stored-channel values `x` (transfer domain, FZ.2.1–2.2) of a block of texels of one
+    /// The share of light `l` reaching texel `t` (row-major in the level's flat grid), as the
+    /// factor FZ.2.2a multiplies by: `q / 255`, 1 without `factor_visibility`.
+    #[inline]
+    pub fn share(&self, l: usize, t: usize) -> f32 {
+        match &self.visibility {
+            Some(q) => visibility_share(q[l * self.height * self.width + t]),
+            None => 1.0,
+        }
+    }
+
+    /// The stored-channel values `x` (transfer domain, FZ.2.1–2.2a) of a block of texels of one
     /// `(view, light)` image: rows `b0..b0+eh`, columns `a0..a0+ew`, into `out`
     /// (`eh·ew·C` floats, texel-major).
     pub fn image_block(
@@ -252,6 +272,16 @@ impl Factors {
         for px in out.chunks_exact_mut(c) {
             self.model.correlate(px);
         }
+        if let Some(q) = &self.visibility {
+            let plane = &q[l * self.height * self.width..(l + 1) * self.height * self.width];
+            for (r, row) in out.chunks_exact_mut(ew * c).enumerate() {
+                let o = (b0 + r) * self.width + a0;
+                for (px, &qv) in row.chunks_exact_mut(c).zip(&plane[o..o + ew]) {
+                    let k = visibility_share(qv);
+                    px.iter_mut().for_each(|x| *x *= k);
+                }
+            }
+        }
     }
 
     /// The stored-channel values of one texel's ABRDF `(a, b)` for views `v0..v0+ev` and lights
@@ -282,6 +312,12 @@ impl Factors {
         }
         for px in out.chunks_exact_mut(c) {
             self.model.correlate(px);
+        }
+        if self.visibility.is_some() {
+            for (k, px) in out.chunks_exact_mut(c).enumerate() {
+                let share = self.share(l0 + k % el, t);
+                px.iter_mut().for_each(|x| *x *= share);
+            }
         }
     }
 

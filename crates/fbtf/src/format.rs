@@ -11,7 +11,7 @@ pub const MAJOR_BYTE: usize = 6;
 pub const MAJOR_VERSION: u8 = 1;
 /// The minor version this crate implements (a writer declares the lowest one its layers need,
 /// annex FZ.1.2).
-pub const MINOR_VERSION: u16 = 3;
+pub const MINOR_VERSION: u16 = 4;
 /// Header size in bytes (spec §4.2).
 pub const HEADER_LEN: u64 = 64;
 /// Section index entry size (spec §5.1).

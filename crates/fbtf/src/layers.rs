@@ -40,9 +40,12 @@ pub const VDIM_CAST: &str = "vdim_cast";
 /// Offsets cast from the tile mesh instead of stored, `u8 [V]` (spec §9.12, annex VC; minor
 /// version 3).
 pub const VDIM_CAST_MESH: &str = "vdim_cast_mesh";
+/// The share of each light reaching each flat texel of a factorized level, `u8 [L, Hf, Wf]` (spec
+/// §9.11, annex FZ.1.7; minor version 4).
+pub const FACTOR_VISIBILITY: &str = "factor_visibility";
 
 /// Every layer name of this version with its criticality (spec §9 table).
-pub const KNOWN: [(&str, bool); 17] = [
+pub const KNOWN: [(&str, bool); 18] = [
     (REFLECTANCE, true),
     (MASK, true),
     (VDIM_REF, true),
@@ -60,6 +63,7 @@ pub const KNOWN: [(&str, bool); 17] = [
     (FACTOR_SPATIAL, true),
     (VDIM_CAST, true),
     (VDIM_CAST_MESH, true),
+    (FACTOR_VISIBILITY, true),
 ];
 
 /// Criticality of a known layer, `None` for unknown names.
@@ -68,12 +72,14 @@ pub fn known_critical(name: &str) -> Option<bool> {
 }
 
 /// The minor version that defines a known layer (annex FZ.1.2, VC.1.3): 1 for the factor
-/// layers, 2 for `vdim_cast`, 3 for `vdim_cast_mesh`, 0 for the others.
+/// layers, 2 for `vdim_cast`, 3 for `vdim_cast_mesh`, 4 for `factor_visibility`, 0 for the
+/// others.
 pub fn since_minor(name: &str) -> u16 {
     match name {
         FACTOR_ANGULAR | FACTOR_SPATIAL => 1,
         VDIM_CAST => 2,
         VDIM_CAST_MESH => 3,
+        FACTOR_VISIBILITY => 4,
         _ => 0,
     }
 }
@@ -188,6 +194,13 @@ pub(crate) fn check_layer(spec: &ArraySpec, meta: &Metadata) -> Result<()> {
         GEOM_FACE => {
             if dt != DType::U32 || !rank_ok(2) {
                 return Err(bad("u32 [Hg, Wg]".into()));
+            }
+        }
+        FACTOR_VISIBILITY => {
+            if dt != DType::U8 || s != [l, fh, fw] {
+                return Err(bad(format!(
+                    "u8 [{l}, {fh}, {fw}] (lights, flat height, flat width at level {lv})"
+                )));
             }
         }
         APPEARANCE_Q => {
@@ -356,6 +369,7 @@ pub(crate) fn level_and_dependency_errors(
         let needs: &[&str] = match d.name.as_str() {
             FACTOR_SPATIAL => &[FACTOR_ANGULAR],
             FACTOR_ANGULAR => &[FACTOR_SPATIAL],
+            FACTOR_VISIBILITY => &[FACTOR_SPATIAL],
             VDIM_OFFSET | VDIM_GRID => &[VDIM_REF],
             VDIM_CAST => &[VDIM_REF, MESO_HEIGHT],
             VDIM_CAST_MESH => &[VDIM_REF, MESO_VERTICES, MESO_UV, MESO_TRIANGLES],

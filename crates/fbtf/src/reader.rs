@@ -687,6 +687,22 @@ impl<S: ReadAt> Reader<S> {
             width: ss[3] as usize,
             angular: finite(aid)?,
             spatial: finite(sid)?,
+            visibility: match self.array(layers::FACTOR_VISIBILITY, level) {
+                Some(id) => {
+                    let q = self.read_array(id)?;
+                    let want = ss[2] as usize * ss[3] as usize * nl as usize;
+                    if q.len() != want {
+                        // open refuses this (FB4010); a collecting reader may still ask
+                        return Err(Error::format(
+                            FormatKind::LayerShape,
+                            Location::array(self.arrays[id.0].spec.label()),
+                            format!("{} elements, expected {want} (lights × flat texels)", q.len()),
+                        ));
+                    }
+                    Some(q)
+                }
+                None => None,
+            },
         });
         if let Ok(mut cache) = self.factors.lock() {
             cache.push((level, f.clone()));
