@@ -112,9 +112,11 @@ pub fn run(args: Args) -> CliResult {
         v => return Err(format!("--shadows {v:?}: expected on or off").into()),
     };
     if shadows && space == fbtf_compress::Space::Classic {
-        return Err("--shadows on with --space classic: in classic space a texel shows other \
+        return Err(
+            "--shadows on with --space classic: in classic space a texel shows other \
                     surface points from each view, so its shadows are not one map per light"
-            .into());
+                .into(),
+        );
     }
     let opts = Options::default()
         .with_shadows(shadows)

@@ -441,23 +441,25 @@ fn visibility_from_samples(s: &Samples, seen: &[u8]) -> Vec<u8> {
         }
     };
     let mut out = vec![0u8; lights * t];
-    out.par_chunks_exact_mut(t).enumerate().for_each(|(l, row)| {
-        for (tt, q) in row.iter_mut().enumerate() {
-            let lit = (0..s.views).any(|v| {
-                if seen[v * t + tt] == 0 {
-                    return false;
-                }
-                let r = v * lights + l;
-                let y = if c == 3 {
-                    0.25 * (value(r, tt, 0) + 2.0 * value(r, tt, 1) + value(r, tt, 2))
-                } else {
-                    value(r, tt, 0)
-                };
-                y > thr
-            });
-            *q = if lit { 255 } else { 0 };
-        }
-    });
+    out.par_chunks_exact_mut(t)
+        .enumerate()
+        .for_each(|(l, row)| {
+            for (tt, q) in row.iter_mut().enumerate() {
+                let lit = (0..s.views).any(|v| {
+                    if seen[v * t + tt] == 0 {
+                        return false;
+                    }
+                    let r = v * lights + l;
+                    let y = if c == 3 {
+                        0.25 * (value(r, tt, 0) + 2.0 * value(r, tt, 1) + value(r, tt, 2))
+                    } else {
+                        value(r, tt, 0)
+                    };
+                    y > thr
+                });
+                *q = if lit { 255 } else { 0 };
+            }
+        });
     out
 }
 

@@ -300,7 +300,8 @@ pub fn fit<S: ReadAt>(
         progress("coefficients", k, k_count);
         let sub = s.subset(&idx);
         let hid = Hidden::new(&sub);
-        let (sp, res) = als::solve_spatial(&sub, &hid, &basis.angular, &basis.comps, block, true, None);
+        let (sp, res) =
+            als::solve_spatial(&sub, &hid, &basis.angular, &basis.comps, block, true, None);
         for ch in 0..c {
             let n = basis.comps[ch];
             for (j, &tt) in idx.iter().enumerate() {

@@ -258,3 +258,143 @@ proptest! {
         prop_assert!(report.valid, "{}", report.to_text());
     }
 }
+
+/// `low_rank_file` with cast shadows: sample `(v, l, t)` zeroed in every view where
+/// `shadow(l, t)` (as a texel in flat space is one surface point, its shadow depends on the
+/// light alone).
+fn shadowed_file(
+    dims: (usize, usize, usize, usize, usize),
+    rank: usize,
+    shadow: impl Fn(usize, usize) -> bool,
+) -> Input {
+    let (v, l, h, w, c) = dims;
+    let base = low_rank_file(dims, rank, |_, _| false, false);
+    let t = h * w;
+    let mut samples = base.samples.clone();
+    for vv in 0..v {
+        for ll in 0..l {
+            for tt in 0..t {
+                if shadow(ll, tt) {
+                    let at = ((vv * l + ll) * t + tt) * c;
+                    samples[at..at + c].iter_mut().for_each(|x| *x = 0.0);
+                }
+            }
+        }
+    }
+    // the same file with the shadowed samples: rewrite the reflectance
+    let r = Reader::from_bytes(base.bytes).unwrap();
+    let mut meta = r.meta().clone();
+    meta.arrays.clear();
+    let mut wr = Writer::in_memory(meta, WriterOptions::default()).unwrap();
+    let s = r.reflectance_shape(0).unwrap();
+    let id = wr
+        .add_array(ArraySpec::new(
+            "reflectance",
+            0,
+            DType::F32,
+            &s,
+            &[1, s[1], s[2], s[3], s[4]],
+        ))
+        .unwrap();
+    let bytes: Vec<u8> = samples.iter().flat_map(|x| x.to_le_bytes()).collect();
+    wr.write_array(id, &bytes).unwrap();
+    Input {
+        bytes: wr.finish().unwrap(),
+        samples,
+        mask: base.mask,
+    }
+}
+
+fn worst_relative(got: &[f32], want: &[f32]) -> f32 {
+    got.iter()
+        .zip(want)
+        .map(|(a, b)| (a - b).abs() / b.abs().max(0.05))
+        .fold(0f32, f32::max)
+}
+
+/// Root mean square difference.
+fn rms(got: &[f32], want: &[f32]) -> f32 {
+    (got.iter()
+        .zip(want)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f32>()
+        / got.len() as f32)
+        .sqrt()
+}
+
+#[test]
+fn shadows_of_a_low_rank_btf_are_cast_out_with_the_visibility() {
+    // Rank 2 under lights whose shadows move across the texels (40 % of the (light, texel)
+    // pairs): without the visibility the shadow edges are not rank 2 and the fit spends its two
+    // components on them; with it the shadows are the map and the rest is rank 2 again. The fit
+    // imputes the samples in shadow (EM, annex FZ.5), which on this pattern converges slowly, so
+    // the bound is a ratio, measured: 0.0176 against 0.2006 RMS at 6 iterations.
+    let shadow = |l: usize, t: usize| (t % 7 + l) % 5 < 2;
+    let input = shadowed_file((4, 5, 6, 7, 3), 2, shadow);
+    let plain = decoded(&compress(&input.bytes, &linear(2).with_iterations(6)));
+    let out = compress(
+        &input.bytes,
+        &linear(2).with_shadows(true).with_iterations(6),
+    );
+    let with = decoded(&out);
+    let (e_plain, e_with) = (rms(&plain, &input.samples), rms(&with, &input.samples));
+    assert!(
+        e_with < e_plain / 8.0,
+        "RMS error {e_with} with the visibility, {e_plain} without"
+    );
+    // The layer is there, found from the samples: 0 exactly where the shadow is.
+    let r = Reader::from_bytes(out.clone()).unwrap();
+    assert_eq!(u16::from_le_bytes([out[12], out[13]]), 4, "minor version");
+    let f = r.factors(0).unwrap().unwrap();
+    let q = f.visibility.as_ref().expect("factor_visibility");
+    for l in 0..5 {
+        for t in 0..42 {
+            assert_eq!(
+                q[l * 42 + t],
+                if shadow(l, t) { 0 } else { 255 },
+                "({l}, {t})"
+            );
+        }
+    }
+    // A shadowed sample decodes to exactly 0 through every read, and the reads agree.
+    let (l, t) = (0, 0);
+    assert!(shadow(l, t));
+    let img = r.read_image_linear(1, l as u64, 0).unwrap();
+    assert_eq!(&img[t * 3..t * 3 + 3], &[0.0; 3]);
+    let mut ab = vec![0f32; 4 * 5 * 3];
+    r.read_abrdf_linear_into((t % 7) as u64, (t / 7) as u64, 0, &mut ab)
+        .unwrap();
+    for (k, x) in ab.chunks_exact(3).enumerate() {
+        let at = (k * 42 + t) * 3;
+        assert_eq!(x, &with[at..at + 3], "abrdf sample {k}");
+        if shadow(k % 5, t) {
+            assert_eq!(x, &[0.0; 3]);
+        }
+    }
+    // A 1.3 reader refuses the file (the layer is critical), the validator accepts it.
+    let e =
+        Reader::from_source(out.clone(), ReadOptions::default().with_reader_minor(3)).unwrap_err();
+    assert_eq!(e.code(), Some("FB4004"), "{e}");
+    let report = fbtf_validate::validate_source(
+        out,
+        "shadows.fbtf",
+        &fbtf_validate::Options {
+            deep: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    assert!(report.valid, "{}", report.to_text());
+}
+
+#[test]
+fn a_file_without_shadows_gets_no_visibility_below_its_shadow_threshold() {
+    // Every sample of low_rank_file is lit (Y >= 0.1): the map is all 255, and the fit equals
+    // the plain one up to the f16 rounding.
+    let input = low_rank_file((3, 4, 5, 5, 3), 2, |_, _| false, false);
+    let out = compress(&input.bytes, &linear(2).with_shadows(true));
+    let r = Reader::from_bytes(out.clone()).unwrap();
+    let f = r.factors(0).unwrap().unwrap();
+    assert!(f.visibility.as_ref().unwrap().iter().all(|&q| q == 255));
+    assert!(worst_relative(&decoded(&out), &input.samples) < 4e-3);
+}

@@ -340,6 +340,11 @@ pub fn btf_sample(m: &Material, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [
 /// as [`flat_bilinear`]) and shared by the three lights; each light's sum is then turned into
 /// RGB and linear values. Filtering the factors filters the transfer-domain samples, not the
 /// linear ones: this is the renderer's sampling of a compressed file.
+///
+/// With `factor_visibility` (annex FZ.1.7) each light's shares at the four texels are filtered
+/// with the same weights and multiply its RGB values before the transfer (FZ.2.2a): a product
+/// of two filtered quantities, equal to filtering the decoded samples inside regions of constant
+/// visibility only (FZ.2.5), exact at texel centres.
 #[allow(clippy::needless_range_loop)] // channel, component and light index parallel arrays
 pub fn factor_view(m: &Material, v: usize, li: [u32; 3], lw: [f32; 3], uv: [f32; 2]) -> [f32; 3] {
     let f = &m.factors;
@@ -370,7 +375,22 @@ pub fn factor_view(m: &Material, v: usize, li: [u32; 3], lw: [f32; 3], uv: [f32;
             }
         }
     }
-    let d: Vec<[f32; 3]> = y.iter().map(|yq| m.factor_decode(*yq)).collect();
+    let mut sh = [1f32; 3];
+    if f.visibility_offset.is_some() {
+        for q in 0..3 {
+            let l = li[q] as usize;
+            let q00 = m.factor_share(l, a0, b0);
+            let q10 = m.factor_share(l, a1, b0);
+            let q01 = m.factor_share(l, a0, b1);
+            let q11 = m.factor_share(l, a1, b1);
+            sh[q] = (1.0 - ty) * ((1.0 - tx) * q00 + tx * q10) + ty * ((1.0 - tx) * q01 + tx * q11);
+        }
+    }
+    let d: Vec<[f32; 3]> = y
+        .iter()
+        .zip(sh)
+        .map(|(yq, k)| m.factor_decode(*yq, k))
+        .collect();
     std::array::from_fn(|ch| lw[0] * d[0][ch] + lw[1] * d[1][ch] + lw[2] * d[2][ch])
 }
 

@@ -62,10 +62,11 @@ pub(crate) struct Params {
     pub light_dir: [f32; 4],
     pub right: [f32; 4],
     pub up: [f32; 4],
-    /// Factors (annex FZ): `N`, word offset of the spatial factors, flags (1 YCoCg, 2 sRGB),
-    /// channels (at most 3).
+    /// Factors (annex FZ): `N`, word offset of the spatial factors, flags (1 YCoCg, 2 sRGB,
+    /// 16 `factor_visibility`), channels (at most 3).
     pub fac: [u32; 4],
-    /// Components per channel.
+    /// Components per channel, then the word offset of the packed `factor_visibility` codes
+    /// (flag 16 of `fac[2]`; 0 without).
     pub fac_comps: [u32; 4],
 }
 
@@ -421,14 +422,16 @@ impl GpuContext {
             fac: [
                 m.factors.n as u32,
                 m.factors.spatial_offset as u32,
-                u32::from(m.factors.ycocg) | u32::from(m.factors.srgb) << 1,
+                u32::from(m.factors.ycocg)
+                    | u32::from(m.factors.srgb) << 1
+                    | u32::from(m.factors.visibility_offset.is_some()) << 4,
                 m.channels.min(3) as u32,
             ],
             fac_comps: [
                 m.factors.components[0],
                 m.factors.components[1],
                 m.factors.components[2],
-                0,
+                m.factors.visibility_offset.unwrap_or(0) as u32,
             ],
             gt: gt as u32,
             gp: gp as u32,

@@ -18,8 +18,9 @@ pub enum TexelFormat {
     /// files exactly; `f32_linear` files rounded to half).
     Half,
     /// The factors of a factorized level (spec §9.11, annex FZ) as `f32` words: the angular
-    /// factors `[C, N, V, L]` of the loaded views, then the spatial factors `[C, N, Hf, Wf]`
-    /// (see [`FactorTexels`]); a sample is decoded where it is read.
+    /// factors `[C, N, V, L]` of the loaded views, then the spatial factors `[C, N, Hf, Wf]`,
+    /// then, where the level has `factor_visibility` (annex FZ.1.7), its codes `[L, Hf, Wf]`
+    /// packed four to a word (see [`FactorTexels`]); a sample is decoded where it is read.
     Factors,
 }
 
@@ -36,6 +37,11 @@ pub struct FactorTexels {
     pub srgb: bool,
     /// Word index of the spatial factors.
     pub spatial_offset: usize,
+    /// Word index of the `factor_visibility` codes (annex FZ.1.7), `None` where the level has
+    /// none (every light reaches every texel). Code `i = (l·Hf + b)·Wf + a` (light `l`, flat
+    /// texel `(a, b)`) is byte `i % 4` of word `offset + i / 4`, little-endian: bits
+    /// `8·(i % 4)..8·(i % 4) + 8`.
+    pub visibility_offset: Option<usize>,
 }
 
 impl TexelFormat {
@@ -174,7 +180,11 @@ impl Material {
             let id = r.array(layers::FACTOR_SPATIAL, l)?;
             let a = r.array(layers::FACTOR_ANGULAR, 0)?;
             let (s, an) = (r.info(id).grid.shape(), r.info(a).grid.shape());
-            Some(4 * (s.iter().product::<u64>() + an.iter().product::<u64>()))
+            // factor_visibility: [L, Hf, Wf] codes, four to a word
+            let vis = r.array(layers::FACTOR_VISIBILITY, l).map_or(0, |q| {
+                r.info(q).grid.shape().iter().product::<u64>().div_ceil(4)
+            });
+            Some(4 * (s.iter().product::<u64>() + an.iter().product::<u64>() + vis))
         };
         let lv = r.reflectance_levels();
         if lv.is_empty() {
@@ -275,6 +285,16 @@ impl Material {
                 words.extend(f.s_plane(ch, k).iter().map(|x| x.to_bits()));
             }
         }
+        // factor_visibility of every light (it does not depend on the view), four codes a word
+        let visibility_offset = f.visibility.as_ref().map(|q| {
+            let o = words.len();
+            words.extend(q.chunks(4).map(|w| {
+                w.iter()
+                    .enumerate()
+                    .fold(0u32, |acc, (i, &b)| acc | u32::from(b) << (8 * i))
+            }));
+            o
+        });
         let mut components = [0u32; 3];
         for (ch, n) in components.iter_mut().enumerate().take(c) {
             *n = f.model.components[ch] as u32;
@@ -287,6 +307,7 @@ impl Material {
                 ycocg: f.model.colour == fbtf::factor::FactorColour::YCoCg,
                 srgb: f.model.transfer == fbtf::factor::FactorTransfer::Srgb,
                 spatial_offset,
+                visibility_offset,
             },
         ))
     }
@@ -484,8 +505,8 @@ impl Material {
     }
 
     /// Annex FZ.2 for one sample, in the kernel's order: per channel the sum over its
-    /// components in increasing order, then YCoCg to RGB, then the transfer to linear. One
-    /// channel is shown as grey.
+    /// components in increasing order, then YCoCg to RGB, then the share of light `l` reaching
+    /// texel `(a, b)` (FZ.2.2a), then the transfer to linear. One channel is shown as grey.
     fn factor_sample(&self, v: usize, l: usize, a: usize, b: usize) -> [f32; 3] {
         let f = &self.factors;
         let (nv, nl) = (self.views.len(), self.lights.len());
@@ -499,20 +520,40 @@ impl Material {
                 *yc += f32::from_bits(self.reflectance[ai]) * f32::from_bits(self.reflectance[si]);
             }
         }
-        self.factor_decode(y)
+        self.factor_decode(y, self.factor_share(l, a, b))
     }
 
-    /// Decorrelated channels to linear RGB (annex FZ.2.2–2.3; one channel as grey).
-    pub fn factor_decode(&self, y: [f32; 3]) -> [f32; 3] {
+    /// The share `q / 255` of light `l` reaching flat texel `(a, b)` of a factorized level
+    /// (annex FZ.1.7, [`fbtf::factor::visibility_share`]), read from the packed codes as the
+    /// kernels read them; 1 where the level has no `factor_visibility`.
+    #[inline]
+    pub fn factor_share(&self, l: usize, a: usize, b: usize) -> f32 {
+        match self.factors.visibility_offset {
+            Some(o) => {
+                let i = (l * self.flat_height + b) * self.flat_width + a;
+                let code = (self.reflectance[o + i / 4] >> (8 * (i % 4))) & 255;
+                fbtf::factor::visibility_share(code as u8)
+            }
+            None => 1.0,
+        }
+    }
+
+    /// Decorrelated channels to linear RGB (annex FZ.2.2–2.3; one channel as grey), the stored
+    /// channels multiplied by `share` before the transfer where the level has
+    /// `factor_visibility` (FZ.2.2a; `share` is ignored where it has none).
+    pub fn factor_decode(&self, y: [f32; 3], share: f32) -> [f32; 3] {
         let f = &self.factors;
         let c = self.channels.min(3);
-        let x = if f.ycocg && c == 3 {
+        let mut x = if f.ycocg && c == 3 {
             [y[0] + y[1] - y[2], y[0] + y[2], y[0] - y[1] - y[2]]
         } else if c == 1 {
             [y[0]; 3]
         } else {
             y
         };
+        if f.visibility_offset.is_some() {
+            x = x.map(|e| e * share);
+        }
         x.map(|e| {
             if f.srgb {
                 // the one sRGB transfer (annex FZ.2.3 clamps first)

@@ -494,6 +494,236 @@ fn btf_sampling_of_factors_on_the_device_matches_the_reference() {
     assert!(spread > 0.1, "{spread}");
 }
 
+// ---- Factorized reflectance with factor_visibility (annex FZ.1.7, FZ.2.2a) ----
+
+/// A `factor_visibility` code for light `l` at flat texel `(a, b)`: a pattern that moves with the
+/// light, with texels in shadow (0), fully lit (255) and partly lit between.
+fn shadow_code(l: usize, a: usize, b: usize) -> u8 {
+    [0, 0, 40, 128, 200, 255, 255, 255][(a + 2 * b + 3 * l) % 8]
+}
+
+/// The default synthetic material compressed with 4 luminance components and `--shadows on`,
+/// its level-0 `factor_visibility` replaced by [`shadow_code`] (the synthetic bumps cast no
+/// shadow, so the codes found from the samples are all 255), loaded as its factors.
+fn shadowed_factor_material() -> &'static (Material, Vec<u8>) {
+    static M: OnceLock<(Material, Vec<u8>)> = OnceLock::new();
+    M.get_or_init(|| {
+        let r = Reader::from_bytes(synthetic(&SyntheticOptions::default()).unwrap()).unwrap();
+        let opts = fbtf_compress::Options::default()
+            .with_components(4)
+            .with_shadows(true);
+        let mut f = fbtf_compress::factorize(&r, &opts, &|_, _, _| {}).unwrap();
+        let meta = r.meta();
+        let (fw, fh, nl) = (
+            meta.flat.width as usize,
+            meta.flat.height as usize,
+            meta.lights.len(),
+        );
+        let level0 = f
+            .visibility
+            .iter_mut()
+            .find(|(lv, _)| *lv == 0)
+            .expect("--shadows on writes factor_visibility at level 0");
+        assert_eq!(level0.1.len(), nl * fh * fw);
+        for l in 0..nl {
+            for b in 0..fh {
+                for a in 0..fw {
+                    level0.1[(l * fh + b) * fw + a] = shadow_code(l, a, b);
+                }
+            }
+        }
+        let mut w = fbtf::Writer::in_memory(
+            fbtf_compress::output_meta(&r, &f),
+            fbtf::WriterOptions::default(),
+        )
+        .unwrap();
+        fbtf_compress::write_factorized(&r, &f, &mut w, 3).unwrap();
+        let bytes = w.finish().unwrap();
+        let rr = Reader::from_bytes(bytes.clone()).unwrap();
+        (Material::load(&rr, &LoadOptions::default()).unwrap(), bytes)
+    })
+}
+
+/// The same material decoded as if it had no `factor_visibility`.
+fn without_visibility(m: &Material) -> Material {
+    let mut u = m.clone();
+    u.factors.visibility_offset = None;
+    u
+}
+
+#[test]
+fn visibility_codes_are_packed_four_to_a_word() {
+    let (m, bytes) = shadowed_factor_material();
+    assert_eq!(m.format, fbtf_gpu::TexelFormat::Factors);
+    let r = Reader::from_bytes(bytes.clone()).unwrap();
+    let f = r.factors(0).unwrap().unwrap();
+    let q = f
+        .visibility
+        .as_ref()
+        .expect("the file has factor_visibility");
+    let o = m.factors.visibility_offset.expect("loaded");
+    // after the angular and spatial factors, the last words of the buffer
+    assert!(o >= m.factors.spatial_offset);
+    assert_eq!(m.reflectance.len(), o + q.len().div_ceil(4));
+    let (fw, fh) = (m.flat_width, m.flat_height);
+    for l in 0..m.lights.len() {
+        for b in 0..fh {
+            for a in 0..fw {
+                let t = b * fw + a;
+                assert_eq!(q[(l * fh + b) * fw + a], shadow_code(l, a, b));
+                assert_eq!(
+                    m.factor_share(l, a, b).to_bits(),
+                    f.share(l, t).to_bits(),
+                    "light {l} at ({a}, {b})"
+                );
+            }
+        }
+    }
+    // a level without the layer: every share is 1
+    let (plain, _) = factor_material();
+    assert_eq!(plain.factors.visibility_offset, None);
+    assert_eq!(plain.factor_share(3, 1, 2), 1.0);
+}
+
+#[test]
+fn factor_samples_with_visibility_are_the_readers_decoded_samples() {
+    let (m, bytes) = shadowed_factor_material();
+    let r = Reader::from_bytes(bytes.clone()).unwrap();
+    let unshadowed = without_visibility(m);
+    let (fw, fh) = (m.flat_width, m.flat_height);
+    let mut img = vec![0f32; fh * fw * 3];
+    let (mut worst, mut worst_unshadowed) = (0f32, 0f32);
+    let mut dark = 0;
+    for (v, l) in SAMPLE_PAIRS {
+        r.read_reflectance_linear_into(
+            0,
+            &[m.view_indices[v] as u64, l as u64, 0, 0, 0],
+            &[1, 1, fh as u64, fw as u64, 3],
+            &mut img,
+        )
+        .unwrap();
+        for b in 0..fh {
+            for a in 0..fw {
+                let s = m.sample(v, l, a, b);
+                let u = unshadowed.sample(v, l, a, b);
+                let t = (b * fw + a) * 3;
+                if shadow_code(l, a, b) == 0 {
+                    // in shadow: black, on both sides
+                    assert_eq!(s, [0.0; 3], "({v}, {l}) at ({a}, {b})");
+                    assert_eq!(&img[t..t + 3], &[0.0; 3], "reader ({v}, {l}) at ({a}, {b})");
+                    dark += 1;
+                }
+                for k in 0..3 {
+                    worst = worst.max((s[k] - img[t + k]).abs());
+                    worst_unshadowed = worst_unshadowed.max((u[k] - img[t + k]).abs());
+                }
+            }
+        }
+    }
+    assert!(dark > 0);
+    // the 8-bit codes of the reader against the kernels' unrounded values: at most half a code
+    // (see factor_samples_are_the_readers_decoded_samples)
+    let tol = 0.5 / 255.0 * 2.4 / 1.055 + 1e-6;
+    assert!(worst <= tol, "{worst}");
+    // the shares matter: decoding without them is far from the reader's samples
+    assert!(
+        worst_unshadowed > 20.0 * tol,
+        "without the shares: {worst_unshadowed}"
+    );
+}
+
+#[test]
+fn filtered_factors_with_visibility_at_texel_centres_are_the_samples() {
+    // At a flat texel centre the weights are (1, 0, 0, 0) for the shares as for the factors.
+    let (m, _) = shadowed_factor_material();
+    let (fw, fh) = (m.flat_width, m.flat_height);
+    let centre = |a: usize, b: usize| [(a as f32 + 0.5) / fw as f32, (b as f32 + 0.5) / fh as f32];
+    for (v, l) in SAMPLE_PAIRS {
+        for (a, b) in [(0, 0), (3, 5), (6, 1), (fw - 1, fh - 1)] {
+            let got = cpu::factor_view(m, v, [l as u32, 0, 0], [1.0, 0.0, 0.0], centre(a, b));
+            assert_eq!(got, m.sample(v, l, a, b), "({v}, {l}) at ({a}, {b})");
+        }
+    }
+    // Between texels the shares are filtered: halfway between a lit texel and one in shadow
+    // the light's value lies strictly between none and the unshadowed value. Light 0, row 0:
+    // codes 0 at a = 0, 1 and 255 at a = 5, 6, 7.
+    let (v, l, b) = (4, 0, 0);
+    assert_eq!((shadow_code(l, 1, b), shadow_code(l, 5, b)), (0, 255));
+    let mid = [1.0 / fw as f32, 0.5 / fh as f32]; // between a = 0 and a = 1: both in shadow
+    assert_eq!(
+        cpu::factor_view(m, v, [l as u32, 0, 0], [1.0, 0.0, 0.0], mid),
+        [0.0; 3]
+    );
+    let mid = [6.0 / fw as f32, 0.5 / fh as f32]; // between a = 5 and 6: both lit
+    let unshadowed = without_visibility(m);
+    let lit = cpu::factor_view(m, v, [l as u32, 0, 0], [1.0, 0.0, 0.0], mid);
+    assert_eq!(
+        lit,
+        cpu::factor_view(&unshadowed, v, [l as u32, 0, 0], [1.0, 0.0, 0.0], mid)
+    );
+    let edge = [5.0 / fw as f32, 0.5 / fh as f32]; // between a = 4 (200) and a = 5 (255)
+    let got = cpu::factor_view(m, v, [l as u32, 0, 0], [1.0, 0.0, 0.0], edge);
+    let full = cpu::factor_view(&unshadowed, v, [l as u32, 0, 0], [1.0, 0.0, 0.0], edge);
+    for k in 0..3 {
+        assert!(got[k] < full[k] && got[k] > 0.0, "{got:?} {full:?}");
+    }
+}
+
+/// Random queries over one tile.
+fn factor_queries(seed: u64, n: usize) -> Vec<([f32; 2], [f32; 3], [f32; 3])> {
+    let mut rng = SplitMix64::new(seed);
+    (0..n)
+        .map(|_| {
+            (
+                [rng.next_f64() as f32, rng.next_f64() as f32],
+                rand_dir(&mut rng, 85.0),
+                rand_dir(&mut rng, 85.0),
+            )
+        })
+        .collect()
+}
+
+#[test]
+#[ignore = "needs a GPU adapter (CI: lavapipe)"]
+fn factors_with_visibility_on_the_device_match_the_reference() {
+    let g = gpu();
+    let (m, _) = shadowed_factor_material();
+    let gm = g.upload(m).unwrap();
+    let unshadowed = without_visibility(m);
+    // kernel 1: factor_sample at the four texels of each lookup
+    for (v, l) in SAMPLE_PAIRS {
+        let want = cpu::reconstruct(m, v, l);
+        let got = g.reconstruct(&gm, v, l).unwrap();
+        let d = max_diff3(&got, &want);
+        assert!(d < 1e-4, "reconstruct ({v}, {l}): {d}");
+        let du = max_diff3(&got, &cpu::reconstruct(&unshadowed, v, l));
+        assert!(du > 0.05, "reconstruct ({v}, {l}) without the shares: {du}");
+    }
+    // kernel 4: factor_view, the shares filtered as the factors
+    let q = factor_queries(13, 20000);
+    let want: Vec<[f32; 3]> = q
+        .iter()
+        .map(|(p, a, b)| cpu::btf_sample(m, p[0], p[1], *a, *b))
+        .collect();
+    let got = g.btf_sample(&gm, &q).unwrap();
+    let d = max_diff3(&got, &want);
+    assert!(d < 1e-4, "{d}");
+    let unshadowed_want: Vec<[f32; 3]> = q
+        .iter()
+        .map(|(p, a, b)| cpu::btf_sample(&unshadowed, p[0], p[1], *a, *b))
+        .collect();
+    let du = max_diff3(&got, &unshadowed_want);
+    assert!(du > 0.05, "without the shares: {du}");
+    // the renderer
+    let p = render_params(Shape::Sphere, Mode::Btf);
+    let c = render_cpu(m, &p).unwrap();
+    let d = g.render(&gm, &p).unwrap();
+    let (bad, worst) = compare_renders(&d, &c);
+    assert!(bad * 200 <= c.len(), "{bad} pixels differ, up to {worst}");
+    let (moved, _) = compare_renders(&c, &render_cpu(&unshadowed, &p).unwrap());
+    assert!(moved * 10 > c.len(), "only {moved} pixels show the shadows");
+}
+
 // ---- Renderer ----
 
 fn compare_renders(a: &[u32], b: &[u32]) -> (usize, u32) {

@@ -182,8 +182,8 @@ pub fn all() -> Vec<Case> {
     add(
         "FB1007-newer-minor.fbtf".into(),
         Some("FB1007"),
-        "minor version 4, nothing else new",
-        info_model(&|m| m.minor = 4),
+        "minor version 7, nothing else new",
+        info_model(&|m| m.minor = 7),
     );
     add(
         "FB2007-unknown-optional-section.fbtf".into(),
@@ -533,6 +533,7 @@ pub fn all() -> Vec<Case> {
     out.extend(spec_1_1_0());
     out.extend(spec_1_2_0());
     out.extend(spec_1_3_0());
+    out.extend(spec_1_4_0());
     // Over the format's metadata cap: 16 MiB, so generated at test time only.
     let mut big = base.clone();
     let k = big.find(b"META");
@@ -644,10 +645,10 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-unknown-codec-newer",
         Some("FB4005"),
-        "codec lz5 on the optional meso_height of a version 1.4 file: skipped",
+        "codec lz5 on the optional meso_height of a version 1.7 file: skipped",
         {
             let mut m = meso_height_with_codecs(&base, json!([{"id": "lz5"}]));
-            m.minor = 4;
+            m.minor = 7;
             m.assemble()
         },
     );
@@ -985,7 +986,7 @@ fn spec_1_0_1() -> Vec<Case> {
     add(
         "FB4005-appearance-scheme-newer",
         Some("FB4005"),
-        "appearance_q with scheme hex18-rgb555-rep in a version 1.4 file: skipped",
+        "appearance_q with scheme hex18-rgb555-rep in a version 1.7 file: skipped",
         with_minor(
             &with_arrays(|w| {
                 let id = w.add_array(
@@ -994,7 +995,7 @@ fn spec_1_0_1() -> Vec<Case> {
                 )?;
                 w.write_array(id, &[0x10u8, 0x42, 0, 0].repeat(16))
             }),
-            4,
+            7,
         ),
     );
     // 16. Codec parameters (spec §8.4).
@@ -1451,6 +1452,89 @@ fn spec_1_3_0() -> Vec<Case> {
         Some("FB4013"),
         "vdim_cast_mesh without the mesh layers",
         relabel(cast_mesh_file(false, false, "x_castm")),
+    );
+    out
+}
+
+/// The `factor_visibility` codes of the conformance files: the 16 texels of the one light, a
+/// shadow over the left half (0), a soft edge (128) and lit texels (255).
+fn visibility_codes() -> Vec<u8> {
+    (0..16u8)
+        .map(|t| match t % 4 {
+            0 | 1 => 0,
+            2 => 128,
+            _ => 255,
+        })
+        .collect()
+}
+
+/// The files of spec revision 1.4.0: `factor_visibility` (annex FZ.1.7).
+fn spec_1_4_0() -> Vec<Case> {
+    let mut out = Vec::new();
+    let mut add = |name: &str, code: Option<&'static str>, what: &str, bytes: Vec<u8>| {
+        out.push(Case {
+            name: format!("{name}.fbtf"),
+            code,
+            what: what.to_string(),
+            bytes,
+            generated_only: false,
+        })
+    };
+    let names = (layers::FACTOR_ANGULAR, layers::FACTOR_SPATIAL);
+    let visibility = |name: &'static str, shape: [u64; 3]| {
+        move |w: &mut Writer<std::io::Cursor<Vec<u8>>>| -> fbtf::Result<()> {
+            let mut spec = ArraySpec::new(name, 0, DType::U8, &shape, &shape);
+            spec.critical = layers::known_critical(name).unwrap_or(false);
+            let id = w.add_array(spec)?;
+            let n = (shape[0] * shape[1] * shape[2]) as usize;
+            let mut codes = visibility_codes();
+            codes.resize(n, 255);
+            w.write_array(id, &codes)
+        }
+    };
+    let valid = factorized(
+        names,
+        false,
+        visibility(layers::FACTOR_VISIBILITY, [1, 4, 4]),
+    );
+    add(
+        "valid-factor-visibility",
+        None,
+        "version 1.4: valid-factorized (1 light) with factor_visibility [1, 4, 4]: columns 0 and 1 in shadow (0), column 2 half lit (128), column 3 lit (255)",
+        valid.clone(),
+    );
+    add(
+        "FB4014-factor-visibility-minor-3",
+        Some("FB4014"),
+        "valid-factor-visibility declaring minor version 3",
+        with_minor(&valid, 3),
+    );
+    add(
+        "FB4010-factor-visibility-shape",
+        Some("FB4010"),
+        "factor_visibility [2, 4, 4] in a file of 1 light",
+        {
+            let f = factorized(names, false, visibility("x_vis", [2, 4, 4]));
+            let mut f = relabelled(f, &[("x_vis", layers::FACTOR_VISIBILITY, 0)]);
+            with_minor_in_place(&mut f, 4);
+            f
+        },
+    );
+    add(
+        "FB4013-factor-visibility-alone",
+        Some("FB4013"),
+        "factor_visibility beside a reflectance array, without factor_spatial",
+        {
+            let f = with_arrays(|w| {
+                let mut spec = ArraySpec::new("x_vis", 0, DType::U8, &[1, 4, 4], &[1, 4, 4]);
+                spec.critical = false;
+                let id = w.add_array(spec)?;
+                w.write_array(id, &visibility_codes())
+            });
+            let mut f = relabelled(f, &[("x_vis", layers::FACTOR_VISIBILITY, 0)]);
+            with_minor_in_place(&mut f, 4);
+            f
+        },
     );
     out
 }

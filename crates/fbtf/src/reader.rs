@@ -696,7 +696,10 @@ impl<S: ReadAt> Reader<S> {
                         return Err(Error::format(
                             FormatKind::LayerShape,
                             Location::array(self.arrays[id.0].spec.label()),
-                            format!("{} elements, expected {want} (lights × flat texels)", q.len()),
+                            format!(
+                                "{} elements, expected {want} (lights × flat texels)",
+                                q.len()
+                            ),
                         ));
                     }
                     Some(q)

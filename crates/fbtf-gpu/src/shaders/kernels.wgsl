@@ -49,8 +49,22 @@ fn srgb_inv(x: f32) -> f32 {
     return pow((e + 0.055) / 1.055, 2.4);
 }
 
+// Whether the factorized level has factor_visibility (annex FZ.1.7): flag bit 4 of P.fac.z,
+// the word offset of its packed codes in P.fac_comps.w.
+fn has_visibility() -> bool {
+    return (P.fac.z & 16u) != 0u;
+}
+
+// The share q / 255 of light l reaching flat texel (a, b): code i = (l Hf + b) Wf + a is byte
+// i % 4 (little-endian) of word P.fac_comps.w + i / 4.
+fn factor_share(l: u32, a: u32, b: u32) -> f32 {
+    let i = (l * P.fh + b) * P.fw + a;
+    let q = (refl[P.fac_comps.w + i / 4u] >> (8u * (i % 4u))) & 255u;
+    return f32(q) / 255.0;
+}
+
 // A sample of a factorized level (annex FZ.2): per channel the sum over its components in
-// increasing order, YCoCg to RGB, the transfer to linear.
+// increasing order, YCoCg to RGB, the share of its light (FZ.2.2a), the transfer to linear.
 fn factor_sample(v: u32, l: u32, a: u32, b: u32) -> vec3<f32> {
     let n = P.fac.x;
     var y = vec3<f32>(0.0);
@@ -67,17 +81,26 @@ fn factor_sample(v: u32, l: u32, a: u32, b: u32) -> vec3<f32> {
         }
         y[ch] = acc;
     }
-    return factor_decode(y);
+    var share = 1.0;
+    if (has_visibility()) {
+        share = factor_share(l, a, b);
+    }
+    return factor_decode(y, share);
 }
 
-// Decorrelated channels to linear RGB (annex FZ.2.2-2.3; one channel as grey).
-fn factor_decode(y: vec3<f32>) -> vec3<f32> {
+// Decorrelated channels to linear RGB (annex FZ.2.2-2.3; one channel as grey), the stored
+// channels multiplied by share before the transfer where the level has factor_visibility
+// (FZ.2.2a; share is ignored where it has none).
+fn factor_decode(y: vec3<f32>, share: f32) -> vec3<f32> {
     let c = min(P.fac.w, 3u);
     var x = y;
     if ((P.fac.z & 1u) != 0u && c == 3u) {
         x = vec3<f32>(y.x + y.y - y.z, y.x + y.z, y.x - y.y - y.z);
     } else if (c == 1u) {
         x = vec3<f32>(y.x);
+    }
+    if (has_visibility()) {
+        x = x * share;
     }
     if ((P.fac.z & 2u) != 0u) {
         return vec3<f32>(srgb_inv(x.x), srgb_inv(x.y), srgb_inv(x.z));
@@ -87,7 +110,8 @@ fn factor_decode(y: vec3<f32>) -> vec3<f32> {
 
 // The three lights of one view of a factorized material at flat coordinates uv, blended with
 // weights lw (annex FZ.2.5): each spatial factor filtered bilinearly once and shared by the
-// three lights, then each light's sum decoded.
+// three lights, then each light's sum decoded; with factor_visibility each light's four corner
+// shares filtered with the same weights and multiplied in before the transfer (FZ.2.2a).
 fn factor_view(v: u32, li: vec3<u32>, lw: vec3<f32>, uv: vec2<f32>) -> vec3<f32> {
     let cell = flat_cell(uv);
     let tx = cell.tx;
@@ -118,9 +142,19 @@ fn factor_view(v: u32, li: vec3<u32>, lw: vec3<f32>, uv: vec2<f32>) -> vec3<f32>
             y2v[ch] = y2v[ch] + bitcast<f32>(refl[row + li.z]) * s;
         }
     }
-    let d0 = factor_decode(y0v);
-    let d1 = factor_decode(y1v);
-    let d2 = factor_decode(y2v);
+    var sh = vec3<f32>(1.0);
+    if (has_visibility()) {
+        for (var m = 0u; m < 3u; m++) {
+            let q00 = factor_share(li[m], a0, b0);
+            let q10 = factor_share(li[m], a1, b0);
+            let q01 = factor_share(li[m], a0, b1);
+            let q11 = factor_share(li[m], a1, b1);
+            sh[m] = (1.0 - ty) * ((1.0 - tx) * q00 + tx * q10) + ty * ((1.0 - tx) * q01 + tx * q11);
+        }
+    }
+    let d0 = factor_decode(y0v, sh.x);
+    let d1 = factor_decode(y1v, sh.y);
+    let d2 = factor_decode(y2v, sh.z);
     return lw.x * d0 + lw.y * d1 + lw.z * d2;
 }
 
