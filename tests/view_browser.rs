@@ -2,7 +2,9 @@
 //! through its DevTools protocol. The page's canvas is compared with `fbtf render --cpu` of the
 //! same view, light and shape; the shader (`btf.glsl`) is evaluated at sample points and compared
 //! with `fbtf_gpu::cpu::btf_sample`; a click picks a texel whose ABRDF image must equal
-//! `fbtf analyze abrdf`'s; a 256² material reports its time to first picture. Without chromium
+//! `fbtf analyze abrdf`'s; a 256² material reports its time to first picture; a factorized file
+//! with `factor_visibility` (annex FZ.1.7) is compared with this file's own CPU reference of the
+//! shadowed decoding (FZ.2.2a), and must differ from the decoding without it. Without chromium
 //! the tests say so and pass, except with `CI=true`, where a missing browser fails them.
 //! Pictures are left in `target/tmp/view/` to be looked at.
 
@@ -621,4 +623,318 @@ fn a_256_material_streams_and_a_refused_file_shows_its_error() {
     let shown = chrome.eval("document.getElementById('error').textContent");
     assert_eq!(shown.as_str(), Some(e.as_str()));
     chrome.screenshot(&out_dir().join("page-refused.png"));
+}
+
+/// The four flat texels around `uv` (periodic) and the weights towards the second of each pair
+/// (`fbtf_gpu::cpu::flat_cell`, btf.glsl `flat_cell`).
+struct Cell {
+    a: [usize; 2],
+    b: [usize; 2],
+    tx: f32,
+    ty: f32,
+}
+
+fn flat_cell(w: usize, h: usize, uv: [f32; 2]) -> Cell {
+    let fx = uv[0] * w as f32 - 0.5;
+    let fy = uv[1] * h as f32 - 0.5;
+    let (x0, y0) = (fx.floor(), fy.floor());
+    let a0 = (x0 as i32).rem_euclid(w as i32) as usize;
+    let b0 = (y0 as i32).rem_euclid(h as i32) as usize;
+    Cell {
+        a: [a0, (a0 + 1) % w],
+        b: [b0, (b0 + 1) % h],
+        tx: fx - x0,
+        ty: fy - y0,
+    }
+}
+
+impl Cell {
+    fn bilinear(&self, at: impl Fn(usize, usize) -> f32) -> f32 {
+        let (a, b, tx, ty) = (self.a, self.b, self.tx, self.ty);
+        (1.0 - ty) * ((1.0 - tx) * at(a[0], b[0]) + tx * at(a[1], b[0]))
+            + ty * ((1.0 - tx) * at(a[0], b[1]) + tx * at(a[1], b[1]))
+    }
+}
+
+/// A CPU reference of what the page must draw for a factorized level with `factor_visibility`
+/// (annex FZ.2.1–2.3 with FZ.2.2a, filtered as FZ.2.5 allows): per light the spatial factors
+/// filtered bilinearly, summed with the angular factors, YCoCg to RGB, times the light's share
+/// filtered with the same weights, then the transfer. `shares: false` ignores the shares (what
+/// a viewer unaware of the layer would draw). The same operations as btf.glsl, in `f32`.
+struct Shadowed<'a> {
+    m: &'a fbtf_gpu::Material,
+    f: &'a fbtf::factor::Factors,
+    shares: bool,
+}
+
+impl Shadowed<'_> {
+    /// The stored channels `x` (transfer domain, FZ.2.2 and 2.2a) of view `v`, light `l`.
+    fn x(&self, v: usize, l: usize, c: &Cell) -> [f32; 3] {
+        let f = self.f;
+        let nc = f.channels.min(3);
+        let mut y = [0f32; 3];
+        for (ch, yc) in y.iter_mut().enumerate().take(nc) {
+            for n in 0..f.model.components[ch] {
+                let p = f.s_plane(ch, n);
+                let s = c.bilinear(|a, b| p[b * f.width + a]);
+                *yc += f.a(ch, n, v, l) * s;
+            }
+        }
+        let ycocg = f.model.colour == fbtf::factor::FactorColour::YCoCg;
+        let mut x = if ycocg && nc == 3 {
+            [y[0] + y[1] - y[2], y[0] + y[2], y[0] - y[1] - y[2]]
+        } else if nc == 1 {
+            [y[0]; 3]
+        } else {
+            y
+        };
+        if self.shares {
+            let q = f.visibility.as_ref().expect("no factor_visibility");
+            let plane = &q[l * f.height * f.width..(l + 1) * f.height * f.width];
+            let share = c.bilinear(|a, b| f32::from(plane[b * f.width + a]) / 255.0);
+            x = x.map(|e| e * share);
+        }
+        x
+    }
+
+    /// btf.glsl `btf_sample` for this level.
+    fn sample(&self, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [f32; 3] {
+        let m = self.m;
+        let srgb = self.f.model.transfer == fbtf::factor::FactorTransfer::Srgb;
+        let (vi, vw) = m.view_mesh.locate([vd[0], vd[1]]);
+        let (li, lw) = m.light_mesh.locate([ld[0], ld[1]]);
+        let mut out = [0f32; 3];
+        for k in 0..3 {
+            if vw[k] == 0.0 {
+                continue;
+            }
+            let v = vi[k] as usize;
+            let uv = fbtf_gpu::cpu::vdim_at(m, v, x, y);
+            let c = flat_cell(self.f.width, self.f.height, uv);
+            for q in 0..3 {
+                let lin = self.x(v, li[q] as usize, &c).map(|e| {
+                    if srgb {
+                        fbtf::colour::srgb_to_linear_f32(if e > 0.0 { e.min(1.0) } else { 0.0 })
+                    } else {
+                        e.max(0.0)
+                    }
+                });
+                for ch in 0..3 {
+                    out[ch] += vw[k] * lw[q] * lin[ch];
+                }
+            }
+        }
+        out
+    }
+
+    /// render.rs `pixel` on the plane (2 tiles), RGB8 top row first.
+    fn plane(&self, size: u32, view: (f64, f64), light: (f64, f64)) -> Vec<u8> {
+        let dir = |d: (f64, f64)| fbtf::Direction::new(d.0, d.1).to_vector().map(|x| x as f32);
+        let (cam, ld) = (dir(view), dir(light));
+        let (w, tiles) = (size as f32, 2.0f32);
+        let mut out = Vec::with_capacity((size * size * 3) as usize);
+        for gy in 0..size {
+            for gx in 0..size {
+                let (px, py) = (gx as f32 + 0.5, gy as f32 + 0.5);
+                let (x, y) = (px / w * tiles, (w - py) / w * tiles);
+                let col = if ld[2] > 0.0 {
+                    self.sample(x, y, cam, ld)
+                } else {
+                    [0.0; 3]
+                };
+                out.extend(col.map(fbtf::colour::linear_f32_to_srgb8));
+            }
+        }
+        out
+    }
+}
+
+/// A factorized file with `factor_visibility` (annex FZ.1.7, the cast shadows of the bouton's
+/// studs): the page loads the shares and multiplies each light's decoded stored channels by
+/// them before the transfer (FZ.2.2a). Its canvas and the shader at sample points equal a CPU
+/// reference of that decoding, and differ clearly from the same decoding without the shares.
+/// The reference itself is checked against the reader's decoding (`Factors::image_block`).
+#[test]
+fn factor_visibility_shadows_the_factorized_render() {
+    let Some(mut chrome) = Chrome::launch() else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let o = fbtf(&[
+        "synth",
+        "bouton",
+        "-o",
+        s(&dir.path().join("b")),
+        "--size",
+        "16",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let file = out_dir().join("bouton16-shadows.fbtf");
+    let o = fbtf(&[
+        "compress",
+        s(&dir.path().join("b/bouton.fbtf")),
+        "-o",
+        s(&file),
+        "--components",
+        "8",
+        "--shadows",
+        "on",
+        "--no-check",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r = fbtf::Reader::open(&file).unwrap();
+    let f = r.factors(0).unwrap().expect("level 0 is factorized");
+    let q = f
+        .visibility
+        .as_ref()
+        .expect("no factor_visibility at level 0");
+    let dark = q.iter().filter(|&&q| q < 128).count();
+    assert!(
+        dark > q.len() / 50,
+        "only {dark} of {} shares < 128",
+        q.len()
+    );
+    let m = fbtf_gpu::Material::load(&r, &fbtf_gpu::LoadOptions::default()).unwrap();
+    assert_eq!(m.view_indices, (0..f.views).collect::<Vec<_>>());
+    let with = Shadowed {
+        m: &m,
+        f: &f,
+        shares: true,
+    };
+    let without = Shadowed {
+        m: &m,
+        f: &f,
+        shares: false,
+    };
+
+    // the reference at texel centres (no filtering) is the reader's decoding (FZ.2.1-2.2a)
+    let mut block = vec![0f32; f.height * f.width * f.channels];
+    let mut worst = 0f32;
+    for (v, l) in [(0, 0), (7, 40), (40, 80), (80, 13)] {
+        f.image_block(v, l, (0, f.height), (0, f.width), &mut block);
+        for b in 0..f.height {
+            for a in 0..f.width {
+                let c = Cell {
+                    a: [a, (a + 1) % f.width],
+                    b: [b, (b + 1) % f.height],
+                    tx: 0.0,
+                    ty: 0.0,
+                };
+                let x = with.x(v, l, &c);
+                for ch in 0..f.channels.min(3) {
+                    worst = worst.max((x[ch] - block[(b * f.width + a) * f.channels + ch]).abs());
+                }
+            }
+        }
+    }
+    assert!(
+        worst < 1e-4,
+        "the test's reference differs from the reader by {worst}"
+    );
+
+    let srv = Served::start(&file);
+    let out = out_dir();
+    let size = 128u32;
+    println!(
+        "| view | light | page vs reference: mean |Δ|, max, share > 2 | reference without the shares: mean |Δ| |"
+    );
+    for (k, (view, light)) in [((0.0, 0.0), (60.0, 45.0)), ((30.0, 200.0), (70.0, 300.0))]
+        .into_iter()
+        .enumerate()
+    {
+        let url = format!(
+            "{}?view={},{}&light={},{}&shape=plane&size={size}",
+            srv.url, view.0, view.1, light.0, light.1
+        );
+        let ready = chrome.open(&url);
+        assert!(ready["error"].is_null(), "{url}: {ready}");
+        let log = chrome.eval("fbtfView.app.status.join('\\n')");
+        assert!(
+            chrome.eval("!!fbtfView.app.loaded.fvis") == json!(true),
+            "the page did not load factor_visibility: {log}"
+        );
+        let comps = chrome.eval("fbtfView.app.loaded.components");
+        assert_eq!(
+            comps,
+            chrome.eval("fbtfView.app.meta.factors.components"),
+            "{log}"
+        );
+        let (w, h, px) = chrome.canvas();
+        assert_eq!((w, h), (size, size));
+        save_rgba(&out.join(format!("page-shadows-{k}.png")), w, h, &px);
+        let want = with.plane(size, view, light);
+        let unshadowed = without.plane(size, view, light);
+        for (name, rgb) in [("reference", &want), ("unshadowed", &unshadowed)] {
+            image::RgbImage::from_raw(size, size, rgb.clone())
+                .unwrap()
+                .save(out.join(format!("{name}-shadows-{k}.png")))
+                .unwrap();
+        }
+        let (mean, max, share) = compare(&px, &want);
+        let (mean_off, _, share_off) = compare(&px, &unshadowed);
+        println!(
+            "| {view:?} | {light:?} | {mean:.3}, {max}, {share:.4} | {mean_off:.2} ({share_off:.3} of channels > 2) |"
+        );
+        assert!(mean < 0.25, "{view:?} {light:?}: mean |Δ| {mean}");
+        assert!(
+            share < 0.01,
+            "{view:?} {light:?}: {share} of channels off by > 2"
+        );
+        // ignoring the shares is a different picture: the test would see it
+        assert!(
+            mean_off > 2.0 && share_off > 0.1,
+            "{view:?} {light:?}: the shares change the render by only {mean_off} codes on average"
+        );
+    }
+
+    // btf.glsl at sample points against the reference, with and without the shares
+    let mut st = 777u64;
+    let mut rnd = move || {
+        st = st
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (st >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut pts = Vec::new();
+    for _ in 0..64 {
+        let dir = |t: f64, p: f64| fbtf::Direction::new(t, p).to_vector().map(|x| x as f32);
+        let (vt, vp, lt, lp) = (
+            rnd() * 75.0,
+            rnd() * 360.0,
+            40.0 + rnd() * 35.0,
+            rnd() * 360.0,
+        );
+        pts.push((
+            (rnd() * 4.0 - 1.0) as f32,
+            (rnd() * 4.0 - 1.0) as f32,
+            dir(vt, vp),
+            dir(lt, lp),
+        ));
+    }
+    let js: Vec<Value> = pts
+        .iter()
+        .map(|(x, y, vd, ld)| json!({"x": x, "y": y, "vd": vd, "ld": ld}))
+        .collect();
+    let got = chrome.eval(&format!("fbtfView.probe({})", Value::Array(js)));
+    let (mut worst, mut worst_off, mut total) = (0f32, 0f32, 0f32);
+    for (k, (x, y, vd, ld)) in pts.iter().enumerate() {
+        let want = with.sample(*x, *y, *vd, *ld);
+        let off = without.sample(*x, *y, *vd, *ld);
+        for c in 0..3 {
+            let g = got[k][c].as_f64().unwrap() as f32;
+            assert!(g.is_finite(), "point {k}: {g}");
+            worst = worst.max((g - want[c]).abs());
+            worst_off = worst_off.max((g - off[c]).abs());
+            total += want[c];
+        }
+    }
+    assert!(total > 1.0, "the points sample almost nothing: {total}");
+    println!(
+        "btf.glsl vs the reference at 64 points: largest |Δ| {worst:.2e} (linear); without the shares {worst_off:.2e}"
+    );
+    assert!(worst < 1e-3, "largest difference {worst}");
+    assert!(
+        worst_off > 0.02,
+        "the shares change the samples by only {worst_off}"
+    );
 }

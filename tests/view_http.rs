@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use fbtf_testkit::synthetic::{SyntheticOptions, synthetic};
 
 mod common;
-use common::{fbtf, text};
+use common::{fbtf, s, text};
 #[path = "common/served.rs"]
 mod served;
 use served::{Served, request};
@@ -123,6 +123,97 @@ fn page_and_data_match_the_reader() {
     assert_eq!((head.status, head.body.len()), (200, 0));
 }
 
+/// Annex FZ.1.7: `/api/meta` says which levels have `factor_visibility`, and
+/// `/api/level/L/factor_visibility` serves it as the file stores it, `[L, Hf, Wf]` `u8`; a level
+/// without it (factorized without shadows, or stored) is a 404 that says so.
+#[test]
+fn factor_visibility_is_served_as_the_file_stores_it() {
+    let dir = tempfile::tempdir().unwrap();
+    // a material with real cast shadows (hollow studs), compressed with and without them
+    let o = fbtf(&[
+        "synth",
+        "bouton",
+        "-o",
+        s(&dir.path().join("b")),
+        "--size",
+        "16",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let stored = dir.path().join("b/bouton.fbtf");
+    let shadowed = dir.path().join("shadowed.fbtf");
+    let plain = dir.path().join("plain.fbtf");
+    for (out, shadows) in [(&shadowed, "on"), (&plain, "off")] {
+        let o = fbtf(&[
+            "compress",
+            s(&stored),
+            "-o",
+            s(out),
+            "--components",
+            "4",
+            "--shadows",
+            shadows,
+            "--no-check",
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+
+    let r = fbtf::Reader::open(&shadowed).unwrap();
+    let id = r
+        .array(fbtf::layers::FACTOR_VISIBILITY, 0)
+        .expect("compress --shadows on wrote no factor_visibility");
+    let want = r.read_array(id).unwrap();
+    let [_, nl, hf, wf, _] = r.reflectance_shape(0).unwrap();
+    assert_eq!(want.len() as u64, nl * hf * wf);
+    assert!(
+        want.iter().any(|&q| q < 128),
+        "the bouton has no shadowed (light, texel) pair"
+    );
+    let srv = Served::start(&shadowed);
+    let m = srv.get("/api/meta").json();
+    assert_eq!(m["levels"][0]["factorized"], true, "{}", m["levels"]);
+    assert_eq!(m["levels"][0]["factor_visibility"], true, "{}", m["levels"]);
+    let got = srv.get("/api/level/0/factor_visibility");
+    assert_eq!(got.status, 200, "{}", String::from_utf8_lossy(&got.body));
+    assert_eq!(got.header("content-type"), Some("application/octet-stream"));
+    assert_eq!(
+        got.header("x-fbtf-shape"),
+        Some(format!("{nl},{hf},{wf}").as_str())
+    );
+    assert_eq!(got.body.len(), want.len());
+    assert!(
+        got.body == want,
+        "the served factor_visibility differs from the file's"
+    );
+    // element [k, b, a] is the share the reader multiplies light k at texel (a, b) by
+    let f = r.factors(0).unwrap().unwrap();
+    assert_eq!(f.visibility.as_deref(), Some(&got.body[..]));
+    let (k, b, a) = (nl as usize / 2, 3usize, 5usize);
+    assert_eq!(
+        f.share(k, b * wf as usize + a),
+        f32::from(got.body[(k * hf as usize + b) * wf as usize + a]) / 255.0
+    );
+    let head = request(&srv.addr, "HEAD", "/api/level/0/factor_visibility", &[]);
+    assert_eq!((head.status, head.body.len()), (200, 0));
+    let bad = srv.get("/api/level/1/factor_visibility");
+    assert_eq!(bad.status, 404);
+    drop(srv);
+
+    // without it: meta says false, the endpoint is a 404 saying why
+    for file in [&plain, &stored] {
+        let srv = Served::start(file);
+        let m = srv.get("/api/meta").json();
+        assert_eq!(
+            m["levels"][0]["factor_visibility"], false,
+            "{}",
+            m["levels"]
+        );
+        let r = srv.get("/api/level/0/factor_visibility");
+        assert_eq!(r.status, 404, "{}", file.display());
+        let e = r.json()["error"].as_str().unwrap().to_string();
+        assert!(e.contains("factor_visibility"), "{e}");
+    }
+}
+
 #[test]
 fn hostile_requests_get_clear_errors_and_the_server_survives() {
     let dir = tempfile::tempdir().unwrap();
@@ -144,6 +235,8 @@ fn hostile_requests_get_clear_errors_and_the_server_survives() {
         ("GET", "/api/level/0/view/99999999999999999999999", &[], 400),
         ("GET", "/api/level/0/image/0/1000.png", &[], 404),
         ("GET", "/api/level/0/factor_spatial/0/0", &[], 404),
+        ("GET", "/api/level/0/factor_visibility", &[], 404),
+        ("GET", "/api/level/0/factor_visibility/0", &[], 404),
         ("GET", "/api/abrdf/1000/0.png", &[], 404),
         ("GET", "/api/abrdf/1/2", &[], 404),
         ("GET", "/api/nothing", &[], 404),

@@ -22,6 +22,11 @@ The reflectance of every level becomes angular and spatial factors per channel o
 alternating least squares: undefined samples are not fitted); masks, VDIM (offsets as f16),\n\
 mesostructure and other layers are kept, except vdim_grid (unless --keep-vdim-grid). The output\n\
 declares version 1.1; a 1.0 reader refuses it (FB4004).\n\n\
+Cast shadows (--shadows auto, the default): in flat space a texel is one surface point, so the\n\
+lights that reach it do not depend on the view. Where some light reaches no view of some texel\n\
+(every view shows it unlit), the output stores that map (factor_visibility, version 1.4; a\n\
+reader of a lower version refuses it, FB4004), the factors model the unshadowed reflectance and\n\
+decoding multiplies the shadows back in. A file without such shadows is written as before.\n\n\
 With --vdim cast the offsets are left out and every reader casts them (spec §9.12, annex VC):\n\
 from the heightfield (vdim_cast, version 1.2) or, for a mesh that folds over and no heightfield\n\
 of its own, from the tile mesh (vdim_cast_mesh, version 1.3); a reader of a lower version\n\
@@ -70,10 +75,11 @@ pub struct Args {
     /// meso_height or, for a mesh that folds over, from the tile mesh, spec §9.12).
     #[arg(long, default_value = "stored", value_name = "stored|cast")]
     vdim: String,
-    /// Store factor_visibility (annex FZ.1.7, version 1.4; flat space only): which lights reach
-    /// each flat texel, found from the samples, so that the factors model the unshadowed
-    /// reflectance and decoding multiplies the cast shadows back in.
-    #[arg(long, default_value = "off", value_name = "on|off")]
+    /// factor_visibility (annex FZ.1.7, version 1.4; flat space only): which lights reach each
+    /// flat texel, found from the samples (a light reaches a texel when some view shows it lit),
+    /// so that the factors model the unshadowed reflectance and decoding multiplies the cast
+    /// shadows back in. auto: stored where the samples show a shadow; on: always; off: never.
+    #[arg(long, default_value = "auto", value_name = "auto|on|off")]
     shadows: String,
     /// Do not compare the output's rebuilt classic images with the input's.
     #[arg(long)]
@@ -107,11 +113,12 @@ pub fn run(args: Args) -> CliResult {
         );
     }
     let shadows = match args.shadows.as_str() {
-        "on" => true,
-        "off" => false,
-        v => return Err(format!("--shadows {v:?}: expected on or off").into()),
+        "auto" => fbtf_compress::Shadows::Auto,
+        "on" => fbtf_compress::Shadows::On,
+        "off" => fbtf_compress::Shadows::Off,
+        v => return Err(format!("--shadows {v:?}: expected auto, on or off").into()),
     };
-    if shadows && space == fbtf_compress::Space::Classic {
+    if shadows == fbtf_compress::Shadows::On && space == fbtf_compress::Space::Classic {
         return Err(
             "--shadows on with --space classic: in classic space a texel shows other \
                     surface points from each view, so its shadows are not one map per light"
@@ -119,7 +126,7 @@ pub fn run(args: Args) -> CliResult {
         );
     }
     let opts = Options::default()
-        .with_shadows(shadows)
+        .with_shadows_mode(shadows)
         .with_vdim_cast(vdim_cast)
         .with_space(space)
         .with_components(args.components)

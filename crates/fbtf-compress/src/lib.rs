@@ -102,10 +102,23 @@ pub struct Options {
     /// Left out by default: as `f32` it is larger than every other layer of a compressed file
     /// together (130 MiB at 256² on an 8 × 32 grid), and the VDIM of the file's own views stays.
     pub keep_vdim_grid: bool,
-    /// Store `factor_visibility` (annex FZ.1.7, flat space only): which lights reach each flat
-    /// texel, found from the samples ([`visibility_from_samples`]), so that the factors model the
-    /// unshadowed reflectance and the decoder multiplies the shadows back in.
-    pub shadows: bool,
+    /// Whether `factor_visibility` is stored (annex FZ.1.7, flat space only): which lights reach
+    /// each flat texel, found from the samples ([`SHADOW_THRESHOLD`]), so that the factors model
+    /// the unshadowed reflectance and the decoder multiplies the shadows back in.
+    pub shadows: Shadows,
+}
+
+/// When [`compress_file`] stores `factor_visibility` (annex FZ.1.7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Shadows {
+    /// In flat space, where the samples show a shadow (some light reaching no view of some
+    /// texel): a file without one keeps its minor version. Classic space: never.
+    Auto,
+    /// In flat space, always (refused in classic space).
+    On,
+    /// Never.
+    Off,
 }
 
 /// The space the reflectance is factorized in.
@@ -133,7 +146,7 @@ impl Default for Options {
             space: Space::Flat,
             vdim_cast: false,
             keep_vdim_grid: false,
-            shadows: false,
+            shadows: Shadows::Auto,
         }
     }
 }
@@ -174,9 +187,15 @@ impl Options {
         self.render_layers_only = on;
         self
     }
-    /// Whether `factor_visibility` is found and stored (flat space only).
+    /// Whether `factor_visibility` is found and stored (flat space only): `true` is
+    /// [`Shadows::On`], `false` [`Shadows::Off`].
     pub fn with_shadows(mut self, on: bool) -> Self {
-        self.shadows = on;
+        self.shadows = if on { Shadows::On } else { Shadows::Off };
+        self
+    }
+    /// When `factor_visibility` is stored.
+    pub fn with_shadows_mode(mut self, mode: Shadows) -> Self {
+        self.shadows = mode;
         self
     }
     /// Whether the fill of undefined samples is fitted too.
@@ -314,6 +333,13 @@ fn load<S: ReadAt>(
         transfer: opts.transfer,
     };
     if opts.space == Space::Classic {
+        if opts.shadows == Shadows::On {
+            return Err(Error::Options(
+                "shadows in classic space: a classic texel shows other surface points from each \
+                 view, so its shadows are not one map per light (annex FZ.1.7)"
+                    .into(),
+            ));
+        }
         return load_classic(r, model, progress);
     }
     let per_view = l * h * w * c;
@@ -370,8 +396,11 @@ fn load<S: ReadAt>(
         model,
         visibility: None,
     };
-    if opts.shadows {
-        samples.visibility = Some(visibility_from_samples(&samples, &seen));
+    if opts.shadows != Shadows::Off {
+        let q = visibility_from_samples(&samples, &seen);
+        if opts.shadows == Shadows::On || q.iter().any(|&x| x != 255) {
+            samples.visibility = Some(q);
+        }
     }
     Ok(samples)
 }

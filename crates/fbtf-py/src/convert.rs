@@ -159,10 +159,10 @@ pub fn convert<'py>(
 }
 
 /// Compresses a `.fbtf` file with the factorized codec (spec §9.11), as `fbtf compress
-/// --components N [--vdim cast] [--render-layers-only] [--keep-vdim-grid]` does; returns the
-/// codec's report.
+/// --components N [--vdim cast] [--render-layers-only] [--keep-vdim-grid] [--shadows M]` does;
+/// returns the codec's report.
 #[pyfunction]
-#[pyo3(signature = (input, output, *, components = 32, chroma_components = None, vdim = "stored", render_layers_only = false, keep_vdim_grid = false))]
+#[pyo3(signature = (input, output, *, components = 32, chroma_components = None, vdim = "stored", render_layers_only = false, keep_vdim_grid = false, shadows = "auto"))]
 #[allow(clippy::too_many_arguments)]
 pub fn compress<'py>(
     py: Python<'py>,
@@ -173,7 +173,19 @@ pub fn compress<'py>(
     vdim: &str,
     render_layers_only: bool,
     keep_vdim_grid: bool,
+    shadows: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let shadows = match shadows {
+        "auto" => fbtf_compress::Shadows::Auto,
+        "on" => fbtf_compress::Shadows::On,
+        "off" => fbtf_compress::Shadows::Off,
+        v => {
+            return Err(usage(
+                py,
+                format!("shadows {v:?}: expected \"auto\", \"on\" or \"off\""),
+            ));
+        }
+    };
     let cast = match vdim {
         "stored" => false,
         "cast" => true,
@@ -189,7 +201,8 @@ pub fn compress<'py>(
         .with_chroma_components(chroma_components)
         .with_vdim_cast(cast)
         .with_render_layers_only(render_layers_only)
-        .with_keep_vdim_grid(keep_vdim_grid);
+        .with_keep_vdim_grid(keep_vdim_grid)
+        .with_shadows_mode(shadows);
     let rep = py
         .detach(|| {
             fbtf_compress::compress_file(

@@ -78,6 +78,20 @@ def test_compressed_file_reads_through_the_same_calls(compressed, tmp_path):
     np.testing.assert_array_equal(fbtf.linear_to_srgb8(f.flat_image(0, 0)), img)
 
 
+def test_shadowed_file_reads_through_the_same_calls(material, tmp_path):
+    """`fbtf.compress(shadows="on")` stores `factor_visibility` (annex FZ.1.7, version 1.4): every
+    read multiplies it in, as `fbtf export` does; "off" writes none; a bad value is refused."""
+    on, off = tmp_path / "on.fbtf", tmp_path / "off.fbtf"
+    fbtf.compress(material, on, components=4, shadows="on")
+    fbtf.compress(material, off, components=4, shadows="off")
+    f = check_export_equal(on, tmp_path / "on")
+    assert f.version == (1, 4) and "factor_visibility" in {a["name"] for a in f.arrays}
+    g = fbtf.open(off)
+    assert g.version == (1, 1) and "factor_visibility" not in {a["name"] for a in g.arrays}
+    with pytest.raises(fbtf.FbtfError, match="shadows"):
+        fbtf.compress(material, tmp_path / "x.fbtf", shadows="maybe")
+
+
 def test_cast_offsets_read_through_the_same_calls(material, tmp_path):
     """`fbtf.compress(vdim="cast")` (spec §9.12): the offsets are left out of the file and cast
     from its heightfield on read; `vdim_offset` and the rebuilt images match the stored ones'."""

@@ -152,7 +152,10 @@ function nearest(gl, target) {
   gl.texParameteri(target, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
 }
 
-const UNITS = { u_lut: 0, u_meshf: 1, u_meshi: 2, u_vref: 3, u_voff: 4, u_refl: 5, u_fang: 6, u_fspat: 7 };
+const UNITS = {
+  u_lut: 0, u_meshf: 1, u_meshi: 2, u_vref: 3, u_voff: 4, u_refl: 5, u_fang: 6, u_fspat: 7, u_fvis: 8,
+};
+const PROBE_UNIT = 15; // the probe's render target (never sampled)
 
 async function setupGl() {
   const canvas = document.getElementById('canvas');
@@ -197,6 +200,7 @@ async function setupGl() {
   };
   dummyArray(UNITS.u_refl, gl.RGB8, gl.RGB, gl.UNSIGNED_BYTE, new Uint8Array(3));
   dummyArray(UNITS.u_fspat, gl.R16F, gl.RED, gl.HALF_FLOAT, new Uint16Array(1));
+  dummyArray(UNITS.u_fvis, gl.R8, gl.RED, gl.UNSIGNED_BYTE, new Uint8Array([255]));
   linTexture(gl, UNITS.u_fang, new Uint16Array(1), gl.R16F, gl.RED, gl.HALF_FLOAT, 1);
 }
 
@@ -273,6 +277,9 @@ function applyLoaded() {
   if (L.refl) bind(UNITS.u_refl, gl.TEXTURE_2D_ARRAY, L.refl);
   if (L.fspat) bind(UNITS.u_fspat, gl.TEXTURE_2D_ARRAY, L.fspat);
   if (L.fang) bind(UNITS.u_fang, gl.TEXTURE_2D, L.fang);
+  if (L.fvis) bind(UNITS.u_fvis, gl.TEXTURE_2D_ARRAY, L.fvis);
+  gl.uniform1i(app.uni.u_vis, L.fvis ? 1 : 0);
+  gl.uniform1i(app.uni.u_vis_per, L.visPer || 1);
   gl.uniform1i(app.uni.u_format, L.format);
   if (L.rows) gl.uniform1i(app.uni.u_atlas_rows, L.rows);
   if (L.components) gl.uniform3i(app.uni.u_fcomp, ...L.components);
@@ -350,17 +357,49 @@ async function loadStored() {
   if (!drew) throw new Error(`no level fits the page's budget of ${state.budget} MB (add &budget=MB to the URL)`);
 }
 
-// A factorized level (annex FZ): the angular factors, then the spatial factors component after
-// component, each round drawn with the components received so far.
+// factor_visibility [L][Hf][Wf] u8 (annex FZ.1.7) as an R8 array texture: `per` lights per layer,
+// stacked in rows (one light per layer unless there are more lights than layers).
+function visTexture(lv, data) {
+  const gl = app.gl;
+  const nl = app.meta.lights.length;
+  const [w, h] = [lv.flat_width, lv.flat_height];
+  const per = Math.ceil(nl / gl.getParameter(gl.MAX_ARRAY_TEXTURE_LAYERS));
+  if (per * h > gl.getParameter(gl.MAX_TEXTURE_SIZE)) {
+    throw new Error(`level ${lv.level}: the factor_visibility of ${nl} lights does not fit this browser's textures`);
+  }
+  if (data.length !== nl * w * h) {
+    throw new Error(`level ${lv.level}: factor_visibility has ${data.length} bytes, expected ${nl * w * h}`);
+  }
+  const layers = Math.ceil(nl / per);
+  const t = gl.createTexture();
+  gl.activeTexture(gl.TEXTURE0 + UNITS.u_fvis);
+  gl.bindTexture(gl.TEXTURE_2D_ARRAY, t);
+  gl.texImage3D(gl.TEXTURE_2D_ARRAY, 0, gl.R8, w, per * h, layers, 0, gl.RED, gl.UNSIGNED_BYTE, null);
+  nearest(gl, gl.TEXTURE_2D_ARRAY);
+  for (let j = 0; j < layers; j++) {
+    const n = Math.min(per, nl - j * per);
+    gl.texSubImage3D(gl.TEXTURE_2D_ARRAY, 0, 0, 0, j, w, n * h, 1, gl.RED, gl.UNSIGNED_BYTE,
+      data.subarray(j * per * w * h, (j * per + n) * w * h));
+  }
+  return { tex: t, per };
+}
+
+// A factorized level (annex FZ): the angular factors (and the level's factor_visibility, which
+// multiplies every decoded sample, FZ.2.2a), then the spatial factors component after component,
+// each round drawn with the components received so far.
 async function loadFactors() {
   const gl = app.gl;
   const f = app.meta.factors;
   const lv = app.meta.levels.filter((l) => l.factorized).sort((a, b) => a.level - b.level)[0];
   const nc = Math.min(3, Math.max(1, app.meta.channels));
   const t0 = performance.now();
-  const [ang, vd] = await Promise.all([get('/api/factor_angular'), loadVdim(lv)]);
-  log(`angular factors and VDIM after ${performance.now().toFixed(0)} ms`);
+  const [ang, vd, visBuf] = await Promise.all([
+    get('/api/factor_angular'), loadVdim(lv),
+    lv.factor_visibility ? get(`/api/level/${lv.level}/factor_visibility`) : null,
+  ]);
+  log(`angular factors${visBuf ? ', factor_visibility' : ''} and VDIM after ${performance.now().toFixed(0)} ms`);
   const fang = linTexture(gl, UNITS.u_fang, new Uint16Array(ang), gl.R16F, gl.RED, gl.HALF_FLOAT, 1);
+  const vis = visBuf ? visTexture(lv, new Uint8Array(visBuf)) : null;
   const tex = gl.createTexture();
   gl.activeTexture(gl.TEXTURE0 + UNITS.u_fspat);
   gl.bindTexture(gl.TEXTURE_2D_ARRAY, tex);
@@ -370,7 +409,10 @@ async function loadFactors() {
   gl.uniform1i(app.uni.u_fn, f.n);
   gl.uniform1i(app.uni.u_ycocg, f.colour === 'ycocg' ? 1 : 0);
   gl.uniform1i(app.uni.u_fsrgb, f.transfer === 'srgb' ? 1 : 0);
-  const next = { ...lv, vdim: vd, fspat: tex, fang, format: 2, components: [0, 0, 0] };
+  const next = {
+    ...lv, vdim: vd, fspat: tex, fang, format: 2, components: [0, 0, 0],
+    fvis: vis && vis.tex, visPer: vis ? vis.per : 1,
+  };
   const most = Math.max(...f.components.slice(0, nc));
   for (let k = 0; k < most; k++) {
     const chans = [...Array(nc).keys()].filter((c) => k < f.components[c]);
@@ -429,7 +471,8 @@ function draw() {
   }
   document.getElementById('where').textContent =
     `view ${state.view.map((x) => x.toFixed(1)).join(', ')}  light ${state.light.map((x) => x.toFixed(1)).join(', ')}  ${state.shape}  level ${app.loaded.level}` +
-    (app.loaded.components ? `  components ${app.loaded.components.join('/')}` : '');
+    (app.loaded.components ? `  components ${app.loaded.components.join('/')}` : '') +
+    (app.loaded.fvis ? '  with factor_visibility' : '');
   drawHemisphere();
 }
 
@@ -453,7 +496,7 @@ function probe(points) {
   if (!gl.getExtension('EXT_color_buffer_float')) throw new Error('no EXT_color_buffer_float');
   applyLoaded();
   const t = gl.createTexture();
-  gl.activeTexture(gl.TEXTURE0 + 8);
+  gl.activeTexture(gl.TEXTURE0 + PROBE_UNIT);
   gl.bindTexture(gl.TEXTURE_2D, t);
   gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA32F, 1, 1, 0, gl.RGBA, gl.FLOAT, null);
   const fb = gl.createFramebuffer();

@@ -3,7 +3,10 @@
 // (crates/fbtf-gpu/src/cpu.rs `btf_sample`, `vdim_at`, `flat_bilinear`, `factor_view`; render.rs
 // `pixel`) and of fbtf::directions (`DirectionMesh::locate`, `barycentric`, `cell_of`): the same
 // operations in the same order, in f32. Every function below names the one it mirrors. The
-// tests compare this shader, run in a browser, with `fbtf render --cpu`.
+// tests compare this shader, run in a browser, with `fbtf render --cpu`. A factorized level with
+// `factor_visibility` (annex FZ.1.7) multiplies each light's stored channels by its share,
+// filtered with the weights of the spatial factors (FZ.2.2a, FZ.2.5); the tests compare that
+// with their own CPU reference of the same operations (tests/view_browser.rs).
 precision highp float;
 precision highp int;
 precision highp sampler2D;
@@ -23,6 +26,8 @@ uniform sampler2DArray u_voff;    // RG32F [V][H][W]: offsets of every view
 uniform sampler2DArray u_refl;    // stored reflectance: layer = view, atlas of lights
 uniform sampler2D u_fang;         // linear R16F: factor_angular [C, N, V, L]
 uniform sampler2DArray u_fspat;   // R16F layers c * N + k: factor_spatial [Hf][Wf]
+uniform sampler2DArray u_fvis;    // R8 factor_visibility: light l in layer l / u_vis_per, rows
+                                  // (l mod u_vis_per) * Hf + b, column a
 
 uniform int u_format;             // 0: u8 sRGB codes, 1: f16 linear, 2: factors
 uniform ivec2 u_ref_size;         // W, H of the loaded level
@@ -35,6 +40,8 @@ uniform int u_fn;                 // N (factor components axis)
 uniform ivec3 u_fcomp;            // components used per channel
 uniform bool u_ycocg;
 uniform bool u_fsrgb;
+uniform bool u_vis;               // the level has factor_visibility (annex FZ.1.7)
+uniform int u_vis_per;            // lights per layer of u_fvis
 
 // --- frame ---------------------------------------------------------------------------------
 uniform vec2 u_out;               // output size in pixels
@@ -193,14 +200,16 @@ float srgb_to_linear(float s) {
     return s <= 0.04045 ? s / 12.92 : pow((s + 0.055) / 1.055, 2.4);
 }
 
-// Material::factor_decode (annex FZ.2.2-2.3)
-vec3 factor_decode(vec3 y) {
+// Material::factor_decode (annex FZ.2.2-2.3), with the share `q` of the light (FZ.2.2a: the
+// stored channels times q / 255, before the transfer; 1 without factor_visibility)
+vec3 factor_decode(vec3 y, float q) {
     vec3 x = y;
     if (u_ycocg && u_channels == 3) {
         x = vec3(y.x + y.y - y.z, y.x + y.z, y.x - y.y - y.z);
     } else if (u_channels == 1) {
         x = vec3(y.x);
     }
+    x *= q;
     if (u_fsrgb) {
         return vec3(srgb_to_linear(x.x > 0.0 ? min(x.x, 1.0) : 0.0),
                     srgb_to_linear(x.y > 0.0 ? min(x.y, 1.0) : 0.0),
@@ -216,7 +225,25 @@ float angular(int ch, int k, int v, int l) {
 
 float spatial(int layer, int a, int b) { return texelFetch(u_fspat, ivec3(a, b, layer), 0).r; }
 
-// cpu.rs factor_view: spatial factors filtered once, shared by the three lights
+// factor_visibility [l, b, a] / 255 (annex FZ.1.7)
+float vis(int l, int a, int b) {
+    int layer = l / u_vis_per;
+    int row = (l - layer * u_vis_per) * u_flat_size.y + b;
+    return texelFetch(u_fvis, ivec3(a, row, layer), 0).r;
+}
+
+// The share of light l at the cell, bilinear with the weights of the spatial factors (FZ.2.5)
+float share(int l, Cell c) {
+    if (!u_vis) return 1.0;
+    float q00 = vis(l, c.a0, c.b0);
+    float q10 = vis(l, c.a1, c.b0);
+    float q01 = vis(l, c.a0, c.b1);
+    float q11 = vis(l, c.a1, c.b1);
+    return (1.0 - c.ty) * ((1.0 - c.tx) * q00 + c.tx * q10) + c.ty * ((1.0 - c.tx) * q01 + c.tx * q11);
+}
+
+// cpu.rs factor_view: spatial factors filtered once, shared by the three lights; each light's
+// stored channels times its filtered share (FZ.2.2a) before the transfer
 vec3 factor_view(int v, ivec3 li, vec3 lw, vec2 uv) {
     Cell c = flat_cell(uv);
     vec3 y0 = vec3(0.0);
@@ -235,7 +262,8 @@ vec3 factor_view(int v, ivec3 li, vec3 lw, vec2 uv) {
             y2[ch] += angular(ch, k, v, li.z) * s;
         }
     }
-    return lw.x * factor_decode(y0) + lw.y * factor_decode(y1) + lw.z * factor_decode(y2);
+    return lw.x * factor_decode(y0, share(li.x, c)) + lw.y * factor_decode(y1, share(li.y, c))
+         + lw.z * factor_decode(y2, share(li.z, c));
 }
 
 // cpu.rs btf_sample: 3 neighbour views x 3 neighbour lights, each view through its VDIM

@@ -11,6 +11,7 @@
 //! | `/api/level/L/view/V` | the reflectance of view `V`, `[L, Hf, Wf, 3]`: `u8` sRGB codes for `u8_srgb` files, else `f16` little-endian (linear); 1 channel repeated, 2 channels padded with 0 |
 //! | `/api/factor_angular` | annex FZ `factor_angular`, `[C, N, V, L]` `f16` little-endian |
 //! | `/api/level/L/factor_spatial/C/K` | plane `(C, K)` of `factor_spatial` at level `L`: `[Hf, Wf]` `f16` little-endian |
+//! | `/api/level/L/factor_visibility` | annex FZ.1.7 `factor_visibility` at level `L`: `[lights, Hf, Wf]` `u8` as stored, header `X-Fbtf-Shape: lights,Hf,Wf` (the share `q / 255` of light `k` reaching flat texel `(a, b)` is element `[k, b, a]`); 404 where the level has none (`/api/meta` says which levels have it) |
 //! | `/api/level/L/image/V/I.png` | the flat image of view `V`, light `I` (sRGB, top row = largest `y`, spec §2.3) |
 //! | `/api/level/L/mask/V.png` | the mask of view `V` (white = defined; all white without a `mask` array, spec §9.2) |
 //! | `/api/abrdf/I/J.png` | the ABRDF images of reference texel `(I, J)`, classic and flat side by side, as `fbtf analyze abrdf` writes them |
@@ -110,6 +111,8 @@ fn meta_json(r: &Reader<FileSource>, name: &str, len: u64) -> Result<Vec<u8>, St
             "factorized": r.is_factorized(l),
             "vdim": has(layers::VDIM_REF) && r.has_vdim_offsets(l),
             "mask": has(layers::MASK),
+            // annex FZ.1.7: the decoded samples of this level are multiplied by these shares
+            "factor_visibility": has(layers::FACTOR_VISIBILITY),
         }));
     }
     let factors = match r.array(layers::FACTOR_ANGULAR, 0) {
@@ -270,6 +273,18 @@ fn level(r: &Arc<Reader<FileSource>>, l: u64, what: &[&str]) -> Result<Reply, Re
                 .map_err(refused)?;
             Ok(Reply::ok(bin, b))
         }
+        ["factor_visibility"] => {
+            let id = r.array(layers::FACTOR_VISIBILITY, l).ok_or_else(|| {
+                Reply::error(
+                    404,
+                    format!(
+                        "level {l} has no factor_visibility (annex FZ.1.7): every light reaches \
+                         every texel"
+                    ),
+                )
+            })?;
+            visibility_stream(r, id)
+        }
         ["image", v, light] => {
             let v = num(Some(v), "view")?;
             below(v, nv, "view")?;
@@ -425,6 +440,51 @@ fn view_stream(r: &Arc<Reader<FileSource>>, l: u64, v: u64) -> Result<Reply, Rep
             "X-Fbtf-Samples",
             if out_size == 1 { "u8" } else { "f16" }.into(),
         )],
+    })
+}
+
+/// `factor_visibility` `[lights, Hf, Wf]` `u8` as stored, streamed in slabs of lights aligned
+/// with the array's tiles (at most [`SLAB_BYTES`] held per response).
+fn visibility_stream(r: &Arc<Reader<FileSource>>, id: fbtf::ArrayId) -> Result<Reply, Reply> {
+    let info = r.info(id);
+    let sh = info.grid.shape().to_vec();
+    let chunk_l = info.grid.chunk_shape()[0].max(1);
+    let [nl, hf, wf] = [sh[0], sh[1], sh[2]];
+    let per_light = (hf * wf).max(1);
+    let slab = if chunk_l.saturating_mul(per_light) <= SLAB_BYTES {
+        (SLAB_BYTES / per_light / chunk_l * chunk_l).clamp(1, nl.max(1))
+    } else {
+        1
+    };
+    let reader = Arc::clone(r);
+    let mut next = 0u64;
+    let mut produce = move || -> Option<Result<Vec<u8>, String>> {
+        if next >= nl {
+            return None;
+        }
+        let n = slab.min(nl - next);
+        let b = reader
+            .read_region(id, &[next, 0, 0], &[n, hf, wf])
+            .map_err(|e| e.to_string());
+        next += n;
+        Some(b)
+    };
+    // The first slab is read before the status is sent, so that a refusal is a clear 422.
+    let first = match produce() {
+        Some(Ok(b)) => b,
+        Some(Err(e)) => return Err(Reply::error(422, e)),
+        None => Vec::new(),
+    };
+    let stream = Slabs {
+        buf: first,
+        pos: 0,
+        next: Box::new(produce),
+    };
+    Ok(Reply {
+        status: 200,
+        ctype: "application/octet-stream",
+        body: Body::Stream(Box::new(stream), nl * hf * wf),
+        headers: vec![("X-Fbtf-Shape", format!("{nl},{hf},{wf}"))],
     })
 }
 

@@ -93,8 +93,12 @@ def compress(
     vdim: Literal["stored", "cast"] = "stored",
     render_layers_only: bool = False,
     keep_vdim_grid: bool = False,
+    shadows: Literal["auto", "on", "off"] = "auto",
 ) -> Dict[str, Any]:
     """Compress with the factorized codec (``fbtf compress --components N``); returns its report.
+    ``shadows`` (``fbtf compress --shadows``): with ``"auto"`` a file whose samples show cast
+    shadows stores them as ``factor_visibility`` (annex FZ.1.7, version 1.4), and the factors
+    model the unshadowed reflectance; ``"on"`` always, ``"off"`` never.
     ``vdim="cast"`` leaves the offsets out, cast by every reader from the heightfield (spec §9.12,
     ``vdim_cast``, version 1.2) or, for a mesh that folds over, from the tile mesh
     (``vdim_cast_mesh``, version 1.3); ``report["vdim_cast"]`` compares the cast with the stored
