@@ -140,7 +140,11 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
         assert!(e > 0.0 && e < 20.0, "{space}: ΔE76 {e}");
         let r = fbtf::Reader::open(&out).unwrap();
         assert!(r.is_factorized(0));
-        assert_eq!(r.header().minor_version, 1);
+        // bouton's studs cast shadows: in flat space they are stored as factor_visibility
+        // (--shadows auto, minor version 4); classic space has none (minor version 1)
+        let shadows = space == "flat";
+        assert_eq!(r.array("factor_visibility", 0).is_some(), shadows);
+        assert_eq!(r.header().minor_version, if shadows { 4 } else { 1 });
         if space == "classic" {
             // the identity VDIM of classic space
             assert_eq!(r.meta().flat, r.meta().reference);
@@ -150,6 +154,33 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
             .unwrap_err();
         assert_eq!(e.code(), Some("FB4004"));
     }
+    // --shadows on in classic space is refused by name; off writes a 1.1 file in flat space.
+    let o = fbtf(&[
+        "compress",
+        s(&input),
+        "-o",
+        s(&dir.path().join("x.fbtf")),
+        "--space",
+        "classic",
+        "--shadows",
+        "on",
+    ]);
+    assert!(!o.status.success() && text(&o).contains("--shadows on with --space classic"));
+    let off = dir.path().join("off.fbtf");
+    let o = fbtf(&[
+        "compress",
+        s(&input),
+        "-o",
+        s(&off),
+        "--components",
+        "8",
+        "--shadows",
+        "off",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let r = fbtf::Reader::open(&off).unwrap();
+    assert!(r.array("factor_visibility", 0).is_none() && r.header().minor_version == 1);
     // --max-error: the fewest components within the bound, or nothing written.
     let me = dir.path().join("max-error.fbtf");
     let o = fbtf(&[
@@ -305,7 +336,17 @@ fn vdim_cast_leaves_the_offsets_out_and_rebuilds_the_same_images() {
     assert!(o.status.success(), "{}", text(&o));
     let input = t.join("tricot.fbtf");
     let compress = |out: &std::path::Path, extra: &[&str]| {
-        let mut a = vec!["compress", s(&input), "-o", s(out), "--components", "4"];
+        // without factor_visibility (minor version 4), so that the cast's own version shows
+        let mut a = vec![
+            "compress",
+            s(&input),
+            "-o",
+            s(out),
+            "--components",
+            "4",
+            "--shadows",
+            "off",
+        ];
         a.extend_from_slice(extra);
         fbtf(&a)
     };
@@ -405,7 +446,17 @@ fn vdim_cast_mesh_casts_a_folding_mesh_and_vdim_grid_is_left_out() {
         "synth writes a view grid"
     );
     let compress = |out: &std::path::Path, extra: &[&str]| {
-        let mut a = vec!["compress", s(&input), "-o", s(out), "--components", "4"];
+        // without factor_visibility (minor version 4), so that the cast's own version shows
+        let mut a = vec![
+            "compress",
+            s(&input),
+            "-o",
+            s(out),
+            "--components",
+            "4",
+            "--shadows",
+            "off",
+        ];
         a.extend_from_slice(extra);
         fbtf(&a)
     };

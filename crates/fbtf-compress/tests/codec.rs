@@ -331,7 +331,10 @@ fn shadows_of_a_low_rank_btf_are_cast_out_with_the_visibility() {
     // the bound is a ratio, measured: 0.0176 against 0.2006 RMS at 6 iterations.
     let shadow = |l: usize, t: usize| (t % 7 + l) % 5 < 2;
     let input = shadowed_file((4, 5, 6, 7, 3), 2, shadow);
-    let plain = decoded(&compress(&input.bytes, &linear(2).with_iterations(6)));
+    let plain = decoded(&compress(
+        &input.bytes,
+        &linear(2).with_shadows(false).with_iterations(6),
+    ));
     let out = compress(
         &input.bytes,
         &linear(2).with_shadows(true).with_iterations(6),
