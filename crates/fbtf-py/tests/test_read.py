@@ -69,8 +69,10 @@ def test_image_and_abrdf_equal_export(material, tmp_path):
 
 def test_compressed_file_reads_through_the_same_calls(compressed, tmp_path):
     f = check_export_equal(compressed, tmp_path)
-    assert f.is_factorized() and f.version == (1, 1)
-    assert "factor_spatial" in {a["name"] for a in f.arrays}
+    names = {a["name"] for a in f.arrays}
+    assert "factor_spatial" in names
+    # tricot casts shadows: stored as factor_visibility (version 1.4) by `--shadows auto`
+    assert f.is_factorized() and f.version == ((1, 4) if "factor_visibility" in names else (1, 1))
     # flat reads decode the factors; stored output is the encoding's codes
     img = f.flat_image(0, 0, output="stored")
     assert img.dtype == np.uint8
@@ -96,8 +98,9 @@ def test_cast_offsets_read_through_the_same_calls(material, tmp_path):
     """`fbtf.compress(vdim="cast")` (spec §9.12): the offsets are left out of the file and cast
     from its heightfield on read; `vdim_offset` and the rebuilt images match the stored ones'."""
     stored, cast = tmp_path / "stored.fbtf", tmp_path / "cast.fbtf"
-    fbtf.compress(material, stored, components=4)
-    rep = fbtf.compress(material, cast, components=4, vdim="cast")
+    # without factor_visibility (version 1.4), so that the cast's own version shows
+    fbtf.compress(material, stored, components=4, shadows="off")
+    rep = fbtf.compress(material, cast, components=4, vdim="cast", shadows="off")
     assert rep["vdim_cast"][0]["rays"] == 1 and rep["vdim_cast"][0]["max_difference"] <= 1 / 32 + 1e-6
     fs, fc = fbtf.open(stored), fbtf.open(cast)
     assert fc.version == (1, 2) and fc.has_vdim()
@@ -109,7 +112,7 @@ def test_cast_offsets_read_through_the_same_calls(material, tmp_path):
         fbtf.compress(material, tmp_path / "x.fbtf", vdim="guess")
     # the renderer's layers only: the geometry images go, the mesh the cast reads stays
     lean = tmp_path / "lean.fbtf"
-    rep = fbtf.compress(material, lean, components=4, vdim="cast", render_layers_only=True)
+    rep = fbtf.compress(material, lean, components=4, vdim="cast", render_layers_only=True, shadows="off")
     names = {a["name"] for a in fbtf.open(lean).arrays}
     assert not any(n.startswith("geom_") for n in names) and "vdim_cast" in names
     assert rep["output_bytes"] == lean.stat().st_size < cast.stat().st_size
