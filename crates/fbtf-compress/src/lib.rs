@@ -452,10 +452,10 @@ fn load_classic<S: ReadAt>(
 /// at or under which a sample counts as unlit: 1.5/255, between the codes 1 and 2.
 pub const SHADOW_THRESHOLD: f32 = 1.5 / 255.0;
 
-/// `factor_visibility` codes `[L][T]` found from the samples (annex FZ.5): 255 where some view
-/// that sees the texel (`seen`, `[V][T]`, the masks) shows it lit under the light — a luminance
-/// above [`SHADOW_THRESHOLD`] in the `"srgb"` transfer domain (its linear value in the
-/// `"linear"` one) — else 0 (in shadow, or facing away, in every view). One channel: its value.
+/// `factor_visibility` codes `[L][T]` found from the samples (annex FZ.5): 255 where at least
+/// 9 in 10 of the views that see the texel (`seen`, `[V][T]`, the masks) show it lit under the
+/// light — a luminance above [`SHADOW_THRESHOLD`] in the `"srgb"` transfer domain (its linear
+/// value in the `"linear"` one) — else 0 (in shadow, or facing away). One channel: its value.
 fn visibility_from_samples(s: &Samples, seen: &[u8]) -> Vec<u8> {
     let (t, c, lights) = (s.texels, s.channels, s.lights);
     let thr = match s.model.transfer {
@@ -474,18 +474,23 @@ fn visibility_from_samples(s: &Samples, seen: &[u8]) -> Vec<u8> {
         .enumerate()
         .for_each(|(l, row)| {
             for (tt, q) in row.iter_mut().enumerate() {
-                let lit = (0..s.views).any(|v| {
-                    if seen[v * t + tt] == 0 {
-                        return false;
-                    }
+                let (mut seen_n, mut lit_n) = (0usize, 0usize);
+                for v in (0..s.views).filter(|&v| seen[v * t + tt] != 0) {
                     let r = v * lights + l;
                     let y = if c == 3 {
                         0.25 * (value(r, tt, 0) + 2.0 * value(r, tt, 1) + value(r, tt, 2))
                     } else {
                         value(r, tt, 0)
                     };
-                    y > thr
-                });
+                    seen_n += 1;
+                    lit_n += usize::from(y > thr);
+                }
+                // lit in at least 9 of 10 views that see it: a texel near a shadow edge,
+                // resampled from the classic images, is lit in some views and dark in others,
+                // and fitting it as lit costs more than imputing it (converted 128² bouton, 32
+                // components: 10.99 with "some view", 9.99 with half, 9.46 with 3/4, 8.94 with
+                // 9/10, 13.26 with every view; the ground truth is 6.81 with each)
+                let lit = seen_n > 0 && 10 * lit_n >= 9 * seen_n;
                 *q = if lit { 255 } else { 0 };
             }
         });
