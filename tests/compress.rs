@@ -145,6 +145,7 @@ fn compress_in_both_spaces_and_a_1_0_reader() {
         let shadows = space == "flat";
         assert_eq!(r.array("factor_visibility", 0).is_some(), shadows);
         assert_eq!(r.header().minor_version, if shadows { 4 } else { 1 });
+        assert_eq!(v["visibility_bytes"].as_u64().unwrap() > 0, shadows, "{v}");
         if space == "classic" {
             // the identity VDIM of classic space
             assert_eq!(r.meta().flat, r.meta().reference);

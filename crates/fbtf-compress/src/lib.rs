@@ -233,8 +233,11 @@ pub struct Report {
     pub output_bytes: u64,
     /// `V·L·W·H·C` at the reference size: the 8-bit raw classic reflectance.
     pub raw8_classic_bytes: u64,
-    /// Stored bytes of the factor arrays (all levels).
+    /// Stored bytes of the factor arrays (all levels), `factor_visibility` included.
     pub factor_bytes: u64,
+    /// Stored bytes of `factor_visibility` (all levels; 0 where the output has none, annex
+    /// FZ.1.7).
+    pub visibility_bytes: u64,
     /// Stored bytes of `vdim_ref`, `vdim_offset`, `vdim_grid`.
     pub vdim_bytes: u64,
     /// Stored bytes of the masks.
@@ -1022,6 +1025,7 @@ pub fn compress_file(
         output_bytes,
         raw8_classic_bytes: raw8,
         factor_bytes: factor,
+        visibility_bytes: visibility_bytes(&out),
         vdim_bytes: vdim,
         mask_bytes: mask,
         other_bytes: other,
@@ -1029,6 +1033,14 @@ pub fn compress_file(
         seconds: Stages { read, fit, write },
         vdim_cast: f.vdim_cast,
     })
+}
+
+/// Stored bytes of a file's `factor_visibility` arrays.
+pub(crate) fn visibility_bytes<S: ReadAt>(r: &Reader<S>) -> u64 {
+    r.arrays()
+        .filter(|(_, a)| a.spec.name == layers::FACTOR_VISIBILITY)
+        .map(|(_, a)| a.stored_bytes)
+        .sum()
 }
 
 /// Stored bytes of a file's arrays by kind: factors, VDIM (`vdim_ref`, `vdim_offset`,

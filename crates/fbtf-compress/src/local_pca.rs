@@ -793,6 +793,7 @@ pub fn write_carrier(
         output_bytes,
         raw8_classic_bytes: crate::raw8_classic_bytes(out.meta()),
         factor_bytes: factor,
+        visibility_bytes: 0,
         vdim_bytes: vdim,
         mask_bytes: mask,
         other_bytes: other,
