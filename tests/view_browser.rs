@@ -625,135 +625,38 @@ fn a_256_material_streams_and_a_refused_file_shows_its_error() {
     chrome.screenshot(&out_dir().join("page-refused.png"));
 }
 
-/// The four flat texels around `uv` (periodic) and the weights towards the second of each pair
-/// (`fbtf_gpu::cpu::flat_cell`, btf.glsl `flat_cell`).
-struct Cell {
-    a: [usize; 2],
-    b: [usize; 2],
-    tx: f32,
-    ty: f32,
-}
-
-fn flat_cell(w: usize, h: usize, uv: [f32; 2]) -> Cell {
-    let fx = uv[0] * w as f32 - 0.5;
-    let fy = uv[1] * h as f32 - 0.5;
-    let (x0, y0) = (fx.floor(), fy.floor());
-    let a0 = (x0 as i32).rem_euclid(w as i32) as usize;
-    let b0 = (y0 as i32).rem_euclid(h as i32) as usize;
-    Cell {
-        a: [a0, (a0 + 1) % w],
-        b: [b0, (b0 + 1) % h],
-        tx: fx - x0,
-        ty: fy - y0,
-    }
-}
-
-impl Cell {
-    fn bilinear(&self, at: impl Fn(usize, usize) -> f32) -> f32 {
-        let (a, b, tx, ty) = (self.a, self.b, self.tx, self.ty);
-        (1.0 - ty) * ((1.0 - tx) * at(a[0], b[0]) + tx * at(a[1], b[0]))
-            + ty * ((1.0 - tx) * at(a[0], b[1]) + tx * at(a[1], b[1]))
-    }
-}
-
-/// A CPU reference of what the page must draw for a factorized level with `factor_visibility`
-/// (annex FZ.2.1–2.3 with FZ.2.2a, filtered as FZ.2.5 allows): per light the spatial factors
-/// filtered bilinearly, summed with the angular factors, YCoCg to RGB, times the light's share
-/// filtered with the same weights, then the transfer. `shares: false` ignores the shares (what
-/// a viewer unaware of the layer would draw). The same operations as btf.glsl, in `f32`.
-struct Shadowed<'a> {
-    m: &'a fbtf_gpu::Material,
-    f: &'a fbtf::factor::Factors,
-    shares: bool,
-}
-
-impl Shadowed<'_> {
-    /// The stored channels `x` (transfer domain, FZ.2.2 and 2.2a) of view `v`, light `l`.
-    fn x(&self, v: usize, l: usize, c: &Cell) -> [f32; 3] {
-        let f = self.f;
-        let nc = f.channels.min(3);
-        let mut y = [0f32; 3];
-        for (ch, yc) in y.iter_mut().enumerate().take(nc) {
-            for n in 0..f.model.components[ch] {
-                let p = f.s_plane(ch, n);
-                let s = c.bilinear(|a, b| p[b * f.width + a]);
-                *yc += f.a(ch, n, v, l) * s;
-            }
+/// render.rs `pixel` on the plane (2 tiles) with `sample` as the BTF lookup, RGB8 top row first.
+fn plane_render(
+    sample: impl Fn(f32, f32, [f32; 3], [f32; 3]) -> [f32; 3],
+    size: u32,
+    view: (f64, f64),
+    light: (f64, f64),
+) -> Vec<u8> {
+    let dir = |d: (f64, f64)| fbtf::Direction::new(d.0, d.1).to_vector().map(|x| x as f32);
+    let (cam, ld) = (dir(view), dir(light));
+    let (w, tiles) = (size as f32, 2.0f32);
+    let mut out = Vec::with_capacity((size * size * 3) as usize);
+    for gy in 0..size {
+        for gx in 0..size {
+            let (px, py) = (gx as f32 + 0.5, gy as f32 + 0.5);
+            let (x, y) = (px / w * tiles, (w - py) / w * tiles);
+            let col = if ld[2] > 0.0 {
+                sample(x, y, cam, ld)
+            } else {
+                [0.0; 3]
+            };
+            out.extend(col.map(fbtf::colour::linear_f32_to_srgb8));
         }
-        let ycocg = f.model.colour == fbtf::factor::FactorColour::YCoCg;
-        let mut x = if ycocg && nc == 3 {
-            [y[0] + y[1] - y[2], y[0] + y[2], y[0] - y[1] - y[2]]
-        } else if nc == 1 {
-            [y[0]; 3]
-        } else {
-            y
-        };
-        if self.shares {
-            let q = f.visibility.as_ref().expect("no factor_visibility");
-            let plane = &q[l * f.height * f.width..(l + 1) * f.height * f.width];
-            let share = c.bilinear(|a, b| f32::from(plane[b * f.width + a]) / 255.0);
-            x = x.map(|e| e * share);
-        }
-        x
     }
-
-    /// btf.glsl `btf_sample` for this level.
-    fn sample(&self, x: f32, y: f32, vd: [f32; 3], ld: [f32; 3]) -> [f32; 3] {
-        let m = self.m;
-        let srgb = self.f.model.transfer == fbtf::factor::FactorTransfer::Srgb;
-        let (vi, vw) = m.view_mesh.locate([vd[0], vd[1]]);
-        let (li, lw) = m.light_mesh.locate([ld[0], ld[1]]);
-        let mut out = [0f32; 3];
-        for k in 0..3 {
-            if vw[k] == 0.0 {
-                continue;
-            }
-            let v = vi[k] as usize;
-            let uv = fbtf_gpu::cpu::vdim_at(m, v, x, y);
-            let c = flat_cell(self.f.width, self.f.height, uv);
-            for q in 0..3 {
-                let lin = self.x(v, li[q] as usize, &c).map(|e| {
-                    if srgb {
-                        fbtf::colour::srgb_to_linear_f32(if e > 0.0 { e.min(1.0) } else { 0.0 })
-                    } else {
-                        e.max(0.0)
-                    }
-                });
-                for ch in 0..3 {
-                    out[ch] += vw[k] * lw[q] * lin[ch];
-                }
-            }
-        }
-        out
-    }
-
-    /// render.rs `pixel` on the plane (2 tiles), RGB8 top row first.
-    fn plane(&self, size: u32, view: (f64, f64), light: (f64, f64)) -> Vec<u8> {
-        let dir = |d: (f64, f64)| fbtf::Direction::new(d.0, d.1).to_vector().map(|x| x as f32);
-        let (cam, ld) = (dir(view), dir(light));
-        let (w, tiles) = (size as f32, 2.0f32);
-        let mut out = Vec::with_capacity((size * size * 3) as usize);
-        for gy in 0..size {
-            for gx in 0..size {
-                let (px, py) = (gx as f32 + 0.5, gy as f32 + 0.5);
-                let (x, y) = (px / w * tiles, (w - py) / w * tiles);
-                let col = if ld[2] > 0.0 {
-                    self.sample(x, y, cam, ld)
-                } else {
-                    [0.0; 3]
-                };
-                out.extend(col.map(fbtf::colour::linear_f32_to_srgb8));
-            }
-        }
-        out
-    }
+    out
 }
 
 /// A factorized file with `factor_visibility` (annex FZ.1.7, the cast shadows of the bouton's
 /// studs): the page loads the shares and multiplies each light's decoded stored channels by
-/// them before the transfer (FZ.2.2a). Its canvas and the shader at sample points equal a CPU
-/// reference of that decoding, and differ clearly from the same decoding without the shares.
-/// The reference itself is checked against the reader's decoding (`Factors::image_block`).
+/// them before the transfer (FZ.2.2a). Its canvas and the shader at sample points equal the CPU
+/// reference of that decoding (`fbtf_gpu::cpu::btf_sample`, itself checked against the reader in
+/// crates/fbtf-gpu/tests/kernels.rs), and differ clearly from the same decoding without the
+/// shares.
 #[test]
 fn factor_visibility_shadows_the_factorized_render() {
     let Some(mut chrome) = Chrome::launch() else {
@@ -796,41 +699,11 @@ fn factor_visibility_shadows_the_factorized_render() {
     );
     let m = fbtf_gpu::Material::load(&r, &fbtf_gpu::LoadOptions::default()).unwrap();
     assert_eq!(m.view_indices, (0..f.views).collect::<Vec<_>>());
-    let with = Shadowed {
-        m: &m,
-        f: &f,
-        shares: true,
-    };
-    let without = Shadowed {
-        m: &m,
-        f: &f,
-        shares: false,
-    };
-
-    // the reference at texel centres (no filtering) is the reader's decoding (FZ.2.1-2.2a)
-    let mut block = vec![0f32; f.height * f.width * f.channels];
-    let mut worst = 0f32;
-    for (v, l) in [(0, 0), (7, 40), (40, 80), (80, 13)] {
-        f.image_block(v, l, (0, f.height), (0, f.width), &mut block);
-        for b in 0..f.height {
-            for a in 0..f.width {
-                let c = Cell {
-                    a: [a, (a + 1) % f.width],
-                    b: [b, (b + 1) % f.height],
-                    tx: 0.0,
-                    ty: 0.0,
-                };
-                let x = with.x(v, l, &c);
-                for ch in 0..f.channels.min(3) {
-                    worst = worst.max((x[ch] - block[(b * f.width + a) * f.channels + ch]).abs());
-                }
-            }
-        }
-    }
-    assert!(
-        worst < 1e-4,
-        "the test's reference differs from the reader by {worst}"
-    );
+    // the same material decoded without the shares: what a viewer unaware of the layer draws
+    let mut m_off = m.clone();
+    m_off.factors.visibility_offset = None;
+    let with = |x, y, vd, ld| fbtf_gpu::cpu::btf_sample(&m, x, y, vd, ld);
+    let without = |x, y, vd, ld| fbtf_gpu::cpu::btf_sample(&m_off, x, y, vd, ld);
 
     let srv = Served::start(&file);
     let out = out_dir();
@@ -862,8 +735,8 @@ fn factor_visibility_shadows_the_factorized_render() {
         let (w, h, px) = chrome.canvas();
         assert_eq!((w, h), (size, size));
         save_rgba(&out.join(format!("page-shadows-{k}.png")), w, h, &px);
-        let want = with.plane(size, view, light);
-        let unshadowed = without.plane(size, view, light);
+        let want = plane_render(with, size, view, light);
+        let unshadowed = plane_render(without, size, view, light);
         for (name, rgb) in [("reference", &want), ("unshadowed", &unshadowed)] {
             image::RgbImage::from_raw(size, size, rgb.clone())
                 .unwrap()
@@ -918,8 +791,8 @@ fn factor_visibility_shadows_the_factorized_render() {
     let got = chrome.eval(&format!("fbtfView.probe({})", Value::Array(js)));
     let (mut worst, mut worst_off, mut total) = (0f32, 0f32, 0f32);
     for (k, (x, y, vd, ld)) in pts.iter().enumerate() {
-        let want = with.sample(*x, *y, *vd, *ld);
-        let off = without.sample(*x, *y, *vd, *ld);
+        let want = with(*x, *y, *vd, *ld);
+        let off = without(*x, *y, *vd, *ld);
         for c in 0..3 {
             let g = got[k][c].as_f64().unwrap() as f32;
             assert!(g.is_finite(), "point {k}: {g}");

@@ -23,8 +23,8 @@ alternating least squares: undefined samples are not fitted); masks, VDIM (offse
 mesostructure and other layers are kept, except vdim_grid (unless --keep-vdim-grid). The output\n\
 declares version 1.1; a 1.0 reader refuses it (FB4004).\n\n\
 Cast shadows (--shadows auto, the default): in flat space a texel is one surface point, so the\n\
-lights that reach it do not depend on the view. Where some light reaches no view of some texel\n\
-(every view shows it unlit), the output stores that map (factor_visibility, version 1.4; a\n\
+lights that reach it do not depend on the view. Where some light leaves some texel unlit (in\n\
+more than 1 in 10 of its views), the output stores that map (factor_visibility, version 1.4; a\n\
 reader of a lower version refuses it, FB4004), the factors model the unshadowed reflectance and\n\
 decoding multiplies the shadows back in. A file without such shadows is written as before.\n\n\
 With --vdim cast the offsets are left out and every reader casts them (spec §9.12, annex VC):\n\
@@ -76,7 +76,8 @@ pub struct Args {
     #[arg(long, default_value = "stored", value_name = "stored|cast")]
     vdim: String,
     /// factor_visibility (annex FZ.1.7, version 1.4; flat space only): which lights reach each
-    /// flat texel, found from the samples (a light reaches a texel when some view shows it lit),
+    /// flat texel, found from the samples (a light reaches a texel when 9 in 10 of its views
+    /// show it lit),
     /// so that the factors model the unshadowed reflectance and decoding multiplies the cast
     /// shadows back in. auto: stored where the samples show a shadow; on: always; off: never.
     #[arg(long, default_value = "auto", value_name = "auto|on|off")]
@@ -112,12 +113,8 @@ pub fn run(args: Args) -> CliResult {
                 .into(),
         );
     }
-    let shadows = match args.shadows.as_str() {
-        "auto" => fbtf_compress::Shadows::Auto,
-        "on" => fbtf_compress::Shadows::On,
-        "off" => fbtf_compress::Shadows::Off,
-        v => return Err(format!("--shadows {v:?}: expected auto, on or off").into()),
-    };
+    let shadows: fbtf_compress::Shadows =
+        args.shadows.parse().map_err(|e| format!("--shadows {e}"))?;
     if shadows == fbtf_compress::Shadows::On && space == fbtf_compress::Space::Classic {
         return Err(
             "--shadows on with --space classic: in classic space a texel shows other \

@@ -97,6 +97,16 @@ impl Samples {
         }
     }
 
+    /// The stored transfer-domain value of row `r`, texel `tt`, channel `k` (not decorrelated).
+    #[inline]
+    pub fn stored(&self, r: usize, tt: usize, k: usize) -> f32 {
+        let i = (r * self.texels + tt) * self.channels + k;
+        match &self.store {
+            Store::U8(codes, table) => table[usize::from(codes[i])],
+            Store::F16(vals) => vals[i].to_f32(),
+        }
+    }
+
     /// Whether view `v` defines texel `t`.
     #[inline]
     pub fn defined(&self, v: usize, t: usize) -> bool {
@@ -131,36 +141,28 @@ impl Samples {
                     }
                     continue;
                 }
-                let base = (r * t + tt) * c;
-                match &self.store {
-                    Store::U8(codes, table) => {
-                        for (k, p) in px.iter_mut().enumerate() {
-                            *p = table[usize::from(codes[base + k])];
-                        }
+                let share = self
+                    .visibility
+                    .as_ref()
+                    .map_or(1.0, |q| fbtf::factor::visibility_share(q[l * t + tt]));
+                if share < MIN_SHARE {
+                    // in shadow: the model's prediction, the stored value is not read
+                    for (k, o) in outs.iter_mut().enumerate() {
+                        o[j] = impute.map_or(0.0, |m| {
+                            let n = m.angular[k].len() / self.rows();
+                            let a = &m.angular[k][r * n..(r + 1) * n];
+                            let sp = &m.spatial[k][tt * n..(tt + 1) * n];
+                            a.iter().zip(sp).map(|(x, y)| x * y).sum()
+                        });
                     }
-                    Store::F16(vals) => {
-                        for (k, p) in px.iter_mut().enumerate() {
-                            *p = vals[base + k].to_f32();
-                        }
-                    }
+                    continue;
+                }
+                for (k, p) in px.iter_mut().enumerate() {
+                    *p = self.stored(r, tt, k);
                 }
                 self.model.decorrelate(&mut px);
-                if let Some(q) = &self.visibility {
-                    let share = fbtf::factor::visibility_share(q[l * t + tt]);
-                    if share < MIN_SHARE {
-                        for (k, o) in outs.iter_mut().enumerate() {
-                            o[j] = impute.map_or(0.0, |m| {
-                                let n = m.angular[k].len() / self.rows();
-                                let a = &m.angular[k][r * n..(r + 1) * n];
-                                let sp = &m.spatial[k][tt * n..(tt + 1) * n];
-                                a.iter().zip(sp).map(|(x, y)| x * y).sum()
-                            });
-                        }
-                        continue;
-                    }
-                    if share < 1.0 {
-                        px.iter_mut().for_each(|p| *p /= share);
-                    }
+                if share < 1.0 {
+                    px.iter_mut().for_each(|p| *p /= share);
                 }
                 for (o, &p) in outs.iter_mut().zip(&px) {
                     o[j] = p;

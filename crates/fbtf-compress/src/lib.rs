@@ -112,13 +112,28 @@ pub struct Options {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Shadows {
-    /// In flat space, where the samples show a shadow (some light reaching no view of some
-    /// texel): a file without one keeps its minor version. Classic space: never.
+    /// In flat space, where the samples show a shadow (some texel unlit by some light, as
+    /// [`SHADOW_THRESHOLD`] finds it): a file without one keeps its minor version. Classic
+    /// space: never.
     Auto,
     /// In flat space, always (refused in classic space).
     On,
     /// Never.
     Off,
+}
+
+impl std::str::FromStr for Shadows {
+    type Err = String;
+
+    /// `auto`, `on` or `off`; the error quotes what was given and what is expected.
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Shadows::Auto),
+            "on" => Ok(Shadows::On),
+            "off" => Ok(Shadows::Off),
+            v => Err(format!("{v:?}: expected auto, on or off")),
+        }
+    }
 }
 
 /// The space the reflectance is factorized in.
@@ -379,15 +394,8 @@ fn load<S: ReadAt>(
     };
     progress("reading", v, v);
     let mut mask = Vec::with_capacity(v * h * w);
-    let mut seen = Vec::with_capacity(v * h * w);
     for k in 0..v {
-        let m = r.read_mask(k as u64, 0)?;
-        if opts.fit_fill {
-            mask.extend(std::iter::repeat_n(1u8, h * w));
-        } else {
-            mask.extend_from_slice(&m);
-        }
-        seen.extend(m);
+        mask.extend(r.read_mask(k as u64, 0)?);
     }
     let mut samples = Samples {
         store,
@@ -400,10 +408,14 @@ fn load<S: ReadAt>(
         visibility: None,
     };
     if opts.shadows != Shadows::Off {
-        let q = visibility_from_samples(&samples, &seen);
+        // from the samples the masks define, also where the fill is fitted
+        let q = visibility_from_samples(&samples);
         if opts.shadows == Shadows::On || q.iter().any(|&x| x != 255) {
             samples.visibility = Some(q);
         }
+    }
+    if opts.fit_fill {
+        samples.mask.fill(1);
     }
     Ok(samples)
 }
@@ -456,29 +468,23 @@ fn load_classic<S: ReadAt>(
 pub const SHADOW_THRESHOLD: f32 = 1.5 / 255.0;
 
 /// `factor_visibility` codes `[L][T]` found from the samples (annex FZ.5): 255 where at least
-/// 9 in 10 of the views that see the texel (`seen`, `[V][T]`, the masks) show it lit under the
+/// 9 in 10 of the views that see the texel (the masks, `s.mask`) show it lit under the
 /// light — a luminance above [`SHADOW_THRESHOLD`] in the `"srgb"` transfer domain (its linear
 /// value in the `"linear"` one) — else 0 (in shadow, or facing away). One channel: its value.
-fn visibility_from_samples(s: &Samples, seen: &[u8]) -> Vec<u8> {
+fn visibility_from_samples(s: &Samples) -> Vec<u8> {
     let (t, c, lights) = (s.texels, s.channels, s.lights);
     let thr = match s.model.transfer {
         FactorTransfer::Srgb => SHADOW_THRESHOLD,
         FactorTransfer::Linear => fbtf::colour::srgb_to_linear_f32(SHADOW_THRESHOLD),
     };
-    let value = |r: usize, tt: usize, k: usize| -> f32 {
-        let i = (r * t + tt) * c + k;
-        match &s.store {
-            Store::U8(codes, table) => table[usize::from(codes[i])],
-            Store::F16(vals) => vals[i].to_f32(),
-        }
-    };
+    let value = |r: usize, tt: usize, k: usize| s.stored(r, tt, k);
     let mut out = vec![0u8; lights * t];
     out.par_chunks_exact_mut(t)
         .enumerate()
         .for_each(|(l, row)| {
             for (tt, q) in row.iter_mut().enumerate() {
                 let (mut seen_n, mut lit_n) = (0usize, 0usize);
-                for v in (0..s.views).filter(|&v| seen[v * t + tt] != 0) {
+                for v in (0..s.views).filter(|&v| s.defined(v, tt)) {
                     let r = v * lights + l;
                     let y = if c == 3 {
                         0.25 * (value(r, tt, 0) + 2.0 * value(r, tt, 1) + value(r, tt, 2))

@@ -175,16 +175,9 @@ pub fn compress<'py>(
     keep_vdim_grid: bool,
     shadows: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
-    let shadows = match shadows {
-        "auto" => fbtf_compress::Shadows::Auto,
-        "on" => fbtf_compress::Shadows::On,
-        "off" => fbtf_compress::Shadows::Off,
-        v => {
-            return Err(usage(
-                py,
-                format!("shadows {v:?}: expected \"auto\", \"on\" or \"off\""),
-            ));
-        }
+    let shadows: fbtf_compress::Shadows = match shadows.parse() {
+        Ok(m) => m,
+        Err(e) => return Err(usage(py, format!("shadows {e}"))),
     };
     let cast = match vdim {
         "stored" => false,

@@ -400,16 +400,11 @@ fn view_stream(r: &Arc<Reader<FileSource>>, l: u64, v: u64) -> Result<Reply, Rep
         .array(layers::REFLECTANCE, l)
         .map(|id| r.info(id).grid.chunk_shape()[1])
         .unwrap_or(nl);
-    let slab = if chunk_l.saturating_mul(per_light) <= SLAB_BYTES {
-        // whole tiles along the light axis, as many as fit
-        (SLAB_BYTES / per_light.max(1) / chunk_l * chunk_l).clamp(1, nl)
-    } else {
-        1
-    };
+    let slab = slab_lights(chunk_l, per_light, nl);
     let total = nl * hf * wf * 3 * out_size;
     let reader = Arc::clone(r);
     let mut next = 0u64;
-    let mut produce = move || -> Option<Result<Vec<u8>, String>> {
+    let produce = move || -> Option<Result<Vec<u8>, String>> {
         if next >= nl {
             return None;
         }
@@ -421,7 +416,28 @@ fn view_stream(r: &Arc<Reader<FileSource>>, l: u64, v: u64) -> Result<Reply, Rep
         next += n;
         Some(Ok(convert(&raw, dtype, c as usize)))
     };
-    // The first slab is read before the status is sent, so that a refusal is a clear 422.
+    let kind = if out_size == 1 { "u8" } else { "f16" };
+    stream_reply(produce, total, vec![("X-Fbtf-Samples", kind.into())])
+}
+
+/// Lights per slab of a stream: whole tiles of `chunk` lights along the light axis, as many as
+/// fit in [`SLAB_BYTES`] (at least 1, at most the `n` lights), `per_light` bytes each.
+fn slab_lights(chunk: u64, per_light: u64, n: u64) -> u64 {
+    let chunk = chunk.max(1);
+    if chunk.saturating_mul(per_light) <= SLAB_BYTES {
+        (SLAB_BYTES / per_light.max(1) / chunk * chunk).clamp(1, n.max(1))
+    } else {
+        1
+    }
+}
+
+/// A 200 streaming the slabs `produce` gives (`total` bytes in all). The first slab is read
+/// before the status is sent, so that a refusal is a clear 422.
+fn stream_reply(
+    mut produce: impl FnMut() -> Option<Result<Vec<u8>, String>> + Send + 'static,
+    total: u64,
+    headers: Vec<(&'static str, String)>,
+) -> Result<Reply, Reply> {
     let first = match produce() {
         Some(Ok(b)) => b,
         Some(Err(e)) => return Err(Reply::error(422, e)),
@@ -436,10 +452,7 @@ fn view_stream(r: &Arc<Reader<FileSource>>, l: u64, v: u64) -> Result<Reply, Rep
         status: 200,
         ctype: "application/octet-stream",
         body: Body::Stream(Box::new(stream), total),
-        headers: vec![(
-            "X-Fbtf-Samples",
-            if out_size == 1 { "u8" } else { "f16" }.into(),
-        )],
+        headers,
     })
 }
 
@@ -448,17 +461,11 @@ fn view_stream(r: &Arc<Reader<FileSource>>, l: u64, v: u64) -> Result<Reply, Rep
 fn visibility_stream(r: &Arc<Reader<FileSource>>, id: fbtf::ArrayId) -> Result<Reply, Reply> {
     let info = r.info(id);
     let sh = info.grid.shape().to_vec();
-    let chunk_l = info.grid.chunk_shape()[0].max(1);
     let [nl, hf, wf] = [sh[0], sh[1], sh[2]];
-    let per_light = (hf * wf).max(1);
-    let slab = if chunk_l.saturating_mul(per_light) <= SLAB_BYTES {
-        (SLAB_BYTES / per_light / chunk_l * chunk_l).clamp(1, nl.max(1))
-    } else {
-        1
-    };
+    let slab = slab_lights(info.grid.chunk_shape()[0], hf * wf, nl);
     let reader = Arc::clone(r);
     let mut next = 0u64;
-    let mut produce = move || -> Option<Result<Vec<u8>, String>> {
+    let produce = move || -> Option<Result<Vec<u8>, String>> {
         if next >= nl {
             return None;
         }
@@ -469,23 +476,8 @@ fn visibility_stream(r: &Arc<Reader<FileSource>>, id: fbtf::ArrayId) -> Result<R
         next += n;
         Some(b)
     };
-    // The first slab is read before the status is sent, so that a refusal is a clear 422.
-    let first = match produce() {
-        Some(Ok(b)) => b,
-        Some(Err(e)) => return Err(Reply::error(422, e)),
-        None => Vec::new(),
-    };
-    let stream = Slabs {
-        buf: first,
-        pos: 0,
-        next: Box::new(produce),
-    };
-    Ok(Reply {
-        status: 200,
-        ctype: "application/octet-stream",
-        body: Body::Stream(Box::new(stream), nl * hf * wf),
-        headers: vec![("X-Fbtf-Shape", format!("{nl},{hf},{wf}"))],
-    })
+    let shape = format!("{nl},{hf},{wf}");
+    stream_reply(produce, nl * hf * wf, vec![("X-Fbtf-Shape", shape)])
 }
 
 /// Samples as the page reads them: 3 channels, `u8` codes or `f16` (the renderer's rule:
