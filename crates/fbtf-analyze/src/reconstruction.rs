@@ -222,8 +222,9 @@ pub fn reconstruction_of(
     let mut per_view = Vec::new();
     for (v, &Dir { theta, phi }) in views.iter().enumerate() {
         progress(v, views.len());
-        let got = (rebuilt.read_view)(v)?;
-        let want = reference.read_view(vmap[v])?;
+        // the two sides decoded at the same time (each is serial in part: a view's VDIM)
+        let (got, want) = rayon::join(|| (rebuilt.read_view)(v), || reference.read_view(vmap[v]));
+        let (got, want) = (got?, want?);
         let stats: Vec<Running> = got
             .par_iter()
             .enumerate()

@@ -2,6 +2,8 @@
 //! and handed to the fit as per-channel blocks of texels (rows = (view, light) pairs, columns =
 //! texels), in the transfer domain and decorrelated (annex FZ.2.2–2.3), undefined samples zeroed.
 
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 use fbtf::factor::FactorModel;
 use half::f16;
 use rayon::prelude::*;
@@ -122,6 +124,17 @@ impl Samples {
         for o in out.iter_mut() {
             o.resize(rows * tb, 0.0);
         }
+        // With a model, every sample starts as its prediction (one product per channel); the
+        // samples in shadow keep it, the others are overwritten below.
+        if let Some(m) = impute {
+            for (k, o) in out.iter_mut().enumerate() {
+                let n = m.angular[k].len() / rows;
+                let a = MatRef::from_row_major_slice(&m.angular[k], rows, n);
+                let sp = MatRef::from_row_major_slice(&m.spatial[k][t0 * n..t1 * n], tb, n);
+                let d = MatMut::from_row_major_slice_mut(o, rows, tb);
+                matmul(d, Accum::Replace, a, sp.transpose(), 1.0f32, Par::rayon(0));
+            }
+        }
         // Split every channel's output by rows, in parallel over rows.
         let mut per_row: Vec<Vec<&mut [f32]>> = (0..rows).map(|_| Vec::with_capacity(c)).collect();
         for o in out.iter_mut() {
@@ -129,45 +142,88 @@ impl Samples {
                 per_row[r].push(chunk);
             }
         }
+        let decorrelate = |px: &mut [f32]| self.model.decorrelate(px);
         per_row.par_iter_mut().enumerate().for_each(|(r, outs)| {
-            let v = r / self.lights;
-            let l = r % self.lights;
-            let mut px = vec![0f32; c];
-            for j in 0..tb {
-                let tt = t0 + j;
-                if !self.defined(v, tt) {
-                    for o in outs.iter_mut() {
-                        o[j] = 0.0;
-                    }
-                    continue;
-                }
-                let share = self
-                    .visibility
-                    .as_ref()
-                    .map_or(1.0, |q| fbtf::factor::visibility_share(q[l * t + tt]));
-                if share < MIN_SHARE {
-                    // in shadow: the model's prediction, the stored value is not read
-                    for (k, o) in outs.iter_mut().enumerate() {
-                        o[j] = impute.map_or(0.0, |m| {
-                            let n = m.angular[k].len() / self.rows();
-                            let a = &m.angular[k][r * n..(r + 1) * n];
-                            let sp = &m.spatial[k][tt * n..(tt + 1) * n];
-                            a.iter().zip(sp).map(|(x, y)| x * y).sum()
-                        });
-                    }
-                    continue;
-                }
-                for (k, p) in px.iter_mut().enumerate() {
-                    *p = self.stored(r, tt, k);
-                }
-                self.model.decorrelate(&mut px);
-                if share < 1.0 {
-                    px.iter_mut().for_each(|p| *p /= share);
-                }
-                for (o, &p) in outs.iter_mut().zip(&px) {
-                    o[j] = p;
-                }
+            let (v, l) = (r / self.lights, r % self.lights);
+            let mask = &self.mask[v * t + t0..v * t + t1];
+            let shares = self.visibility.as_ref().map(|q| &q[l * t + t0..l * t + t1]);
+            let range = (r * t + t0) * c..(r * t + t1) * c;
+            match &self.store {
+                Store::U8(codes, table) => fill_row(
+                    outs,
+                    mask,
+                    shares,
+                    impute.is_none(),
+                    c,
+                    codes[range].chunks_exact(c),
+                    |code: &[u8], px: &mut [f32]| {
+                        for (p, &q) in px.iter_mut().zip(code) {
+                            *p = table[usize::from(q)];
+                        }
+                    },
+                    decorrelate,
+                ),
+                Store::F16(vals) => fill_row(
+                    outs,
+                    mask,
+                    shares,
+                    impute.is_none(),
+                    c,
+                    vals[range].chunks_exact(c),
+                    |x: &[f16], px: &mut [f32]| {
+                        for (p, &q) in px.iter_mut().zip(x) {
+                            *p = q.to_f32();
+                        }
+                    },
+                    decorrelate,
+                ),
             }
         });
+    }
+}
+
+/// One row of [`Samples::block`]: `outs[k][j]` for the texels `t0 + j`, from each texel's stored
+/// channels (`src`, read by `fetch`), decorrelated; 0 where undefined; divided by the share where
+/// lit; where in shadow, left as it is (the model's prediction) or, with `zero_shadow`, 0.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn fill_row<'s, T: 's>(
+    outs: &mut [&mut [f32]],
+    mask: &[u8],
+    shares: Option<&[u8]>,
+    zero_shadow: bool,
+    c: usize,
+    src: impl Iterator<Item = &'s [T]>,
+    fetch: impl Fn(&[T], &mut [f32]),
+    decorrelate: impl Fn(&mut [f32]),
+) {
+    let mut px = [0f32; 4];
+    let mut big = vec![0f32; if c > 4 { c } else { 0 }];
+    let px: &mut [f32] = if c <= 4 { &mut px[..c] } else { &mut big };
+    for (j, (cell, &m)) in src.zip(mask).enumerate() {
+        if m == 0 {
+            for o in outs.iter_mut() {
+                o[j] = 0.0;
+            }
+            continue;
+        }
+        let share = shares.map_or(1.0, |q| fbtf::factor::visibility_share(q[j]));
+        if share < MIN_SHARE {
+            // in shadow: the stored value is not read
+            if zero_shadow {
+                for o in outs.iter_mut() {
+                    o[j] = 0.0;
+                }
+            }
+            continue;
+        }
+        fetch(cell, px);
+        decorrelate(px);
+        if share < 1.0 {
+            px.iter_mut().for_each(|p| *p /= share);
+        }
+        for (o, &p) in outs.iter_mut().zip(px.iter()) {
+            o[j] = p;
+        }
     }
 }
