@@ -41,7 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if args.len() < 2 {
         return Err(
             "usage: masks MATERIAL_DIR OUT.fbtf [--defined-weight W] [--min-pixels P] \
-                    [--edge-jump J] [--sharp-weight W] [--fill views|push-pull] [--no-measure]"
+                    [--edge-jump J] [--sharp-weight W] [--linear-edge F|off] [--fill views|push-pull] [--no-measure]"
                 .into(),
         );
     }
@@ -75,6 +75,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 } else {
                     v.parse()?
                 })
+            }
+            "--linear-edge" => {
+                opts.linear_edge = if v == "off" {
+                    f64::INFINITY
+                } else {
+                    v.parse()?
+                }
             }
             "--fill" => {
                 opts.fill = match v.as_str() {

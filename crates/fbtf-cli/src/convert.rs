@@ -106,6 +106,14 @@ pub struct Args {
     /// for the wide tents only. Default: 0.25 for a heightfield relief, off for a mesh.
     #[arg(long, value_name = "WEIGHT|off")]
     sharp_weight: Option<String>,
+    /// Resample a defined flat texel's values by the linear interpolant of the view's pixels
+    /// (the reference pixel grid mapped into flat space by the VDIM, as triangles; the blend of
+    /// the three pixels around the texel) where a triangle covers it; a triangle with an edge
+    /// longer than FACTOR times the view's tent radius (1/cos θ, at most 4 texels), or turned
+    /// over, spans an occlusion and is not used. Which texels are defined does not change.
+    /// 'off' for the tents only (docs/masks.md).
+    #[arg(long, value_name = "FACTOR|off", default_value = "1.5")]
+    linear_edge: String,
     /// Height (tile widths) of the plane the images are registered to: 0 is the sample's base
     /// (spec §2.2); e.g. the relief's top for data rectified at the surface.
     #[arg(long, default_value_t = 0.0)]
@@ -323,8 +331,20 @@ pub fn run(args: Args) -> CliResult {
             }
         },
     };
+    let linear_edge = match args.linear_edge.as_str() {
+        "off" => f64::INFINITY,
+        w => match w.parse::<f64>() {
+            Ok(x) if x.is_finite() && x > 0.0 => x,
+            _ => {
+                return Err(
+                    format!("--linear-edge {w:?}: expected a factor above 0 or 'off'").into(),
+                );
+            }
+        },
+    };
     let probe = ConvertOptions {
         sharp_weight,
+        linear_edge,
         rays_per_axis: args.rays,
         reference_plane: args.reference_plane,
         ..ConvertOptions::default()
@@ -371,6 +391,7 @@ pub fn run(args: Args) -> CliResult {
         frame,
         frame_note: Some(frame_note),
         sharp_weight,
+        linear_edge,
         ..ConvertOptions::default()
     };
     let bar = ViewBar::new(!args.json);

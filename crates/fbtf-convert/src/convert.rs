@@ -65,6 +65,13 @@ pub struct ConvertOptions {
     /// defined does not change (the wide tents decide). `f32::INFINITY` disables it; `None`
     /// chooses per relief: [`SHARP_WEIGHT`] for a heightfield, off for a mesh (docs/masks.md).
     pub sharp_weight: Option<f32>,
+    /// Where the linear interpolant of a view's pixels over its mapped reference grid covers a
+    /// defined flat texel, the texel's values come from it (the barycentric blend of the three
+    /// pixels around it) instead of the tents; which texels are defined does not change. A
+    /// triangle of the grid with an edge longer than this many times the view's largest tent
+    /// radius (`1/cos θ`, at most 4 texels), or turned over, spans an occlusion and is not used.
+    /// `f64::INFINITY` disables it. The default, [`LINEAR_EDGE`], is measured in docs/masks.md.
+    pub linear_edge: f64,
     /// How undefined samples are filled.
     pub fill: Fill,
     /// Material name.
@@ -95,6 +102,7 @@ impl Default for ConvertOptions {
             min_pixels: 0.13,
             edge_jump: f64::INFINITY,
             sharp_weight: None,
+            linear_edge: LINEAR_EDGE,
             fill: Fill::Views,
             material: "material".into(),
             command: String::new(),
@@ -289,6 +297,109 @@ fn splats(
             })
         })
         .collect()
+}
+
+/// The linear interpolant of a view's pixels over its mapped reference grid: each quad of four
+/// neighbouring reference pixels, mapped into flat space by the view's VDIM (`map`, unwrapped
+/// flat coordinates per reference texel `[H, W]`), is split into two triangles, and every flat
+/// texel centre inside a triangle takes the barycentric blend of its three pixels. Exact for a
+/// reflectance linear over the surface, where the tents' normalized average is biased towards
+/// the side with more pixels. A triangle across an occlusion (turned over against the view's
+/// prevailing orientation, or with an edge longer than `max_edge` flat texels) covers surface
+/// the view does not see and is left out. Returns per flat texel the `(pixel, weight)` triples
+/// that make it, empty where no triangle covers it; a texel on a shared edge averages its
+/// triangles.
+fn linear_interpolant(
+    map: &[DVec2],
+    (w, h): (usize, usize),
+    (wf, hf): (usize, usize),
+    max_edge: f64,
+) -> Vec<Vec<(u32, f32)>> {
+    let at = |i: i64, j: i64| -> DVec2 {
+        let (wi, hi) = (w as i64, h as i64);
+        let (ii, jj) = (i.rem_euclid(wi), j.rem_euclid(hi));
+        let shift = DVec2::new(((i - ii) / wi) as f64, ((j - jj) / hi) as f64);
+        let m = map[jj as usize * w + ii as usize] + shift;
+        DVec2::new(m.x * wf as f64 - 0.5, m.y * hf as f64 - 0.5)
+    };
+    let src = |i: i64, j: i64| -> u32 {
+        (j.rem_euclid(h as i64) as usize * w + i.rem_euclid(w as i64) as usize) as u32
+    };
+    let tri_area = |a: DVec2, b: DVec2, c: DVec2| (b - a).perp_dot(c - a);
+    // the prevailing orientation of the mapped grid (a flat parameterization may mirror it): the
+    // sign most triangles have (not their summed area, which a few long ones across a jump or
+    // the wrap of a mirrored map would decide)
+    let orientation: f64 = (0..h as i64)
+        .into_par_iter()
+        .map(|j| {
+            (0..w as i64)
+                .map(|i| tri_area(at(i, j), at(i + 1, j), at(i + 1, j + 1)).signum())
+                .sum::<f64>()
+        })
+        .sum::<f64>()
+        .signum();
+    if orientation == 0.0 {
+        return vec![Vec::new(); wf * hf];
+    }
+    // (flat texel, three pixels, their weights) per covered texel centre, in parallel over rows
+    let hits: Vec<(u32, [u32; 3], [f32; 3])> = (0..h as i64)
+        .into_par_iter()
+        .flat_map_iter(|j| {
+            let mut out = Vec::new();
+            for i in 0..w as i64 {
+                let q = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+                for tri in [[0usize, 1, 2], [0, 2, 3]] {
+                    let v = tri.map(|k| at(q[k].0, q[k].1));
+                    let area = tri_area(v[0], v[1], v[2]) * orientation;
+                    if area <= 1e-12 {
+                        continue;
+                    }
+                    let longest = (v[1] - v[0])
+                        .length()
+                        .max((v[2] - v[1]).length())
+                        .max((v[0] - v[2]).length());
+                    if longest > max_edge {
+                        continue;
+                    }
+                    let ids = tri.map(|k| src(q[k].0, q[k].1));
+                    let lo = v[0].min(v[1]).min(v[2]);
+                    let hi = v[0].max(v[1]).max(v[2]);
+                    for b in lo.y.ceil() as i64..=hi.y.floor() as i64 {
+                        for a in lo.x.ceil() as i64..=hi.x.floor() as i64 {
+                            let p = DVec2::new(a as f64, b as f64);
+                            // barycentric weights (each the sub-triangle opposite its vertex)
+                            let l0 = tri_area(p, v[1], v[2]) * orientation / area;
+                            let l1 = tri_area(v[0], p, v[2]) * orientation / area;
+                            let l2 = 1.0 - l0 - l1;
+                            if l0 < -1e-9 || l1 < -1e-9 || l2 < -1e-9 {
+                                continue;
+                            }
+                            let t = (b.rem_euclid(hf as i64) as usize * wf
+                                + a.rem_euclid(wf as i64) as usize)
+                                as u32;
+                            out.push((t, ids, [l0 as f32, l1 as f32, l2.max(0.0) as f32]));
+                        }
+                    }
+                }
+            }
+            out
+        })
+        .collect();
+    let mut count = vec![0u32; wf * hf];
+    for &(t, _, _) in &hits {
+        count[t as usize] += 1;
+    }
+    let mut out: Vec<Vec<(u32, f32)>> = vec![Vec::new(); wf * hf];
+    for (t, ids, lam) in hits {
+        let n = count[t as usize] as f32;
+        let cell = &mut out[t as usize];
+        for (&id, &l) in ids.iter().zip(&lam) {
+            if l > 0.0 {
+                cell.push((id, l / n));
+            }
+        }
+    }
+    out
 }
 
 /// 2×2 box reduction of a `[h][w][c]` buffer to `max(1, w/2) × max(1, h/2)`.
@@ -957,12 +1068,16 @@ struct MaskRule {
     min_pixels: f32,
     edge_jump: f64,
     sharp_weight: f32,
+    linear_edge: f64,
 }
 
 /// The one-texel tents' weight from which a heightfield relief's values come from them (the
 /// default of [`ConvertOptions::sharp_weight`] for a heightfield): measured in docs/masks.md,
 /// where it brings the rebuild error to the plain splat baseline's.
 pub const SHARP_WEIGHT: f32 = 0.25;
+
+/// The default of [`ConvertOptions::linear_edge`] (docs/masks.md).
+pub const LINEAR_EDGE: f64 = 1.5;
 
 impl MaskRule {
     fn of(opts: &ConvertOptions, tracer: &Tracer) -> MaskRule {
@@ -975,6 +1090,7 @@ impl MaskRule {
             min_pixels: opts.min_pixels,
             edge_jump: opts.edge_jump,
             sharp_weight,
+            linear_edge: opts.linear_edge,
         }
     }
 }
@@ -1013,6 +1129,22 @@ fn scatter(
             pixels[k as usize] += x / total;
         }
     }
+    let defined: Vec<bool> = weight
+        .iter()
+        .zip(&pixels)
+        .map(|(&x, &p)| x >= rule.defined_weight && p >= rule.min_pixels)
+        .collect();
+    // the linear interpolant where it covers a defined texel
+    let linear = rule.linear_edge.is_finite().then(|| {
+        let mut lin = linear_interpolant(map, (w, h), (wf, hf), rule.linear_edge * r_max);
+        for (cell, &d) in lin.iter_mut().zip(&defined) {
+            if !d {
+                cell.clear();
+            }
+        }
+        lin
+    });
+    let linear_at = |t: usize| linear.as_ref().is_some_and(|l| !l[t].is_empty());
     // Where a texel's value comes from (the wide tents, or the one-texel tents where they gather
     // `sharp_weight`), its weights divided by their sum there: one list per reference texel.
     let sharp_at = |t: usize| {
@@ -1031,13 +1163,13 @@ fn scatter(
             for (k, list) in lists.iter().enumerate() {
                 plan.start.push(plan.dest.len() as u32);
                 for &(t, x) in list {
-                    if !sharp_at(t as usize) {
+                    if !sharp_at(t as usize) && !linear_at(t as usize) {
                         plan.push(t, x / weight[t as usize]);
                     }
                 }
                 if let Some((sp1, wt1)) = &sharp {
                     for &(t, x) in &sp1[b * BLOCK + k] {
-                        if sharp_at(t as usize) {
+                        if sharp_at(t as usize) && !linear_at(t as usize) {
                             plan.push(t, x / wt1[t as usize]);
                         }
                     }
@@ -1058,15 +1190,27 @@ fn scatter(
     drop(sp);
     drop(sharp);
     const GROUP: usize = 4;
-    let flat: Vec<Vec<f32>> = images
+    let mut flat: Vec<Vec<f32>> = images
         .par_chunks(GROUP)
         .flat_map_iter(|group| plan.apply(group, wf * hf))
         .collect();
-    let defined: Vec<bool> = weight
-        .iter()
-        .zip(&pixels)
-        .map(|(&x, &p)| x >= rule.defined_weight && p >= rule.min_pixels)
-        .collect();
+    if let Some(lin) = &linear {
+        flat.par_iter_mut().zip(images).for_each(|(out, img)| {
+            for (t, cell) in lin.iter().enumerate() {
+                if cell.is_empty() {
+                    continue;
+                }
+                let mut acc = [0f32; 3];
+                for &(id, x) in cell {
+                    let p = &img.rgb[id as usize * 3..id as usize * 3 + 3];
+                    for c in 0..3 {
+                        acc[c] += x * p[c];
+                    }
+                }
+                out[t * 3..t * 3 + 3].copy_from_slice(&acc);
+            }
+        });
+    }
     (flat, defined)
 }
 
@@ -1420,12 +1564,14 @@ mod tests {
         min_pixels: 0.0,
         edge_jump: f64::INFINITY,
         sharp_weight: f32::INFINITY,
+        linear_edge: f64::INFINITY,
     };
     const NEW: MaskRule = MaskRule {
         defined_weight: 0.3,
         min_pixels: 0.25,
         edge_jump: 3.0,
         sharp_weight: f32::INFINITY,
+        linear_edge: f64::INFINITY,
     };
 
     #[test]
@@ -1473,6 +1619,78 @@ mod tests {
         let (a, _) = scatter(&step, &m1, (w, h), 0.0, OLD);
         let (b, _) = scatter(&step, &m1, (w, h), 0.0, sharp);
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn the_linear_interpolant_is_exact_on_a_ramp_where_the_tents_are_biased() {
+        // Pixels mapped 0.6 and 1.4 texels apart in turn (a view at 50°): a reflectance linear
+        // along the surface is rebuilt exactly at the flat texel centres by the interpolant,
+        // not by the normalized tents, and which texels are defined does not change.
+        let (w, h) = (16, 4);
+        let xs: Vec<f64> = (0..w)
+            .map(|i| i as f64 + 0.5 + if i % 2 == 0 { -0.2 } else { 0.2 })
+            .collect();
+        let map = row_map(&xs, h);
+        let f = |x: f64| (0.1 + 0.05 * x) as f32;
+        let ramp = vec![Image {
+            width: w,
+            height: h,
+            rgb: (0..w * h).flat_map(|k| [f(xs[k % w] - 0.5); 3]).collect(),
+        }];
+        let linear = MaskRule {
+            linear_edge: LINEAR_EDGE,
+            ..OLD
+        };
+        let (tents, dt) = scatter(&ramp, &map, (w, h), 50.0, OLD);
+        let (lin, dl) = scatter(&ramp, &map, (w, h), 50.0, linear);
+        assert_eq!(dt, dl, "the defined test does not change");
+        // the texels away from the wrap (where the ramp jumps back)
+        let err = |img: &[f32]| -> f32 {
+            (1..w - 1)
+                .map(|a| (img[(2 * w + a) * 3] - f(a as f64)).abs())
+                .fold(0.0, f32::max)
+        };
+        assert!(err(&lin[0]) < 1e-6, "{}", err(&lin[0]));
+        assert!(err(&tents[0]) > 1e-3, "{}", err(&tents[0]));
+    }
+
+    #[test]
+    fn the_linear_interpolant_leaves_out_triangles_across_an_occlusion() {
+        let (w, h) = (16, 4);
+        // pixels 0..8 on texels 0..8, then a jump of 6 texels (the surface between is hidden)
+        let mut xs: Vec<f64> = (0..w).map(|i| i as f64 + 0.5).collect();
+        for x in xs.iter_mut().skip(8) {
+            *x = (*x + 6.0).min(15.9);
+        }
+        let lin = linear_interpolant(&row_map(&xs, h), (w, h), (w, h), 1.5 * 1.0);
+        let row = |a: usize| &lin[2 * w + a];
+        assert!(row(3).iter().all(|&(_, x)| x > 0.0) && !row(3).is_empty());
+        for a in 9..14 {
+            assert!(row(a).is_empty(), "texel {a} behind the jump: {:?}", row(a));
+        }
+        // a mirrored parameterization turns every triangle over: the prevailing orientation
+        // follows it, and every texel is covered, its weights summing to 1
+        let mirror: Vec<f64> = (0..w).map(|i| (w - 1 - i) as f64 + 0.5).collect();
+        let lin = linear_interpolant(&row_map(&mirror, h), (w, h), (w, h), 1.5);
+        for (t, cell) in lin.iter().enumerate() {
+            let total: f32 = cell.iter().map(|x| x.1).sum();
+            assert!((total - 1.0).abs() < 1e-6, "texel {t}: {cell:?}");
+        }
+        // a triangle turned over against the prevailing orientation covers nothing: pixels at
+        // texel coordinates (i + 0.3, j + 0.25), so each texel centre lies inside one quad, and
+        // pixel 6 of every row mapped back to 1.8: the quad of pixels 5 and 6 turns over (and
+        // covers texel 3), the one of pixels 6 and 7 is longer than the edge bound
+        let xs: Vec<f64> = (0..w)
+            .map(|i| if i == 6 { 1.8 } else { i as f64 + 0.3 } + 0.5)
+            .collect();
+        let mut map = row_map(&xs, h);
+        for m in &mut map {
+            m.y += 0.25 / h as f64;
+        }
+        let folded = linear_interpolant(&map, (w, h), (w, h), 4.0);
+        let cell = &folded[2 * w + 3];
+        assert!(!cell.is_empty() && cell.len() <= 3, "{cell:?}");
+        assert!(cell.iter().all(|&(p, _)| p as usize % w != 6), "{cell:?}");
     }
 
     #[test]

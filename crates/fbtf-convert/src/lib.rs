@@ -26,8 +26,8 @@ pub mod parallax;
 mod relief;
 
 pub use convert::{
-    ConvertOptions, ConvertSummary, Fill, FlatSampler, Meso, Progress, SHARP_WEIGHT, StageTimes,
-    ViewSummary, convert,
+    ConvertOptions, ConvertSummary, Fill, FlatSampler, LINEAR_EDGE, Meso, Progress, SHARP_WEIGHT,
+    StageTimes, ViewSummary, convert,
 };
 pub use export::{ExportOptions, ExportSummary, Select, export};
 pub use meso::MesoError;
