@@ -97,9 +97,14 @@ pub struct Args {
     /// Extra resolution levels (1..=N, each half the size of the previous).
     #[arg(long, default_value_t = 0)]
     levels: u32,
-    /// Rays per texel and axis for the VDIM.
-    #[arg(long, default_value_t = 2)]
+    /// Rays per texel and axis for the VDIM (1: the pixel's centre; 2: 2×2, averaged).
+    #[arg(long, default_value_t = 1)]
     rays: u32,
+    /// Passes of back-projection after resampling: each pixel's difference from its rebuild
+    /// (the bilinear lookup at its VDIM target) is spread back onto the flat texels it reads.
+    /// A lower rebuild error, slightly less coherent across views; 0 turns it off (docs/masks.md).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
+    refine: u32,
     /// Resample a flat texel's values with one-texel tents where they gather at least this
     /// weight, instead of tents as wide as the VDIM's stretch (which texels are defined does not
     /// change): sharper, a lower rebuild error, slightly less coherent (docs/masks.md). 'off'
@@ -392,6 +397,7 @@ pub fn run(args: Args) -> CliResult {
         frame_note: Some(frame_note),
         sharp_weight,
         linear_edge,
+        refine: args.refine as usize,
         ..ConvertOptions::default()
     };
     let bar = ViewBar::new(!args.json);

@@ -45,15 +45,18 @@ pub struct ConvertOptions {
     pub encoding: SampleEncoding,
     /// Extra resolution levels `1..=levels` (spec §9.8).
     pub levels: u32,
-    /// Rays per reference texel per axis for the VDIM (2 gives 2×2).
+    /// Rays per reference texel per axis for the VDIM (2 gives 2×2, averaged). The default, 1,
+    /// casts the ray of the pixel's centre, where its colour was taken: an average of 2×2 hits
+    /// across an occluding edge lands on surface the pixel does not show (docs/masks.md).
     pub rays_per_axis: u32,
-    /// Accumulated splat weight from which a flat texel counts as defined.
+    /// Accumulated splat weight from which a flat texel counts as defined. The default, 0.005,
+    /// counts every texel a pixel's tent reaches (docs/masks.md: with one ray per pixel, the
+    /// texels no tent reaches are those the view does not see).
     pub defined_weight: f32,
     /// Classic pixels resampled into a flat texel (each pixel's splat counted as one pixel
     /// spread over its footprint) from which the flat texel counts as defined: excludes samples
     /// seen so obliquely that a flat texel holds a fraction of a pixel. 0 disables the test.
-    /// The default, 0.13, is chosen in docs/masks.md (the largest tried that keeps bouton's
-    /// defined samples within 5 points of the former weight-only test at 256²).
+    /// The default is 0 (off); 0.13 was the default with 2 × 2 rays per pixel (docs/masks.md).
     pub min_pixels: f32,
     /// A reference pixel whose VDIM jumps to one of its four neighbours by more than this many
     /// times its own footprint (in flat texels) lies across a depth discontinuity (its colour
@@ -72,6 +75,12 @@ pub struct ConvertOptions {
     /// radius (`1/cos θ`, at most 4 texels), or turned over, spans an occlusion and is not used.
     /// `f64::INFINITY` disables it. The default, [`LINEAR_EDGE`], is measured in docs/masks.md.
     pub linear_edge: f64,
+    /// Passes of back-projection after the resampling: each pixel's residual against its
+    /// bilinear lookup at its VDIM target (the rebuild of spec §9.3) is spread back onto the
+    /// four flat texels it reads, by their bilinear weights, normalized per texel. Lowers the
+    /// rebuild error and raises the spread across views a little; 0 disables it. The default,
+    /// 1, is measured in docs/masks.md.
+    pub refine: usize,
     /// How undefined samples are filled.
     pub fill: Fill,
     /// Material name.
@@ -97,12 +106,13 @@ impl Default for ConvertOptions {
         ConvertOptions {
             encoding: SampleEncoding::U8Srgb,
             levels: 0,
-            rays_per_axis: 2,
-            defined_weight: 0.3,
-            min_pixels: 0.13,
+            rays_per_axis: 1,
+            defined_weight: 0.005,
+            min_pixels: 0.0,
             edge_jump: f64::INFINITY,
             sharp_weight: None,
             linear_edge: LINEAR_EDGE,
+            refine: 1,
             fill: Fill::Views,
             material: "material".into(),
             command: String::new(),
@@ -1069,6 +1079,7 @@ struct MaskRule {
     edge_jump: f64,
     sharp_weight: f32,
     linear_edge: f64,
+    refine: usize,
 }
 
 /// The one-texel tents' weight from which a heightfield relief's values come from them (the
@@ -1091,6 +1102,7 @@ impl MaskRule {
             edge_jump: opts.edge_jump,
             sharp_weight,
             linear_edge: opts.linear_edge,
+            refine: opts.refine,
         }
     }
 }
@@ -1208,6 +1220,55 @@ fn scatter(
                     }
                 }
                 out[t * 3..t * 3 + 3].copy_from_slice(&acc);
+            }
+        });
+    }
+    // Back-projection: the rebuild (spec §9.3) looks each pixel up bilinearly at its VDIM target;
+    // each pass adds to every flat texel its bilinear weights' share of the residuals of the
+    // pixels that read it (normalized), so that the rebuilt view comes closer to its pixels.
+    let refine = rule.refine;
+    if refine > 0 {
+        let cells: Vec<fbtf::rebuild::BilinearCell> = map
+            .iter()
+            .map(|m| fbtf::rebuild::BilinearCell::at(wf, hf, m.x, m.y))
+            .collect();
+        let taps = |c: &fbtf::rebuild::BilinearCell| {
+            let ([xa, xb], [ya, yb]) = (c.x, c.y);
+            let (ax, ay) = (c.ax, c.ay);
+            [
+                (ya * wf + xa, (1.0 - ax) * (1.0 - ay)),
+                (ya * wf + xb, ax * (1.0 - ay)),
+                (yb * wf + xa, (1.0 - ax) * ay),
+                (yb * wf + xb, ax * ay),
+            ]
+        };
+        let mut norm = vec![0f32; wf * hf];
+        for c in &cells {
+            for (t, x) in taps(c) {
+                norm[t] += x;
+            }
+        }
+        flat.par_iter_mut().zip(images).for_each(|(f, img)| {
+            let mut acc = vec![0f32; wf * hf * 3];
+            for _ in 0..refine {
+                acc.iter_mut().for_each(|a| *a = 0.0);
+                for (p, c) in cells.iter().enumerate() {
+                    let tp = taps(c);
+                    for k in 0..3 {
+                        let pred: f32 = tp.iter().map(|&(t, x)| x * f[t * 3 + k]).sum();
+                        let r = img.rgb[p * 3 + k] - pred;
+                        for &(t, x) in &tp {
+                            acc[t * 3 + k] += x * r;
+                        }
+                    }
+                }
+                for t in 0..wf * hf {
+                    if norm[t] > 1e-6 {
+                        for k in 0..3 {
+                            f[t * 3 + k] = (f[t * 3 + k] + acc[t * 3 + k] / norm[t]).max(0.0);
+                        }
+                    }
+                }
             }
         });
     }
@@ -1565,6 +1626,7 @@ mod tests {
         edge_jump: f64::INFINITY,
         sharp_weight: f32::INFINITY,
         linear_edge: f64::INFINITY,
+        refine: 0,
     };
     const NEW: MaskRule = MaskRule {
         defined_weight: 0.3,
@@ -1572,6 +1634,7 @@ mod tests {
         edge_jump: 3.0,
         sharp_weight: f32::INFINITY,
         linear_edge: f64::INFINITY,
+        refine: 0,
     };
 
     #[test]

@@ -23,7 +23,7 @@ pub(crate) fn to_python<'py>(
 /// Converts a classic BTF (folder, zip or manifest of Bonn-style images) to a `.fbtf` file, as
 /// `fbtf convert` does, and returns its summary (stage timings, masked fraction per view).
 #[pyfunction]
-#[pyo3(signature = (input, output, *, height = None, height_scale = None, stored_height = false, mesh = None, estimate_height = None, encoding = None, allow_missing = false, levels = 0, rays = 2, reference_plane = 0.0, name = None, compress = None))]
+#[pyo3(signature = (input, output, *, height = None, height_scale = None, stored_height = false, mesh = None, estimate_height = None, encoding = None, allow_missing = false, levels = 0, rays = 1, reference_plane = 0.0, name = None, compress = None))]
 #[allow(clippy::too_many_arguments)] // the options of `fbtf convert`
 pub fn convert<'py>(
     py: Python<'py>,
