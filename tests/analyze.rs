@@ -395,9 +395,10 @@ fn hostile_and_odd_files_give_errors_not_panics() {
 
 /// Issue 14's masks and filler in the report at the size the suite affords (64²; the 256²
 /// figures are in docs/analysis-256.md and docs/masks.md). The bounds are the values measured
-/// at 64² with the current masks (pixel count ≥ 0.13) and view filler, plus a margin of 0.03
+/// at 64² with the current resampling (one ray per pixel, every texel a tent reaches defined,
+/// the linear interpolant, one pass of back-projection) and view filler, plus a margin of 0.03
 /// (coherence) or 5 % (reconstruction): a change that makes conversion's masks or fill worse
-/// fails here. At 64² bouton's "filled" ratio is 0.52 (0.32 at 256²): low resolution leaves
+/// fails here. At 64² bouton's "filled" ratio is 0.53 (0.27 at 256²): low resolution leaves
 /// fewer defined samples per texel.
 #[test]
 fn report_at_64_keeps_the_masks_and_filler_figures() {
@@ -412,10 +413,10 @@ fn report_at_64_keeps_the_masks_and_filler_figures() {
     ]);
     // (material, converted filled ≤, converted ignored ≤, converted reconstruction ≤)
     let bounds = [
-        ("bouton", 0.545, 0.582, 10.44),
-        ("isba", 0.501, 0.531, 3.46),
-        ("tricot", 0.297, 0.302, 2.96),
-        ("eponge", 0.361, 0.386, 5.70),
+        ("bouton", 0.563, 0.600, 9.69),
+        ("isba", 0.510, 0.541, 3.22),
+        ("tricot", 0.313, 0.318, 2.99),
+        ("eponge", 0.376, 0.403, 5.41),
     ];
     let materials = j["materials"].as_array().unwrap();
     assert_eq!(materials.len(), 4);

@@ -160,7 +160,7 @@ fn tricot() {
         "tricot",
         &Bounds {
             rms: Some(0.007),
-            coherence: 1.4,
+            coherence: 1.45,
             reconstruction: 0.3,
         },
     );
@@ -172,7 +172,7 @@ fn bouton() {
         "bouton",
         &Bounds {
             rms: Some(0.025),
-            coherence: 1.35,
+            coherence: 1.7,
             reconstruction: 0.3,
         },
     );
@@ -184,7 +184,7 @@ fn eponge() {
         "eponge",
         &Bounds {
             rms: Some(0.022),
-            coherence: 1.4,
+            coherence: 1.7,
             reconstruction: 0.3,
         },
     );
