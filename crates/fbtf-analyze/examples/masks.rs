@@ -41,7 +41,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if args.len() < 2 {
         return Err(
             "usage: masks MATERIAL_DIR OUT.fbtf [--defined-weight W] [--min-pixels P] \
-                    [--edge-jump J] [--sharp-weight W] [--linear-edge F|off] [--rays N] [--refine K] [--fill views|push-pull] [--no-measure]"
+                    [--edge-jump J] [--sharp-weight W] [--linear-edge F|off] [--rays N] [--refine K] [--tent-reach F] [--fill views|push-pull] [--no-measure]"
                 .into(),
         );
     }
@@ -78,6 +78,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             "--rays" => opts.rays_per_axis = v.parse()?,
             "--refine" => opts.refine = v.parse()?,
+            "--tent-reach" => opts.tent_reach = v.parse()?,
             "--linear-edge" => {
                 opts.linear_edge = if v == "off" {
                     f64::INFINITY

@@ -119,6 +119,12 @@ pub struct Args {
     /// 'off' for the tents only (docs/masks.md).
     #[arg(long, value_name = "FACTOR|off", default_value = "1.5")]
     linear_edge: String,
+    /// How far a pixel's splat may reach: its radius is the VDIM's local stretch, at most
+    /// FACTOR times the view's 1/cos θ (itself at most 4 texels). Above 1, a wall tilted away
+    /// from the view is defined where its pixels land (docs/masks.md).
+    #[arg(long, value_name = "FACTOR", default_value_t = fbtf_convert::TENT_REACH,
+          value_parser = tent_reach)]
+    tent_reach: f64,
     /// Height (tile widths) of the plane the images are registered to: 0 is the sample's base
     /// (spec §2.2); e.g. the relief's top for data rectified at the surface.
     #[arg(long, default_value_t = 0.0)]
@@ -398,6 +404,7 @@ pub fn run(args: Args) -> CliResult {
         sharp_weight,
         linear_edge,
         refine: args.refine as usize,
+        tent_reach: args.tent_reach,
         ..ConvertOptions::default()
     };
     let bar = ViewBar::new(!args.json);
@@ -518,5 +525,13 @@ impl ViewBar {
 
     fn finish(&self) {
         self.0.finish_and_clear();
+    }
+}
+
+/// `--tent-reach`: a factor in [1, 4].
+fn tent_reach(v: &str) -> Result<f64, String> {
+    match v.parse::<f64>() {
+        Ok(x) if (1.0..=4.0).contains(&x) => Ok(x),
+        _ => Err(format!("expected a factor from 1 to 4, found {v:?}")),
     }
 }

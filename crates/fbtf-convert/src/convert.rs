@@ -63,6 +63,12 @@ pub struct ConvertOptions {
     /// mixes two surfaces): it is not resampled. `f64::INFINITY` (the default) disables the
     /// test, which measured worse (docs/masks.md).
     pub edge_jump: f64,
+    /// How far a pixel's tent may reach, as a multiple of the view's `1/cos θ` (at most 4
+    /// texels): the tent's radius is the VDIM's local stretch, clamped to `[1, tent_reach ·
+    /// min(1/cos θ, 4)]`. A wall tilted away from the view is stretched beyond `1/cos θ`; a reach
+    /// above 1 defines the texels such a pixel covers. The default, [`TENT_REACH`], is measured
+    /// in docs/masks.md.
+    pub tent_reach: f64,
     /// Where a flat texel gathers at least this weight from one-texel (bilinear) tents, its
     /// values come from those tents instead of the footprint-wide ones; which texels are
     /// defined does not change (the wide tents decide). `f32::INFINITY` disables it; `None`
@@ -110,6 +116,7 @@ impl Default for ConvertOptions {
             defined_weight: 0.005,
             min_pixels: 0.0,
             edge_jump: f64::INFINITY,
+            tent_reach: TENT_REACH,
             sharp_weight: None,
             linear_edge: LINEAR_EDGE,
             refine: 1,
@@ -1077,6 +1084,7 @@ struct MaskRule {
     defined_weight: f32,
     min_pixels: f32,
     edge_jump: f64,
+    tent_reach: f64,
     sharp_weight: f32,
     linear_edge: f64,
     refine: usize,
@@ -1086,6 +1094,9 @@ struct MaskRule {
 /// default of [`ConvertOptions::sharp_weight`] for a heightfield): measured in docs/masks.md,
 /// where it brings the rebuild error to the plain splat baseline's.
 pub const SHARP_WEIGHT: f32 = 0.25;
+
+/// The default of [`ConvertOptions::tent_reach`] (docs/masks.md).
+pub const TENT_REACH: f64 = 1.5;
 
 /// The default of [`ConvertOptions::linear_edge`] (docs/masks.md).
 pub const LINEAR_EDGE: f64 = 1.5;
@@ -1100,6 +1111,7 @@ impl MaskRule {
             defined_weight: opts.defined_weight,
             min_pixels: opts.min_pixels,
             edge_jump: opts.edge_jump,
+            tent_reach: opts.tent_reach,
             sharp_weight,
             linear_edge: opts.linear_edge,
             refine: opts.refine,
@@ -1120,7 +1132,7 @@ fn scatter(
 ) -> (Vec<Vec<f32>>, Vec<bool>) {
     let (wf, hf) = (w, h);
     let r_max = (1.0 / theta.to_radians().cos()).clamp(1.0, 4.0);
-    let sp = splats(map, w, h, wf, hf, r_max, rule.edge_jump);
+    let sp = splats(map, w, h, wf, hf, r_max * rule.tent_reach, rule.edge_jump);
     // one-texel tents for the values where they gather enough weight
     let sharp = (rule.sharp_weight.is_finite() && r_max > 1.0).then(|| {
         let sp1 = splats(map, w, h, wf, hf, 1.0, rule.edge_jump);
@@ -1601,6 +1613,28 @@ mod tests {
         // At the jump the one-sided slope keeps the radius at 1 texel.
         assert!(sp[4].len() <= 2, "{:?}", sp[4]);
     }
+    #[test]
+    fn the_tent_reach_defines_a_wall_stretched_beyond_the_views_inclination() {
+        // Pixels 4 flat texels apart (a wall tilted away from a view at 60°, 1/cos θ = 2): a
+        // tent clamped to radius 2 leaves the texels half-way between two pixels at weight 0,
+        // a reach of 1.5 (radius 3) gives them a third of each.
+        let xs: Vec<f64> = (0..16).map(|i| ((4 * i) % 16) as f64 + 0.5).collect();
+        let map = row_map(&xs, 1);
+        let defined = |tent_reach| {
+            let rule = MaskRule {
+                defined_weight: 0.005,
+                tent_reach,
+                ..OLD
+            };
+            scatter(&grey(16, 1), &map, (16, 1), 60.0, rule).1
+        };
+        let near = defined(1.0);
+        assert_eq!(near.iter().filter(|&&d| d).count(), 12, "{near:?}");
+        assert!(!near[2] && !near[6] && near[1] && near[3], "{near:?}");
+        let far = defined(TENT_REACH);
+        assert!(far.iter().all(|&d| d), "{far:?}");
+    }
+
     /// A row map `x(i)` in flat texels (unwrapped), `h` identical rows.
     fn row_map(xs: &[f64], h: usize) -> Vec<DVec2> {
         let w = xs.len();
@@ -1624,6 +1658,7 @@ mod tests {
         defined_weight: 0.3,
         min_pixels: 0.0,
         edge_jump: f64::INFINITY,
+        tent_reach: 1.0,
         sharp_weight: f32::INFINITY,
         linear_edge: f64::INFINITY,
         refine: 0,
@@ -1632,6 +1667,7 @@ mod tests {
         defined_weight: 0.3,
         min_pixels: 0.25,
         edge_jump: 3.0,
+        tent_reach: 1.0,
         sharp_weight: f32::INFINITY,
         linear_edge: f64::INFINITY,
         refine: 0,

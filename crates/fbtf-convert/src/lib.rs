@@ -27,6 +27,7 @@ mod relief;
 
 pub use convert::{
     ConvertOptions, ConvertSummary, Fill, FlatSampler, LINEAR_EDGE, Meso, Progress, SHARP_WEIGHT,
+    TENT_REACH,
     StageTimes, ViewSummary, convert,
 };
 pub use export::{ExportOptions, ExportSummary, Select, export};

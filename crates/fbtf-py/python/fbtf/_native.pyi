@@ -70,7 +70,7 @@ def convert(
     encoding: Optional[Literal["u8_srgb", "f16_linear", "u8", "f16"]] = None,
     allow_missing: bool = False,
     levels: int = 0,
-    rays: int = 2,
+    rays: int = 1,
     reference_plane: float = 0.0,
     name: Optional[str] = None,
     compress: Optional[int] = None,
