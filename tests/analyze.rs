@@ -396,9 +396,10 @@ fn hostile_and_odd_files_give_errors_not_panics() {
 /// Issue 14's masks and filler in the report at the size the suite affords (64²; the 256²
 /// figures are in docs/analysis-256.md and docs/masks.md). The bounds are the values measured
 /// at 64² with the current resampling (one ray per pixel, every texel a tent reaches defined,
-/// the linear interpolant, one pass of back-projection) and view filler, plus a margin of 0.03
+/// the linear interpolant, one pass of back-projection, tents reaching 1.5 × 1/cos θ) and view
+/// filler, plus a margin of 0.03
 /// (coherence) or 5 % (reconstruction): a change that makes conversion's masks or fill worse
-/// fails here. At 64² bouton's "filled" ratio is 0.53 (0.27 at 256²): low resolution leaves
+/// fails here. At 64² bouton's "filled" ratio is 0.46 (0.27 at 256²): low resolution leaves
 /// fewer defined samples per texel.
 #[test]
 fn report_at_64_keeps_the_masks_and_filler_figures() {
@@ -413,10 +414,10 @@ fn report_at_64_keeps_the_masks_and_filler_figures() {
     ]);
     // (material, converted filled ≤, converted ignored ≤, converted reconstruction ≤)
     let bounds = [
-        ("bouton", 0.563, 0.600, 9.69),
-        ("isba", 0.510, 0.541, 3.22),
-        ("tricot", 0.313, 0.318, 2.99),
-        ("eponge", 0.376, 0.403, 5.41),
+        ("bouton", 0.494, 0.530, 9.16),
+        ("isba", 0.489, 0.520, 2.64),
+        ("tricot", 0.336, 0.340, 2.10),
+        ("eponge", 0.361, 0.384, 4.34),
     ];
     let materials = j["materials"].as_array().unwrap();
     assert_eq!(materials.len(), 4);

@@ -27,8 +27,7 @@ mod relief;
 
 pub use convert::{
     ConvertOptions, ConvertSummary, Fill, FlatSampler, LINEAR_EDGE, Meso, Progress, SHARP_WEIGHT,
-    TENT_REACH,
-    StageTimes, ViewSummary, convert,
+    StageTimes, TENT_REACH, ViewSummary, convert,
 };
 pub use export::{ExportOptions, ExportSummary, Select, export};
 pub use meso::MesoError;
