@@ -232,6 +232,15 @@ fn tent(d: f64) -> f64 {
     (1.0 - d.abs()).max(0.0)
 }
 
+/// The map at reference pixel `(i, j)` of the periodic grid, unwrapped: a pixel `k` periods
+/// away maps `k` flat periods away.
+fn unwrapped(map: &[DVec2], (w, h): (usize, usize), i: i64, j: i64) -> DVec2 {
+    let (wi, hi) = (w as i64, h as i64);
+    let (ii, jj) = (i.rem_euclid(wi), j.rem_euclid(hi));
+    let shift = DVec2::new(((i - ii) / wi) as f64, ((j - jj) / hi) as f64);
+    map[jj as usize * w + ii as usize] + shift
+}
+
 /// The smaller in magnitude of two differences (a one-sided slope across an occlusion jump).
 fn minmod(a: f64, b: f64) -> f64 {
     if a.abs() < b.abs() { a } else { b }
@@ -254,12 +263,7 @@ fn splats(
     r_max: f64,
     edge_jump: f64,
 ) -> Vec<Vec<(u32, f32)>> {
-    let at = |i: i64, j: i64| -> DVec2 {
-        let (wi, hi) = (w as i64, h as i64);
-        let (ii, jj) = (i.rem_euclid(wi), j.rem_euclid(hi));
-        let shift = DVec2::new(((i - ii) / wi) as f64, ((j - jj) / hi) as f64);
-        map[jj as usize * w + ii as usize] + shift
-    };
+    let at = |i: i64, j: i64| unwrapped(map, (w, h), i, j);
     (0..h)
         .into_par_iter()
         .flat_map_iter(|j| {
@@ -333,10 +337,7 @@ fn linear_interpolant(
     max_edge: f64,
 ) -> Vec<Vec<(u32, f32)>> {
     let at = |i: i64, j: i64| -> DVec2 {
-        let (wi, hi) = (w as i64, h as i64);
-        let (ii, jj) = (i.rem_euclid(wi), j.rem_euclid(hi));
-        let shift = DVec2::new(((i - ii) / wi) as f64, ((j - jj) / hi) as f64);
-        let m = map[jj as usize * w + ii as usize] + shift;
+        let m = unwrapped(map, (w, h), i, j);
         DVec2::new(m.x * wf as f64 - 0.5, m.y * hf as f64 - 0.5)
     };
     let src = |i: i64, j: i64| -> u32 {
