@@ -1170,82 +1170,199 @@ fn scatter(
         lin
     });
     let linear_at = |t: usize| linear.as_ref().is_some_and(|l| !l[t].is_empty());
-    // Where a texel's value comes from (the wide tents, or the one-texel tents where they gather
-    // `sharp_weight`), its weights divided by their sum there: one list per reference texel.
+    // Whether a texel takes its value from the one-texel tents (where they gather `sharp_weight`).
     let sharp_at = |t: usize| {
         sharp
             .as_ref()
             .is_some_and(|(_, wt1)| wt1[t] >= rule.sharp_weight && wt1[t] > 0.0)
     };
-    // built in parallel blocks of reference texels, then joined
-    const BLOCK: usize = 1024;
-    let blocks: Vec<SplatPlan> = sp
-        .par_chunks(BLOCK)
-        .enumerate()
-        .map(|(b, lists)| {
-            let mut plan = SplatPlan::default();
-            plan.start.reserve(lists.len());
-            for (k, list) in lists.iter().enumerate() {
-                plan.start.push(plan.dest.len() as u32);
-                for &(t, x) in list {
-                    if !sharp_at(t as usize) && !linear_at(t as usize) {
-                        plan.push(t, x / weight[t as usize]);
-                    }
-                }
-                if let Some((sp1, wt1)) = &sharp {
-                    for &(t, x) in &sp1[b * BLOCK + k] {
-                        if sharp_at(t as usize) && !linear_at(t as usize) {
-                            plan.push(t, x / wt1[t as usize]);
-                        }
-                    }
+    // One gather list per flat texel: its linear interpolant's pixels where it has one, else the
+    // tents it takes its value from (the wide ones, or the one-texel ones where they gather
+    // `sharp_weight`), each weight divided by their sum there.
+    let n_flat = wf * hf;
+    let plan = Gather::build(n_flat, |t, emit| {
+        if let Some(cell) = linear.as_ref().map(|l| &l[t]).filter(|c| !c.is_empty()) {
+            for &(p, x) in cell {
+                emit(p, x);
+            }
+        }
+    })
+    .merged_with_scatter(n_flat, sp.len(), |r, emit| {
+        for &(t, x) in &sp[r] {
+            let t = t as usize;
+            if !sharp_at(t) && !linear_at(t) {
+                emit(t, x / weight[t]);
+            }
+        }
+        if let Some((sp1, wt1)) = &sharp {
+            for &(t, x) in &sp1[r] {
+                let t = t as usize;
+                if sharp_at(t) && !linear_at(t) {
+                    emit(t, x / wt1[t]);
                 }
             }
-            plan
-        })
-        .collect();
-    let mut plan = SplatPlan::default();
-    plan.start.reserve(sp.len() + 1);
-    for b in blocks {
-        let base = plan.dest.len() as u32;
-        plan.start.extend(b.start.iter().map(|s| s + base));
-        plan.dest.extend_from_slice(&b.dest);
-        plan.weight.extend_from_slice(&b.weight);
-    }
-    plan.start.push(plan.dest.len() as u32);
+        }
+    });
     drop(sp);
     drop(sharp);
-    const GROUP: usize = 4;
-    let mut flat: Vec<Vec<f32>> = images
-        .par_chunks(GROUP)
-        .flat_map_iter(|group| plan.apply(group, wf * hf))
-        .collect();
-    if let Some(lin) = &linear {
-        flat.par_iter_mut().zip(images).for_each(|(out, img)| {
-            for (t, cell) in lin.iter().enumerate() {
-                if cell.is_empty() {
-                    continue;
-                }
-                let mut acc = [0f32; 3];
-                for &(id, x) in cell {
-                    let p = &img.rgb[id as usize * 3..id as usize * 3 + 3];
-                    for c in 0..3 {
-                        acc[c] += x * p[c];
-                    }
-                }
-                out[t * 3..t * 3 + 3].copy_from_slice(&acc);
-            }
-        });
-    }
+    drop(linear);
     // Back-projection: the rebuild (spec §9.3) looks each pixel up bilinearly at its VDIM target;
     // each pass adds to every flat texel its bilinear weights' share of the residuals of the
     // pixels that read it (normalized), so that the rebuilt view comes closer to its pixels.
-    let refine = rule.refine;
-    if refine > 0 {
-        let cells: Vec<fbtf::rebuild::BilinearCell> = map
-            .iter()
-            .map(|m| fbtf::rebuild::BilinearCell::at(wf, hf, m.x, m.y))
-            .collect();
-        let taps = |c: &fbtf::rebuild::BilinearCell| {
+    let back = (rule.refine > 0).then(|| BackProjection::new(map, (wf, hf)));
+    const GROUP: usize = 4;
+    let npix = images.first().map_or(0, |i| i.rgb.len() / 3);
+    let flat: Vec<Vec<f32>> = images
+        .par_chunks(GROUP)
+        .flat_map_iter(|group| match group {
+            [a, b, c, d] => {
+                let src = [&a.rgb[..], &b.rgb[..], &c.rgb[..], &d.rgb[..]];
+                let mut f = plan.apply(src);
+                if let Some(bp) = &back {
+                    bp.run(&mut f, src, npix, rule.refine);
+                }
+                f.into_iter().collect::<Vec<_>>()
+            }
+            _ => group
+                .iter()
+                .map(|img| {
+                    let src = [&img.rgb[..]];
+                    let mut f = plan.apply(src);
+                    if let Some(bp) = &back {
+                        bp.run(&mut f, src, npix, rule.refine);
+                    }
+                    let [f] = f;
+                    f
+                })
+                .collect(),
+        })
+        .collect();
+    (flat, defined)
+}
+
+/// A sparse linear map, gathered per output: output `o` (RGB) = Σ `weight[e]` · input `src[e]`
+/// (RGB) for `e` in `start[o]..start[o + 1]`. Outputs are made in order, each from its own
+/// list, so images are read at random but written once and in sequence.
+#[derive(Default)]
+struct Gather {
+    start: Vec<u32>,
+    src: Vec<u32>,
+    weight: Vec<f32>,
+}
+
+impl Gather {
+    /// From per-output lists: `each(o, emit)` emits output `o`'s `(input, weight)` pairs.
+    fn build(outputs: usize, each: impl Fn(usize, &mut dyn FnMut(u32, f32))) -> Gather {
+        let mut g = Gather {
+            start: Vec::with_capacity(outputs + 1),
+            ..Gather::default()
+        };
+        for o in 0..outputs {
+            g.start.push(g.src.len() as u32);
+            each(o, &mut |i, x| {
+                g.src.push(i);
+                g.weight.push(x);
+            });
+        }
+        g.start.push(g.src.len() as u32);
+        g
+    }
+
+    /// This map plus the transpose of per-input scatter lists: `each(i, emit)` emits the
+    /// `(output, weight)` pairs input `i` adds to (called twice per input: to count, then to
+    /// place). Each output's own entries come first.
+    fn merged_with_scatter(
+        self,
+        outputs: usize,
+        inputs: usize,
+        each: impl Fn(usize, &mut dyn FnMut(usize, f32)),
+    ) -> Gather {
+        let mut count = vec![0u32; outputs + 1];
+        for o in 0..outputs {
+            count[o + 1] = self.start[o + 1] - self.start[o];
+        }
+        for i in 0..inputs {
+            each(i, &mut |o, _| count[o + 1] += 1);
+        }
+        for o in 0..outputs {
+            count[o + 1] += count[o];
+        }
+        let total = count[outputs] as usize;
+        let mut src = vec![0u32; total];
+        let mut weight = vec![0f32; total];
+        let mut next = count.clone();
+        for (o, at) in next.iter_mut().take(outputs).enumerate() {
+            let (s, e) = (self.start[o] as usize, self.start[o + 1] as usize);
+            let a = *at as usize;
+            src[a..a + e - s].copy_from_slice(&self.src[s..e]);
+            weight[a..a + e - s].copy_from_slice(&self.weight[s..e]);
+            *at += (e - s) as u32;
+        }
+        for i in 0..inputs {
+            each(i, &mut |o, x| {
+                let at = next[o] as usize;
+                src[at] = i as u32;
+                weight[at] = x;
+                next[o] += 1;
+            });
+        }
+        Gather {
+            start: count,
+            src,
+            weight,
+        }
+    }
+
+    /// Calls `put(o, values)` with every output's value for `N` inputs at once (the lists are
+    /// read once for the `N`).
+    #[inline]
+    fn each_output<const N: usize>(
+        &self,
+        src: [&[f32]; N],
+        mut put: impl FnMut(usize, [[f32; 3]; N]),
+    ) {
+        for o in 0..self.start.len() - 1 {
+            let (s, e) = (self.start[o] as usize, self.start[o + 1] as usize);
+            let mut acc = [[0f32; 3]; N];
+            for (&i, &x) in self.src[s..e].iter().zip(&self.weight[s..e]) {
+                let q = i as usize * 3;
+                for (a, img) in acc.iter_mut().zip(&src) {
+                    let px = &img[q..q + 3];
+                    for c in 0..3 {
+                        a[c] += x * px[c];
+                    }
+                }
+            }
+            put(o, acc);
+        }
+    }
+
+    /// The outputs of `N` inputs, `[outputs][3]` each.
+    fn apply<const N: usize>(&self, src: [&[f32]; N]) -> [Vec<f32>; N] {
+        let n = self.start.len() - 1;
+        let mut out: [Vec<f32>; N] = std::array::from_fn(|_| vec![0f32; n * 3]);
+        self.each_output(src, |o, acc| {
+            for (img, a) in out.iter_mut().zip(&acc) {
+                img[o * 3..o * 3 + 3].copy_from_slice(a);
+            }
+        });
+        out
+    }
+}
+
+/// The back-projection of a view (spec §9.3's bilinear lookup and its transpose): `look` rebuilds
+/// each pixel from the flat texels, `back` sums each texel's share of the pixels' residuals, and
+/// `inv_norm` is one over each texel's summed share (0 where it has none).
+struct BackProjection {
+    look: Gather,
+    back: Gather,
+    inv_norm: Vec<f32>,
+}
+
+impl BackProjection {
+    fn new(map: &[DVec2], (wf, hf): (usize, usize)) -> BackProjection {
+        let taps = |m: &DVec2| {
+            let c = fbtf::rebuild::BilinearCell::at(wf, hf, m.x, m.y);
             let ([xa, xb], [ya, yb]) = (c.x, c.y);
             let (ax, ay) = (c.ax, c.ay);
             [
@@ -1255,93 +1372,64 @@ fn scatter(
                 (yb * wf + xb, ax * ay),
             ]
         };
-        let mut norm = vec![0f32; wf * hf];
-        for c in &cells {
-            for (t, x) in taps(c) {
-                norm[t] += x;
-            }
-        }
-        flat.par_iter_mut().zip(images).for_each(|(f, img)| {
-            let mut acc = vec![0f32; wf * hf * 3];
-            for _ in 0..refine {
-                acc.iter_mut().for_each(|a| *a = 0.0);
-                for (p, c) in cells.iter().enumerate() {
-                    let tp = taps(c);
-                    for k in 0..3 {
-                        let pred: f32 = tp.iter().map(|&(t, x)| x * f[t * 3 + k]).sum();
-                        let r = img.rgb[p * 3 + k] - pred;
-                        for &(t, x) in &tp {
-                            acc[t * 3 + k] += x * r;
-                        }
-                    }
-                }
-                for t in 0..wf * hf {
-                    if norm[t] > 1e-6 {
-                        for k in 0..3 {
-                            f[t * 3 + k] = (f[t * 3 + k] + acc[t * 3 + k] / norm[t]).max(0.0);
-                        }
-                    }
-                }
+        let look = Gather::build(map.len(), |p, emit| {
+            for (t, x) in taps(&map[p]) {
+                emit(t as u32, x);
             }
         });
-    }
-    (flat, defined)
-}
-
-/// The splats of one view, flattened: reference texel `r` adds `weight[e] · pixel(r)` to flat
-/// texel `dest[e]` for `e` in `start[r]..start[r + 1]`.
-#[derive(Default)]
-struct SplatPlan {
-    start: Vec<u32>,
-    dest: Vec<u32>,
-    weight: Vec<f32>,
-}
-
-impl SplatPlan {
-    fn push(&mut self, dest: u32, weight: f32) {
-        self.dest.push(dest);
-        self.weight.push(weight);
-    }
-
-    /// The flat images (`texels` RGB texels each) of up to four images, in one pass over the
-    /// splats.
-    fn apply(&self, imgs: &[Image], texels: usize) -> Vec<Vec<f32>> {
-        let mut acc: Vec<Vec<f32>> = imgs.iter().map(|_| vec![0f32; texels * 3]).collect();
-        let n = self.start.len() - 1;
-        match (imgs, acc.as_mut_slice()) {
-            ([i0, i1, i2, i3], [a0, a1, a2, a3]) => {
-                for r in 0..n {
-                    let (s, e) = (self.start[r] as usize, self.start[r + 1] as usize);
-                    let q = r * 3;
-                    let (p0, p1) = (&i0.rgb[q..q + 3], &i1.rgb[q..q + 3]);
-                    let (p2, p3) = (&i2.rgb[q..q + 3], &i3.rgb[q..q + 3]);
-                    for (&k, &x) in self.dest[s..e].iter().zip(&self.weight[s..e]) {
-                        let o = k as usize * 3;
-                        for c in 0..3 {
-                            a0[o + c] += x * p0[c];
-                            a1[o + c] += x * p1[c];
-                            a2[o + c] += x * p2[c];
-                            a3[o + c] += x * p3[c];
-                        }
-                    }
+        let back =
+            Gather::build(wf * hf, |_, _| {}).merged_with_scatter(wf * hf, map.len(), |p, emit| {
+                for (t, x) in taps(&map[p]) {
+                    emit(t, x);
                 }
-            }
-            _ => {
-                for (img, a) in imgs.iter().zip(acc.iter_mut()) {
-                    for r in 0..n {
-                        let (s, e) = (self.start[r] as usize, self.start[r + 1] as usize);
-                        let px = &img.rgb[r * 3..r * 3 + 3];
-                        for (&k, &x) in self.dest[s..e].iter().zip(&self.weight[s..e]) {
-                            let o = k as usize * 3;
-                            for c in 0..3 {
-                                a[o + c] += x * px[c];
-                            }
-                        }
-                    }
-                }
-            }
+            });
+        let inv_norm = (0..wf * hf)
+            .map(|t| {
+                let (s, e) = (back.start[t] as usize, back.start[t + 1] as usize);
+                let n: f32 = back.weight[s..e].iter().sum();
+                if n > 1e-6 { 1.0 / n } else { 0.0 }
+            })
+            .collect();
+        BackProjection {
+            look,
+            back,
+            inv_norm,
         }
-        acc
+    }
+
+    /// `passes` passes over the flat images `f` of the `N` images `img` (`npix` pixels each).
+    fn run<const N: usize>(
+        &self,
+        f: &mut [Vec<f32>; N],
+        img: [&[f32]; N],
+        npix: usize,
+        passes: usize,
+    ) {
+        let mut res: [Vec<f32>; N] = std::array::from_fn(|_| vec![0f32; npix * 3]);
+        for _ in 0..passes {
+            {
+                let fs: [&[f32]; N] = std::array::from_fn(|n| &f[n][..]);
+                self.look.each_output(fs, |p, pred| {
+                    for n in 0..N {
+                        for c in 0..3 {
+                            res[n][p * 3 + c] = img[n][p * 3 + c] - pred[n][c];
+                        }
+                    }
+                });
+            }
+            let rs: [&[f32]; N] = std::array::from_fn(|n| &res[n][..]);
+            self.back.each_output(rs, |t, acc| {
+                let k = self.inv_norm[t];
+                if k > 0.0 {
+                    for n in 0..N {
+                        for c in 0..3 {
+                            let v = &mut f[n][t * 3 + c];
+                            *v = (*v + acc[n][c] * k).max(0.0);
+                        }
+                    }
+                }
+            });
+        }
     }
 }
 
@@ -1856,5 +1944,39 @@ mod tests {
             let want = if a >= 24 { 1.0 } else { 0.5 };
             assert!((flat[0][a * 3] - want).abs() < 1e-6, "texel {a}");
         }
+    }
+
+    #[test]
+    fn a_gather_merged_with_a_scatter_sums_both_for_four_inputs_at_once() {
+        // outputs 0..3 from inputs 0..4: output 1 has an own entry, the scatter adds the rest
+        let own = Gather::build(3, |o, emit| {
+            if o == 1 {
+                emit(3, 0.5);
+            }
+        });
+        let lists: [&[(usize, f32)]; 4] = [&[(0, 1.0), (2, 0.25)], &[(2, 2.0)], &[], &[(0, 3.0)]];
+        let g = own.merged_with_scatter(3, 4, |i, emit| {
+            for &(o, x) in lists[i] {
+                emit(o, x);
+            }
+        });
+        let img = |k: f32| -> Vec<f32> { (0..12).map(|e| k + e as f32).collect() };
+        let (a, b, c, d) = (img(0.0), img(100.0), img(-50.0), img(7.0));
+        let got = g.apply([&a[..], &b[..], &c[..], &d[..]]);
+        for (src, out) in [&a, &b, &c, &d].iter().zip(&got) {
+            let px = |i: usize, ch: usize| src[i * 3 + ch];
+            for ch in 0..3 {
+                let want = [
+                    px(0, ch) + 3.0 * px(3, ch),
+                    0.5 * px(3, ch),
+                    0.25 * px(0, ch) + 2.0 * px(1, ch),
+                ];
+                for o in 0..3 {
+                    assert!((out[o * 3 + ch] - want[o]).abs() < 1e-4, "output {o}");
+                }
+            }
+        }
+        let [one] = g.apply([&b[..]]);
+        assert_eq!(one, got[1]);
     }
 }
