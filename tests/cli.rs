@@ -216,3 +216,26 @@ fn one_exit_code_table_for_every_command() {
     // --version succeeds
     assert_eq!(fbtf(&["--version"]).status.code(), Some(0));
 }
+
+#[test]
+fn a_reader_that_stops_early_ends_the_command_quietly() {
+    // 200 files' JSON (about 370 kB) is more than a pipe holds: the command is still writing when
+    // the reader goes away after one byte, as `fbtf info --json ... | head -c 1` does.
+    use std::io::Read;
+    let f = fixtures().join("conformance/valid-small.fbtf");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_fbtf"))
+        .arg("info")
+        .arg("--json")
+        .args(std::iter::repeat_n(&f, 200))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run fbtf");
+    let mut first = [0u8; 1];
+    child.stdout.take().unwrap().read_exact(&mut first).unwrap();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(&first, b"[");
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -376,7 +376,7 @@ pub fn export_run(
     };
     bar.finish_and_clear();
     if json_out {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+        outln!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
         eprintln!("wrote {}", summary);
     }

@@ -175,10 +175,10 @@ pub fn run(args: Args) -> CliResult {
                 "seconds": secs,
             });
         }
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
-        println!(
+        outln!(
             "{} -> {}: {:.2} MiB -> {:.2} MiB ({:.1}:1 against the 8-bit raw classic BTF, \
              {:.1}:1 against the input)",
             args.input.display(),
@@ -188,7 +188,7 @@ pub fn run(args: Args) -> CliResult {
             report.ratio_raw8(),
             report.input_bytes as f64 / report.output_bytes.max(1) as f64
         );
-        println!(
+        outln!(
             "  components {:?}; stored: factors {:.2} MiB, VDIM {:.2} MiB, masks {:.2} MiB, \
              other {:.2} MiB",
             report.components,
@@ -198,16 +198,18 @@ pub fn run(args: Args) -> CliResult {
             mib(report.other_bytes)
         );
         let rms: Vec<String> = report.rms.iter().map(|r| format!("{r:.4}")).collect();
-        println!(
+        outln!(
             "  fit residual (RMS over defined samples, per YCoCg channel): {}",
             rms.join(", ")
         );
-        println!(
+        outln!(
             "  read {:.1} s, fit {:.1} s, write {:.1} s",
-            report.seconds.read, report.seconds.fit, report.seconds.write
+            report.seconds.read,
+            report.seconds.fit,
+            report.seconds.write
         );
         for c in &report.vdim_cast {
-            println!(
+            outln!(
                 "  vdim_offset@{} cast ({} rays per axis, {}): {:.2} MiB left out; against the \
                  stored offsets mean {:.4}, max {:.4} flat texels, {} of {} components beyond \
                  half a grid step ({:.1} s)",
@@ -223,10 +225,13 @@ pub fn run(args: Args) -> CliResult {
             );
         }
         if let Some((rec, secs)) = &check {
-            println!(
+            outln!(
                 "  rebuilt classic images vs the input's: mean ΔE76 {:.3}, 95th percentile {:.3}, \
                  max {:.1} ({:.1} s)",
-                rec.samples.mean, rec.samples.p95, rec.samples.max, secs
+                rec.samples.mean,
+                rec.samples.p95,
+                rec.samples.max,
+                secs
             );
         }
     }
@@ -320,10 +325,10 @@ fn max_error(
             "delta_e_vs_input": {"mean": e},
             "tried": tried.iter().map(|(k, e)| serde_json::json!({"components": k, "mean": e})).collect::<Vec<_>>(),
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         let tried: Vec<String> = tried.iter().map(|(k, e)| format!("{k}: {e:.3}")).collect();
-        println!(
+        outln!(
             "{} -> {}: components {:?} (the fewest within mean ΔE76 {target} of the input's \
              rebuilt images: {e:.3}), {:.2} MiB, {ratio:.1}:1 against the 8-bit raw classic BTF\n  \
              tried (luminance components: mean ΔE76): {}",

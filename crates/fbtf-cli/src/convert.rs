@@ -465,7 +465,7 @@ pub fn run(args: Args) -> CliResult {
             "convert": summary,
             "compress": compressed.as_ref().map(|(r, _)| r),
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         let masked = summary
             .per_view

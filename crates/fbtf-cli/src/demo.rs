@@ -49,7 +49,7 @@ pub fn run(args: Args) -> CliResult {
     opts.push_pull = true;
     opts.file_stem = Some("demo".into());
     let (nv, nl) = (opts.views.len(), opts.lights.len());
-    println!(
+    outln!(
         "fbtf demo: a synthetic {kind} ({}) at {n}x{n} texels, {nv} views x {nl} lights",
         kind.description()
     );
@@ -68,7 +68,7 @@ pub fn run(args: Args) -> CliResult {
     .map_err(|e| e.to_string())?;
     let path = report.fbtf.clone();
     let bytes = std::fs::metadata(&path)?.len();
-    println!(
+    outln!(
         "  1. synthesized in {:.1} s: {} classic images rendered from the reference plane, and the \
          ground truth (Flat-BTF, masks, VDIM, mesostructure) in {} ({:.1} MiB)",
         started.elapsed().as_secs_f64(),
@@ -99,7 +99,7 @@ pub fn run(args: Args) -> CliResult {
         }
     }
     let codes: Vec<String> = codes.iter().map(|(c, k)| format!("{c} x{k}")).collect();
-    println!(
+    outln!(
         "  2. read it back: every checksum verified; validation: valid ({} warnings, {} infos{}) in {:.1} s",
         valid.counts.warning,
         valid.counts.info,
@@ -116,24 +116,25 @@ pub fn run(args: Args) -> CliResult {
     let rendered = fbtf_analyze::source::Classic::open(&report.classic_dir)?;
     let rebuilt = fbtf_analyze::source::Classic::open(&path)?;
     let check = fbtf_analyze::reconstruction::reconstruction(&rendered, &rebuilt, &|_, _| {})?;
-    println!(
+    outln!(
         "  3. rebuilt all {} classic images from the Flat-BTF through the VDIM \
          (BTF(v,l,x) = FlatBTF(v,l,VDIM_v(x)), bilinear) in {:.1} s:",
         nv * nl,
         t.elapsed().as_secs_f64()
     );
-    println!(
+    outln!(
         "     rendered vs rebuilt: mean ΔE76 = {:.3}, 95th percentile {:.3} \
          ('fbtf analyze reconstruction'); mean per view elevation:",
-        check.samples.mean, check.samples.p95
+        check.samples.mean,
+        check.samples.p95
     );
     let rings: Vec<String> = check
         .per_theta
         .iter()
         .map(|(th, e)| format!("{th:.0}° {e:.3}"))
         .collect();
-    println!("     {}", rings.join("  "));
-    println!(
+    outln!("     {}", rings.join("  "));
+    outln!(
         "     masked (hidden from the view) flat texels: {:.1}% over all views, {:.1}% at 75°",
         100.0 * report.masked_fraction,
         100.0 * masked_fraction_at(&r, &opts, 75.0)?
@@ -142,7 +143,7 @@ pub fn run(args: Args) -> CliResult {
     // 4. preview
     let preview = args.out.join("preview.png");
     write_preview(&r, &opts, &report.classic_dir, &preview)?;
-    println!(
+    outln!(
         "  4. preview {}: view θ {:.0}° φ {:.0}°, light θ {:.0}° φ {:.0}°, left to right: \
          the rendered classic image, the one rebuilt from the Flat-BTF, |difference| x4, the \
          Flat-BTF image (magenta: hidden from this view)",
@@ -152,22 +153,23 @@ pub fn run(args: Args) -> CliResult {
         PREVIEW_LIGHT.theta,
         PREVIEW_LIGHT.phi
     );
-    println!("outputs in {}:", args.out.display());
-    println!(
+    outln!("outputs in {}:", args.out.display());
+    outln!(
         "  {:<16}{} classic images, UBO2003 names ('tl045 pl120 tv060 pv000.png')",
-        "classic/", report.images
+        "classic/",
+        report.images
     );
-    println!(
+    outln!(
         "  {:<16}the Flat-BTF ground truth ('fbtf info' below)",
         file_name(&path)
     );
-    println!("  {:<16}what you see above, side by side", "preview.png");
+    outln!("  {:<16}what you see above, side by side", "preview.png");
     if !report.height_files.is_empty() {
         let names: Vec<String> = report.height_files.iter().map(|p| file_name(p)).collect();
-        println!("  {:<16}the height map ({})", "height.*", names.join(", "));
+        outln!("  {:<16}the height map ({})", "height.*", names.join(", "));
     }
-    println!("  {:<16}what is where", "README.txt");
-    println!("done in {:.1} s\n", started.elapsed().as_secs_f64());
+    outln!("  {:<16}what is where", "README.txt");
+    outln!("done in {:.1} s\n", started.elapsed().as_secs_f64());
     crate::info::run_one(&path)
 }
 

@@ -88,7 +88,7 @@ pub fn run(args: Args) -> CliResult {
     }
     let s = fbtf_convert::export(&args.file, &out, &opts)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
+        outln!("{}", serde_json::to_string_pretty(&s)?);
     } else {
         eprintln!(
             "wrote {} {:?} images{} to {} in {:.1} s",

@@ -33,7 +33,7 @@ pub fn run(args: Args) -> CliResult {
         if crate::btf::is_btf(path) {
             match fbtf_classic::ubo::UboBtf::open(path) {
                 Ok(b) if args.json => docs.push(crate::btf::info_json(path, &b)),
-                Ok(b) => print!("{}", crate::btf::info_text(path, &b)),
+                Ok(b) => out!("{}", crate::btf::info_text(path, &b)),
                 Err(e) => {
                     failed.get_or_insert(classify(&e));
                     eprintln!("fbtf info: {}: {e}", path.display());
@@ -51,7 +51,7 @@ pub fn run(args: Args) -> CliResult {
                 if args.json {
                     docs.push(to_json(path, &r));
                 } else {
-                    print!("{}", to_text(path, &r));
+                    out!("{}", to_text(path, &r));
                 }
             }
             Err(e) => {
@@ -69,7 +69,7 @@ pub fn run(args: Args) -> CliResult {
         } else {
             serde_json::Value::Array(docs)
         };
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        outln!("{}", serde_json::to_string_pretty(&out)?);
     }
     Ok(failed.unwrap_or(Exit::Success).into())
 }
@@ -292,6 +292,6 @@ fn to_json<S: fbtf::ReadAt>(path: &std::path::Path, r: &Reader<S>) -> serde_json
 /// Print the text info of one file (used by `demo`).
 pub fn run_one(path: &std::path::Path) -> CliResult {
     let r = Reader::open(path)?;
-    print!("{}", to_text(path, &r));
+    out!("{}", to_text(path, &r));
     Ok(ExitCode::SUCCESS)
 }

@@ -6,6 +6,38 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+/// `println!` on stdout, except that a stdout that cannot be written ends the program instead
+/// of panicking: quietly when the reader went away (`fbtf info --json f.fbtf | head`), with an
+/// I/O error otherwise (see [`stdout_failed`]).
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($t)*) {
+            $crate::stdout_failed(e);
+        }
+    }};
+}
+
+/// `print!` on stdout with the failure handling of `outln!`.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = write!(std::io::stdout().lock(), $($t)*) {
+            $crate::stdout_failed(e);
+        }
+    }};
+}
+
+/// Ends the program after a failed write on stdout: with success when the reader closed the
+/// pipe (what it asked for, it has read), with [`exit::Exit::Io`] and the error otherwise.
+fn stdout_failed(e: std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(exit::Exit::Success as i32);
+    }
+    eprintln!("error: writing to the standard output: {e}");
+    std::process::exit(exit::Exit::Io as i32);
+}
+
 mod analyze;
 mod btf;
 mod compress;

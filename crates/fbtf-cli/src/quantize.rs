@@ -55,9 +55,9 @@ pub fn run(args: Args) -> CliResult {
             ..ReportOptions::default()
         });
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&r)?);
+            outln!("{}", serde_json::to_string_pretty(&r)?);
         } else {
-            print!("{}", to_text(&r));
+            out!("{}", to_text(&r));
         }
         return Ok(ExitCode::SUCCESS);
     }
@@ -101,7 +101,7 @@ pub fn run(args: Args) -> CliResult {
     let file = writer.into_inner().map_err(|e| e.into_error())?;
     file.commit()?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&stats)?);
+        outln!("{}", serde_json::to_string_pretty(&stats)?);
     } else {
         eprintln!(
             "{} vertices {} with {} into {}",

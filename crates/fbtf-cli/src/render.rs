@@ -168,7 +168,7 @@ pub fn run(a: Args) -> CliResult {
     };
     let frame = t0.elapsed();
     fbtf_gpu::write_png(&a.output, p.width, p.height, &pixels)?;
-    println!(
+    outln!(
         "{}: {}x{} level {} ({} views x {} lights) on {} in {:.1} ms (total {:.1} ms)",
         a.output.display(),
         p.width,

@@ -200,26 +200,26 @@ pub fn run(a: Args) -> CliResult {
             "shadow_rays": report.shadow_rays,
             "seconds": secs,
         });
-        println!("{}", serde_json::to_string_pretty(&doc)?);
+        outln!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
-        println!("wrote {} in {secs:.1} s", a.out.display());
-        println!("  {:<14}{} images", "classic/", report.images);
-        println!(
+        outln!("wrote {} in {secs:.1} s", a.out.display());
+        outln!("  {:<14}{} images", "classic/", report.images);
+        outln!(
             "  {:<14}ground truth Flat-BTF, masks, VDIM, mesostructure",
             file_name(&report.fbtf)
         );
         for f in &report.height_files {
-            println!("  {:<14}height map", file_name(f));
+            outln!("  {:<14}height map", file_name(f));
         }
         if let Some(o) = &report.mesh_obj {
-            println!("  {:<14}tile mesh with flat coordinates", file_name(o));
+            outln!("  {:<14}tile mesh with flat coordinates", file_name(o));
         }
-        println!("  {:<14}what is where", "README.txt");
-        println!(
+        outln!("  {:<14}what is where", "README.txt");
+        outln!(
             "  masked: {:.1}% of (view, flat texel) pairs undefined",
             100.0 * report.masked_fraction
         );
-        println!(
+        outln!(
             "  shadows of the classic images: {:.1}% of {} (hit, light) decisions by a shadow ray, \
              the rest from the Flat-BTF's samples",
             100.0 * report.shadow_rays as f64 / report.shadow_tests.max(1) as f64,

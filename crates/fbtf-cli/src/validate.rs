@@ -62,7 +62,7 @@ pub fn run(args: Args) -> CliResult {
         match checked {
             Ok(r) => {
                 if matches!(args.format, Format::Text) {
-                    print!("{}", r.to_text());
+                    out!("{}", r.to_text());
                 }
                 reports.push(r);
             }
@@ -73,7 +73,7 @@ pub fn run(args: Args) -> CliResult {
         }
     }
     if matches!(args.format, Format::Json) {
-        println!(
+        outln!(
             "{}",
             serde_json::to_string_pretty(&to_json(&reports, args.deep))?
         );

@@ -50,7 +50,7 @@ pub fn run(a: Args) -> CliResult {
         );
     }
     let url = v.url();
-    println!("serving {} at {url} (Ctrl-C to stop)", a.file.display());
+    outln!("serving {} at {url} (Ctrl-C to stop)", a.file.display());
     std::io::stdout().flush()?;
     if !a.no_open && !open_browser(&url) {
         eprintln!("note: could not start a browser; open {url}");

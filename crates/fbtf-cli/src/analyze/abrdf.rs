@@ -95,25 +95,26 @@ pub fn run(a: Args) -> CliResult {
             },
             "files": {"side_by_side": out, "classic": cp, "flat": fp},
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        outln!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!(
+        outln!(
             "ABRDF of texel ({i}, {j}) (flat texel ({fa}, {fb})), {} views x {} lights, spiral order:",
-            c.rows, c.cols
+            c.rows,
+            c.cols
         );
-        println!(
+        outln!(
             "  classic ({}): PNG {:.1} kB, JPEG {:.1} kB",
             classic.describe(),
             kb(&c_png),
             kb(&c_jpg)
         );
-        println!(
+        outln!(
             "  flat: PNG {:.1} kB, JPEG {:.1} kB; {undefined} of {} rows undefined",
             kb(&f_png),
             kb(&f_jpg),
             f.rows
         );
-        println!(
+        outln!(
             "  wrote {}, {}, {}",
             out.display(),
             cp.display(),

@@ -141,10 +141,10 @@ pub fn run(a: Args) -> CliResult {
     let report = write_ao(&input, &views, &a.output, &opts)
         .map_err(|e| crate::exit::context(a.file.display().to_string(), e))?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(ExitCode::SUCCESS);
     }
-    println!(
+    outln!(
         "wrote {} view images ({}x{}, K = {} lights, l_max per {}) and {} into {} in {:.1} s",
         report.views.len(),
         report.width,
@@ -162,9 +162,9 @@ pub fn run(a: Args) -> CliResult {
         a.output.display(),
         report.seconds
     );
-    println!("  {:>7}  {:>5}  {:>7}", "θ (°)", "views", "mean A");
+    outln!("  {:>7}  {:>5}  {:>7}", "θ (°)", "views", "mean A");
     for r in &report.rings {
-        println!("  {:>7.1}  {:>5}  {:>7.3}", r.theta, r.views, r.mean);
+        outln!("  {:>7.1}  {:>5}  {:>7.3}", r.theta, r.views, r.mean);
     }
     Ok(ExitCode::SUCCESS)
 }

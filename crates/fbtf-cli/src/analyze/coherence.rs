@@ -60,43 +60,48 @@ pub fn run(a: Args) -> CliResult {
         j["seconds"] = serde_json::json!(secs);
         j["unit"] =
             serde_json::json!("CIE76 delta E (sigma); *_variance fields in delta E squared");
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        outln!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!(
+        outln!(
             "coherence of {} ({} views x {} lights), sigma in CIE76 delta E:",
             a.file.display(),
             c.views,
             c.lights
         );
-        println!("  classic: {}", c.classic_source);
-        println!("  {:<22} {:>8} {:>8} {:>10}", "", "mean", "max", "texels");
+        outln!("  classic: {}", c.classic_source);
+        outln!("  {:<22} {:>8} {:>8} {:>10}", "", "mean", "max", "texels");
         for (name, f) in [
             ("classic BTF", &c.classic),
             ("Flat-BTF, filled", &c.flat_filled),
             ("Flat-BTF, ignored", &c.flat_ignored),
         ] {
-            println!(
+            outln!(
                 "  {name:<22} {:>8.3} {:>8.3} {:>10}",
-                f.mean, f.max, f.texels
+                f.mean,
+                f.max,
+                f.texels
             );
         }
-        println!(
+        outln!(
             "  Flat/classic: mean {:.2} (filled), {:.2} (ignored); max {:.2}, {:.2}",
-            c.ratio_mean_filled, c.ratio_mean_ignored, c.ratio_max_filled, c.ratio_max_ignored
+            c.ratio_mean_filled,
+            c.ratio_mean_ignored,
+            c.ratio_max_filled,
+            c.ratio_max_ignored
         );
         if !c.masks {
-            println!("  the file has no masks: every sample counts as defined");
+            outln!("  the file has no masks: every sample counts as defined");
         }
         if c.flat_ignored.texels_without_figure > 0 {
-            println!(
+            outln!(
                 "  {} flat texels are defined in fewer than two views (no figure when ignoring)",
                 c.flat_ignored.texels_without_figure
             );
         }
         for p in &images {
-            println!("  wrote {}", p.display());
+            outln!("  wrote {}", p.display());
         }
-        println!("  in {secs:.1} s");
+        outln!("  in {secs:.1} s");
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -125,9 +130,9 @@ fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
             "images": images,
             "seconds": secs,
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        outln!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!(
+        outln!(
             "coherence of the classic BTF {}: sigma mean {:.3}, max {:.3} (CIE76 delta E, {} texels) in {secs:.1} s",
             classic.describe(),
             f.mean,
@@ -135,7 +140,7 @@ fn classic_only(a: &Args, t0: std::time::Instant) -> CliResult {
             f.texels
         );
         for p in &images {
-            println!("  wrote {}", p.display());
+            outln!("  wrote {}", p.display());
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -114,9 +114,9 @@ pub fn run(a: Args) -> CliResult {
             .map_err(|e| format!("{}: {e}", p.display()))?;
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&rd)?);
+        outln!("{}", serde_json::to_string_pretty(&rd)?);
     } else {
-        print!("{}", rd.to_text());
+        out!("{}", rd.to_text());
     }
     Ok(ExitCode::SUCCESS)
 }

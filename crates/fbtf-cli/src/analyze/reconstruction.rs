@@ -42,30 +42,39 @@ pub fn run(a: Args) -> CliResult {
         j["reference"] = serde_json::json!(reference.describe());
         j["seconds"] = serde_json::json!(secs);
         j["unit"] = serde_json::json!("CIE76 delta E");
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        outln!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!(
+        outln!(
             "reconstruction of {} against {} (CIE76 delta E):",
             a.file.display(),
             reference.describe()
         );
         let p = &r.per_image;
-        println!(
+        outln!(
             "  per image ({} images): mean {:.3}, max {:.3}, variance {:.3}",
-            p.images, p.mean, p.max, p.variance
+            p.images,
+            p.mean,
+            p.max,
+            p.variance
         );
         let s = &r.samples;
-        println!(
+        outln!(
             "  samples ({}): mean {:.3}, max {:.2}, variance {:.2}, median {:.2}, p95 {:.2}, p99 {:.2}",
-            s.count, s.mean, s.max, s.variance, s.p50, s.p95, s.p99
+            s.count,
+            s.mean,
+            s.max,
+            s.variance,
+            s.p50,
+            s.p95,
+            s.p99
         );
         let per: Vec<String> = r
             .per_theta
             .iter()
             .map(|(t, m)| format!("{t}°: {m:.2}"))
             .collect();
-        println!("  mean per view elevation: {}", per.join(", "));
-        println!("  in {secs:.1} s");
+        outln!("  mean per view elevation: {}", per.join(", "));
+        outln!("  in {secs:.1} s");
     }
     Ok(ExitCode::SUCCESS)
 }

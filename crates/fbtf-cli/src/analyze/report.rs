@@ -125,10 +125,10 @@ pub fn run(a: Args) -> CliResult {
             "seconds": secs,
             "kept_in": a.dir,
         });
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        outln!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        print!("{md}");
-        println!("\n({secs:.0} s)");
+        out!("{md}");
+        outln!("\n({secs:.0} s)");
     }
     Ok(ExitCode::SUCCESS)
 }

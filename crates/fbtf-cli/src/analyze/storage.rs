@@ -46,28 +46,28 @@ pub fn run(a: Args) -> CliResult {
         j["file"] = serde_json::json!(a.file);
         j["classic_source"] = serde_json::json!(classic.describe());
         j["seconds"] = serde_json::json!(secs);
-        println!("{}", serde_json::to_string_pretty(&j)?);
+        outln!("{}", serde_json::to_string_pretty(&j)?);
     } else {
-        println!(
+        outln!(
             "storage of {} (chunks {:?}, codecs {}), raw reflectance {:.2} MiB:",
             a.file.display(),
             s.chunks,
             s.codecs.join("+"),
             mib(s.raw_reflectance)
         );
-        println!(
+        outln!(
             "  classic BTF ({}): {:.2} MiB",
             classic.describe(),
             mib(s.classic_reflectance)
         );
-        println!(
+        outln!(
             "  Flat-BTF: reflectance {:.2} MiB + VDIM {:.2} MiB + masks {:.3} MiB = {:.2} MiB",
             mib(s.flat_reflectance),
             mib(s.flat_vdim),
             mib(s.flat_masks),
             mib(s.flat_total)
         );
-        println!(
+        outln!(
             "  Flat-BTF / classic: {:.3} ({:.1}% smaller) in {secs:.1} s",
             s.ratio,
             100.0 * (1.0 - s.ratio)

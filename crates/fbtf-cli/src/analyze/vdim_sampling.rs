@@ -121,10 +121,10 @@ pub fn run(a: Args) -> CliResult {
             "total_s": total_s,
             "report": report,
         });
-        println!("{}", serde_json::to_string_pretty(&v)?);
+        outln!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(ExitCode::SUCCESS);
     }
-    println!(
+    outln!(
         "VDIM grid vs direct ray casting: {} random views, {}x{} reference texels, errors in \
          texels of the {}x{} flat grid",
         report.views.len(),
@@ -134,8 +134,8 @@ pub fn run(a: Args) -> CliResult {
         report.flat_height
     );
     for g in &report.grids {
-        println!();
-        println!(
+        outln!();
+        outln!(
             "grid {} ({} MiB as f32, ray cast in {:.1} s): mean {:.3}, RMS {:.3}, p95 {:.3}, max {:.2}, {:.2}% > 1 texel",
             g.grid,
             (g.bytes as f64 / f64::from(1 << 20) * 10.0).round() / 10.0,
@@ -146,16 +146,22 @@ pub fn run(a: Args) -> CliResult {
             g.overall.max,
             100.0 * g.overall.over_1
         );
-        println!(
+        outln!(
             "  {:>9}  {:>5}  {:>7}  {:>7}  {:>7}  {:>7}  {:>8}",
-            "θ (°)", "views", "mean", "RMS", "p95", "max", "> 1 tx"
+            "θ (°)",
+            "views",
+            "mean",
+            "RMS",
+            "p95",
+            "max",
+            "> 1 tx"
         );
         for b in &g.bins {
             if b.views == 0 {
-                println!("  {:>4.0}–{:<4.0}  {:>5}", b.theta_lo, b.theta_hi, 0);
+                outln!("  {:>4.0}–{:<4.0}  {:>5}", b.theta_lo, b.theta_hi, 0);
                 continue;
             }
-            println!(
+            outln!(
                 "  {:>4.0}–{:<4.0}  {:>5}  {:>7.3}  {:>7.3}  {:>7.3}  {:>7.2}  {:>7.2}%",
                 b.theta_lo,
                 b.theta_hi,
@@ -168,8 +174,8 @@ pub fn run(a: Args) -> CliResult {
             );
         }
     }
-    println!();
-    println!(
+    outln!();
+    outln!(
         "{:.1} s in all (setup {:.1} s, random views ray cast in {:.1} s){}",
         total_s,
         setup_s,
