@@ -14,12 +14,12 @@ use std::process::ExitCode;
 /// The table as `fbtf --help` and the README print it.
 pub const TABLE: &str = "\
 Exit codes (every command):
-  0  success
+  0  success (also when the reader of the standard output stops early, as `| head` does)
   1  a .fbtf input was refused: it breaks a rule of the spec, needs a feature this reader does
      not implement, or exceeds a reader limit (the FB code is printed); validate: some file
      has an error (or a warning, with --warnings-as-errors)
   2  usage: a bad flag or argument, or an input the command cannot use
-  3  I/O: a file could not be opened, read or written";
+  3  I/O: a file (or the standard output) could not be opened, read or written";
 
 /// An exit code of the table.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
