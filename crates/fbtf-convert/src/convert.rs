@@ -486,16 +486,30 @@ fn write_reflectance_view(
     id: fbtf::ArrayId,
     v: usize,
     encoded: &[Vec<u8>],
-    (wf, hf): (usize, usize),
+    size: (usize, usize),
 ) -> fbtf::Result<()> {
-    let grid = w.grid(id).clone();
-    let ch = grid.chunk_shape().to_vec();
+    let enc = w.tile_encoder(id)?;
+    for t in encode_reflectance_view(&enc, v, encoded, size)? {
+        w.write_encoded(id, t)?;
+    }
+    Ok(())
+}
+
+/// The reflectance tiles of view `v` (its samples per light, `encoded`), gathered from the
+/// images and compressed in parallel, in the order they are appended.
+fn encode_reflectance_view(
+    enc: &fbtf::TileEncoder,
+    v: usize,
+    encoded: &[Vec<u8>],
+    (wf, hf): (usize, usize),
+) -> fbtf::Result<Vec<fbtf::EncodedTile>> {
+    let ch = enc.grid().chunk_shape().to_vec();
     let (cl, cb, ca) = (ch[1] as usize, ch[2] as usize, ch[3] as usize);
     let nl = encoded.len();
     let texel = encoded
         .first()
         .map_or(0, |img| img.len() / (wf * hf).max(1));
-    let tiles: Vec<(Vec<u64>, Vec<u8>)> = (0..nl.div_ceil(cl))
+    (0..nl.div_ceil(cl))
         .into_par_iter()
         .flat_map_iter(|tl| {
             (0..hf.div_ceil(cb))
@@ -511,13 +525,9 @@ fn write_reflectance_view(
                     raw.extend_from_slice(&img[(b * wf + a0) * texel..(b * wf + a1) * texel]);
                 }
             }
-            (vec![v as u64, tl as u64, tb as u64, ta as u64, 0], raw)
+            enc.encode(&[v as u64, tl as u64, tb as u64, ta as u64, 0], &raw)
         })
-        .collect();
-    for (t, raw) in tiles {
-        w.write_tile(id, &t, &raw)?;
-    }
-    Ok(())
+        .collect()
 }
 
 /// Writes `[H, W, k]`-shaped per-view data (`k` f32 values per texel) as tiles of view `v` of an
@@ -689,6 +699,7 @@ pub fn convert(
     // finished view v and its coarser levels. The writer takes the views in order, so the file
     // is the same as written in one thread; the queue holds one finished view, which with the
     // view being made and the one being written bounds the memory to three views.
+    let refl_enc = wr.tile_encoder(setup.levels[0].refl)?;
     let (per_view, wr) = std::thread::scope(|s| -> Result<_, Error> {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Finished>(1);
         let setup = &setup;
@@ -697,7 +708,7 @@ pub fn convert(
             let mut t_w = StageTimes::default();
             for f in rx {
                 let t = Instant::now();
-                write_view(&mut wr, setup, f.v, (&f.encoded, &f.mask), &f.maps, (w, h))?;
+                write_view(&mut wr, setup, f.v, (f.tiles, &f.mask), &f.maps, (w, h))?;
                 t_w.write_s += t.elapsed().as_secs_f64();
                 let t = Instant::now();
                 write_levels(
@@ -732,7 +743,16 @@ pub fn convert(
                 }
                 None => convert_view(catalog, setup, v, opts, &mut times),
             };
-            let finished = view.map(|view| finish_view(setup, v, view, &mut times));
+            // The view's reflectance is compressed here, on all cores, while the writer thread
+            // appends the view before.
+            let finished = view.and_then(|view| {
+                let mut finished = finish_view(setup, v, view, &mut times);
+                let t = Instant::now();
+                finished.1.tiles =
+                    encode_reflectance_view(&refl_enc, v, &finished.1.encoded, (w, h))?;
+                times.write_s += t.elapsed().as_secs_f64();
+                Ok(finished)
+            });
             match finished {
                 Ok((summary, finished)) => {
                     per_view.push(summary);
@@ -1476,17 +1496,20 @@ impl FlatSampler {
     }
 }
 
-/// Writes view `v` at level 0 (reflectance, mask) and its VDIM offsets at every level.
+/// Writes view `v` at level 0 (its reflectance tiles, compressed by [`encode_reflectance_view`],
+/// and its mask) and its VDIM offsets at every level.
 fn write_view(
     wr: &mut Writer,
     setup: &Setup,
     v: usize,
-    (encoded, mask): (&[Vec<u8>], &[u8]),
+    (tiles, mask): (Vec<fbtf::EncodedTile>, &[u8]),
     maps: &[Vec<DVec2>],
     (wf, hf): (usize, usize),
 ) -> fbtf::Result<()> {
     let lv = &setup.levels;
-    write_reflectance_view(wr, lv[0].refl, v, encoded, (wf, hf))?;
+    for t in tiles {
+        wr.write_encoded(lv[0].refl, t)?;
+    }
     write_mask_view(wr, lv[0].mask, v, mask, (wf, hf))?;
     for (l, (map, z)) in lv.iter().zip(maps.iter().zip(&setup.zenith)) {
         let off: Vec<f32> = map
@@ -1555,6 +1578,8 @@ struct Finished {
     v: usize,
     /// Level 0's samples per light, encoded and filled.
     encoded: Vec<Vec<u8>>,
+    /// Level 0's reflectance tiles, compressed.
+    tiles: Vec<fbtf::EncodedTile>,
     /// Level 0's defined texels (1).
     mask: Vec<u8>,
     /// The view's map per level.
@@ -1654,6 +1679,7 @@ fn finish_view(
         Finished {
             v,
             encoded,
+            tiles: Vec::new(),
             mask,
             maps,
         },

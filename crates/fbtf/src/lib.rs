@@ -90,7 +90,7 @@ pub use meta::{
 pub use open::{ArrayInfo, SkippedArray};
 pub use reader::{Element, ReadOptions, Reader, to_f32};
 pub use source::{Counting, FileSource, ReadAt};
-pub use writer::{AtomicFile, Writer, WriterOptions};
+pub use writer::{AtomicFile, EncodedTile, TileEncoder, Writer, WriterOptions};
 
 /// Shuffle helpers, exposed for other implementations' tests.
 pub mod shuffle {

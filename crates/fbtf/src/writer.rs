@@ -3,6 +3,8 @@
 //! Tiles are written as they come: the caller submits raw tiles in any order, the writer compresses
 //! batches of them in parallel and appends them to the `DATA` section; tile indices, metadata and
 //! the section index are written at the end (spec §3.3). Memory is bounded by one batch.
+//! A caller that makes its tiles on other threads can also compress them there
+//! ([`Writer::tile_encoder`]) and hand the writer finished tiles ([`Writer::write_encoded`]).
 
 use std::fs::{self, File, OpenOptions};
 use std::io::{self, BufWriter, Cursor, Seek, SeekFrom, Write};
@@ -232,35 +234,8 @@ impl<W: Write + Seek> Writer<W> {
             .arrays
             .get(id.0)
             .ok_or_else(|| Error::usage("unknown array id"))?;
-        let label = a.spec.label();
-        let lin = a.grid.linear(tile).ok_or_else(|| {
-            Error::usage(format!(
-                "tile {tile:?} outside the grid {:?} of {label}",
-                a.grid.counts()
-            ))
-        })?;
-        let n = a.grid.tile_elements(tile);
-        let want = a.spec.dtype.raw_len(n).unwrap_or(u64::MAX);
-        if raw.len() as u64 != want {
-            return Err(Error::usage(format!(
-                "tile {tile:?} of {label}: {} bytes given, its extent needs {want}",
-                raw.len()
-            )));
-        }
-        if a.spec.dtype == DType::Bit
-            && n % 8 != 0
-            && raw.last().is_some_and(|&b| b >> (n % 8) != 0)
-        {
-            return Err(Error::usage(format!(
-                "tile {tile:?} of {label}: unused bits of the last byte must be zero"
-            )));
-        }
-        if a.written[lin as usize] {
-            return Err(Error::usage(format!(
-                "tile {tile:?} of {label} written twice"
-            )));
-        }
-        self.arrays[id.0].written[lin as usize] = true;
+        let lin = check_raw_tile(&a.spec, &a.grid, tile, raw)?;
+        self.claim(id.0, lin, tile)?;
         self.pending.push(Pending {
             array: id.0,
             lin,
@@ -271,6 +246,52 @@ impl<W: Write + Seek> Writer<W> {
             || self.pending_bytes >= self.opts.batch_bytes
         {
             self.flush_pending()?;
+        }
+        Ok(())
+    }
+
+    /// Marks tile `lin` of array `a` written (an error if it was).
+    fn claim(&mut self, a: usize, lin: u64, tile: &[u64]) -> Result<()> {
+        let arr = &mut self.arrays[a];
+        if arr.written[lin as usize] {
+            return Err(Error::usage(format!(
+                "tile {tile:?} of {} written twice",
+                arr.spec.label()
+            )));
+        }
+        arr.written[lin as usize] = true;
+        Ok(())
+    }
+
+    /// A compressor of array `id`'s tiles that needs no access to the writer: tiles can be
+    /// compressed on other threads (in parallel, ahead of time) and appended by
+    /// [`Writer::write_encoded`], with the same stored bytes as [`Writer::write_tile`] gives.
+    pub fn tile_encoder(&self, id: ArrayId) -> Result<TileEncoder> {
+        let a = self
+            .arrays
+            .get(id.0)
+            .ok_or_else(|| Error::usage("unknown array id"))?;
+        Ok(TileEncoder {
+            array: id.0,
+            spec: a.spec.clone(),
+            grid: a.grid.clone(),
+            skip_zero: self.opts.empty_zero_tiles,
+        })
+    }
+
+    /// Appends a tile compressed by [`TileEncoder::encode`] (after the tiles submitted before
+    /// it, so the file's order is the submission order).
+    pub fn write_encoded(&mut self, id: ArrayId, t: EncodedTile) -> Result<()> {
+        if t.array != id.0 || id.0 >= self.arrays.len() {
+            return Err(Error::usage(
+                "a tile encoded for another array (or an unknown array id)",
+            ));
+        }
+        self.claim(id.0, t.lin, &t.tile)?;
+        self.flush_pending()?;
+        if let Some(stored) = t.stored {
+            let e = self.append_stored(&stored, t.raw_length)?;
+            self.arrays[id.0].entries[t.lin as usize] = e;
         }
         Ok(())
     }
@@ -819,5 +840,81 @@ impl Drop for AtomicFile {
         if self.file.take().is_some() {
             let _ = fs::remove_file(&self.tmp);
         }
+    }
+}
+
+/// The checks of a raw tile against its array (spec §8.3): inside the grid, the extent's byte
+/// length, zero unused bits of a `bit` tile. Returns the tile's linear index.
+fn check_raw_tile(spec: &ArraySpec, grid: &Grid, tile: &[u64], raw: &[u8]) -> Result<u64> {
+    let label = spec.label();
+    let lin = grid.linear(tile).ok_or_else(|| {
+        Error::usage(format!(
+            "tile {tile:?} outside the grid {:?} of {label}",
+            grid.counts()
+        ))
+    })?;
+    let n = grid.tile_elements(tile);
+    let want = spec.dtype.raw_len(n).unwrap_or(u64::MAX);
+    if raw.len() as u64 != want {
+        return Err(Error::usage(format!(
+            "tile {tile:?} of {label}: {} bytes given, its extent needs {want}",
+            raw.len()
+        )));
+    }
+    if spec.dtype == DType::Bit
+        && !n.is_multiple_of(8)
+        && raw.last().is_some_and(|&b| b >> (n % 8) != 0)
+    {
+        return Err(Error::usage(format!(
+            "tile {tile:?} of {label}: unused bits of the last byte must be zero"
+        )));
+    }
+    Ok(lin)
+}
+
+/// Compresses one array's tiles as its [`Writer`] does, on any thread ([`Writer::tile_encoder`]).
+#[derive(Clone, Debug)]
+pub struct TileEncoder {
+    array: usize,
+    spec: ArraySpec,
+    grid: Grid,
+    skip_zero: bool,
+}
+
+/// A tile compressed by a [`TileEncoder`], waiting for [`Writer::write_encoded`].
+#[derive(Debug)]
+pub struct EncodedTile {
+    array: usize,
+    tile: Vec<u64>,
+    lin: u64,
+    raw_length: u64,
+    /// `None`: an all-zero tile stored as an empty tile (spec §8.5).
+    stored: Option<Vec<u8>>,
+}
+
+impl TileEncoder {
+    /// The array's chunk grid.
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// Checks and compresses one tile's raw bytes (the form of [`Writer::write_tile`]).
+    pub fn encode(&self, tile: &[u64], raw: &[u8]) -> Result<EncodedTile> {
+        let lin = check_raw_tile(&self.spec, &self.grid, tile, raw)?;
+        let stored = if self.skip_zero && raw.iter().all(|&b| b == 0) {
+            None
+        } else {
+            Some(
+                codec::encode(&self.spec.codecs, self.spec.dtype, raw)
+                    .map_err(|e| Error::io("compressing a tile", e))?,
+            )
+        };
+        Ok(EncodedTile {
+            array: self.array,
+            tile: tile.to_vec(),
+            lin,
+            raw_length: raw.len() as u64,
+            stored,
+        })
     }
 }
