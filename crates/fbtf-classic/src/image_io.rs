@@ -265,6 +265,29 @@ pub fn decode(bytes: &[u8]) -> Result<(Format, Image), ImageError> {
 /// its copies): grey expands to RGB, alpha is dropped, other colour spaces (CMYK, YCCK) are
 /// converted to RGB by the decoder.
 pub fn decode_jpeg_rgb8(bytes: &[u8], w: usize, h: usize) -> Result<Vec<u8>, ImageError> {
+    #[cfg(feature = "turbojpeg")]
+    if let Some(px) = turbo_rgb8(bytes, w, h) {
+        return Ok(px);
+    }
+    zune_rgb8(bytes, w, h)
+}
+
+/// libjpeg-turbo's decode to 8-bit RGB, top row first (feature `turbojpeg`), or `None` where it
+/// declines (a header that disagrees with [`probe`]'s size, a colour space it does not turn into
+/// RGB, a broken stream): zune-jpeg then decodes the image or names the error.
+#[cfg(feature = "turbojpeg")]
+fn turbo_rgb8(bytes: &[u8], w: usize, h: usize) -> Option<Vec<u8>> {
+    let header = turbojpeg::read_header(bytes).ok()?;
+    if (header.width, header.height) != (w, h) {
+        return None;
+    }
+    let img = turbojpeg::decompress(bytes, turbojpeg::PixelFormat::RGB).ok()?;
+    (img.width == w && img.height == h && img.pitch == w * 3 && img.pixels.len() == w * h * 3)
+        .then_some(img.pixels)
+}
+
+/// zune-jpeg's decode of [`decode_jpeg_rgb8`].
+fn zune_rgb8(bytes: &[u8], w: usize, h: usize) -> Result<Vec<u8>, ImageError> {
     use zune_core::colorspace::ColorSpace;
     let codec_err =
         |e: zune_jpeg::errors::DecodeErrors| ImageError::Content(format!("unreadable Jpeg: {e:?}"));
@@ -709,5 +732,35 @@ mod tests {
         assert!(decode(b"hello").is_err());
         assert!(decode(&[0xff, 0xd8, 0xff, 0, 1, 2]).is_err());
         assert!(probe(b"#?RADIANCE\n\n-Y 9000 +X 9000\n").is_err());
+    }
+
+    #[cfg(feature = "turbojpeg")]
+    #[test]
+    fn libjpeg_turbo_decodes_what_zune_jpeg_decodes_within_3_levels() {
+        // a colourful 48 × 40 JPEG (quality 95, 4:4:4 as the `image` crate writes)
+        let (w, h) = (48usize, 40usize);
+        let rgb: Vec<u8> = (0..w * h)
+            .flat_map(|p| {
+                let (x, y) = (p % w, p / w);
+                [(x * 5) as u8, (y * 6) as u8, ((x * y) % 256) as u8]
+            })
+            .collect();
+        let mut jpg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpg, 95)
+            .encode(&rgb, w as u32, h as u32, image::ExtendedColorType::Rgb8)
+            .unwrap();
+        let turbo = turbo_rgb8(&jpg, w, h).expect("libjpeg-turbo decodes it");
+        let zune = zune_rgb8(&jpg, w, h).unwrap();
+        let diff = turbo
+            .iter()
+            .zip(&zune)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
+        assert!(diff <= 3, "largest difference {diff} levels");
+        assert_eq!(decode_jpeg_rgb8(&jpg, w, h).unwrap(), turbo);
+        // a size that disagrees with the header: libjpeg-turbo declines, zune-jpeg names it
+        assert!(turbo_rgb8(&jpg, w + 1, h).is_none());
+        assert!(decode_jpeg_rgb8(&jpg, w + 1, h).is_err());
     }
 }
