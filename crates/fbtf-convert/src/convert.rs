@@ -743,16 +743,7 @@ pub fn convert(
                 }
                 None => convert_view(catalog, setup, v, opts, &mut times),
             };
-            // The view's reflectance is compressed here, on all cores, while the writer thread
-            // appends the view before.
-            let finished = view.and_then(|view| {
-                let mut finished = finish_view(setup, v, view, &mut times);
-                let t = Instant::now();
-                finished.1.tiles =
-                    encode_reflectance_view(&refl_enc, v, &finished.1.encoded, (w, h))?;
-                times.write_s += t.elapsed().as_secs_f64();
-                Ok(finished)
-            });
+            let finished = view.and_then(|view| finish_view(setup, &refl_enc, v, view, &mut times));
             match finished {
                 Ok((summary, finished)) => {
                     per_view.push(summary);
@@ -1231,27 +1222,31 @@ fn scatter(
     // pixels that read it (normalized), so that the rebuilt view comes closer to its pixels.
     let back = (rule.refine > 0).then(|| BackProjection::new(map, (wf, hf)));
     const GROUP: usize = 4;
-    let npix = images.first().map_or(0, |i| i.rgb.len() / 3);
+    // The flat images of `N` images at once: the plan, then the back-projection's passes.
+    fn flat_of<const N: usize>(
+        src: [&[f32]; N],
+        plan: &Gather,
+        back: Option<&BackProjection>,
+        passes: usize,
+    ) -> [Vec<f32>; N] {
+        let mut f = plan.apply(src);
+        if let Some(bp) = back {
+            bp.run(&mut f, src, passes);
+        }
+        f
+    }
+    let back = back.as_ref();
     let flat: Vec<Vec<f32>> = images
         .par_chunks(GROUP)
         .flat_map_iter(|group| match group {
             [a, b, c, d] => {
                 let src = [&a.rgb[..], &b.rgb[..], &c.rgb[..], &d.rgb[..]];
-                let mut f = plan.apply(src);
-                if let Some(bp) = &back {
-                    bp.run(&mut f, src, npix, rule.refine);
-                }
-                f.into_iter().collect::<Vec<_>>()
+                Vec::from(flat_of(src, &plan, back, rule.refine))
             }
             _ => group
                 .iter()
                 .map(|img| {
-                    let src = [&img.rgb[..]];
-                    let mut f = plan.apply(src);
-                    if let Some(bp) = &back {
-                        bp.run(&mut f, src, npix, rule.refine);
-                    }
-                    let [f] = f;
+                    let [f] = flat_of([&img.rgb[..]], &plan, back, rule.refine);
                     f
                 })
                 .collect(),
@@ -1417,15 +1412,9 @@ impl BackProjection {
         }
     }
 
-    /// `passes` passes over the flat images `f` of the `N` images `img` (`npix` pixels each).
-    fn run<const N: usize>(
-        &self,
-        f: &mut [Vec<f32>; N],
-        img: [&[f32]; N],
-        npix: usize,
-        passes: usize,
-    ) {
-        let mut res: [Vec<f32>; N] = std::array::from_fn(|_| vec![0f32; npix * 3]);
+    /// `passes` passes over the flat images `f` of the `N` images `img`.
+    fn run<const N: usize>(&self, f: &mut [Vec<f32>; N], img: [&[f32]; N], passes: usize) {
+        let mut res: [Vec<f32>; N] = std::array::from_fn(|n| vec![0f32; img[n].len()]);
         for _ in 0..passes {
             {
                 let fs: [&[f32]; N] = std::array::from_fn(|n| &f[n][..]);
@@ -1648,14 +1637,16 @@ fn convert_view(
     })
 }
 
-/// A filled view's maps at the coarser levels and its summary; what is left to write (the
-/// level-0 tiles and the coarser levels) goes to the writer thread.
+/// A filled view's maps at the coarser levels, its level-0 reflectance compressed (`refl`: here,
+/// on all cores, while the writer thread appends the view before) and its summary; what is left
+/// to write goes to the writer thread.
 fn finish_view(
     setup: &Setup,
+    refl: &fbtf::TileEncoder,
     v: usize,
     view: View,
     times: &mut StageTimes,
-) -> (ViewSummary, Finished) {
+) -> Result<(ViewSummary, Finished), Error> {
     let size = setup.levels[0].flat_size;
     let summary = ViewSummary {
         view: [view.vd.theta, view.vd.phi],
@@ -1674,16 +1665,19 @@ fn finish_view(
     maps.push(map0);
     maps.extend((1..setup.levels.len()).map(|k| view_map(setup, vd, k)));
     times.vdim_s += t.elapsed().as_secs_f64();
-    (
+    let t = Instant::now();
+    let tiles = encode_reflectance_view(refl, v, &encoded, size)?;
+    times.write_s += t.elapsed().as_secs_f64();
+    Ok((
         summary,
         Finished {
             v,
             encoded,
-            tiles: Vec::new(),
+            tiles,
             mask,
             maps,
         },
-    )
+    ))
 }
 
 #[cfg(test)]

@@ -535,13 +535,7 @@ impl<W: Write + Seek> Writer<W> {
         let skip_zero = self.opts.empty_zero_tiles;
         let encoded: Vec<io::Result<Option<Vec<u8>>>> = pending
             .par_iter()
-            .map(|p| {
-                let a = &arrays[p.array];
-                if skip_zero && p.raw.iter().all(|&b| b == 0) {
-                    return Ok(None);
-                }
-                codec::encode(&a.spec.codecs, a.spec.dtype, &p.raw).map(Some)
-            })
+            .map(|p| stored_form(&arrays[p.array].spec, skip_zero, &p.raw))
             .collect();
         for (p, enc) in pending.iter().zip(encoded) {
             let stored = enc.map_err(|e| Error::io("compressing a tile", e))?;
@@ -872,6 +866,15 @@ fn check_raw_tile(spec: &ArraySpec, grid: &Grid, tile: &[u64], raw: &[u8]) -> Re
     Ok(lin)
 }
 
+/// A raw tile's stored bytes through its array's codecs, or `None` for an all-zero tile stored as
+/// an empty tile (spec §8.5) when `skip_zero`.
+fn stored_form(spec: &ArraySpec, skip_zero: bool, raw: &[u8]) -> io::Result<Option<Vec<u8>>> {
+    if skip_zero && raw.iter().all(|&b| b == 0) {
+        return Ok(None);
+    }
+    codec::encode(&spec.codecs, spec.dtype, raw).map(Some)
+}
+
 /// Compresses one array's tiles as its [`Writer`] does, on any thread ([`Writer::tile_encoder`]).
 #[derive(Clone, Debug)]
 pub struct TileEncoder {
@@ -901,14 +904,8 @@ impl TileEncoder {
     /// Checks and compresses one tile's raw bytes (the form of [`Writer::write_tile`]).
     pub fn encode(&self, tile: &[u64], raw: &[u8]) -> Result<EncodedTile> {
         let lin = check_raw_tile(&self.spec, &self.grid, tile, raw)?;
-        let stored = if self.skip_zero && raw.iter().all(|&b| b == 0) {
-            None
-        } else {
-            Some(
-                codec::encode(&self.spec.codecs, self.spec.dtype, raw)
-                    .map_err(|e| Error::io("compressing a tile", e))?,
-            )
-        };
+        let stored = stored_form(&self.spec, self.skip_zero, raw)
+            .map_err(|e| Error::io("compressing a tile", e))?;
         Ok(EncodedTile {
             array: self.array,
             tile: tile.to_vec(),
