@@ -415,7 +415,7 @@ fn report_at_64_keeps_the_masks_and_filler_figures() {
     // (material, converted filled ≤, converted ignored ≤, converted reconstruction ≤)
     let bounds = [
         ("bouton", 0.494, 0.530, 9.16),
-        ("isba", 0.489, 0.520, 2.64),
+        ("isba", 0.411, 0.446, 3.26),
         ("tricot", 0.336, 0.340, 2.10),
         ("eponge", 0.361, 0.384, 4.34),
     ];

@@ -929,6 +929,16 @@ fn synth_convert_flat(dir: &Path, material: &str, size: usize) -> FlatDiff {
     for layer in ["meso_vertices", "meso_uv", "meso_triangles"] {
         assert!(r.array(layer, 0).is_some(), "{material}: no {layer}");
     }
+    // only isba's mesh folds over itself, which chooses its resampling defaults (docs/masks.md)
+    let rs = &r.meta().provenance.extra["convert"]["resampling"];
+    let folds = material == "isba";
+    assert_eq!(rs["folds"], folds, "{material}: {rs}");
+    assert_eq!(rs["refine"], if folds { 0 } else { 1 }, "{material}: {rs}");
+    assert_eq!(
+        rs["min_pixels"],
+        if folds { 0.4 } else { 0.0 },
+        "{material}: {rs}"
+    );
     let d = flat_delta_e(&t.join(format!("{material}.fbtf")), &conv);
     eprintln!(
         "{material} {size}x{size}: flat space, {:.1}% of samples defined in both: mean ΔE {:.3}, \

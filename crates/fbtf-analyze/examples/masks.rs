@@ -67,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let v = args.get(k + 1).ok_or("option without a value")?;
         match args[k].as_str() {
             "--defined-weight" => opts.defined_weight = v.parse()?,
-            "--min-pixels" => opts.min_pixels = v.parse()?,
+            "--min-pixels" => opts.min_pixels = Some(v.parse()?),
             "--edge-jump" => opts.edge_jump = v.parse()?,
             "--sharp-weight" => {
                 opts.sharp_weight = Some(if v == "off" {
@@ -77,7 +77,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 })
             }
             "--rays" => opts.rays_per_axis = v.parse()?,
-            "--refine" => opts.refine = v.parse()?,
+            "--refine" => opts.refine = Some(v.parse()?),
             "--tent-reach" => opts.tent_reach = v.parse()?,
             "--linear-edge" => {
                 opts.linear_edge = if v == "off" {

@@ -60,7 +60,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 }
             }
             "--rays" => opts.rays_per_axis = v.parse()?,
-            "--min-pixels" => opts.min_pixels = v.parse()?,
+            "--min-pixels" => opts.min_pixels = Some(v.parse()?),
             "--defined-weight" => opts.defined_weight = v.parse()?,
             "--fill" => {
                 opts.fill = match v.as_str() {

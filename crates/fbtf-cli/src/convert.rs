@@ -102,9 +102,17 @@ pub struct Args {
     rays: u32,
     /// Passes of back-projection after resampling: each pixel's difference from its rebuild
     /// (the bilinear lookup at its VDIM target) is spread back onto the flat texels it reads.
-    /// A lower rebuild error, slightly less coherent across views; 0 turns it off (docs/masks.md).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(0..=8))]
-    refine: u32,
+    /// A lower rebuild error, slightly less coherent across views; 0 turns it off. Default: 1,
+    /// or 0 for a mesh that folds (has overhangs), where it costs more coherence at the
+    /// overhangs' rims than it gains (docs/masks.md).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=8))]
+    refine: Option<u32>,
+    /// A flat texel counts as defined only where at least PIXELS classic pixels are resampled
+    /// into it (each pixel's splat spread over its footprint): leaves out surface a view sees so
+    /// obliquely that a texel holds a fraction of a pixel. 0 turns the test off. Default: 0, or
+    /// 0.4 for a mesh that folds (docs/masks.md).
+    #[arg(long, value_name = "PIXELS", value_parser = min_pixels)]
+    min_pixels: Option<f32>,
     /// Resample a flat texel's values with one-texel tents where they gather at least this
     /// weight, instead of tents as wide as the VDIM's stretch (which texels are defined does not
     /// change): sharper, a lower rebuild error, slightly less coherent (docs/masks.md). 'off'
@@ -403,7 +411,8 @@ pub fn run(args: Args) -> CliResult {
         frame_note: Some(frame_note),
         sharp_weight,
         linear_edge,
-        refine: args.refine as usize,
+        refine: args.refine.map(|r| r as usize),
+        min_pixels: args.min_pixels,
         tent_reach: args.tent_reach,
         ..ConvertOptions::default()
     };
@@ -533,5 +542,12 @@ fn tent_reach(v: &str) -> Result<f64, String> {
     match v.parse::<f64>() {
         Ok(x) if (1.0..=4.0).contains(&x) => Ok(x),
         _ => Err(format!("expected a factor from 1 to 4, found {v:?}")),
+    }
+}
+
+fn min_pixels(v: &str) -> Result<f32, String> {
+    match v.parse::<f32>() {
+        Ok(x) if (0.0..=16.0).contains(&x) => Ok(x),
+        _ => Err(format!("expected a pixel count from 0 to 16, found {v:?}")),
     }
 }

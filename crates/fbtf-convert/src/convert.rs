@@ -56,8 +56,10 @@ pub struct ConvertOptions {
     /// Classic pixels resampled into a flat texel (each pixel's splat counted as one pixel
     /// spread over its footprint) from which the flat texel counts as defined: excludes samples
     /// seen so obliquely that a flat texel holds a fraction of a pixel. 0 disables the test.
-    /// The default is 0 (off); 0.13 was the default with 2 × 2 rays per pixel (docs/masks.md).
-    pub min_pixels: f32,
+    /// `None` chooses per relief: [`FOLD_MIN_PIXELS`] for a mesh that folds (see
+    /// [`FOLD_OVERHANG`]), 0 (off) otherwise; 0.13 was the default with 2 × 2 rays per pixel
+    /// (docs/masks.md).
+    pub min_pixels: Option<f32>,
     /// A reference pixel whose VDIM jumps to one of its four neighbours by more than this many
     /// times its own footprint (in flat texels) lies across a depth discontinuity (its colour
     /// mixes two surfaces): it is not resampled. `f64::INFINITY` (the default) disables the
@@ -84,9 +86,10 @@ pub struct ConvertOptions {
     /// Passes of back-projection after the resampling: each pixel's residual against its
     /// bilinear lookup at its VDIM target (the rebuild of spec §9.3) is spread back onto the
     /// four flat texels it reads, by their bilinear weights, normalized per texel. Lowers the
-    /// rebuild error and raises the spread across views a little; 0 disables it. The default,
-    /// 1, is measured in docs/masks.md.
-    pub refine: usize,
+    /// rebuild error and raises the spread across views a little; 0 disables it. `None` chooses
+    /// per relief: 1, or 0 for a mesh that folds (see [`FOLD_OVERHANG`]), where the spread it
+    /// adds at the overhangs' rims outweighs its gain (docs/masks.md).
+    pub refine: Option<usize>,
     /// How undefined samples are filled.
     pub fill: Fill,
     /// Material name.
@@ -114,12 +117,12 @@ impl Default for ConvertOptions {
             levels: 0,
             rays_per_axis: 1,
             defined_weight: 0.005,
-            min_pixels: 0.0,
+            min_pixels: None,
             edge_jump: f64::INFINITY,
             tent_reach: TENT_REACH,
             sharp_weight: None,
             linear_edge: LINEAR_EDGE,
-            refine: 1,
+            refine: None,
             fill: Fill::Views,
             material: "material".into(),
             command: String::new(),
@@ -611,6 +614,8 @@ struct Setup {
     vopts: Vec<VdimOptions>,
     /// The zenith map (the VDIM's `R`, spec §9.3) per level.
     zenith: Vec<Vec<DVec2>>,
+    /// The defined test and resampling, chosen per relief once.
+    rule: MaskRule,
 }
 
 /// Converts the images of `catalog` to a Flat-BTF at `out`, with the VDIM of `meso`.
@@ -900,7 +905,12 @@ fn fill_encoded(view: &mut View, means: &[Vec<u8>], enc: SampleEncoding) {
 
 /// The file's metadata: directions from the catalogue, the provenance of the conversion, and
 /// the mesostructure's units and height (spec §9.5).
-fn metadata(catalog: &Catalog, opts: &ConvertOptions, max_height: f64) -> Metadata {
+fn metadata(
+    catalog: &Catalog,
+    opts: &ConvertOptions,
+    max_height: f64,
+    rule: &MaskRule,
+) -> Metadata {
     let (w, h) = (catalog.width, catalog.height);
     let json_of = |d: Direction| serde_json::json!([d.theta, d.phi]);
     let mut prov = Provenance::this_tool(opts.command.clone(), vec![catalog.source_name.clone()]);
@@ -913,6 +923,7 @@ fn metadata(catalog: &Catalog, opts: &ConvertOptions, max_height: f64) -> Metada
             "images": catalog.names.len(),
             "mesostructure": opts.meso_note,
             "orientation": opts.frame_note,
+            "resampling": rule.provenance(),
             "filled_from_nearest_light": catalog.filled.iter().map(|f| serde_json::json!({
                 "view": dir_json(catalog.views[f.view]),
                 "light": dir_json(catalog.lights[f.light]),
@@ -1035,7 +1046,8 @@ fn create(
 ) -> Result<(Writer, Setup), Error> {
     let (w, h) = (catalog.width, catalog.height);
     let tracer = Tracer::new(meso);
-    let meta = metadata(catalog, opts, tracer.max_height());
+    let rule = MaskRule::of(opts, &tracer);
+    let meta = metadata(catalog, opts, tracer.max_height(), &rule);
     let mut wr = Writer::create(out, meta)?;
     let levels = add_levels(
         &mut wr,
@@ -1074,6 +1086,7 @@ fn create(
             levels,
             vopts,
             zenith,
+            rule,
         },
     ))
 }
@@ -1093,6 +1106,8 @@ fn view_map(setup: &Setup, vd: Direction, k: usize) -> Vec<DVec2> {
 /// The defined test of a flat sample (see [`ConvertOptions`]).
 #[derive(Clone, Copy, Debug)]
 struct MaskRule {
+    /// The mesh folds ([`FOLD_OVERHANG`]).
+    folds: bool,
     defined_weight: f32,
     min_pixels: f32,
     edge_jump: f64,
@@ -1107,6 +1122,16 @@ struct MaskRule {
 /// where it brings the rebuild error to the plain splat baseline's.
 pub const SHARP_WEIGHT: f32 = 0.25;
 
+/// A mesh folds (has overhangs) when the triangles turned over seen from above cover at least
+/// this fraction of its projected area ([`fbtf_meso::TileMesh::overhang_fraction`]). Such a
+/// mesh's flat space spreads over the overhangs' rims, which each view sees from few pixels at
+/// its own grazing angle; there the defaults change ([`FOLD_MIN_PIXELS`], no back-projection),
+/// measured in docs/masks.md. A heightfield's mesh has none.
+pub const FOLD_OVERHANG: f64 = 1e-4;
+
+/// The default of [`ConvertOptions::min_pixels`] for a mesh that folds (docs/masks.md).
+pub const FOLD_MIN_PIXELS: f32 = 0.4;
+
 /// The default of [`ConvertOptions::tent_reach`] (docs/masks.md).
 pub const TENT_REACH: f64 = 1.5;
 
@@ -1114,19 +1139,44 @@ pub const TENT_REACH: f64 = 1.5;
 pub const LINEAR_EDGE: f64 = 1.5;
 
 impl MaskRule {
+    /// The rule as the provenance records it (`convert.resampling`): each option's value, off
+    /// as `null`, and whether the mesh was found to fold (which chose some defaults).
+    fn provenance(&self) -> serde_json::Value {
+        let finite = |x: f64| x.is_finite().then_some(x);
+        // an f32 by its shortest decimal (0.4, not 0.4000000059604645)
+        let short = |x: f32| x.to_string().parse::<f64>().unwrap_or(x as f64);
+        serde_json::json!({
+            "folds": self.folds,
+            "defined_weight": short(self.defined_weight),
+            "min_pixels": short(self.min_pixels),
+            "edge_jump": finite(self.edge_jump),
+            "tent_reach": self.tent_reach,
+            "sharp_weight": finite(short(self.sharp_weight)),
+            "linear_edge": finite(self.linear_edge),
+            "refine": self.refine,
+        })
+    }
+
     fn of(opts: &ConvertOptions, tracer: &Tracer) -> MaskRule {
         let sharp_weight = opts.sharp_weight.unwrap_or(match tracer {
             Tracer::H(_) => SHARP_WEIGHT,
             Tracer::M(_) => f32::INFINITY,
         });
+        let folds = match tracer {
+            Tracer::H(_) => false,
+            Tracer::M(t) => t.mesh().overhang_fraction() >= FOLD_OVERHANG,
+        };
         MaskRule {
+            folds,
             defined_weight: opts.defined_weight,
-            min_pixels: opts.min_pixels,
+            min_pixels: opts
+                .min_pixels
+                .unwrap_or(if folds { FOLD_MIN_PIXELS } else { 0.0 }),
             edge_jump: opts.edge_jump,
             tent_reach: opts.tent_reach,
             sharp_weight,
             linear_edge: opts.linear_edge,
-            refine: opts.refine,
+            refine: opts.refine.unwrap_or(if folds { 0 } else { 1 }),
         }
     }
 }
@@ -1597,8 +1647,7 @@ fn scatter_view(
     times.vdim_s += t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let rule = MaskRule::of(opts, &setup.tracer);
-    let (flat, defined) = scatter(&images, &map0, size, vd.theta, rule);
+    let (flat, defined) = scatter(&images, &map0, size, vd.theta, setup.rule);
     drop(images);
     times.scatter_s += t.elapsed().as_secs_f64();
     Ok((vd, map0, flat, defined))
@@ -1685,6 +1734,36 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_mesh_that_folds_gets_its_own_defaults_and_options_override_them() {
+        let ridge = |x: f64, y: f64| {
+            let r = fbtf_meso::wrap01(x - 0.5).min(fbtf_meso::wrap01(0.5 - x));
+            0.02 + 0.08
+                * (-(r / 0.06).powi(2)).exp()
+                * (1.0 + 0.3 * (std::f64::consts::TAU * y).sin())
+        };
+        let rule = |shear: f64, opts: &ConvertOptions| {
+            let mesh = TileMesh::sheared_heightfield(48, 12, shear, ridge);
+            MaskRule::of(opts, &Tracer::M(MeshTracer::new(mesh, None)))
+        };
+        let d = ConvertOptions::default();
+        // the unsheared ridge is a heightfield's mesh: back-projection, no pixel count
+        let flat = rule(0.0, &d);
+        assert_eq!((flat.refine, flat.min_pixels), (1, 0.0));
+        let hf = MaskRule::of(&d, &Tracer::new(&Meso::flat(8, 8)));
+        assert_eq!((hf.refine, hf.min_pixels), (1, 0.0));
+        // sheared, it folds over itself
+        let folded = rule(1.5, &d);
+        assert_eq!((folded.refine, folded.min_pixels), (0, FOLD_MIN_PIXELS));
+        let forced = ConvertOptions {
+            refine: Some(2),
+            min_pixels: Some(0.0),
+            ..ConvertOptions::default()
+        };
+        let f = rule(1.5, &forced);
+        assert_eq!((f.refine, f.min_pixels), (2, 0.0));
+    }
+
+    #[test]
     fn flat_map_splats_one_texel_each() {
         let (w, h) = (8, 4);
         let map: Vec<DVec2> = (0..h)
@@ -1764,6 +1843,7 @@ mod tests {
     }
 
     const OLD: MaskRule = MaskRule {
+        folds: false,
         defined_weight: 0.3,
         min_pixels: 0.0,
         edge_jump: f64::INFINITY,
@@ -1773,6 +1853,7 @@ mod tests {
         refine: 0,
     };
     const NEW: MaskRule = MaskRule {
+        folds: false,
         defined_weight: 0.3,
         min_pixels: 0.25,
         edge_jump: 3.0,

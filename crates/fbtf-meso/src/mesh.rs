@@ -91,6 +91,30 @@ impl TileMesh {
         0.5 * (b - a).cross(c - a).length()
     }
 
+    /// How much the tile folds over itself: the area, seen from above (the triangles projected
+    /// onto the xy plane), of the triangles turned over against the prevailing orientation, as a
+    /// fraction of all triangles' projected area. 0 for a heightfield's mesh (every point of the
+    /// tile under one surface); above 0 where the surface has overhangs, which a heightfield
+    /// cannot represent. 0 for a mesh without projected area.
+    pub fn overhang_fraction(&self) -> f64 {
+        let (mut pos, mut neg) = (0.0f64, 0.0f64);
+        for f in 0..self.triangles.len() {
+            let [a, b, c] = self.triangle(f);
+            let z = (b - a).cross(c - a).z * 0.5;
+            if z > 0.0 {
+                pos += z;
+            } else {
+                neg -= z;
+            }
+        }
+        let total = pos + neg;
+        if total > 0.0 {
+            pos.min(neg) / total
+        } else {
+            0.0
+        }
+    }
+
     /// Axis-aligned bounds of all vertices.
     pub fn bounds(&self) -> (DVec3, DVec3) {
         self.positions.iter().fold(

@@ -224,3 +224,28 @@ fn folded_mesh_geometry_images_and_mesh_uvs_agree() {
         }
     }
 }
+
+#[test]
+fn only_a_mesh_with_overhangs_has_an_overhang_fraction() {
+    // a heightfield's mesh: every triangle faces up seen from above
+    let hf = bumpy();
+    let flat = TileMesh::from_grid(24, 24, |x, y| DVec3::new(x, y, hf.height_at(x, y)));
+    assert_eq!(flat.overhang_fraction(), 0.0);
+    // the same ridge without shear does not fold; sheared, its far wall turns over
+    let ridge = |x: f64, y: f64| {
+        let r = wrap01(x - 0.5).min(wrap01(0.5 - x));
+        0.02 + 0.08 * (-(r / 0.06).powi(2)).exp() * (1.0 + 0.3 * (std::f64::consts::TAU * y).sin())
+    };
+    assert_eq!(
+        TileMesh::sheared_heightfield(48, 12, 0.0, ridge).overhang_fraction(),
+        0.0
+    );
+    let f = folded().overhang_fraction();
+    assert!(f > 0.01 && f < 0.5, "{f}");
+    // the prevailing orientation decides, not the winding: mirrored, the fraction is the same
+    let mut mirrored = folded();
+    for t in &mut mirrored.triangles {
+        t.swap(1, 2);
+    }
+    assert!((mirrored.overhang_fraction() - f).abs() < 1e-12);
+}
