@@ -105,8 +105,20 @@ fn source_frame(path: &Path) -> String {
 
 #[test]
 fn mirrored_sources_are_found_and_convert_like_the_original() {
+    mirrored_sources_at(32);
+}
+
+/// At 128² the detection probes at half the resolution (`fbtf_analyze::orientation::probe_step`).
+#[test]
+fn mirrored_sources_are_found_at_half_resolution() {
+    assert_eq!(fbtf_analyze::orientation::probe_step(128, 128), 2);
+    assert_eq!(fbtf_analyze::orientation::probe_step(32, 32), 1);
+    mirrored_sources_at(128);
+}
+
+fn mirrored_sources_at(size: usize) {
     let dir = tempfile::tempdir().unwrap();
-    synth(dir.path(), "tricot", 32);
+    synth(dir.path(), "tricot", size);
     let m = dir.path().join("tricot");
     let height = m.join("height.exr");
     let h = ["--height", s(&height)];
@@ -133,7 +145,10 @@ fn mirrored_sources_are_found_and_convert_like_the_original() {
         // 2.4× worse; both at once (the mirrored material, its parallax right but the height map
         // not mirrored with it) 1.10× — tricot's knit is nearly symmetric under the mirror.
         let margin = det["margin"].as_f64().unwrap();
-        eprintln!("{name}: margin {margin:.3}, scores {}", det["scores"]);
+        eprintln!(
+            "{size}² {name}: margin {margin:.3}, scores {}",
+            det["scores"]
+        );
         assert!(margin > 1.05, "{name}: margin {margin}: {det}");
         assert_eq!(source_frame(&out), name);
         let imgs = images(&out);
@@ -141,12 +156,32 @@ fn mirrored_sources_are_found_and_convert_like_the_original() {
             None => reference = Some(imgs),
             Some(r) => {
                 assert_eq!(imgs.len(), r.len());
+                // The same masks, and the same samples but for rounding: a mirrored φ's sine
+                // and cosine are not bit for bit those of φ, so a sample on the boundary between
+                // two 8-bit codes may take the other (measured at 128²: 2 samples of 8.3 M, one
+                // level each, for phi-clockwise; none at 32²).
+                let (mut samples, mut total, mut masks, mut most) = (0usize, 0usize, 0usize, 0u8);
                 for (k, v) in r {
-                    assert!(
-                        imgs.get(k) == Some(v),
-                        "{name}: image {k:?} differs from the original"
-                    );
+                    let m = imgs.get(k).expect("the same directions");
+                    total += v.0.len();
+                    samples += m.0.iter().zip(&v.0).filter(|(a, b)| a != b).count();
+                    masks += m.1.iter().zip(&v.1).filter(|(a, b)| a != b).count();
+                    let d = m.0.iter().zip(&v.0).map(|(a, b)| a.abs_diff(*b)).max();
+                    most = most.max(d.unwrap_or(0));
                 }
+                eprintln!(
+                    "{size}² {name}: {samples} of {total} samples differ from the original (at \
+                     most {most} levels), {masks} mask texels"
+                );
+                assert_eq!(masks, 0, "{name}: masks differ from the original");
+                assert!(
+                    most <= 1,
+                    "{name}: a sample {most} levels from the original"
+                );
+                assert!(
+                    samples * 100_000 <= total,
+                    "{name}: {samples} of {total} samples differ from the original"
+                );
             }
         }
     }

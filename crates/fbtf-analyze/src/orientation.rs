@@ -78,13 +78,14 @@ pub fn detect(
     opts: &ConvertOptions,
 ) -> Result<Detection, Error> {
     let (vs, ls) = subset(&catalog.views, &catalog.lights);
-    let size = (catalog.width, catalog.height);
-    // Only the subset's images, each decoded once.
+    let k = probe_step(catalog.width, catalog.height);
+    let size = (catalog.width / k, catalog.height / k);
+    // Only the subset's images, each decoded once (and averaged over k × k pixels).
     let mut source: Vec<(Direction, Vec<Image>)> = Vec::with_capacity(vs.len());
     for &v in &vs {
         let imgs = ls
             .par_iter()
-            .map(|&l| catalog.read_image(v, l))
+            .map(|&l| catalog.read_image(v, l).map(|i| box_down(&i, k)))
             .collect::<Result<Vec<Image>, _>>()
             .map_err(|e| Error::Classic(BoxError::from(e)))?;
         source.push((catalog.views[v], imgs));
@@ -97,11 +98,15 @@ pub fn detect(
     }
     let classic_sigma = classic.figures().mean;
     let mut scores = Vec::with_capacity(candidates.len());
-    // One ray per texel: the candidates differ by whole mirror images of the parallax, which
-    // one ray per texel shows as well as the conversion's stratified rays, at a quarter of the
-    // casting.
+    // One ray per texel and the tents alone (no linear interpolant, one-texel tents or
+    // back-projection): the candidates differ by whole mirror images of the parallax, which the
+    // plain resampling shows as well as the conversion's sub-texel refinements do, at a fraction
+    // of the cost (docs/convert-speed.md). The defined test stays the conversion's.
     let probe = ConvertOptions {
         rays_per_axis: 1,
+        linear_edge: f64::INFINITY,
+        sharp_weight: Some(f32::INFINITY),
+        refine: Some(0),
         ..opts.clone()
     };
     for &(frame, meso) in candidates {
@@ -132,6 +137,54 @@ pub fn detect(
         });
     }
     Ok(decide(scores, classic_sigma, vs.len(), ls.len()))
+}
+
+/// Images whose sides are at least this many pixels, and even, are probed at half their
+/// resolution (each pixel the mean of 2 × 2): [`probe_step`].
+pub const PROBE_HALF_FROM: usize = 128;
+
+/// The step at which [`detect`] samples the images: 2 where both sides are even and at least
+/// [`PROBE_HALF_FROM`], else 1. The candidates differ by mirror images of the whole parallax,
+/// several texels wide at every oblique view, which half the resolution still shows; the relief
+/// is cast at the probe's resolution (its rays are continuous). A quarter of the rays and
+/// pixels (docs/convert-speed.md).
+pub fn probe_step(width: usize, height: usize) -> usize {
+    if width >= PROBE_HALF_FROM && height >= PROBE_HALF_FROM && width % 2 == 0 && height % 2 == 0 {
+        2
+    } else {
+        1
+    }
+}
+
+/// `img` with each `k × k` block of pixels averaged (linear RGB); `img` itself for `k` = 1.
+fn box_down(img: &Image, k: usize) -> Image {
+    if k <= 1 {
+        return img.clone();
+    }
+    let (w, h) = (img.width / k, img.height / k);
+    let mut rgb = vec![0f32; w * h * 3];
+    let scale = 1.0 / (k * k) as f32;
+    for y in 0..h {
+        for x in 0..w {
+            let o = (y * w + x) * 3;
+            for dy in 0..k {
+                for dx in 0..k {
+                    let i = ((y * k + dy) * img.width + x * k + dx) * 3;
+                    for c in 0..3 {
+                        rgb[o + c] += img.rgb[i + c];
+                    }
+                }
+            }
+            for c in 0..3 {
+                rgb[o + c] *= scale;
+            }
+        }
+    }
+    Image {
+        width: w,
+        height: h,
+        rgb,
+    }
 }
 
 /// The decision of [`detect`] from the candidates' scores.
@@ -211,6 +264,25 @@ fn decide(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_probe_averages_two_by_two_pixels_of_large_even_images() {
+        assert_eq!(probe_step(256, 128), 2);
+        assert_eq!(probe_step(126, 256), 1);
+        assert_eq!(probe_step(257, 256), 1);
+        // 4 × 2 pixels, red = x + 10 y, green = 1, blue = y
+        let img = Image {
+            width: 4,
+            height: 2,
+            rgb: (0..8)
+                .flat_map(|p| [(p % 4 + 10 * (p / 4)) as f32, 1.0, (p / 4) as f32])
+                .collect(),
+        };
+        let d = box_down(&img, 2);
+        assert_eq!((d.width, d.height), (2, 1));
+        assert_eq!(d.rgb, vec![5.5, 1.0, 0.5, 7.5, 1.0, 0.5]);
+        assert_eq!(box_down(&img, 1).rgb, img.rgb);
+    }
 
     fn score(frame: Frame, s: f64) -> FrameScore {
         FrameScore {

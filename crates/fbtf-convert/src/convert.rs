@@ -265,12 +265,15 @@ fn splats(
     hf: usize,
     r_max: f64,
     edge_jump: f64,
-) -> Vec<Vec<(u32, f32)>> {
+) -> Splats {
     let at = |i: i64, j: i64| unwrapped(map, (w, h), i, j);
-    (0..h)
+    // one row of reference texels per task: its lists end to end, and where each ends
+    let rows: Vec<(Vec<u32>, Vec<(u32, f32)>)> = (0..h)
         .into_par_iter()
-        .flat_map_iter(|j| {
-            (0..w).map(move |i| {
+        .map(|j| {
+            let mut ends = Vec::with_capacity(w);
+            let mut out = Vec::new();
+            for i in 0..w {
                 let (i, j) = (i as i64, j as i64);
                 let c = at(i, j);
                 let dx = minmod(at(i + 1, j).x - c.x, c.x - at(i - 1, j).x);
@@ -290,14 +293,14 @@ fn splats(
                         })
                         .fold(0.0, f64::max);
                     if step > edge_jump * sx.max(sy).max(1.0) {
-                        return Vec::new();
+                        ends.push(out.len() as u32);
+                        continue;
                     }
                 }
                 let rx = sx.clamp(1.0, r_max);
                 let ry = sy.clamp(1.0, r_max);
                 let fx = c.x * wf as f64 - 0.5;
                 let fy = c.y * hf as f64 - 0.5;
-                let mut out = Vec::with_capacity(((2.0 * rx + 1.0) * (2.0 * ry + 1.0)) as usize);
                 let (a0, a1) = ((fx - rx).floor() as i64, (fx + rx).ceil() as i64);
                 let (b0, b1) = ((fy - ry).floor() as i64, (fy + ry).ceil() as i64);
                 for b in b0..=b1 {
@@ -317,10 +320,51 @@ fn splats(
                         out.push(((bb * wf + aa) as u32, (wx * wy) as f32));
                     }
                 }
-                out
-            })
+                ends.push(out.len() as u32);
+            }
+            (ends, out)
         })
-        .collect()
+        .collect();
+    let total: usize = rows.iter().map(|r| r.1.len()).sum();
+    let mut sp = Splats {
+        start: Vec::with_capacity(w * h + 1),
+        entries: Vec::with_capacity(total),
+    };
+    sp.start.push(0);
+    for (ends, out) in rows {
+        let base = sp.entries.len() as u32;
+        sp.start.extend(ends.iter().map(|&e| base + e));
+        sp.entries.extend_from_slice(&out);
+    }
+    sp
+}
+
+/// Per reference texel, the `(flat texel, weight)` pairs of its splat ([`splats`]), stored end
+/// to end: texel `r`'s are `entries[start[r]..start[r + 1]]`.
+struct Splats {
+    start: Vec<u32>,
+    entries: Vec<(u32, f32)>,
+}
+
+impl Splats {
+    /// Reference texels.
+    fn len(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    /// Each reference texel's pairs, in order.
+    fn iter(&self) -> impl Iterator<Item = &[(u32, f32)]> {
+        self.start
+            .windows(2)
+            .map(|s| &self.entries[s[0] as usize..s[1] as usize])
+    }
+}
+
+impl std::ops::Index<usize> for Splats {
+    type Output = [(u32, f32)];
+    fn index(&self, r: usize) -> &[(u32, f32)] {
+        &self.entries[self.start[r] as usize..self.start[r + 1] as usize]
+    }
 }
 
 /// The linear interpolant of a view's pixels over its mapped reference grid: each quad of four
@@ -1199,7 +1243,7 @@ fn scatter(
     let sharp = (rule.sharp_weight.is_finite() && r_max > 1.0).then(|| {
         let sp1 = splats(map, w, h, wf, hf, 1.0, rule.edge_jump);
         let mut wt = vec![0f32; wf * hf];
-        for list in &sp1 {
+        for list in sp1.iter() {
             for &(k, x) in list {
                 wt[k as usize] += x;
             }
@@ -1208,7 +1252,7 @@ fn scatter(
     });
     let mut weight = vec![0f32; wf * hf];
     let mut pixels = vec![0f32; wf * hf];
-    for list in &sp {
+    for list in sp.iter() {
         let total: f32 = list.iter().map(|x| x.1).sum();
         for &(k, x) in list {
             weight[k as usize] += x;
@@ -1797,9 +1841,9 @@ mod tests {
             .collect();
         let sp = splats(&map, w, h, 16, 1, 3.0, f64::INFINITY);
         // Inside the stretched part the tent has radius 2: 3 flat texels.
-        assert_eq!(sp[1].len(), 3, "{:?}", sp[1]);
+        assert_eq!(sp[1].len(), 3, "{:?}", &sp[1]);
         // At the jump the one-sided slope keeps the radius at 1 texel.
-        assert!(sp[4].len() <= 2, "{:?}", sp[4]);
+        assert!(sp[4].len() <= 2, "{:?}", &sp[4]);
     }
     #[test]
     fn the_tent_reach_defines_a_wall_stretched_beyond_the_views_inclination() {
