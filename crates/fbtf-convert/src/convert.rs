@@ -268,7 +268,8 @@ fn splats(
 ) -> Splats {
     let at = |i: i64, j: i64| unwrapped(map, (w, h), i, j);
     // one row of reference texels per task: its lists end to end, and where each ends
-    let rows: Vec<(Vec<u32>, Vec<(u32, f32)>)> = (0..h)
+    type Row = (Vec<u32>, Vec<(u32, f32)>);
+    let rows: Vec<Row> = (0..h)
         .into_par_iter()
         .map(|j| {
             let mut ends = Vec::with_capacity(w);
