@@ -149,7 +149,11 @@ pub const PROBE_HALF_FROM: usize = 128;
 /// is cast at the probe's resolution (its rays are continuous). A quarter of the rays and
 /// pixels (docs/convert-speed.md).
 pub fn probe_step(width: usize, height: usize) -> usize {
-    if width >= PROBE_HALF_FROM && height >= PROBE_HALF_FROM && width % 2 == 0 && height % 2 == 0 {
+    if width >= PROBE_HALF_FROM
+        && height >= PROBE_HALF_FROM
+        && width.is_multiple_of(2)
+        && height.is_multiple_of(2)
+    {
         2
     } else {
         1
