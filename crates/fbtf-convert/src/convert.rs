@@ -1317,16 +1317,17 @@ fn scatter(
     // pixels that read it (normalized), so that the rebuilt view comes closer to its pixels.
     let back = (rule.refine > 0).then(|| BackProjection::new(map, (wf, hf)));
     const GROUP: usize = 4;
-    // The flat images of `N` images at once: the plan, then the back-projection's passes.
-    fn flat_of<const N: usize>(
-        src: [&[f32]; N],
+    // The flat images of images packed `K` floats per pixel (`K / 3` images): the plan, then
+    // the back-projection's passes.
+    fn flat_of<const K: usize>(
+        src: &[f32],
         plan: &Gather,
         back: Option<&BackProjection>,
         passes: usize,
-    ) -> [Vec<f32>; N] {
-        let mut f = plan.apply(src);
+    ) -> Vec<f32> {
+        let mut f = plan.apply_packed::<K>(src);
         if let Some(bp) = back {
-            bp.run(&mut f, src, passes);
+            bp.run::<K>(&mut f, src, passes);
         }
         f
     }
@@ -1335,15 +1336,12 @@ fn scatter(
         .par_chunks(GROUP)
         .flat_map_iter(|group| match group {
             [a, b, c, d] => {
-                let src = [&a.rgb[..], &b.rgb[..], &c.rgb[..], &d.rgb[..]];
-                Vec::from(flat_of(src, &plan, back, rule.refine))
+                let src = pack([&a.rgb[..], &b.rgb[..], &c.rgb[..], &d.rgb[..]]);
+                Vec::from(unpack::<4>(&flat_of::<12>(&src, &plan, back, rule.refine)))
             }
             _ => group
                 .iter()
-                .map(|img| {
-                    let [f] = flat_of([&img.rgb[..]], &plan, back, rule.refine);
-                    f
-                })
+                .map(|img| flat_of::<3>(&img.rgb, &plan, back, rule.refine))
                 .collect(),
         })
         .collect();
@@ -1423,41 +1421,62 @@ impl Gather {
         }
     }
 
-    /// Calls `put(o, values)` with every output's value for `N` inputs at once (the lists are
-    /// read once for the `N`).
+    /// Calls `put(o, values)` with every output's `K` values, from inputs packed `K` floats per
+    /// input (`K / 3` RGB images side by side, [`pack`]): each list is read once for them all,
+    /// and each entry reads one run of `K` floats.
     #[inline]
-    fn each_output<const N: usize>(
+    fn each_output_packed<const K: usize>(
         &self,
-        src: [&[f32]; N],
-        mut put: impl FnMut(usize, [[f32; 3]; N]),
+        src: &[f32],
+        mut put: impl FnMut(usize, &[f32; K]),
     ) {
         for o in 0..self.start.len() - 1 {
             let (s, e) = (self.start[o] as usize, self.start[o + 1] as usize);
-            let mut acc = [[0f32; 3]; N];
+            let mut acc = [0f32; K];
             for (&i, &x) in self.src[s..e].iter().zip(&self.weight[s..e]) {
-                let q = i as usize * 3;
-                for (a, img) in acc.iter_mut().zip(&src) {
-                    let px = &img[q..q + 3];
-                    for c in 0..3 {
-                        a[c] += x * px[c];
-                    }
+                let q = i as usize * K;
+                let px: &[f32; K] = src[q..q + K].try_into().expect("K floats");
+                for (a, &v) in acc.iter_mut().zip(px) {
+                    *a += x * v;
                 }
             }
-            put(o, acc);
+            put(o, &acc);
         }
     }
 
-    /// The outputs of `N` inputs, `[outputs][3]` each.
-    fn apply<const N: usize>(&self, src: [&[f32]; N]) -> [Vec<f32>; N] {
+    /// The outputs of inputs packed `K` floats per input, packed the same way.
+    fn apply_packed<const K: usize>(&self, src: &[f32]) -> Vec<f32> {
         let n = self.start.len() - 1;
-        let mut out: [Vec<f32>; N] = std::array::from_fn(|_| vec![0f32; n * 3]);
-        self.each_output(src, |o, acc| {
-            for (img, a) in out.iter_mut().zip(&acc) {
-                img[o * 3..o * 3 + 3].copy_from_slice(a);
-            }
+        let mut out = vec![0f32; n * K];
+        self.each_output_packed::<K>(src, |o, acc| {
+            out[o * K..o * K + K].copy_from_slice(acc);
         });
         out
     }
+}
+
+/// `N` RGB images of the same size side by side: pixel `p` of image `n` at `p · 3N + 3n`.
+fn pack<const N: usize>(src: [&[f32]; N]) -> Vec<f32> {
+    let pixels = src[0].len() / 3;
+    let mut out = vec![0f32; pixels * 3 * N];
+    for (n, img) in src.iter().enumerate() {
+        for (p, px) in img.chunks_exact(3).enumerate() {
+            out[p * 3 * N + 3 * n..p * 3 * N + 3 * n + 3].copy_from_slice(px);
+        }
+    }
+    out
+}
+
+/// The `N` images of [`pack`].
+fn unpack<const N: usize>(packed: &[f32]) -> [Vec<f32>; N] {
+    let pixels = packed.len() / (3 * N);
+    std::array::from_fn(|n| {
+        let mut img = Vec::with_capacity(pixels * 3);
+        for px in packed.chunks_exact(3 * N) {
+            img.extend_from_slice(&px[3 * n..3 * n + 3]);
+        }
+        img
+    })
 }
 
 /// The back-projection of a view (spec §9.3's bilinear lookup and its transpose): `look` rebuilds
@@ -1507,29 +1526,21 @@ impl BackProjection {
         }
     }
 
-    /// `passes` passes over the flat images `f` of the `N` images `img`.
-    fn run<const N: usize>(&self, f: &mut [Vec<f32>; N], img: [&[f32]; N], passes: usize) {
-        let mut res: [Vec<f32>; N] = std::array::from_fn(|n| vec![0f32; img[n].len()]);
+    /// `passes` passes over the flat images `f` of the images `img`, both packed `K` floats per
+    /// pixel ([`pack`]).
+    fn run<const K: usize>(&self, f: &mut [f32], img: &[f32], passes: usize) {
+        let mut res = vec![0f32; img.len()];
         for _ in 0..passes {
-            {
-                let fs: [&[f32]; N] = std::array::from_fn(|n| &f[n][..]);
-                self.look.each_output(fs, |p, pred| {
-                    for n in 0..N {
-                        for c in 0..3 {
-                            res[n][p * 3 + c] = img[n][p * 3 + c] - pred[n][c];
-                        }
-                    }
-                });
-            }
-            let rs: [&[f32]; N] = std::array::from_fn(|n| &res[n][..]);
-            self.back.each_output(rs, |t, acc| {
+            self.look.each_output_packed::<K>(f, |p, pred| {
+                for k in 0..K {
+                    res[p * K + k] = img[p * K + k] - pred[k];
+                }
+            });
+            self.back.each_output_packed::<K>(&res, |t, acc| {
                 let k = self.inv_norm[t];
                 if k > 0.0 {
-                    for n in 0..N {
-                        for c in 0..3 {
-                            let v = &mut f[n][t * 3 + c];
-                            *v = (*v + acc[n][c] * k).max(0.0);
-                        }
+                    for (v, &a) in f[t * K..t * K + K].iter_mut().zip(acc) {
+                        *v = (*v + a * k).max(0.0);
                     }
                 }
             });
@@ -2108,7 +2119,7 @@ mod tests {
         });
         let img = |k: f32| -> Vec<f32> { (0..12).map(|e| k + e as f32).collect() };
         let (a, b, c, d) = (img(0.0), img(100.0), img(-50.0), img(7.0));
-        let got = g.apply([&a[..], &b[..], &c[..], &d[..]]);
+        let got = unpack::<4>(&g.apply_packed::<12>(&pack([&a[..], &b[..], &c[..], &d[..]])));
         for (src, out) in [&a, &b, &c, &d].iter().zip(&got) {
             let px = |i: usize, ch: usize| src[i * 3 + ch];
             for ch in 0..3 {
@@ -2122,7 +2133,6 @@ mod tests {
                 }
             }
         }
-        let [one] = g.apply([&b[..]]);
-        assert_eq!(one, got[1]);
+        assert_eq!(g.apply_packed::<3>(&b), got[1]);
     }
 }
