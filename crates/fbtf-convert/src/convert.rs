@@ -1319,29 +1319,39 @@ fn scatter(
     const GROUP: usize = 4;
     // The flat images of images packed `K` floats per pixel (`K / 3` images): the plan, then
     // the back-projection's passes.
+    // `f` and `res` are scratch buffers, reused (a fresh buffer of this size is mapped anew by
+    // the allocator, page by page: docs/convert-speed.md).
     fn flat_of<const K: usize>(
         src: &[f32],
-        plan: &Gather,
-        back: Option<&BackProjection>,
-        passes: usize,
-    ) -> Vec<f32> {
-        let mut f = plan.apply_packed::<K>(src);
+        (plan, back, passes): (&Gather, Option<&BackProjection>, usize),
+        f: &mut Vec<f32>,
+        res: &mut Vec<f32>,
+    ) {
+        plan.apply_packed_into::<K>(src, f);
         if let Some(bp) = back {
-            bp.run::<K>(&mut f, src, passes);
+            bp.run::<K>(f, src, res, passes);
         }
-        f
     }
-    let back = back.as_ref();
+    thread_local! {
+        /// Per pool thread: four images packed, their flat images, the residuals.
+        static SCRATCH: std::cell::RefCell<[Vec<f32>; 3]> = Default::default();
+    }
+    let how = (&plan, back.as_ref(), rule.refine);
     let flat: Vec<Vec<f32>> = images
         .par_chunks(GROUP)
         .flat_map_iter(|group| match group {
-            [a, b, c, d] => {
-                let src = pack([&a.rgb[..], &b.rgb[..], &c.rgb[..], &d.rgb[..]]);
-                Vec::from(unpack::<4>(&flat_of::<12>(&src, &plan, back, rule.refine)))
-            }
+            [a, b, c, d] => SCRATCH.with_borrow_mut(|[src, f, res]| {
+                pack_into([&a.rgb[..], &b.rgb[..], &c.rgb[..], &d.rgb[..]], src);
+                flat_of::<12>(src, how, f, res);
+                Vec::from(unpack::<4>(f))
+            }),
             _ => group
                 .iter()
-                .map(|img| flat_of::<3>(&img.rgb, &plan, back, rule.refine))
+                .map(|img| {
+                    let (mut f, mut res) = (Vec::new(), Vec::new());
+                    flat_of::<3>(&img.rgb, how, &mut f, &mut res);
+                    f
+                })
                 .collect(),
         })
         .collect();
@@ -1445,26 +1455,42 @@ impl Gather {
     }
 
     /// The outputs of inputs packed `K` floats per input, packed the same way.
+    #[cfg(test)]
     fn apply_packed<const K: usize>(&self, src: &[f32]) -> Vec<f32> {
+        let mut out = Vec::new();
+        self.apply_packed_into::<K>(src, &mut out);
+        out
+    }
+
+    /// [`Gather::apply_packed`] into `out` (resized; its capacity reused).
+    fn apply_packed_into<const K: usize>(&self, src: &[f32], out: &mut Vec<f32>) {
         let n = self.start.len() - 1;
-        let mut out = vec![0f32; n * K];
+        out.clear();
+        out.resize(n * K, 0.0);
         self.each_output_packed::<K>(src, |o, acc| {
             out[o * K..o * K + K].copy_from_slice(acc);
         });
-        out
     }
 }
 
 /// `N` RGB images of the same size side by side: pixel `p` of image `n` at `p · 3N + 3n`.
+#[cfg(test)]
 fn pack<const N: usize>(src: [&[f32]; N]) -> Vec<f32> {
+    let mut out = Vec::new();
+    pack_into(src, &mut out);
+    out
+}
+
+/// [`pack`] into `out` (resized; its capacity reused).
+fn pack_into<const N: usize>(src: [&[f32]; N], out: &mut Vec<f32>) {
     let pixels = src[0].len() / 3;
-    let mut out = vec![0f32; pixels * 3 * N];
+    out.clear();
+    out.resize(pixels * 3 * N, 0.0);
     for (n, img) in src.iter().enumerate() {
         for (p, px) in img.chunks_exact(3).enumerate() {
             out[p * 3 * N + 3 * n..p * 3 * N + 3 * n + 3].copy_from_slice(px);
         }
     }
-    out
 }
 
 /// The `N` images of [`pack`].
@@ -1528,15 +1554,17 @@ impl BackProjection {
 
     /// `passes` passes over the flat images `f` of the images `img`, both packed `K` floats per
     /// pixel ([`pack`]).
-    fn run<const K: usize>(&self, f: &mut [f32], img: &[f32], passes: usize) {
-        let mut res = vec![0f32; img.len()];
+    /// `res` is scratch space (resized; its capacity reused).
+    fn run<const K: usize>(&self, f: &mut [f32], img: &[f32], res: &mut Vec<f32>, passes: usize) {
+        res.clear();
+        res.resize(img.len(), 0.0);
         for _ in 0..passes {
             self.look.each_output_packed::<K>(f, |p, pred| {
                 for k in 0..K {
                     res[p * K + k] = img[p * K + k] - pred[k];
                 }
             });
-            self.back.each_output_packed::<K>(&res, |t, acc| {
+            self.back.each_output_packed::<K>(res, |t, acc| {
                 let k = self.inv_norm[t];
                 if k > 0.0 {
                     for (v, &a) in f[t * K..t * K + K].iter_mut().zip(acc) {
