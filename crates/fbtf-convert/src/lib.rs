@@ -26,8 +26,8 @@ pub mod parallax;
 mod relief;
 
 pub use convert::{
-    ConvertOptions, ConvertSummary, Fill, FlatSampler, LINEAR_EDGE, Meso, Progress, SHARP_WEIGHT,
-    StageTimes, TENT_REACH, ViewSummary, convert,
+    ConvertOptions, ConvertSummary, FOLD_MIN_PIXELS, FOLD_OVERHANG, Fill, FlatSampler, LINEAR_EDGE,
+    Meso, Progress, SHARP_WEIGHT, StageTimes, TENT_REACH, ViewSummary, convert,
 };
 pub use export::{ExportOptions, ExportSummary, Select, export};
 pub use meso::MesoError;
