@@ -237,8 +237,13 @@ fn tent(d: f64) -> f64 {
 
 /// The map at reference pixel `(i, j)` of the periodic grid, unwrapped: a pixel `k` periods
 /// away maps `k` flat periods away.
+#[inline]
 fn unwrapped(map: &[DVec2], (w, h): (usize, usize), i: i64, j: i64) -> DVec2 {
     let (wi, hi) = (w as i64, h as i64);
+    if (0..wi).contains(&i) && (0..hi).contains(&j) {
+        // inside the tile: no period to add (and no division)
+        return map[j as usize * w + i as usize];
+    }
     let (ii, jj) = (i.rem_euclid(wi), j.rem_euclid(hi));
     let shift = DVec2::new(((i - ii) / wi) as f64, ((j - jj) / hi) as f64);
     map[jj as usize * w + ii as usize] + shift
