@@ -7,9 +7,10 @@
 //! surface of spec §9.5). Each pixel's linear colour is splatted with bilinear weights onto the
 //! four flat texels around its hit and normalized by the summed weights; flat texels no pixel
 //! reaches are filled by push-pull (`fbtf::fill::push_pull`). The rebuild looks the flat image up
-//! bilinearly at the same hit. `fbtf convert` runs with its defaults (2 × 2 rays per texel,
-//! masks and the view-consistent fill) through the same height map, and its file is rebuilt
-//! through its own VDIM. Both store their flat samples in the same encoding (`--encoding`,
+//! bilinearly at the same hit. `fbtf convert` runs with its defaults (docs/masks.md: one ray per
+//! pixel centre, the linear interpolant, one-texel tents where they gather enough weight, one
+//! pass of back-projection, the view-consistent fill) through the same height map, and its file
+//! is rebuilt through its own VDIM. Both store their flat samples in the same encoding (`--encoding`,
 //! default `u8`: 8-bit sRGB, what `convert` writes for PNG input; `f16`: linear half floats),
 //! so the baseline's samples are rounded as the file's are.
 //!
