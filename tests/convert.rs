@@ -615,6 +615,55 @@ fn push_pull_fills_masked_samples_in_range() {
         }
     }
     validate(&out);
+    // A heightfield's defaults, recorded; a pixel count given on the command line wins, and
+    // masks the texels of the ridge's walls that the views see edge-on.
+    let rs = &r.meta().provenance.extra["convert"]["resampling"];
+    assert_eq!(
+        (&rs["folds"], &rs["refine"], &rs["min_pixels"]),
+        (&false.into(), &1.into(), &0.0.into()),
+        "{rs}"
+    );
+    let strict = dir.path().join("strict.fbtf");
+    let o = fbtf(&[
+        "convert",
+        s(&src),
+        "-o",
+        s(&strict),
+        "--height",
+        s(&hmap),
+        "--height-scale",
+        "0.15",
+        "--min-pixels",
+        "0.9",
+        "--refine",
+        "0",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let masked_strict: f64 = j["convert"]["per_view"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v["masked_fraction"].as_f64().unwrap())
+        .sum();
+    assert!(
+        masked_strict > masked.iter().sum::<f64>(),
+        "{masked_strict} vs {masked:?}"
+    );
+    let r = fbtf::Reader::open(&strict).unwrap();
+    let rs = &r.meta().provenance.extra["convert"]["resampling"];
+    assert_eq!(
+        (&rs["refine"], &rs["min_pixels"]),
+        (&0.into(), &0.9.into()),
+        "{rs}"
+    );
+    for bad in ["-1", "17", "many"] {
+        let arg = format!("--min-pixels={bad}");
+        let o = fbtf(&["convert", s(&src), "-o", s(&strict), &arg]);
+        assert_eq!(o.status.code(), Some(2), "{bad}: {}", text(&o));
+        assert!(text(&o).contains("--min-pixels"), "{bad}: {}", text(&o));
+    }
 }
 
 #[test]
