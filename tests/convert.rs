@@ -574,26 +574,32 @@ fn push_pull_fills_masked_samples_in_range() {
         .unwrap()
         .save(&hmap)
         .unwrap();
+    // converts with the ridge's height map and `extra`; the masked fraction per view
+    let convert = |out: &Path, extra: &[&str]| -> Vec<f64> {
+        let mut args = vec![
+            "convert",
+            s(&src),
+            "-o",
+            s(out),
+            "--height",
+            s(&hmap),
+            "--height-scale",
+            "0.15",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        let o = fbtf(&args);
+        assert!(o.status.success(), "{}", text(&o));
+        let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        summary["convert"]["per_view"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v["masked_fraction"].as_f64().unwrap())
+            .collect()
+    };
     let out = dir.path().join("ridge.fbtf");
-    let o = fbtf(&[
-        "convert",
-        s(&src),
-        "-o",
-        s(&out),
-        "--height",
-        s(&hmap),
-        "--height-scale",
-        "0.15",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let masked: Vec<f64> = summary["convert"]["per_view"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v["masked_fraction"].as_f64().unwrap())
-        .collect();
+    let masked = convert(&out, &[]);
     assert_eq!(masked[0], 0.0, "zenith sees everything");
     assert!(
         masked[1] > 0.02,
@@ -624,28 +630,8 @@ fn push_pull_fills_masked_samples_in_range() {
         "{rs}"
     );
     let strict = dir.path().join("strict.fbtf");
-    let o = fbtf(&[
-        "convert",
-        s(&src),
-        "-o",
-        s(&strict),
-        "--height",
-        s(&hmap),
-        "--height-scale",
-        "0.15",
-        "--min-pixels",
-        "0.9",
-        "--refine",
-        "0",
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", text(&o));
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let masked_strict: f64 = j["convert"]["per_view"]
-        .as_array()
-        .unwrap()
+    let masked_strict: f64 = convert(&strict, &["--min-pixels", "0.9", "--refine", "0"])
         .iter()
-        .map(|v| v["masked_fraction"].as_f64().unwrap())
         .sum();
     assert!(
         masked_strict > masked.iter().sum::<f64>(),

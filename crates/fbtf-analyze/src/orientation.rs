@@ -85,7 +85,7 @@ pub fn detect(
     for &v in &vs {
         let imgs = ls
             .par_iter()
-            .map(|&l| catalog.read_image(v, l).map(|i| box_down(&i, k)))
+            .map(|&l| catalog.read_image(v, l).map(|i| box_down(i, k)))
             .collect::<Result<Vec<Image>, _>>()
             .map_err(|e| Error::Classic(BoxError::from(e)))?;
         source.push((catalog.views[v], imgs));
@@ -161,9 +161,9 @@ pub fn probe_step(width: usize, height: usize) -> usize {
 }
 
 /// `img` with each `k × k` block of pixels averaged (linear RGB); `img` itself for `k` = 1.
-fn box_down(img: &Image, k: usize) -> Image {
+fn box_down(img: Image, k: usize) -> Image {
     if k <= 1 {
-        return img.clone();
+        return img;
     }
     let (w, h) = (img.width / k, img.height / k);
     let mut rgb = vec![0f32; w * h * 3];
@@ -282,10 +282,10 @@ mod tests {
                 .flat_map(|p| [(p % 4 + 10 * (p / 4)) as f32, 1.0, (p / 4) as f32])
                 .collect(),
         };
-        let d = box_down(&img, 2);
+        let d = box_down(img.clone(), 2);
         assert_eq!((d.width, d.height), (2, 1));
         assert_eq!(d.rgb, vec![5.5, 1.0, 0.5, 7.5, 1.0, 0.5]);
-        assert_eq!(box_down(&img, 1).rgb, img.rgb);
+        assert_eq!(box_down(img.clone(), 1).rgb, img.rgb);
     }
 
     fn score(frame: Frame, s: f64) -> FrameScore {

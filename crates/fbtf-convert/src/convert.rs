@@ -144,9 +144,10 @@ pub enum Fill {
     PushPull,
 }
 
-/// Seconds spent per stage, summed over views. Decoding, VDIM, scattering and push-pull run on
-/// the converting thread; the writing of finished views (`write_s`, `levels_s`) runs on its own
-/// thread at the same time, so the stages add up to more than the total.
+/// Seconds spent per stage, summed over views. Decoding, VDIM, scattering, push-pull and the
+/// compression of each view's level-0 reflectance tiles run on the converting thread; appending
+/// finished views and their coarser levels runs on the writer thread at the same time, so the
+/// stages add up to more than the total.
 #[derive(Clone, Debug, Default, Serialize)]
 pub struct StageTimes {
     /// Reading and decoding images.
@@ -159,7 +160,8 @@ pub struct StageTimes {
     pub pushpull_s: f64,
     /// Resolution levels.
     pub levels_s: f64,
-    /// Encoding and writing tiles, and committing the file.
+    /// Encoding and writing tiles, and committing the file: the level-0 reflectance compressed
+    /// on the converting thread plus what the writer thread spends.
     pub write_s: f64,
     /// The converting thread waiting for the writer thread to take a finished view (the part of
     /// the writing that is not overlapped).
