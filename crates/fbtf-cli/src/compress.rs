@@ -33,7 +33,10 @@ of its own, from the tile mesh (vdim_cast_mesh, version 1.3); a reader of a lowe
 refuses the file (FB4004). The cast is first checked against the stored offsets; a file without\n\
 a mesostructure, or whose offsets the cast does not reproduce, is refused.\n\n\
 Unless --no-check, the rebuilt classic images of the output are compared with those of\n\
-the input (mean and 95th percentile ΔE76).")]
+the input (mean and 95th percentile ΔE76).\n\n\
+Each spatial factor is rounded to a power-of-two step (--quantization, default 0.02: the\n\
+rounding adds at most 2 % of the fit's residual variance); at 256² this halves the factors'\n\
+stored size, so twice the components fit in the same bytes.")]
 pub struct Args {
     /// The .fbtf file (stored or factorized reflectance).
     input: PathBuf,
@@ -82,6 +85,11 @@ pub struct Args {
     /// shadows back in. auto: stored where the samples show a shadow; on: always; off: never.
     #[arg(long, default_value = "auto", value_name = "auto|on|off")]
     shadows: String,
+    /// Round each spatial factor to a power-of-two step whose noise adds at most this fraction
+    /// of the fit's residual variance, split over the components (annex FZ.5): the low bits it
+    /// clears cost little after shuffle and zstd. 0 keeps the nearest f16.
+    #[arg(long, default_value_t = fbtf_compress::DEFAULT_QUANTIZATION, value_name = "FRACTION")]
+    quantization: f64,
     /// Do not compare the output's rebuilt classic images with the input's.
     #[arg(long)]
     no_check: bool,
@@ -122,7 +130,15 @@ pub fn run(args: Args) -> CliResult {
                 .into(),
         );
     }
+    if !(0.0..=1.0).contains(&args.quantization) {
+        return Err(format!(
+            "--quantization {}: expected a fraction of the residual variance from 0 to 1",
+            args.quantization
+        )
+        .into());
+    }
     let opts = Options::default()
+        .with_quantization(args.quantization)
         .with_shadows_mode(shadows)
         .with_vdim_cast(vdim_cast)
         .with_space(space)

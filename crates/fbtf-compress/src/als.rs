@@ -36,6 +36,9 @@ pub(crate) type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
 pub(crate) struct Hidden {
     pub(crate) by_texel: Vec<Vec<u32>>,
     pub(crate) by_view: Vec<Vec<u32>>,
+    /// The texels grouped by the views that hide them (each group's texels share one normal
+    /// matrix in the spatial solve), in the order of each group's first texel.
+    pub(crate) groups: Vec<Vec<u32>>,
 }
 
 impl Hidden {
@@ -50,7 +53,21 @@ impl Hidden {
                 }
             }
         }
-        Hidden { by_texel, by_view }
+        let mut index: std::collections::HashMap<&[u32], usize> = std::collections::HashMap::new();
+        let mut groups: Vec<Vec<u32>> = Vec::new();
+        for (t, hid) in by_texel.iter().enumerate() {
+            let g = *index.entry(hid.as_slice()).or_insert_with(|| {
+                groups.push(Vec::new());
+                groups.len() - 1
+            });
+            groups[g].push(t as u32);
+        }
+        drop(index);
+        Hidden {
+            by_texel,
+            by_view,
+            groups,
+        }
     }
 }
 
@@ -242,10 +259,13 @@ pub(crate) fn solve_spatial(
             total.iter_mut().zip(g).for_each(|(t, x)| *t += x);
         }
         let b = &rhs[c];
-        let solved: Vec<(Vec<f32>, f64)> = (0..s.texels)
-            .into_par_iter()
-            .map(|t| {
-                let hid = &hidden.by_texel[t];
+        // One normal matrix per group of texels hidden by the same views (on the converted 256²
+        // bouton 18 648 groups for 65 536 texels), factored once and solved for all of them.
+        let solved: Vec<(Vec<f32>, f64)> = hidden
+            .groups
+            .par_iter()
+            .map(|g| {
+                let hid = &hidden.by_texel[g[0] as usize];
                 let mut h = if hid.len() * 2 <= s.views {
                     let mut h = total.clone();
                     for &v in hid {
@@ -261,32 +281,42 @@ pub(crate) fn solve_spatial(
                     }
                     h
                 };
-                let bt: Vec<f64> = b[t * n..(t + 1) * n]
-                    .iter()
-                    .map(|&x| f64::from(x))
-                    .collect();
+                let m = g.len();
+                let bt = Mat::<f64>::from_fn(n, m, |i, j| f64::from(b[g[j] as usize * n + i]));
                 let mut sol = bt.clone();
                 let hc = if residual { h.clone() } else { Vec::new() };
-                if !solve_spd(&mut h, n, &mut sol) {
-                    sol.iter_mut().for_each(|x| *x = 0.0);
+                if !solve_spd_many(&mut h, n, sol.as_mut()) {
+                    sol.fill(0.0);
+                }
+                let mut out = vec![0f32; m * n];
+                for j in 0..m {
+                    for i in 0..n {
+                        out[j * n + i] = sol[(i, j)] as f32;
+                    }
                 }
                 if !residual {
-                    return (sol.iter().map(|&x| x as f32).collect(), 0.0);
+                    return (out, 0.0);
                 }
                 // residual = Σx² − 2 s·b + sᵀ H s (the part of Σx² is added per channel)
-                let mut quad = 0.0;
-                for i in 0..n {
-                    let hs: f64 = (0..n).map(|j| hc[i * n + j] * sol[j]).sum();
-                    quad += sol[i] * hs;
+                let mut r = 0.0;
+                for j in 0..m {
+                    let mut quad = 0.0;
+                    for i in 0..n {
+                        let hs: f64 = (0..n).map(|k| hc[i * n + k] * sol[(k, j)]).sum();
+                        quad += sol[(i, j)] * hs;
+                    }
+                    let lin: f64 = (0..n).map(|i| sol[(i, j)] * bt[(i, j)]).sum();
+                    r += quad - 2.0 * lin;
                 }
-                let lin: f64 = sol.iter().zip(&bt).map(|(a, b)| a * b).sum();
-                (sol.iter().map(|&x| x as f32).collect(), quad - 2.0 * lin)
+                (out, r)
             })
             .collect();
-        let mut sp = Vec::with_capacity(s.texels * n);
+        let mut sp = vec![0f32; s.texels * n];
         let mut res = sum_sq[c];
-        for (v, r) in solved {
-            sp.extend_from_slice(&v);
+        for (g, (v, r)) in hidden.groups.iter().zip(solved) {
+            for (j, &t) in g.iter().enumerate() {
+                sp[t as usize * n..(t as usize + 1) * n].copy_from_slice(&v[j * n..(j + 1) * n]);
+            }
             res += r;
         }
         spatial.push(sp);
@@ -344,21 +374,16 @@ pub(crate) fn solve_angular(
                         }
                         k
                     };
-                    let chol = cholesky(&mut k, n);
+                    let mut b = Mat::<f64>::from_fn(n, s.lights, |i, l| {
+                        f64::from(rhs[c][(v * s.lights + l) * n + i])
+                    });
+                    if !solve_spd_many(&mut k, n, b.as_mut()) {
+                        b.fill(0.0);
+                    }
                     let mut out = vec![0f32; s.lights * n];
                     for l in 0..s.lights {
-                        let r = v * s.lights + l;
-                        let mut b: Vec<f64> = rhs[c][r * n..(r + 1) * n]
-                            .iter()
-                            .map(|&x| f64::from(x))
-                            .collect();
-                        if chol {
-                            cholesky_solve(&k, n, &mut b);
-                        } else {
-                            b.iter_mut().for_each(|x| *x = 0.0);
-                        }
-                        for (o, x) in out[l * n..(l + 1) * n].iter_mut().zip(&b) {
-                            *o = *x as f32;
+                        for i in 0..n {
+                            out[l * n + i] = b[(i, l)] as f32;
                         }
                     }
                     out
@@ -379,10 +404,13 @@ fn outer_add(g: &mut [f64], a: &[f32], w: f64) {
     }
 }
 
-/// In-place Cholesky of a symmetric `n × n` matrix with a small ridge (relative to its trace), so
-/// that a texel seen by few views gets the minimum-norm-like answer instead of a blow-up. False
-/// when the matrix is zero (nothing defines the unknowns).
-fn cholesky(h: &mut [f64], n: usize) -> bool {
+/// Solves `H X = B` in place of `B` (`n × m`) for a symmetric positive semi-definite `n × n`
+/// row-major `H` (overwritten by its factor), with a small ridge relative to its trace, so that a
+/// texel seen by few views gets the minimum-norm-like answer instead of a blow-up. False when the
+/// matrix is zero or not positive after the ridge (nothing defines the unknowns).
+pub(crate) fn solve_spd_many(h: &mut [f64], n: usize, b: MatMut<'_, f64>) -> bool {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt;
     let trace: f64 = (0..n).map(|i| h[i * n + i]).sum();
     if trace <= 0.0 || !trace.is_finite() {
         return false;
@@ -391,50 +419,32 @@ fn cholesky(h: &mut [f64], n: usize) -> bool {
     for i in 0..n {
         h[i * n + i] += ridge;
     }
-    for j in 0..n {
-        let mut d = h[j * n + j];
-        for k in 0..j {
-            d -= h[j * n + k] * h[j * n + k];
-        }
-        if d <= 0.0 {
-            return false;
-        }
-        let d = d.sqrt();
-        h[j * n + j] = d;
-        for i in j + 1..n {
-            let mut x = h[i * n + j];
-            for k in 0..j {
-                x -= h[i * n + k] * h[j * n + k];
-            }
-            h[i * n + j] = x / d;
-        }
-    }
-    true
-}
-
-fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    for i in 0..n {
-        let mut x = b[i];
-        for k in 0..i {
-            x -= l[i * n + k] * b[k];
-        }
-        b[i] = x / l[i * n + i];
-    }
-    for i in (0..n).rev() {
-        let mut x = b[i];
-        for k in i + 1..n {
-            x -= l[k * n + i] * b[k];
-        }
-        b[i] = x / l[i * n + i];
-    }
-}
-
-pub(crate) fn solve_spd(h: &mut [f64], n: usize, b: &mut [f64]) -> bool {
-    if !cholesky(h, n) {
+    let mut a = MatMut::from_row_major_slice_mut(h, n, n);
+    let mut mem = MemBuffer::new(
+        llt::factor::cholesky_in_place_scratch::<f64>(n, Par::Seq, Default::default()).or(
+            llt::solve::solve_in_place_scratch::<f64>(n, b.ncols(), Par::Seq),
+        ),
+    );
+    let stack = MemStack::new(&mut mem);
+    if llt::factor::cholesky_in_place(
+        a.as_mut(),
+        Default::default(),
+        Par::Seq,
+        stack,
+        Default::default(),
+    )
+    .is_err()
+    {
         return false;
     }
-    cholesky_solve(h, n, b);
+    llt::solve::solve_in_place_with_conj(a.as_ref(), faer::Conj::No, b, Par::Seq, stack);
     true
+}
+
+/// [`solve_spd_many`] for one right-hand side.
+pub(crate) fn solve_spd(h: &mut [f64], n: usize, b: &mut [f64]) -> bool {
+    let m = MatMut::from_column_major_slice_mut(b, n, 1);
+    solve_spd_many(h, n, m)
 }
 
 /// A small deterministic generator (SplitMix64) for the range finder.
@@ -472,6 +482,7 @@ mod tests {
         // 4x + 2y = 2, 2x + 3y = 1 → x = 0.5, y = 0
         assert!((b[0] - 0.5).abs() < 1e-6 && b[1].abs() < 1e-6, "{b:?}");
         let mut z = vec![0.0; 4];
-        assert!(!cholesky(&mut z, 2));
+        let mut b = vec![1.0, 1.0];
+        assert!(!solve_spd(&mut z, 2, &mut b));
     }
 }

@@ -106,6 +106,11 @@ pub struct Options {
     /// each flat texel, found from the samples ([`SHADOW_THRESHOLD`]), so that the factors model
     /// the unshadowed reflectance and the decoder multiplies the shadows back in.
     pub shadows: Shadows,
+    /// Rounding of the spatial factors (annex FZ.5): each component to a power-of-two step whose
+    /// noise adds at most this fraction of the fit's residual variance, split equally over the
+    /// components, so that their low significand bits are zero and cost little after `shuffle`
+    /// and `zstd`. 0 keeps every factor as its nearest `f16`.
+    pub quantization: f64,
 }
 
 /// When [`compress_file`] stores `factor_visibility` (annex FZ.1.7).
@@ -162,9 +167,14 @@ impl Default for Options {
             vdim_cast: false,
             keep_vdim_grid: false,
             shadows: Shadows::Auto,
+            quantization: DEFAULT_QUANTIZATION,
         }
     }
 }
+
+/// The default [`Options::quantization`]: the spatial factors' rounding adds at most 2 % of the
+/// fit's residual variance (about 1 % of its RMS error).
+pub const DEFAULT_QUANTIZATION: f64 = 0.02;
 
 impl Options {
     /// With `n` luminance components.
@@ -202,6 +212,13 @@ impl Options {
         self.render_layers_only = on;
         self
     }
+    /// The rounding of the spatial factors ([`Options::quantization`]): a fraction of the
+    /// residual variance, 0 for none.
+    pub fn with_quantization(mut self, fraction: f64) -> Self {
+        self.quantization = fraction;
+        self
+    }
+
     /// Whether `factor_visibility` is found and stored (flat space only): `true` is
     /// [`Shadows::On`], `false` [`Shadows::Off`].
     pub fn with_shadows(mut self, on: bool) -> Self {
@@ -262,6 +279,8 @@ pub struct Report {
     /// Per channel, the RMS of the fit's residual over the defined samples, in the transfer
     /// domain of the decorrelated channel (before rounding the spatial factors to `f16`).
     pub rms: Vec<f64>,
+    /// The spatial factors' rounding ([`Options::quantization`]; 0: the nearest `f16`).
+    pub quantization: f64,
     /// Seconds reading the samples, fitting, writing.
     pub seconds: Stages,
     /// Per level whose offsets are cast (`--vdim cast`), how the cast compares with the stored
@@ -627,6 +646,12 @@ fn fit_samples<S: ReadAt>(
         (cur, cw, ch) = (next, nw, nh);
         vis = next_vis;
     }
+    if opts.quantization > 0.0 {
+        let steps = spatial_steps(&angular_q, &residual, &comps, nmax, rows, opts.quantization);
+        for (_, plane) in levels.iter_mut() {
+            quantize_planes(plane, &steps);
+        }
+    }
     Ok(Factorized {
         space: opts.space,
         render_layers_only: opts.render_layers_only,
@@ -693,6 +718,56 @@ impl Factorized {
             visibility: self.visibility.clone(),
             rms: self.rms.clone(),
         })
+    }
+}
+
+/// Per channel `c` and component `k` (`steps[c·nmax + k]`, 0 for unused components): the step
+/// the spatial factor is rounded to (annex FZ.5), a power of two (so that every multiple the
+/// factors take is an `f16` value) at most the one whose rounding noise, `step²/12` per texel
+/// times the mean square of the component's angular factor, is `fraction / n_c` of the fit's
+/// residual variance of the channel: the rounding adds at most `fraction` of that variance,
+/// split equally over the components.
+fn spatial_steps(
+    angular: &[Vec<f32>],
+    residual: &[(f64, u64)],
+    comps: &[usize],
+    nmax: usize,
+    rows: usize,
+    fraction: f64,
+) -> Vec<f32> {
+    let mut steps = vec![0f32; comps.len() * nmax];
+    for (c, &n) in comps.iter().enumerate() {
+        let (ss, count) = residual[c];
+        let variance = ss / count.max(1) as f64;
+        let per_component = fraction * variance / n.max(1) as f64;
+        for k in 0..n {
+            let mean_sq = (0..rows)
+                .map(|row| f64::from(angular[c][row * n + k]).powi(2))
+                .sum::<f64>()
+                / rows.max(1) as f64;
+            let step = (12.0 * per_component / mean_sq.max(f64::MIN_POSITIVE)).sqrt();
+            // 2^-24, the least f16 step, when the fit is exact; 1 (the factor's magnitude) when
+            // the angular factor is zero
+            let e = if step.is_finite() {
+                step.log2().floor().clamp(-24.0, 0.0)
+            } else {
+                0.0
+            };
+            steps[c * nmax + k] = 2f32.powi(e as i32);
+        }
+    }
+    steps
+}
+
+/// Rounds each plane (`[C·nmax][texels]`) of a level's spatial factors to its step.
+fn quantize_planes(planes: &mut [f32], steps: &[f32]) {
+    let texels = planes.len() / steps.len().max(1);
+    for (plane, &step) in planes.chunks_exact_mut(texels.max(1)).zip(steps) {
+        if step > 0.0 {
+            plane
+                .iter_mut()
+                .for_each(|x| *x = (*x / step).round() * step);
+        }
     }
 }
 
@@ -1036,6 +1111,7 @@ pub fn compress_file(
         mask_bytes: mask,
         other_bytes: other,
         rms: f.rms,
+        quantization: opts.quantization,
         seconds: Stages { read, fit, write },
         vdim_cast: f.vdim_cast,
     })

@@ -798,6 +798,7 @@ pub fn write_carrier(
         mask_bytes: mask,
         other_bytes: other,
         rms: Vec::new(),
+        quantization: 0.0,
         seconds: crate::Stages::default(),
         vdim_cast: Vec::new(),
     })

@@ -401,3 +401,74 @@ fn a_file_without_shadows_gets_no_visibility_below_its_shadow_threshold() {
     assert!(f.visibility.as_ref().unwrap().iter().all(|&q| q == 255));
     assert!(worst_relative(&decoded(&out), &input.samples) < 4e-3);
 }
+
+/// `factor_spatial` at level 0 of a file, as `f32`, and its stored bytes.
+fn spatial_factors(bytes: &[u8]) -> (Vec<f32>, u64) {
+    let r = Reader::from_bytes(bytes.to_vec()).unwrap();
+    let id = r.array("factor_spatial", 0).unwrap();
+    let raw = r.read_array(id).unwrap();
+    let values = raw
+        .chunks_exact(2)
+        .map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32())
+        .collect();
+    let stored = r
+        .arrays()
+        .filter(|(_, a)| a.spec.name == "factor_spatial")
+        .map(|(_, a)| a.stored_bytes)
+        .sum();
+    (values, stored)
+}
+
+#[test]
+fn rounded_spatial_factors_take_power_of_two_steps_and_cost_at_most_their_share_of_the_error() {
+    // Rank 4 fitted with 2 components: the residual is the other two, and the rounding may add
+    // at most 5 % of its variance (about 2.5 % of the RMS error).
+    let input = low_rank_file((4, 5, 32, 32, 3), 4, |_, _| false, false);
+    let fit = |q: f64| linear(2).with_quantization(q);
+    let plain = compress(&input.bytes, &fit(0.0));
+    let rounded = compress(&input.bytes, &fit(0.05));
+    let (e_plain, e_rounded) = (
+        rms(&decoded(&plain), &input.samples),
+        rms(&decoded(&rounded), &input.samples),
+    );
+    assert!(e_plain > 1e-3, "the fit should leave a residual: {e_plain}");
+    assert!(e_rounded >= e_plain * 0.999, "{e_rounded} vs {e_plain}");
+    assert!(
+        e_rounded <= e_plain * (1.05f32).sqrt() * 1.01,
+        "rounding added more than its share: {e_rounded} vs {e_plain}"
+    );
+    // Every component's plane is a multiple of one power of two, coarser than f16's own steps
+    // for most of the values.
+    let (values, stored_rounded) = spatial_factors(&rounded);
+    let (plain_values, stored_plain) = spatial_factors(&plain);
+    let texels = 32 * 32;
+    for (k, plane) in values.chunks_exact(texels).enumerate() {
+        let step = (0..=24)
+            .map(|e| 2f32.powi(-e))
+            .find(|&st| plane.iter().all(|&x| (x / st).fract() == 0.0))
+            .unwrap();
+        let magnitude = plane.iter().fold(0f32, |m, &x| m.max(x.abs()));
+        assert!(
+            step >= magnitude / 1024.0,
+            "component plane {k}: step {step}, values up to {magnitude}"
+        );
+    }
+    assert_ne!(values, plain_values);
+    // and the cleared bits cost less after shuffle and zstd
+    assert!(
+        stored_rounded * 10 < stored_plain * 8,
+        "{stored_rounded} vs {stored_plain} bytes"
+    );
+}
+
+#[test]
+fn an_exact_fit_keeps_its_factors_with_the_default_rounding() {
+    // No residual: the step is f16's least one and the rounding changes nothing.
+    let input = low_rank_file((4, 5, 6, 7, 3), 2, |_, _| false, false);
+    let opts = linear(2);
+    assert_eq!(opts.quantization, fbtf_compress::DEFAULT_QUANTIZATION);
+    let a = compress(&input.bytes, &opts);
+    let b = compress(&input.bytes, &opts.clone().with_quantization(0.0));
+    let (x, y) = (decoded(&a), decoded(&b));
+    assert!(worst_relative(&x, &y) < 1e-3, "{}", worst_relative(&x, &y));
+}
