@@ -352,26 +352,28 @@ pub(crate) fn solve_angular(
             let n = comps[c];
             let sp = &spatial[c];
             let mut total = vec![0f64; n * n];
-            for t in 0..s.texels {
-                outer_add(&mut total, &sp[t * n..(t + 1) * n], 1.0);
-            }
+            gram_add(
+                &mut total,
+                n,
+                (0..s.texels).map(|t| &sp[t * n..(t + 1) * n]),
+                1.0,
+                Par::rayon(0),
+            );
             let per_view: Vec<Vec<f32>> = (0..s.views)
                 .into_par_iter()
                 .map(|v| {
                     let hid = &hidden.by_view[v];
                     let mut k = if hid.len() * 2 <= s.texels {
                         let mut k = total.clone();
-                        for &t in hid {
-                            outer_add(&mut k, &sp[t as usize * n..][..n], -1.0);
-                        }
+                        let rows = hid.iter().map(|&t| &sp[t as usize * n..][..n]);
+                        gram_add(&mut k, n, rows, -1.0, Par::Seq);
                         k
                     } else {
                         let mut k = vec![0f64; n * n];
-                        for t in 0..s.texels {
-                            if s.defined(v, t) {
-                                outer_add(&mut k, &sp[t * n..][..n], 1.0);
-                            }
-                        }
+                        let rows = (0..s.texels)
+                            .filter(|&t| s.defined(v, t))
+                            .map(|t| &sp[t * n..][..n]);
+                        gram_add(&mut k, n, rows, 1.0, Par::Seq);
                         k
                     };
                     let mut b = Mat::<f64>::from_fn(n, s.lights, |i, l| {
@@ -392,6 +394,33 @@ pub(crate) fn solve_angular(
             per_view.concat()
         })
         .collect()
+}
+
+/// `g (n × n, row-major) += w · Σ r rᵀ` over the rows `r` (each of length `n`), as `f64`
+/// matrix products of 1024 rows at a time.
+fn gram_add<'a>(g: &mut [f64], n: usize, rows: impl Iterator<Item = &'a [f32]>, w: f64, par: Par) {
+    const CHUNK: usize = 1024;
+    let mut buf = Mat::<f64>::zeros(CHUNK, n);
+    let mut m = 0;
+    let flush = |buf: &Mat<f64>, m: usize, g: &mut [f64]| {
+        if m == 0 {
+            return;
+        }
+        let b = buf.as_ref().subrows(0, m);
+        let d = MatMut::from_row_major_slice_mut(g, n, n);
+        matmul(d, Accum::Add, b.transpose(), b, w, par);
+    };
+    for r in rows {
+        for (j, &x) in r.iter().enumerate() {
+            buf[(m, j)] = f64::from(x);
+        }
+        m += 1;
+        if m == CHUNK {
+            flush(&buf, m, g);
+            m = 0;
+        }
+    }
+    flush(&buf, m, g);
 }
 
 fn outer_add(g: &mut [f64], a: &[f32], w: f64) {

@@ -284,6 +284,71 @@ impl Factors {
         }
     }
 
+    /// [`Factors::image_block`] for the lights `l0..l0+el` of view `v` at once, into `out`
+    /// (`el·eh·ew·C` floats, light-major then texel-major), with the same sums in the same order
+    /// (so the same values): each spatial row is read once for all the lights, not once per image.
+    pub fn view_block(
+        &self,
+        v: usize,
+        (l0, el): (usize, usize),
+        (b0, eh): (usize, usize),
+        (a0, ew): (usize, usize),
+        out: &mut [f32],
+    ) {
+        let c = self.channels;
+        let per_image = eh * ew * c;
+        // a run of at most 1024 texels of one row for every light: 81 lights in 324 kB
+        let run = ew.clamp(1, 1024);
+        let mut acc = vec![0f32; el * run];
+        for ch in 0..c {
+            for r in 0..eh {
+                let mut x0 = 0;
+                while x0 < ew {
+                    let w = run.min(ew - x0);
+                    acc[..el * w].iter_mut().for_each(|p| *p = 0.0);
+                    let o = (b0 + r) * self.width + a0 + x0;
+                    for n in 0..self.model.components[ch] {
+                        let srow = &self.s_plane(ch, n)[o..o + w];
+                        let arow = &self.angular
+                            [((ch * self.n + n) * self.views + v) * self.lights + l0..][..el];
+                        for (dst, &a) in acc.chunks_exact_mut(w).zip(arow) {
+                            if a == 0.0 {
+                                continue;
+                            }
+                            for (p, &sv) in dst.iter_mut().zip(srow) {
+                                *p += a * sv;
+                            }
+                        }
+                    }
+                    for (l, dst) in acc.chunks_exact(w).take(el).enumerate() {
+                        let base = l * per_image + (r * ew + x0) * c + ch;
+                        for (k, &p) in dst.iter().enumerate() {
+                            out[base + k * c] = p;
+                        }
+                    }
+                    x0 += w;
+                }
+            }
+        }
+        for px in out[..el * per_image].chunks_exact_mut(c) {
+            self.model.correlate(px);
+        }
+        if let Some(q) = &self.visibility {
+            let hw = self.height * self.width;
+            for l in 0..el {
+                let plane = &q[(l0 + l) * hw..(l0 + l + 1) * hw];
+                let img = &mut out[l * per_image..(l + 1) * per_image];
+                for (r, row) in img.chunks_exact_mut(ew * c).enumerate() {
+                    let o = (b0 + r) * self.width + a0;
+                    for (px, &qv) in row.chunks_exact_mut(c).zip(&plane[o..o + ew]) {
+                        let k = visibility_share(qv);
+                        px.iter_mut().for_each(|x| *x *= k);
+                    }
+                }
+            }
+        }
+    }
+
     /// The stored-channel values of one texel's ABRDF `(a, b)` for views `v0..v0+ev` and lights
     /// `l0..l0+el`, into `out` (`ev·el·C` floats, view-major).
     pub fn abrdf_block(
