@@ -159,10 +159,10 @@ pub fn convert<'py>(
 }
 
 /// Compresses a `.fbtf` file with the factorized codec (spec §9.11), as `fbtf compress
-/// --components N [--vdim cast] [--render-layers-only] [--keep-vdim-grid] [--shadows M]` does;
-/// returns the codec's report.
+/// --components N [--iterations I] [--quantization F] [--vdim cast] [--render-layers-only]
+/// [--keep-vdim-grid] [--shadows M]` does; returns the codec's report.
 #[pyfunction]
-#[pyo3(signature = (input, output, *, components = 32, chroma_components = None, vdim = "stored", render_layers_only = false, keep_vdim_grid = false, shadows = "auto"))]
+#[pyo3(signature = (input, output, *, components = 32, chroma_components = None, vdim = "stored", render_layers_only = false, keep_vdim_grid = false, shadows = "auto", iterations = 6, quantization = fbtf_compress::DEFAULT_QUANTIZATION))]
 #[allow(clippy::too_many_arguments)]
 pub fn compress<'py>(
     py: Python<'py>,
@@ -174,7 +174,17 @@ pub fn compress<'py>(
     render_layers_only: bool,
     keep_vdim_grid: bool,
     shadows: &str,
+    iterations: usize,
+    quantization: f64,
 ) -> PyResult<Bound<'py, PyAny>> {
+    if !(0.0..=1.0).contains(&quantization) {
+        return Err(usage(
+            py,
+            format!(
+                "quantization {quantization}: expected a fraction of the residual variance from 0 to 1"
+            ),
+        ));
+    }
     let shadows: fbtf_compress::Shadows = match shadows.parse() {
         Ok(m) => m,
         Err(e) => return Err(usage(py, format!("shadows {e}"))),
@@ -192,6 +202,8 @@ pub fn compress<'py>(
     let opts = fbtf_compress::Options::default()
         .with_components(components)
         .with_chroma_components(chroma_components)
+        .with_iterations(iterations)
+        .with_quantization(quantization)
         .with_vdim_cast(cast)
         .with_render_layers_only(render_layers_only)
         .with_keep_vdim_grid(keep_vdim_grid)

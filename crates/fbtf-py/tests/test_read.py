@@ -94,6 +94,17 @@ def test_shadowed_file_reads_through_the_same_calls(material, tmp_path):
         fbtf.compress(material, tmp_path / "x.fbtf", shadows="maybe")
 
 
+def test_compress_rounds_spatial_factors_unless_told_not_to(material, tmp_path):
+    """`quantization` (annex FZ.5) is recorded in the report; rounding makes the factors smaller,
+    0 keeps the nearest f16; `iterations` is passed on; a fraction outside 0..1 is refused."""
+    plain = fbtf.compress(material, tmp_path / "plain.fbtf", components=4, quantization=0.0)
+    rounded = fbtf.compress(material, tmp_path / "rounded.fbtf", components=4, iterations=2)
+    assert plain["quantization"] == 0.0 and rounded["quantization"] == 0.02
+    assert rounded["factor_bytes"] < plain["factor_bytes"]
+    with pytest.raises(fbtf.FbtfError, match="quantization"):
+        fbtf.compress(material, tmp_path / "x.fbtf", quantization=2.0)
+
+
 def test_cast_offsets_read_through_the_same_calls(material, tmp_path):
     """`fbtf.compress(vdim="cast")` (spec §9.12): the offsets are left out of the file and cast
     from its heightfield on read; `vdim_offset` and the rebuilt images match the stored ones'."""
