@@ -130,13 +130,6 @@ pub fn run(args: Args) -> CliResult {
                 .into(),
         );
     }
-    if !(0.0..=1.0).contains(&args.quantization) {
-        return Err(format!(
-            "--quantization {}: expected a fraction of the residual variance from 0 to 1",
-            args.quantization
-        )
-        .into());
-    }
     let opts = Options::default()
         .with_quantization(args.quantization)
         .with_shadows_mode(shadows)

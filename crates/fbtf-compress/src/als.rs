@@ -62,7 +62,6 @@ impl Hidden {
             });
             groups[g].push(t as u32);
         }
-        drop(index);
         Hidden {
             by_texel,
             by_view,

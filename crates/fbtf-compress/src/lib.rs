@@ -348,6 +348,12 @@ fn load<S: ReadAt>(
     progress: &(dyn Fn(&str, usize, usize) + Sync),
 ) -> Result<Samples, Error> {
     let meta = r.meta();
+    if !(0.0..=1.0).contains(&opts.quantization) {
+        return Err(Error::Options(format!(
+            "quantization {}: expected a fraction of the residual variance from 0 to 1",
+            opts.quantization
+        )));
+    }
     let [v, l, h, w, c] = r.reflectance_shape(0)?.map(|x| x as usize);
     let comps = opts.components_for(c);
     let max = comps.iter().copied().max().unwrap_or(1);

@@ -472,3 +472,15 @@ fn an_exact_fit_keeps_its_factors_with_the_default_rounding() {
     let (x, y) = (decoded(&a), decoded(&b));
     assert!(worst_relative(&x, &y) < 1e-3, "{}", worst_relative(&x, &y));
 }
+
+#[test]
+fn a_rounding_fraction_outside_0_to_1_is_refused_by_name() {
+    let input = low_rank_file((2, 2, 4, 4, 3), 1, |_, _| false, false);
+    let r = Reader::from_bytes(input.bytes).unwrap();
+    for q in [-0.1, 2.0, f64::NAN] {
+        let e = factorize(&r, &linear(1).with_quantization(q), &|_, _, _| {})
+            .err()
+            .unwrap_or_else(|| panic!("quantization {q} accepted"));
+        assert!(e.to_string().contains("quantization"), "{e}");
+    }
+}

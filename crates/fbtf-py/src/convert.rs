@@ -177,14 +177,6 @@ pub fn compress<'py>(
     iterations: usize,
     quantization: f64,
 ) -> PyResult<Bound<'py, PyAny>> {
-    if !(0.0..=1.0).contains(&quantization) {
-        return Err(usage(
-            py,
-            format!(
-                "quantization {quantization}: expected a fraction of the residual variance from 0 to 1"
-            ),
-        ));
-    }
     let shadows: fbtf_compress::Shadows = match shadows.parse() {
         Ok(m) => m,
         Err(e) => return Err(usage(py, format!("shadows {e}"))),

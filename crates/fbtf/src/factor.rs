@@ -244,49 +244,16 @@ impl Factors {
         &self,
         v: usize,
         l: usize,
-        (b0, eh): (usize, usize),
-        (a0, ew): (usize, usize),
+        rows: (usize, usize),
+        cols: (usize, usize),
         out: &mut [f32],
     ) {
-        let c = self.channels;
-        let mut plane = vec![0f32; eh * ew];
-        for ch in 0..c {
-            plane.iter_mut().for_each(|p| *p = 0.0);
-            for n in 0..self.model.components[ch] {
-                let a = self.a(ch, n, v, l);
-                if a == 0.0 {
-                    continue;
-                }
-                let s = self.s_plane(ch, n);
-                for (r, row) in plane.chunks_exact_mut(ew).enumerate() {
-                    let o = (b0 + r) * self.width + a0;
-                    for (p, &sv) in row.iter_mut().zip(&s[o..o + ew]) {
-                        *p += a * sv;
-                    }
-                }
-            }
-            for (t, &p) in plane.iter().enumerate() {
-                out[t * c + ch] = p;
-            }
-        }
-        for px in out.chunks_exact_mut(c) {
-            self.model.correlate(px);
-        }
-        if let Some(q) = &self.visibility {
-            let plane = &q[l * self.height * self.width..(l + 1) * self.height * self.width];
-            for (r, row) in out.chunks_exact_mut(ew * c).enumerate() {
-                let o = (b0 + r) * self.width + a0;
-                for (px, &qv) in row.chunks_exact_mut(c).zip(&plane[o..o + ew]) {
-                    let k = visibility_share(qv);
-                    px.iter_mut().for_each(|x| *x *= k);
-                }
-            }
-        }
+        self.view_block(v, (l, 1), rows, cols, out);
     }
 
     /// [`Factors::image_block`] for the lights `l0..l0+el` of view `v` at once, into `out`
-    /// (`el·eh·ew·C` floats, light-major then texel-major), with the same sums in the same order
-    /// (so the same values): each spatial row is read once for all the lights, not once per image.
+    /// (`el·eh·ew·C` floats, light-major then texel-major): each spatial row is read once for all
+    /// the lights, not once per image, and each sample sums its components in order.
     pub fn view_block(
         &self,
         v: usize,

@@ -1487,21 +1487,7 @@ fn decode_factored(f: &Factors, start: &[u64; 5], extent: &[u64; 5], out: &mut [
         return;
     }
     let per_image = eh * ew * ec;
-    if el == 1 {
-        let mut x = vec![0f32; eh * ew * c];
-        for v in 0..ev {
-            f.image_block(v0 + v, l0, (b0, eh), (a0, ew), &mut x);
-            let o = v * per_image;
-            for (dst, px) in out[o..o + per_image]
-                .chunks_exact_mut(ec)
-                .zip(x.chunks_exact(c))
-            {
-                dst.copy_from_slice(&px[c0..c0 + ec]);
-            }
-        }
-        return;
-    }
-    // several lights: each view's images at once (the spatial rows read once for all of them)
+    // each view's images at once (the spatial rows read once for all its lights)
     if c0 == 0 && ec == c {
         for (v, dst) in out.chunks_exact_mut(el * per_image).take(ev).enumerate() {
             f.view_block(v0 + v, (l0, el), (b0, eh), (a0, ew), dst);
