@@ -34,9 +34,9 @@ refuses the file (FB4004). The cast is first checked against the stored offsets;
 a mesostructure, or whose offsets the cast does not reproduce, is refused.\n\n\
 Unless --no-check, the rebuilt classic images of the output are compared with those of\n\
 the input (mean and 95th percentile ΔE76).\n\n\
-Each spatial factor is rounded to a power-of-two step (--quantization, default 0.02: the\n\
-rounding adds at most 2 % of the fit's residual variance); at 256² this halves the factors'\n\
-stored size, so twice the components fit in the same bytes.")]
+Each angular and each spatial factor is rounded to a power-of-two step (--quantization,\n\
+default 0.02: each rounding adds at most 2 % of the fit's residual variance); at 256² this\n\
+halves the factors' stored size, so twice the components fit in the same bytes.")]
 pub struct Args {
     /// The .fbtf file (stored or factorized reflectance).
     input: PathBuf,
@@ -85,11 +85,17 @@ pub struct Args {
     /// shadows back in. auto: stored where the samples show a shadow; on: always; off: never.
     #[arg(long, default_value = "auto", value_name = "auto|on|off")]
     shadows: String,
-    /// Round each spatial factor to a power-of-two step whose noise adds at most this fraction
-    /// of the fit's residual variance, split over the components (annex FZ.5): the low bits it
-    /// clears cost little after shuffle and zstd. 0 keeps the nearest f16.
+    /// Round each angular and each spatial factor to a power-of-two step whose noise adds at
+    /// most this fraction of the fit's residual variance, split over the components (annex
+    /// FZ.5): the low bits it clears cost little after shuffle and zstd. 0 keeps the nearest
+    /// f16.
     #[arg(long, default_value_t = fbtf_compress::DEFAULT_QUANTIZATION, value_name = "FRACTION")]
     quantization: f64,
+    /// zstd level of the factor arrays, 1 to 22 (higher: smaller and slower to write; reading
+    /// speed barely changes). The mask, vdim_ref and mesostructure are written at level 19.
+    #[arg(long, default_value_t = fbtf_compress::DEFAULT_ZSTD_LEVEL, value_name = "LEVEL",
+          value_parser = clap::value_parser!(i32).range(1..=22))]
+    zstd_level: i32,
     /// Do not compare the output's rebuilt classic images with the input's.
     #[arg(long)]
     no_check: bool,
@@ -141,7 +147,8 @@ pub fn run(args: Args) -> CliResult {
         .with_transfer(transfer)
         .with_fit_fill(args.fit_fill)
         .with_render_layers_only(args.render_layers_only)
-        .with_keep_vdim_grid(args.keep_vdim_grid);
+        .with_keep_vdim_grid(args.keep_vdim_grid)
+        .with_zstd_level(args.zstd_level);
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     let quiet = args.json;
     let progress = move |stage: &str, done: usize, all: usize| {

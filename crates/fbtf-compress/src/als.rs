@@ -27,6 +27,9 @@ pub(crate) struct Fit {
     pub angular: Vec<Vec<f32>>,
     /// Per channel, `texels × n_c` row-major.
     pub spatial: Vec<Vec<f32>>,
+    /// Per channel, the sum of squared residuals of the last spatial solve on the defined
+    /// samples and their count.
+    pub residual: Vec<(f64, u64)>,
 }
 
 /// What the fit reports as it goes: `(stage, done, total)`.
@@ -89,6 +92,7 @@ pub(crate) fn fit(
     step("start");
     let mut angular = start(s, hidden, comps, block, seed);
     let mut spatial: Vec<Vec<f32>> = Vec::new();
+    let mut residual = Vec::new();
     for it in 0..=iterations {
         step("spatial factors");
         // Samples in shadow (a visibility below its least share) take the current model's
@@ -97,8 +101,9 @@ pub(crate) fn fit(
             angular: &angular,
             spatial: &spatial,
         });
-        spatial = solve_spatial(s, hidden, &angular, comps, block, false, imp).0;
-        if it == iterations {
+        let last = it == iterations;
+        (spatial, residual) = solve_spatial(s, hidden, &angular, comps, block, last, imp);
+        if last {
             break;
         }
         step("angular factors");
@@ -109,7 +114,11 @@ pub(crate) fn fit(
         angular = solve_angular(s, hidden, &spatial, comps, block, imp);
     }
     progress("fitted", passes, passes);
-    Fit { angular, spatial }
+    Fit {
+        angular,
+        spatial,
+        residual,
+    }
 }
 
 /// One pass over the data: `f(t0, t1, blocks)` per block of texels, `blocks[c]` as

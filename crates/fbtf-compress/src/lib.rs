@@ -106,10 +106,10 @@ pub struct Options {
     /// each flat texel, found from the samples ([`SHADOW_THRESHOLD`]), so that the factors model
     /// the unshadowed reflectance and the decoder multiplies the shadows back in.
     pub shadows: Shadows,
-    /// Rounding of the spatial factors (annex FZ.5): each component to a power-of-two step whose
-    /// noise adds at most this fraction of the fit's residual variance, split equally over the
-    /// components, so that their low significand bits are zero and cost little after `shuffle`
-    /// and `zstd`. 0 keeps every factor as its nearest `f16`.
+    /// Rounding of the angular and of the spatial factors (annex FZ.5): each component to a
+    /// power-of-two step whose noise adds at most this fraction of the fit's residual variance,
+    /// split equally over the components, so that their low significand bits are zero and cost
+    /// little after `shuffle` and `zstd`. 0 keeps every factor as its nearest `f16`.
     pub quantization: f64,
 }
 
@@ -160,7 +160,7 @@ impl Default for Options {
             transfer: FactorTransfer::Srgb,
             block_texels: 1024,
             seed: 0x5eed,
-            zstd_level: 9,
+            zstd_level: DEFAULT_ZSTD_LEVEL,
             fit_fill: false,
             render_layers_only: false,
             space: Space::Flat,
@@ -172,11 +172,19 @@ impl Default for Options {
     }
 }
 
-/// The default [`Options::quantization`]: the spatial factors' rounding adds at most 2 % of the
-/// fit's residual variance (about 1 % of its RMS error).
+/// The default [`Options::zstd_level`] of the factor arrays.
+pub const DEFAULT_ZSTD_LEVEL: i32 = 19;
+
+/// The default [`Options::quantization`]: each of the two roundings (angular, spatial) adds at
+/// most 2 % of the fit's residual variance (about 1 % of its RMS error).
 pub const DEFAULT_QUANTIZATION: f64 = 0.02;
 
 impl Options {
+    /// With zstd at this level for the factor arrays (1 to 22).
+    pub fn with_zstd_level(mut self, level: i32) -> Self {
+        self.zstd_level = level;
+        self
+    }
     /// With `n` luminance components.
     pub fn with_components(mut self, n: usize) -> Self {
         self.components = n;
@@ -573,7 +581,18 @@ fn fit_samples<S: ReadAt>(
     // factor to a maximum magnitude of 1, round the angular factors to f16, then solve the
     // spatial factors once more against the rounded angular factors.
     let angular_q: Vec<Vec<f32>> = (0..s.channels)
-        .map(|c| rounded_angular(&fit.angular[c], &fit.spatial[c], rows, texels, comps[c]))
+        .map(|c| {
+            let (ss, count) = fit.residual[c];
+            let noise = opts.quantization * ss / count.max(1) as f64 / comps[c].max(1) as f64;
+            rounded_angular(
+                &fit.angular[c],
+                &fit.spatial[c],
+                rows,
+                texels,
+                comps[c],
+                noise,
+            )
+        })
         .collect();
     progress("rounding", 0, 1);
     let imp = data::Impute {
@@ -751,15 +770,9 @@ fn spatial_steps(
                 .map(|row| f64::from(angular[c][row * n + k]).powi(2))
                 .sum::<f64>()
                 / rows.max(1) as f64;
-            let step = (12.0 * per_component / mean_sq.max(f64::MIN_POSITIVE)).sqrt();
             // 2^-24, the least f16 step, when the fit is exact; 1 (the factor's magnitude) when
             // the angular factor is zero
-            let e = if step.is_finite() {
-                step.log2().floor().clamp(-24.0, 0.0)
-            } else {
-                0.0
-            };
-            steps[c * nmax + k] = 2f32.powi(e as i32);
+            steps[c * nmax + k] = pow2_step(per_component, mean_sq, 0);
         }
     }
     steps
@@ -807,27 +820,59 @@ fn box_down(
 
 /// The angular factors to store for a fit `A·Sᵀ` (`rows × n`, `texels × n`): rotated to the SVD
 /// basis (components by decreasing energy), each multiplied by the largest magnitude of its
-/// spatial factor (so that the spatial factors solved against it are at most about 1), and
-/// rounded to `f16`.
+/// spatial factor (so that the spatial factors solved against it are at most about 1), rounded
+/// to a power-of-two step (annex FZ.5) whose noise, `step²/12` per row times the mean square of
+/// the component's spatial factor, is at most `noise` (0: no rounding), and rounded to `f16`.
+/// The spatial factors are solved again against the result, which takes up part of the noise.
 pub(crate) fn rounded_angular(
     a: &[f32],
     s: &[f32],
     rows: usize,
     texels: usize,
     n: usize,
+    noise: f64,
 ) -> Vec<f32> {
     let (mut a, sp) = svd_basis(a, s, rows, texels, n);
     for k in 0..n {
         let m = (0..texels)
             .map(|t| sp[t * n + k].abs())
             .fold(0f32, f32::max);
-        if m > 0.0 {
-            for row in 0..rows {
-                a[row * n + k] = f16::from_f32(a[row * n + k] * m).to_f32();
-            }
+        if m <= 0.0 {
+            continue;
+        }
+        // the spatial factor divided by m, as it will be solved
+        let mean_sq = (0..texels)
+            .map(|t| (f64::from(sp[t * n + k]) / f64::from(m)).powi(2))
+            .sum::<f64>()
+            / texels.max(1) as f64;
+        let step = pow2_step(noise, mean_sq, 8);
+        for row in 0..rows {
+            let x = a[row * n + k] * m;
+            let x = if step > 0.0 {
+                (x / step).round() * step
+            } else {
+                x
+            };
+            a[row * n + k] = f16::from_f32(x).to_f32();
         }
     }
     a
+}
+
+/// The power of two at most `sqrt(12 · noise / mean_sq)`: the rounding step whose noise
+/// (`step²/12` times a mean square of `mean_sq` it is multiplied by) is at most `noise`, between
+/// 2^−24 (the least `f16` step) and `2^max_exp`; 0 when `noise` is 0.
+fn pow2_step(noise: f64, mean_sq: f64, max_exp: i32) -> f32 {
+    if noise <= 0.0 {
+        return 0.0;
+    }
+    let step = (12.0 * noise / mean_sq.max(f64::MIN_POSITIVE)).sqrt();
+    let e = if step.is_finite() {
+        step.log2().floor().clamp(-24.0, f64::from(max_exp))
+    } else {
+        f64::from(max_exp)
+    };
+    2f32.powi(e as i32)
 }
 
 /// `A Sᵀ` in the basis of its singular vectors: `A' = Qa U Σ`, `S' = Qs V` from `A = Qa Ra`,
@@ -984,14 +1029,17 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
             // a cast needs the heightfield, and its mesh for "meso_uv" or the mesh cast (annex
             // VC.1.4)
             layers::MESO_HEIGHT if f.vdim_cast.iter().any(|c| c.surface == "heightfield") => {
-                w.copy_array(r, id)?;
+                rewrite_compact(w, r, id)?;
             }
             layers::MESO_VERTICES | layers::MESO_UV | layers::MESO_TRIANGLES
                 if f.vdim_cast.iter().any(|c| c.needs_mesh()) =>
             {
-                w.copy_array(r, id)?;
+                rewrite_compact(w, r, id)?;
             }
             name if drop_geometry && (name.starts_with("meso_") || name.starts_with("geom_")) => {}
+            layers::MASK | layers::VDIM_REF | layers::MESO_HEIGHT => {
+                rewrite_compact(w, r, id)?;
+            }
             _ => {
                 w.copy_array(r, id)?;
             }
@@ -1000,6 +1048,60 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
     for k in 0..r.skipped_arrays().len() {
         w.copy_skipped_array(r, k)?;
     }
+    Ok(())
+}
+
+/// zstd level of the small layers a compressed file keeps ([`rewrite_compact`]).
+pub const SMALL_LAYER_ZSTD: i32 = 19;
+
+/// Largest raw bytes of one tile of a layer written by [`rewrite_compact`].
+const COMPACT_TILE_BYTES: u64 = 4 << 20;
+
+/// Writes array `id` of `r` again, with the same values, in as few tiles as fit
+/// [`COMPACT_TILE_BYTES`] (whole along every axis but the first) and zstd at
+/// [`SMALL_LAYER_ZSTD`], after `shuffle` where that makes the whole array smaller: the mask, `vdim_ref` and the mesostructure of a
+/// converted file come in small tiles at a fast level, which at 128² cost twice the bytes
+/// (spec §8.3 lets the writer choose the grid and §8.4 the codecs).
+fn rewrite_compact<S: ReadAt, W: std::io::Write + std::io::Seek>(
+    w: &mut Writer<W>,
+    r: &Reader<S>,
+    id: fbtf::ArrayId,
+) -> Result<(), Error> {
+    let a = r.info(id);
+    let shape = a.spec.shape.clone();
+    let mut chunk = shape.clone();
+    if let Some(first) = chunk.first_mut() {
+        // raw bytes of one index of the first axis (bits packed, spec §8.2)
+        let inner = a
+            .spec
+            .dtype
+            .raw_len(shape[1..].iter().product::<u64>())
+            .unwrap_or(u64::MAX);
+        *first = (COMPACT_TILE_BYTES / inner.max(1)).clamp(1, shape[0].max(1));
+    }
+    let data = r.read_array(id)?;
+    // shuffle helps values whose high bytes repeat (the factors); smooth f32 fields such as
+    // vdim_ref and meso_height compress better without it: keep whichever is smaller
+    let size = a.spec.dtype.size();
+    let zstd_len =
+        |b: &[u8]| zstd::bulk::compress(b, SMALL_LAYER_ZSTD).map_or(usize::MAX, |z| z.len());
+    let shuffle = size >= 2 && {
+        let mut shuffled = vec![0u8; data.len()];
+        fbtf::shuffle::shuffle(&data, size, &mut shuffled);
+        zstd_len(&shuffled) < zstd_len(&data)
+    };
+    let mut codecs = Vec::new();
+    if shuffle {
+        codecs.push(fbtf::Codec::Shuffle);
+    }
+    codecs.push(fbtf::Codec::Zstd {
+        level: SMALL_LAYER_ZSTD,
+    });
+    let mut spec = a.spec.clone();
+    spec.chunk_shape = chunk;
+    spec.codecs = codecs;
+    let nid = w.add_array(spec)?;
+    w.write_array(nid, &data)?;
     Ok(())
 }
 

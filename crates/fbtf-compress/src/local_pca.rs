@@ -391,7 +391,9 @@ fn fit_clusters(
                 &|_, _, _| {},
             );
             let angular = (0..s.channels)
-                .map(|ch| rounded_angular(&f.angular[ch], &f.spatial[ch], rows, idx.len(), ck[ch]))
+                .map(|ch| {
+                    rounded_angular(&f.angular[ch], &f.spatial[ch], rows, idx.len(), ck[ch], 0.0)
+                })
                 .collect();
             Basis { comps: ck, angular }
         })

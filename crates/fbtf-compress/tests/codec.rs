@@ -403,9 +403,9 @@ fn a_file_without_shadows_gets_no_visibility_below_its_shadow_threshold() {
 }
 
 /// `factor_spatial` at level 0 of a file, as `f32`, and its stored bytes.
-fn spatial_factors(bytes: &[u8]) -> (Vec<f32>, u64) {
+fn factors(bytes: &[u8], name: &str) -> (Vec<f32>, u64) {
     let r = Reader::from_bytes(bytes.to_vec()).unwrap();
-    let id = r.array("factor_spatial", 0).unwrap();
+    let id = r.array(name, 0).unwrap();
     let raw = r.read_array(id).unwrap();
     let values = raw
         .chunks_exact(2)
@@ -413,16 +413,25 @@ fn spatial_factors(bytes: &[u8]) -> (Vec<f32>, u64) {
         .collect();
     let stored = r
         .arrays()
-        .filter(|(_, a)| a.spec.name == "factor_spatial")
+        .filter(|(_, a)| a.spec.name == name)
         .map(|(_, a)| a.stored_bytes)
         .sum();
     (values, stored)
 }
 
+/// The largest power of two (from 2^8 down to 2^-24) of which every value is a multiple.
+fn common_step(values: &[f32]) -> f32 {
+    (-8..=24)
+        .map(|e| 2f32.powi(-e))
+        .find(|&st| values.iter().all(|&x| (x / st).fract() == 0.0))
+        .unwrap()
+}
+
 #[test]
-fn rounded_spatial_factors_take_power_of_two_steps_and_cost_at_most_their_share_of_the_error() {
-    // Rank 4 fitted with 2 components: the residual is the other two, and the rounding may add
-    // at most 5 % of its variance (about 2.5 % of the RMS error).
+fn rounded_factors_take_power_of_two_steps_and_cost_at_most_their_share_of_the_error() {
+    // Rank 4 fitted with 2 components: the residual is the other two. Each of the two roundings
+    // (angular, then spatial) may add at most 5 % of its variance: at most 10 % in all, about
+    // 5 % of the RMS error; the spatial solve between them takes up part of the first.
     let input = low_rank_file((4, 5, 32, 32, 3), 4, |_, _| false, false);
     let fit = |q: f64| linear(2).with_quantization(q);
     let plain = compress(&input.bytes, &fit(0.0));
@@ -434,30 +443,57 @@ fn rounded_spatial_factors_take_power_of_two_steps_and_cost_at_most_their_share_
     assert!(e_plain > 1e-3, "the fit should leave a residual: {e_plain}");
     assert!(e_rounded >= e_plain * 0.999, "{e_rounded} vs {e_plain}");
     assert!(
-        e_rounded <= e_plain * (1.05f32).sqrt() * 1.01,
+        e_rounded <= e_plain * (1.10f32).sqrt() * 1.01,
         "rounding added more than its share: {e_rounded} vs {e_plain}"
     );
     // Every component's plane is a multiple of one power of two, coarser than f16's own steps
-    // for most of the values.
-    let (values, stored_rounded) = spatial_factors(&rounded);
-    let (plain_values, stored_plain) = spatial_factors(&plain);
-    let texels = 32 * 32;
-    for (k, plane) in values.chunks_exact(texels).enumerate() {
-        let step = (0..=24)
-            .map(|e| 2f32.powi(-e))
-            .find(|&st| plane.iter().all(|&x| (x / st).fract() == 0.0))
-            .unwrap();
-        let magnitude = plane.iter().fold(0f32, |m, &x| m.max(x.abs()));
-        assert!(
-            step >= magnitude / 1024.0,
-            "component plane {k}: step {step}, values up to {magnitude}"
-        );
+    // (1/1024 of the largest value) for most of the values.
+    for (name, plane) in [("factor_spatial", 32 * 32), ("factor_angular", 4 * 5)] {
+        let (values, stored_rounded) = factors(&rounded, name);
+        let (plain_values, stored_plain) = factors(&plain, name);
+        for (k, p) in values.chunks_exact(plane).enumerate() {
+            let magnitude = p.iter().fold(0f32, |m, &x| m.max(x.abs()));
+            if magnitude == 0.0 {
+                continue;
+            }
+            let step = common_step(p);
+            assert!(
+                step >= magnitude / 1024.0,
+                "{name} component {k}: step {step}, values up to {magnitude}"
+            );
+        }
+        assert_ne!(values, plain_values, "{name}");
+        // and the cleared bits cost less after shuffle and zstd
+        if name == "factor_spatial" {
+            assert!(
+                stored_rounded * 10 < stored_plain * 8,
+                "{name}: {stored_rounded} vs {stored_plain} bytes"
+            );
+        }
     }
-    assert_ne!(values, plain_values);
-    // and the cleared bits cost less after shuffle and zstd
-    assert!(
-        stored_rounded * 10 < stored_plain * 8,
-        "{stored_rounded} vs {stored_plain} bytes"
+}
+
+#[test]
+fn the_kept_mask_is_written_again_in_one_tile_with_the_same_bits() {
+    // The input's mask comes in one tile per view, uncompressed; the output keeps every bit in
+    // as few tiles as 4 MiB allow (here one) through zstd (annex FZ.5).
+    let input = low_rank_file((6, 3, 16, 16, 3), 2, |v, t| (v * 7 + t) % 5 == 0, false);
+    let out = compress(&input.bytes, &linear(2));
+    let (a, b) = (
+        Reader::from_bytes(input.bytes.clone()).unwrap(),
+        Reader::from_bytes(out).unwrap(),
+    );
+    let (ia, ib) = (a.array("mask", 0).unwrap(), b.array("mask", 0).unwrap());
+    assert_eq!(a.read_array(ia).unwrap(), input.mask);
+    assert_eq!(b.read_array(ib).unwrap(), input.mask);
+    assert_eq!(a.info(ia).spec.chunk_shape, vec![1, 16, 16]);
+    let spec = &b.info(ib).spec;
+    assert_eq!(spec.chunk_shape, vec![6, 16, 16]);
+    assert_eq!(
+        spec.codecs,
+        vec![fbtf::Codec::Zstd {
+            level: fbtf_compress::SMALL_LAYER_ZSTD
+        }]
     );
 }
 

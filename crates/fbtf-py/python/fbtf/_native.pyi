@@ -99,8 +99,8 @@ def compress(
 ) -> Dict[str, Any]:
     """Compress with the factorized codec (``fbtf compress --components N``); returns its report.
     ``iterations`` are the alternations of the fit (``--iterations``); ``quantization``
-    (``--quantization``, annex FZ.5) rounds each spatial factor to a power-of-two step that adds at
-    most that fraction of the fit's residual variance (0: the nearest ``f16``).
+    (``--quantization``, annex FZ.5) rounds each angular and each spatial factor to a power-of-two
+    step that adds at most that fraction of the fit's residual variance (0: the nearest ``f16``).
     ``shadows`` (``fbtf compress --shadows``): with ``"auto"`` a file whose samples show cast
     shadows stores them as ``factor_visibility`` (annex FZ.1.7, version 1.4), and the factors
     model the unshadowed reflectance; ``"on"`` always, ``"off"`` never.
