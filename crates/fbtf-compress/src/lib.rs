@@ -1051,7 +1051,8 @@ pub fn write_factorized<S: ReadAt, W: std::io::Write + std::io::Seek>(
     Ok(())
 }
 
-/// zstd level of the small layers a compressed file keeps ([`rewrite_compact`]).
+/// zstd level of the small layers a compressed file keeps and writes again (the mask, `vdim_ref`,
+/// the mesostructure; annex FZ.5).
 pub const SMALL_LAYER_ZSTD: i32 = 19;
 
 /// Largest raw bytes of one tile of a layer written by [`rewrite_compact`].
