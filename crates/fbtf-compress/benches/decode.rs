@@ -2,7 +2,8 @@
 //! VDIM, one ABRDF, warm (the factors decoded once by the first read, as an engine keeps them).
 //!
 //! The file is a 256×256 × 81 × 81 RGB material with 32/8/8 components (`FBTF_BENCH_SIZE`,
-//! `FBTF_BENCH_COMPONENTS` change them) whose factors and VDIM are made here: decoding costs
+//! `FBTF_BENCH_COMPONENTS` and `FBTF_BENCH_CHROMA`, a quarter of the components by default,
+//! change them) whose factors and VDIM are made here: decoding costs
 //! the same whatever the values. `cargo bench -p fbtf-compress --bench decode`.
 
 use std::hint::black_box;
@@ -22,6 +23,7 @@ fn env(name: &str, default: u64) -> u64 {
 fn file() -> Vec<u8> {
     let n = env("FBTF_BENCH_SIZE", 256);
     let k = env("FBTF_BENCH_COMPONENTS", 32);
+    let kc = env("FBTF_BENCH_CHROMA", (k / 4).max(2)).min(k);
     let d = DirectionSet::preset("ubo2003-81").unwrap();
     let (v, l) = (d.len() as u64, d.len() as u64);
     let meta = Metadata::new(
@@ -40,7 +42,7 @@ fn file() -> Vec<u8> {
         Provenance::this_tool("decode bench", vec![]),
     );
     let model = FactorModel {
-        components: vec![k as usize, (k / 4).max(2) as usize, (k / 4).max(2) as usize],
+        components: vec![k as usize, kc as usize, kc as usize],
         colour: FactorColour::YCoCg,
         transfer: FactorTransfer::Srgb,
     };

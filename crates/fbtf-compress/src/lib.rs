@@ -285,10 +285,13 @@ pub struct Report {
     /// Stored bytes of every other array.
     pub other_bytes: u64,
     /// Per channel, the RMS of the fit's residual over the defined samples, in the transfer
-    /// domain of the decorrelated channel (before rounding the spatial factors to `f16`).
+    /// domain of the decorrelated channel (after rounding the angular factors, before rounding
+    /// the spatial factors).
     pub rms: Vec<f64>,
-    /// The spatial factors' rounding ([`Options::quantization`]; 0: the nearest `f16`).
+    /// The factors' rounding ([`Options::quantization`]; 0: the nearest `f16`).
     pub quantization: f64,
+    /// The zstd level of the factor arrays ([`Options::zstd_level`]).
+    pub zstd_level: i32,
     /// Seconds reading the samples, fitting, writing.
     pub seconds: Stages,
     /// Per level whose offsets are cast (`--vdim cast`), how the cast compares with the stored
@@ -360,6 +363,12 @@ fn load<S: ReadAt>(
         return Err(Error::Options(format!(
             "quantization {}: expected a fraction of the residual variance from 0 to 1",
             opts.quantization
+        )));
+    }
+    if !(1..=22).contains(&opts.zstd_level) {
+        return Err(Error::Options(format!(
+            "zstd level {}: expected 1 to 22",
+            opts.zstd_level
         )));
     }
     let [v, l, h, w, c] = r.reflectance_shape(0)?.map(|x| x as usize);
@@ -1221,6 +1230,7 @@ pub fn compress_file(
         other_bytes: other,
         rms: f.rms,
         quantization: opts.quantization,
+        zstd_level: opts.zstd_level,
         seconds: Stages { read, fit, write },
         vdim_cast: f.vdim_cast,
     })

@@ -801,6 +801,7 @@ pub fn write_carrier(
         other_bytes: other,
         rms: Vec::new(),
         quantization: 0.0,
+        zstd_level,
         seconds: crate::Stages::default(),
         vdim_cast: Vec::new(),
     })

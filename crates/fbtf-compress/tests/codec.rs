@@ -510,7 +510,7 @@ fn an_exact_fit_keeps_its_factors_with_the_default_rounding() {
 }
 
 #[test]
-fn a_rounding_fraction_outside_0_to_1_is_refused_by_name() {
+fn a_rounding_fraction_outside_0_to_1_or_a_zstd_level_outside_1_to_22_is_refused_by_name() {
     let input = low_rank_file((2, 2, 4, 4, 3), 1, |_, _| false, false);
     let r = Reader::from_bytes(input.bytes).unwrap();
     for q in [-0.1, 2.0, f64::NAN] {
@@ -518,5 +518,11 @@ fn a_rounding_fraction_outside_0_to_1_is_refused_by_name() {
             .err()
             .unwrap_or_else(|| panic!("quantization {q} accepted"));
         assert!(e.to_string().contains("quantization"), "{e}");
+    }
+    for level in [0, 23, -1] {
+        let e = factorize(&r, &linear(1).with_zstd_level(level), &|_, _, _| {})
+            .err()
+            .unwrap_or_else(|| panic!("zstd level {level} accepted"));
+        assert!(e.to_string().contains("zstd level"), "{e}");
     }
 }
