@@ -779,8 +779,8 @@ fn spatial_steps(
                 .map(|row| f64::from(angular[c][row * n + k]).powi(2))
                 .sum::<f64>()
                 / rows.max(1) as f64;
-            // 2^-24, the least f16 step, when the fit is exact; 1 (the factor's magnitude) when
-            // the angular factor is zero
+            // 0 (no rounding) when the fit is exact; 1 (the factor's magnitude) when the angular
+            // factor is zero
             steps[c * nmax + k] = pow2_step(per_component, mean_sq, 0);
         }
     }
