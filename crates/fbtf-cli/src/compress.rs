@@ -93,8 +93,7 @@ pub struct Args {
     quantization: f64,
     /// zstd level of the factor arrays, 1 to 22 (higher: smaller and slower to write; reading
     /// speed barely changes). The mask, vdim_ref and mesostructure are written at level 19.
-    #[arg(long, default_value_t = fbtf_compress::DEFAULT_ZSTD_LEVEL, value_name = "LEVEL",
-          value_parser = clap::value_parser!(i32).range(1..=22))]
+    #[arg(long, default_value_t = fbtf_compress::DEFAULT_ZSTD_LEVEL, value_name = "LEVEL")]
     zstd_level: i32,
     /// Do not compare the output's rebuilt classic images with the input's.
     #[arg(long)]
